@@ -1,0 +1,78 @@
+# One doctest binary per test file (better fault isolation under qemu), found by glob so that each
+# module's folder is self-contained. A file opts into extras with marker comments in its first
+# lines:
+#   // quadnav-test: scalar-twin   also build it with QUADNAV_FORCE_SCALAR=1
+#   // quadnav-test: imgcodecs     link OpenCV imgcodecs/imgproc (reads PNG/JPEG real-data fixtures)
+#   // quadnav-test: labels=slow   ctest labels (comma separated)
+find_package(doctest REQUIRED)
+quadnav_find_opencv(imgcodecs imgproc)
+
+add_library(quadnav_test_main STATIC test_main.cpp)
+target_link_libraries(quadnav_test_main PUBLIC quadnav::quadnav doctest::doctest
+                      quadnav_project_options)
+target_include_directories(quadnav_test_main PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+
+# Where the shipped fixtures and the optional larger data live.
+set(QUADNAV_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
+    "Optional larger real data set (tests that need it say so and skip without it)")
+set(QUADNAV_OPENCV_DOC_DATA_DIR "/usr/share/doc/opencv-doc/examples/data" CACHE PATH
+    "Debian opencv-doc sample images")
+target_compile_definitions(quadnav_test_main PUBLIC
+  QUADNAV_ENABLE_ASSERTS=1
+  QUADNAV_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+  QUADNAV_SHARED_DATA_DIR="${QUADNAV_SHARED_DATA_DIR}"
+  QUADNAV_OPENCV_DOC_DATA_DIR="${QUADNAV_OPENCV_DOC_DATA_DIR}")
+
+function(quadnav_add_test_binary name source)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE quadnav_test_main)
+  file(STRINGS ${source} _markers LIMIT_COUNT 8 REGEX "quadnav-test:")
+  if(_markers MATCHES "imgcodecs")
+    target_link_libraries(${name} PRIVATE opencv_imgcodecs opencv_imgproc)
+  endif()
+  set(_labels "")
+  if(_markers MATCHES "labels=([a-z,_]+)")
+    string(REPLACE "," ";" _labels "${CMAKE_MATCH_1}")
+  endif()
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES LABELS "${_labels};${ARGN}" TIMEOUT 1200)
+  set(_qn_last_markers "${_markers}" PARENT_SCOPE)
+endfunction()
+
+file(GLOB QUADNAV_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*/test_*.cpp)
+foreach(src IN LISTS QUADNAV_TEST_SOURCES)
+  get_filename_component(mod ${src} DIRECTORY)
+  get_filename_component(mod ${mod} NAME)
+  get_filename_component(stem ${src} NAME_WE)
+  set(name ${mod}_${stem})
+  quadnav_add_test_binary(${name} ${src})
+  if(_qn_last_markers MATCHES "scalar-twin" AND NOT QUADNAV_FORCE_SCALAR)
+    quadnav_add_test_binary(${name}_forced_scalar ${src} forced_scalar)
+    target_compile_definitions(${name}_forced_scalar PRIVATE QUADNAV_FORCE_SCALAR=1)
+  endif()
+endforeach()
+
+# Every public header compiles on its own, with -fno-exceptions and the strict warnings.
+file(GLOB_RECURSE QUADNAV_PUBLIC_HEADERS CONFIGURE_DEPENDS
+     RELATIVE ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/include/quadnav/*.hpp)
+set(_syntax_sources "")
+foreach(h IN LISTS QUADNAV_PUBLIC_HEADERS)
+  string(MAKE_C_IDENTIFIER ${h} _id)
+  set(_tu ${CMAKE_CURRENT_BINARY_DIR}/syntax_check/${_id}.cpp)
+  file(CONFIGURE OUTPUT ${_tu} CONTENT "#include \"${h}\"\n#include \"${h}\"  // include guard\n")
+  list(APPEND _syntax_sources ${_tu})
+endforeach()
+add_library(quadnav_header_check OBJECT ${_syntax_sources})
+target_link_libraries(quadnav_header_check PRIVATE quadnav::quadnav quadnav_project_options)
+target_compile_options(quadnav_header_check PRIVATE -fno-exceptions)
+
+# Package consumers: the build tree through find_package(quadnav), like a user's project would.
+if(NOT CMAKE_CROSSCOMPILING)
+  add_test(NAME package_consumer_build_tree
+    COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test
+            ${CMAKE_CURRENT_SOURCE_DIR}/package ${CMAKE_CURRENT_BINARY_DIR}/package_consumer
+            --build-generator ${CMAKE_GENERATOR}
+            --build-options -Dquadnav_DIR=${PROJECT_BINARY_DIR}
+            --test-command package_consumer)
+  set_tests_properties(package_consumer_build_tree PROPERTIES LABELS "package")
+endif()
