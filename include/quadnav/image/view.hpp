@@ -117,11 +117,11 @@ bool same_pixels(const image_view<T>& a, const image_view<U>& b) noexcept {
 /// An owning image for tools, tests and set-up code: allocates once, at construction.
 /// Per-frame code works on views of images made before the loop starts.
 template <class T>
-class image {
+class image_buffer {
  public:
-  image() = default;
+  image_buffer() = default;
   /// `stride_pixels` >= width lets tests build padded rows; 0 means packed.
-  image(int width, int height, int stride_pixels = 0)
+  image_buffer(int width, int height, int stride_pixels = 0)
       : width_(width), height_(height), stride_px_(stride_pixels > 0 ? stride_pixels : width),
         pixels_(static_cast<std::size_t>(stride_px_) * static_cast<std::size_t>(height)) {
     QUADNAV_ENSURE(width >= 0 && height >= 0 && stride_px_ >= width, "bad image dimensions");
@@ -149,6 +149,6 @@ class image {
   std::vector<T> pixels_;
 };
 
-using gray8_image = image<std::uint8_t>;
+using gray8_image = image_buffer<std::uint8_t>;
 
 }  // namespace quadnav
