@@ -126,6 +126,7 @@ class pure_pursuit {
   status set_params(const pure_pursuit_params& p) noexcept {
     QUADNAV_TRY(p.validate());
     params_ = p;
+    cos_rotate_ = std::cos(p.rotate_in_place_angle);
     return status::success();
   }
   const pure_pursuit_params& params() const noexcept { return params_; }
@@ -223,12 +224,10 @@ class pure_pursuit {
     const double by = -s * dx + c * dy;
     const double d2 = bx * bx + by * by;
     const double kappa = d2 > 1e-12 ? 2.0 * by / d2 : 0.0;
-    const double alpha = std::atan2(by, bx);
     rep.curvature = kappa;
 
     // 4. Regulated speed.
-    const route_sample here = route_.sample(proj.s);
-    double v = std::fmin(std::fmin(here.speed, carrot_speed), lim.vx_max);
+    double v = std::fmin(std::fmin(route_.segment(proj.segment).speed, carrot_speed), lim.vx_max);
     if (p.regulate_min_radius > 0.0 && std::fabs(kappa) * p.regulate_min_radius > 1.0) {
       v *= 1.0 / (std::fabs(kappa) * p.regulate_min_radius);  // R / R_min
     }
@@ -238,10 +237,11 @@ class pure_pursuit {
     }
 
     // 5. Turn in place, or follow the arc.
-    if (p.rotate_in_place_angle > 0.0 && std::fabs(alpha) > p.rotate_in_place_angle) {
+    // |angle to the carrot| > threshold  <=>  cos(angle) = bx / |b| < cos(threshold).
+    if (p.rotate_in_place_angle > 0.0 && d2 > 1e-12 && bx < cos_rotate_ * std::sqrt(d2)) {
       rep.rotating_in_place = true;
       target.vx = 0.0;
-      target.yaw_rate = alpha > 0.0 ? lim.yaw_rate_max : -lim.yaw_rate_max;
+      target.yaw_rate = by >= 0.0 ? lim.yaw_rate_max : -lim.yaw_rate_max;
       v = 0.0;
     } else {
       target.vx = v;
@@ -305,9 +305,10 @@ class pure_pursuit {
       const route_segment& g = route_.segment(i);
       const double ex = g.x0 + g.ux * g.length;
       const double ey = g.y0 + g.uy * g.length;
-      const double seg_len = std::hypot(ex - ax, ey - ay);
+      const double seg_len = std::sqrt((ex - ax) * (ex - ax) + (ey - ay) * (ey - ay));
       const double fx = ax - pose.x, fy = ay - pose.y;
-      const double end_dist = std::hypot(ex - pose.x, ey - pose.y);
+      const double end_dist =
+          std::sqrt((ex - pose.x) * (ex - pose.x) + (ey - pose.y) * (ey - pose.y));
       if (end_dist >= look && seg_len > 0.0) {
         // |f + u t|^2 = look^2 with |u| = 1, t in [0, seg_len]: t = -f.u + sqrt((f.u)^2 - |f|^2 + L^2)
         const double fu = fx * g.ux + fy * g.uy;
@@ -368,6 +369,7 @@ class pure_pursuit {
 
   route route_{};
   pure_pursuit_params params_{};
+  double cos_rotate_ = std::cos(pure_pursuit_params{}.rotate_in_place_angle);
   double progress_ = 0.0;
   bool located_ = false;
   body_command last_{};

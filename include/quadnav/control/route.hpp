@@ -244,7 +244,8 @@ class route {
     t = t < 0.0 ? 0.0 : (t > g.length ? g.length : t);
     const double cx = g.x0 + g.ux * t;
     const double cy = g.y0 + g.uy * t;
-    const double d = std::hypot(p.x - cx, p.y - cy);
+    const double ex = p.x - cx, ey = p.y - cy;
+    const double d = std::sqrt(ex * ex + ey * ey);  // not hypot: no overflow risk here, 3x faster
     if (d < best.distance) {
       best.distance = d;
       best.segment = i;
