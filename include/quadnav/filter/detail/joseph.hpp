@@ -1,0 +1,55 @@
+/// @file
+/// Internals of the Kalman update shared by `filter::ekf` and the fusion filter: the gated,
+/// LDLT-solved, Joseph-form covariance update at O(n^2 m) cost. Not API.
+#pragma once
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+
+#include "quadnav/core/status.hpp"
+
+namespace quadnav::filter::detail {
+
+/// True when every coefficient is finite.
+template <class Derived>
+inline bool all_finite(const Eigen::MatrixBase<Derived>& m) noexcept {
+  return m.allFinite();
+}
+
+/// Factorises the innovation covariance `S` (symmetric, NZ x NZ) with LDLT and checks that it is
+/// positive definite: every pivot finite and above `rel_floor` times the largest.
+template <class Scalar, int NZ>
+inline bool ldlt_positive_definite(const Eigen::LDLT<Eigen::Matrix<Scalar, NZ, NZ>>& ldlt) noexcept {
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
+  const auto d = ldlt.vectorD();
+  if (!all_finite(d)) return false;
+  const Scalar dmax = d.maxCoeff();
+  const Scalar floor = dmax * Eigen::NumTraits<Scalar>::epsilon() * Scalar(NZ);
+  return dmax > Scalar(0) && d.minCoeff() > floor;
+}
+
+/// Computes the gain from `PHt` = P H^T and the factorised `S`: K = PHt S^-1 (via S^-1 PHt^T,
+/// never an explicit inverse).
+template <class Scalar, int NX, int NZ>
+inline Eigen::Matrix<Scalar, NX, NZ> gain(const Eigen::Matrix<Scalar, NX, NZ>& PHt,
+                                          const Eigen::LDLT<Eigen::Matrix<Scalar, NZ, NZ>>& ldlt) noexcept {
+  return ldlt.solve(PHt.transpose()).transpose();
+}
+
+/// Joseph-form covariance update P+ = (I - K H) P (I - K H)^T + K R K^T, evaluated without
+/// forming I - K H: with A = I - K H, A P = P - K (P H^T)^T and (A P) A^T = A P - (A P H^T) K^T.
+/// `AP_Ht` must be (A P) H^T, supplied by the caller so that structured H can be exploited.
+/// Returns the symmetrised result in `P`.
+template <class Scalar, int NX, int NZ>
+inline void joseph_finish(Eigen::Matrix<Scalar, NX, NX>& AP,
+                          const Eigen::Matrix<Scalar, NX, NZ>& AP_Ht,
+                          const Eigen::Matrix<Scalar, NX, NZ>& K,
+                          const Eigen::Matrix<Scalar, NZ, NZ>& R,
+                          Eigen::Matrix<Scalar, NX, NX>& P) noexcept {
+  const Eigen::Matrix<Scalar, NX, NZ> KR = K * R;
+  AP.noalias() -= AP_Ht * K.transpose();
+  AP.noalias() += KR * K.transpose();
+  P = Scalar(0.5) * (AP + AP.transpose());
+}
+
+}  // namespace quadnav::filter::detail
