@@ -1,0 +1,62 @@
+/// @file
+/// AVX2 FAST-9 score row (32 pixels per step); equal to detail/fast_scalar.hpp bit for bit.
+#pragma once
+
+#include "quadnav/simd/backend.hpp"
+
+#if QUADNAV_HAS_AVX2 && QUADNAV_HAS_SSE
+#include <immintrin.h>
+
+#include <cstddef>
+#include <cstdint>
+
+#include "quadnav/features/detail/fast_scalar.hpp"
+#include "quadnav/features/detail/fast_simd_common.hpp"
+#include "quadnav/features/detail/fast_sse.hpp"
+
+namespace quadnav::features::detail {
+
+inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, int threshold,
+                           std::uint8_t* out) noexcept {
+  std::ptrdiff_t off[16];
+  fast_offsets(stride, off);
+  const __m256i t = _mm256_set1_epi8(static_cast<char>(threshold));
+  const __m256i one = _mm256_set1_epi8(1);
+  auto vmin = [](__m256i a, __m256i b) { return _mm256_min_epu8(a, b); };
+  auto vmax = [](__m256i a, __m256i b) { return _mm256_max_epu8(a, b); };
+  auto ld = [](const std::uint8_t* p) {
+    return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p));
+  };
+  int x = 0;
+  for (; x + 32 <= n; x += 32) {
+    const std::uint8_t* p = c + x;
+    const __m256i v = ld(p);
+    __m256i q[4];
+    for (int k = 0; k < 4; ++k) q[k] = ld(p + off[4 * k]);
+    auto above = [&](int k) { return _mm256_subs_epu8(_mm256_subs_epu8(q[k], v), t); };
+    auto below = [&](int k) { return _mm256_subs_epu8(_mm256_subs_epu8(v, q[k]), t); };
+    const __m256i okb = vmin(vmax(above(0), above(2)), vmax(above(1), above(3)));
+    const __m256i okd = vmin(vmax(below(0), below(2)), vmax(below(1), below(3)));
+    const __m256i ok = _mm256_or_si256(okb, okd);
+    if (_mm256_testz_si256(ok, ok)) {
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + x), _mm256_setzero_si256());
+      continue;
+    }
+    __m256i b[16], d[16];
+    for (int k = 0; k < 16; ++k) {
+      const __m256i r = ld(p + off[k]);
+      b[k] = _mm256_subs_epu8(r, v);
+      d[k] = _mm256_subs_epu8(v, r);
+    }
+    const __m256i best = vmax(fast_best_arc(b, vmin, vmax), fast_best_arc(d, vmin, vmax));
+    const __m256i is_corner = _mm256_xor_si256(
+        _mm256_cmpeq_epi8(_mm256_subs_epu8(best, t), _mm256_setzero_si256()),
+        _mm256_set1_epi8(-1));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + x),
+                        _mm256_and_si256(_mm256_sub_epi8(best, one), is_corner));
+  }
+  fast9_row_sse(c + x, stride, n - x, threshold, out + x);
+}
+
+}  // namespace quadnav::features::detail
+#endif

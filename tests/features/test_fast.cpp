@@ -1,0 +1,158 @@
+// quadnav-test: scalar-twin
+// quadnav-test: imgcodecs
+#include <doctest/doctest.h>
+
+#include <cstdint>
+#include <vector>
+
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "quadnav/features/fast.hpp"
+#include "quadnav/simd/backend.hpp"
+#include "test_support.hpp"
+
+using namespace quadnav;
+
+namespace {
+
+// Independent reference: the definition, with signed differences and a brute-force threshold
+// search (the largest t for which 9 contiguous circle pixels all differ by more than t).
+int reference_score(const_gray8_view img, int x, int y) {
+  int best = -1;
+  for (int t = 0; t < 255; ++t) {
+    bool corner = false;
+    for (int s = 0; s < 16 && !corner; ++s) {
+      bool bright = true, dark = true;
+      for (int j = 0; j < 9; ++j) {
+        const int k = (s + j) % 16;
+        const int q = img(x + features::detail::fast_circle[k][0], y + features::detail::fast_circle[k][1]);
+        const int c = img(x, y);
+        bright = bright && q > c + t;
+        dark = dark && q < c - t;
+      }
+      corner = bright || dark;
+    }
+    if (!corner) break;
+    best = t;
+  }
+  return best;
+}
+
+cv::Mat as_mat(const quadnav_test::guarded_image& g) {
+  auto v = g.cview();
+  return cv::Mat(v.height(), v.width(), CV_8UC1, const_cast<std::uint8_t*>(v.data()),
+                 static_cast<std::size_t>(v.stride()));
+}
+
+// A blocky random image: flat patches with corners, so that scores spread over the whole range.
+void fill_blocky(quadnav_test::guarded_image& g, std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  auto v = g.view();
+  std::vector<int> cells(static_cast<std::size_t>((v.width() / 3 + 1) * (v.height() / 3 + 1)));
+  for (auto& c : cells) c = static_cast<int>(rng() % 256u);
+  for (int y = 0; y < v.height(); ++y)
+    for (int x = 0; x < v.width(); ++x) {
+      const int c = cells[static_cast<std::size_t>((y / 3) * (v.width() / 3 + 1) + x / 3)];
+      v(x, y) = static_cast<std::uint8_t>((c + static_cast<int>(rng() % 9u)) & 0xFF);
+    }
+}
+
+}  // namespace
+
+TEST_SUITE("features.fast") {
+  TEST_CASE("scalar FAST-9 score equals the brute-force definition") {
+    quadnav_test::guarded_image img(64, 40);
+    fill_blocky(img, 7);
+    quadnav_test::guarded_image scores(64, 40);
+    REQUIRE(features::fast9_score_map<simd::scalar_t>(img.cview(), 1, scores.view()).ok());
+    int corners = 0;
+    for (int y = 3; y < 37; ++y)
+      for (int x = 3; x < 61; ++x) {
+        const int ref = reference_score(img.cview(), x, y);
+        const int got = scores.cview()(x, y);
+        if (ref >= 1) {
+          ++corners;
+          CHECK(got == ref);
+        } else {
+          CHECK(got == 0);
+        }
+      }
+    CHECK(corners > 50);
+    CHECK(scores.guards_intact());
+  }
+
+  TEST_CASE_TEMPLATE_DEFINE("FAST-9 backends equal scalar on awkward sizes", B, fast_backends) {
+    for (const auto& s : quadnav_test::awkward_sizes()) {
+      if (s.w < 7 || s.h < 7) continue;
+      for (int threshold : {1, 7, 20, 60}) {
+        quadnav_test::guarded_image img(s.w, s.h);
+        if (threshold == 1) img.fill_random(static_cast<std::uint32_t>(s.w * 31 + s.h));
+        else fill_blocky(img, static_cast<std::uint32_t>(s.w + threshold));
+        quadnav_test::guarded_image ref(s.w, s.h), got(s.w, s.h);
+        REQUIRE(features::fast9_score_map<simd::scalar_t>(img.cview(), threshold, ref.view()).ok());
+        REQUIRE(features::fast9_score_map<B>(img.cview(), threshold, got.view()).ok());
+        CHECK(got.same_pixels(ref));
+        CHECK(got.guards_intact());
+      }
+    }
+  }
+
+  TEST_CASE_TEMPLATE_APPLY(fast_backends, simd::all_backends);
+
+  TEST_CASE("corners and scores equal cv::FAST (TYPE_9_16)") {
+    for (int threshold : {7, 20}) {
+      quadnav_test::guarded_image img(203, 117);
+      fill_blocky(img, static_cast<std::uint32_t>(threshold));
+      quadnav_test::guarded_image scores(203, 117);
+      REQUIRE(features::fast9_score_map(img.cview(), threshold, scores.view()).ok());
+      std::vector<cv::KeyPoint> kps;
+      cv::FAST(as_mat(img), kps, threshold, false, cv::FastFeatureDetector::TYPE_9_16);
+      REQUIRE(kps.size() > 100);
+      int ours = 0;
+      for (int y = 0; y < 117; ++y)
+        for (int x = 0; x < 203; ++x) ours += scores.cview()(x, y) != 0 ? 1 : 0;
+      CHECK(ours == static_cast<int>(kps.size()));
+      // cv::FAST reports scores only with its non-maximum suppression on.
+      std::vector<cv::KeyPoint> maxima;
+      cv::FAST(as_mat(img), maxima, threshold, true, cv::FastFeatureDetector::TYPE_9_16);
+      REQUIRE(maxima.size() > 20);
+      for (const auto& k : maxima) {
+        const int x = static_cast<int>(k.pt.x), y = static_cast<int>(k.pt.y);
+        CHECK(static_cast<int>(scores.cview()(x, y)) == static_cast<int>(k.response));
+      }
+    }
+  }
+
+  TEST_CASE("real image: the score map equals cv::FAST on graf1") {
+    const std::string path = quadnav_test::opencv_doc_data("graf1.png");
+    QUADNAV_REQUIRE_DATA(path);
+    cv::Mat im = cv::imread(path, cv::IMREAD_GRAYSCALE);
+    REQUIRE(!im.empty());
+    const_gray8_view v(im.data, im.cols, im.rows, static_cast<std::ptrdiff_t>(im.step));
+    gray8_image scores(im.cols, im.rows);
+    REQUIRE(features::fast9_score_map(v, 20, scores.view()).ok());
+    std::vector<cv::KeyPoint> kps;
+    cv::FAST(im, kps, 20, false);
+    std::vector<cv::KeyPoint> maxima;
+    cv::FAST(im, maxima, 20, true);
+    REQUIRE(maxima.size() > 500);
+    std::size_t ours = 0;
+    for (int y = 0; y < im.rows; ++y)
+      for (int x = 0; x < im.cols; ++x) ours += scores(x, y) != 0 ? 1u : 0u;
+    CHECK(ours == kps.size());
+    int mismatches = 0;
+    for (const auto& k : maxima)
+      mismatches += scores(static_cast<int>(k.pt.x), static_cast<int>(k.pt.y)) !=
+                            static_cast<int>(k.response) ? 1 : 0;
+    CHECK(mismatches == 0);
+  }
+
+  TEST_CASE("bad input gets a clear error") {
+    gray8_image small(6, 6), out(6, 6), other(8, 8);
+    CHECK(features::fast9_score_map(small.cview(), 20, out.view()) == errc::bad_size);
+    CHECK(features::fast9_score_map(other.cview(), 20, out.view()) == errc::bad_size);
+    CHECK(features::fast9_score_map(other.cview(), 0, other.view()) == errc::invalid_argument);
+    CHECK(features::fast9_score_map(const_gray8_view(), 20, out.view()) == errc::empty_input);
+  }
+}
