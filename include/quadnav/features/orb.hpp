@@ -1,0 +1,401 @@
+/// @file
+/// The ORB extractor: ORB-SLAM2/3-compatible oriented FAST + rBRIEF features (Rublee et al.,
+/// ICCV 2011; Mur-Artal and Tardos, T-RO 2017), with the enhancement, pyramid kernel and corner
+/// detector as compile-time policies, and an allocation-free per-frame path.
+///
+/// Per frame: the enhancement policy writes pyramid level 0 from the input; the pyramid kernel
+/// builds levels 1..L-1 (each `scale` times smaller); on each level FAST-9 scores are computed on
+/// [19, w-19) x [19, h-19) (ORB-SLAM's 19-pixel edge minus its 3-pixel FAST border, plus that
+/// border), corners are the 3x3 strict local maxima with score >= `ini_threshold`, or
+/// >= `min_threshold` in the ~30-pixel cells with no corner at `ini_threshold`; the quadtree
+/// keeps about the level's budget (`n (1 - 1/s) / (1 - 1/s^L)` times `1/s^l`, ORB-SLAM's
+/// geometric series), one keypoint per node; the angle is the intensity centroid over the
+/// circular 31-pixel patch; the level is blurred (7x7, sigma 2) and rBRIEF computed on it.
+/// Keypoints are reported in level-0 pixels (level coordinates times `scale^l`) with octave,
+/// size `31 scale^l`, angle in degrees and the FAST score as response, as ORB-SLAM reports them.
+///
+/// Deliberate differences from ORB-SLAM2's ORBextractor (docs/features.md measures them):
+/// non-maximum suppression runs over the whole level rather than inside each cell (no duplicate
+/// corners on cell seams); the quadtree breaks ties deterministically; the node's keypoint is
+/// chosen by `orb_params::retain` (ORB-SLAM's largest FAST score, or quadnav's default); the
+/// pyramid and blur are quadnav's fixed-point kernels (within 1-2 grey levels of OpenCV's).
+#pragma once
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+#include "quadnav/core/span.hpp"
+#include "quadnav/core/status.hpp"
+#include "quadnav/features/detail/orientation.hpp"
+#include "quadnav/features/detail/quadtree.hpp"
+#include "quadnav/features/detail/rbrief.hpp"
+#include "quadnav/features/fast.hpp"
+#include "quadnav/image/blur.hpp"
+#include "quadnav/image/enhance.hpp"
+#include "quadnav/image/pyramid.hpp"
+#include "quadnav/image/view.hpp"
+#include "quadnav/simd/backend.hpp"
+
+namespace quadnav::features {
+
+/// How the quadtree picks the keypoint of a node.
+enum class retain_rule : std::uint8_t {
+  orbslam,   ///< the largest FAST score (ORB-SLAM2/3)
+  contrast,  ///< the largest FAST score, ties broken by the stronger local contrast (see docs)
+};
+
+/// Extractor parameters; the defaults are ORB-SLAM's (EuRoC settings file: 1000 features).
+struct orb_params {
+  int nfeatures = 1000;
+  float scale_factor = 1.2f;
+  int nlevels = 8;
+  int ini_threshold = 20;  ///< FAST threshold tried first in each cell
+  int min_threshold = 7;   ///< FAST threshold of cells that found nothing at ini_threshold
+  retain_rule retain = retain_rule::contrast;
+};
+
+/// A keypoint in level-0 pixels, with ORB-SLAM's fields.
+struct orb_keypoint {
+  float x, y;      ///< level-0 position (level position times scale^octave)
+  float angle;     ///< degrees in [0, 360), intensity-centroid direction
+  float response;  ///< FAST-9 score on its level
+  float size;      ///< 31 * scale^octave
+  int octave;      ///< pyramid level
+};
+
+/// A 256-bit rBRIEF descriptor, bit j of byte i from test 8 i + j (OpenCV's layout).
+struct orb_descriptor {
+  std::uint8_t bytes[32];
+};
+
+/// Milliseconds spent in each stage of the last extract() call.
+struct orb_stage_times {
+  double enhance = 0, pyramid = 0, detect = 0, angle = 0, blur = 0, describe = 0, total = 0;
+};
+
+namespace detail {
+inline constexpr int orb_edge = 19;      ///< ORB-SLAM's EDGE_THRESHOLD
+inline constexpr int orb_patch = 31;     ///< PATCH_SIZE
+inline constexpr int orb_half_patch = 15;
+inline constexpr int orb_cell = 30;      ///< the FAST cell size
+}  // namespace detail
+
+/// The extractor. `Enhancement`: image/enhance.hpp policy applied to level 0. `PyramidKernel`:
+/// image/pyramid.hpp kernel policy. `Detector`: fast.hpp corner-detector policy.
+///
+/// `prepare(w, h)` (or the first frame of a new size) allocates every buffer; extract() on frames
+/// of that size never allocates afterwards (with the allocation-free policies: `opencv_fast`
+/// allocates inside OpenCV). Not thread-safe; use one extractor per thread (stereo.hpp).
+template <class Enhancement = image::no_enhancement,
+          class PyramidKernel = image::bilinear_kernel<simd::best_backend>,
+          class Detector = simd_fast<simd::best_backend>>
+class orb_extractor {
+  static_assert(image::is_enhancement_policy_v<Enhancement>, "Enhancement is not a policy");
+
+ public:
+  using enhancement_type = Enhancement;
+  using backend = typename PyramidKernel::backend;
+
+  explicit orb_extractor(const orb_params& p = {}, Enhancement e = {}) : params_(p), enhance_(e) {
+    detail::circular_patch(detail::orb_half_patch, umax_);
+  }
+
+  /// Checks the parameters and allocates for `width` x `height` frames. Allocates.
+  status prepare(int width, int height) {
+    QUADNAV_TRY(check_params(params_));
+    if (width <= 0 || height <= 0) return status(errc::empty_input, "the image is empty");
+    const int min_side = 2 * (detail::orb_edge - 3) + detail::orb_cell;  // one cell per level
+    QUADNAV_TRY(pyr_.prepare(width, height, params_.nlevels, params_.scale_factor, min_side));
+    width_ = width;
+    height_ = height;
+    // Per-level budgets (ORB-SLAM's geometric series).
+    const float factor = 1.0f / params_.scale_factor;
+    float desired = static_cast<float>(params_.nfeatures) * (1 - factor) /
+                    (1 - std::pow(factor, static_cast<float>(params_.nlevels)));
+    int sum = 0;
+    for (int l = 0; l < params_.nlevels - 1; ++l) {
+      budget_[l] = static_cast<int>(std::nearbyint(desired));
+      sum += budget_[l];
+      desired *= factor;
+    }
+    budget_[params_.nlevels - 1] = std::max(params_.nfeatures - sum, 0);
+    max_keypoints_ = 0;
+    int max_budget = 0;
+    for (int l = 0; l < params_.nlevels; ++l) {
+      max_keypoints_ += static_cast<std::size_t>(budget_[l] + 3);
+      max_budget = std::max(max_budget, budget_[l]);
+    }
+    const std::size_t area = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
+    const int score_stride = ((width + 63) / 64) * 64 + 64;
+    scores_buf_.assign(static_cast<std::size_t>(score_stride) * static_cast<std::size_t>(height), 0);
+    scores_ = gray8_view(scores_buf_.data(), width, height, score_stride);
+    blur_buf_.assign(static_cast<std::size_t>(score_stride) * static_cast<std::size_t>(height), 0);
+    blurred_ = gray8_view(blur_buf_.data(), width, height, score_stride);
+    blur_.prepare(width);
+    candidates_.assign(area / 4 + static_cast<std::size_t>(width) + 16, detail::candidate{});
+    const std::size_t cells = static_cast<std::size_t>(width / detail::orb_cell + 2) *
+                              static_cast<std::size_t>(height / detail::orb_cell + 2);
+    cell_strong_.assign(cells, 0);
+    tree_.reserve(candidates_.size(), static_cast<std::size_t>(max_budget) + 64);
+    keep_.assign(tree_.node_capacity() + 8, 0);
+    level_xy_.assign(max_keypoints_ + 8, xy{0, 0});
+    return status::success();
+  }
+
+  /// Extracts keypoints and descriptors of `image` (8-bit, at least one 30-pixel cell plus the
+  /// borders on the smallest level). `mask`: empty, or the image's size; keypoints on zero mask
+  /// pixels are dropped. Writes up to max_keypoints() entries to `keypoints` and `descriptors`
+  /// (both need that capacity; `descriptors` may be empty to skip rBRIEF) and returns the count.
+  /// Allocates only when the frame size changes. On error the outputs are untouched.
+  expected<std::size_t> extract(const_gray8_view image, const_gray8_view mask,
+                                span<orb_keypoint> keypoints,
+                                span<orb_descriptor> descriptors) noexcept {
+    using clock = std::chrono::steady_clock;
+    const auto t0 = clock::now();
+    QUADNAV_TRY(image.validate());
+    if (!mask.empty() || mask.data() != nullptr) {
+      QUADNAV_TRY(mask.validate());
+      if (mask.width() != image.width() || mask.height() != image.height())
+        return status(errc::bad_size, "the mask differs in size from the image");
+    }
+    if (image.width() != width_ || image.height() != height_) {
+      // Warm-up for a new frame size (allocates). Without exceptions, a failed allocation aborts.
+      QUADNAV_TRY(prepare_checked(image.width(), image.height()));
+    }
+    if (keypoints.size() < max_keypoints_)
+      return status(errc::capacity_exceeded, "the keypoint output holds fewer than max_keypoints()");
+    if (!descriptors.empty() && descriptors.size() < max_keypoints_)
+      return status(errc::capacity_exceeded, "the descriptor output holds fewer than max_keypoints()");
+
+    QUADNAV_TRY(enhance_.apply(image, pyr_.level(0)));
+    const auto t1 = clock::now();
+    QUADNAV_TRY(pyr_.build());
+    const auto t2 = clock::now();
+    times_ = orb_stage_times{};
+    times_.enhance = ms(t0, t1);
+    times_.pyramid = ms(t1, t2);
+    std::size_t count = 0;
+    for (int l = 0; l < params_.nlevels; ++l) {
+      auto ta = clock::now();
+      const const_gray8_view lv = pyr_.level(l);
+      int n = detect_level(lv, l);
+      auto tb = clock::now();
+      times_.detect += ms(ta, tb);
+      const float s = pyr_.scale(l);
+      const std::size_t first = count;
+      for (int k = 0; k < n; ++k) {
+        const detail::candidate& c = candidates_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])];
+        const float x0 = l == 0 ? static_cast<float>(c.x) : static_cast<float>(c.x) * s;
+        const float y0 = l == 0 ? static_cast<float>(c.y) : static_cast<float>(c.y) * s;
+        if (!mask.empty()) {
+          const int mx = std::min(static_cast<int>(std::lround(x0)), mask.width() - 1);
+          const int my = std::min(static_cast<int>(std::lround(y0)), mask.height() - 1);
+          if (mask(mx, my) == 0) continue;
+        }
+        int m10 = 0, m01 = 0;
+        detail::patch_moments(lv.row(c.y) + c.x, lv.stride(), umax_, detail::orb_half_patch, m10, m01);
+        orb_keypoint& kp = keypoints[count++];
+        kp.x = x0;
+        kp.y = y0;
+        kp.angle = detail::fast_atan2_deg(static_cast<float>(m01), static_cast<float>(m10));
+        kp.response = static_cast<float>(c.score);
+        kp.size = static_cast<float>(detail::orb_patch) * s;
+        kp.octave = l;
+        level_xy_[count - 1] = {c.x, c.y};
+      }
+      auto tc = clock::now();
+      times_.angle += ms(tb, tc);
+      if (descriptors.empty() || count == first) continue;
+      // Blur the rows the descriptors read (the pattern stays within 19 pixels of the centre).
+      int ymin = height_, ymax = 0;
+      for (std::size_t i = first; i < count; ++i) {
+        ymin = std::min(ymin, level_xy_[i].y);
+        ymax = std::max(ymax, level_xy_[i].y);
+      }
+      const gray8_view bl = blurred_.sub(0, 0, lv.width(), lv.height());
+      QUADNAV_TRY(blur_.run<backend>(lv, bl, std::max(0, ymin - detail::orb_edge),
+                                     std::min(lv.height(), ymax + detail::orb_edge + 1)));
+      auto td = clock::now();
+      times_.blur += ms(tc, td);
+      for (std::size_t i = first; i < count; ++i) {
+        const auto p = level_xy_[i];
+        detail::rbrief_describe(bl.row(p.y) + p.x, bl.stride(), keypoints[i].angle,
+                                descriptors[i].bytes);
+      }
+      times_.describe += ms(td, clock::now());
+    }
+    times_.total = ms(t0, clock::now());
+    return count;
+  }
+
+  /// Without a mask.
+  expected<std::size_t> extract(const_gray8_view image, span<orb_keypoint> keypoints,
+                                span<orb_descriptor> descriptors) noexcept {
+    return extract(image, const_gray8_view(), keypoints, descriptors);
+  }
+
+  /// The output capacity extract() needs: the sum of the level budgets plus 3 per level (the
+  /// quadtree's last split may overshoot a budget by up to 3). Valid after prepare().
+  std::size_t max_keypoints() const noexcept { return max_keypoints_; }
+  /// Same, for parameters and no prepared size.
+  static std::size_t max_keypoints_for(const orb_params& p) noexcept {
+    return static_cast<std::size_t>(p.nfeatures) + 3u * static_cast<std::size_t>(p.nlevels) + 8u;
+  }
+  const orb_params& params() const noexcept { return params_; }
+  int levels() const noexcept { return params_.nlevels; }
+  float scale(int level) const noexcept { return pyr_.scale(level); }
+  int level_budget(int level) const noexcept { return budget_[level]; }
+  /// Pyramid level `l` of the last frame (level 0 is the enhanced image).
+  const_gray8_view level(int l) const noexcept { return pyr_.level(l); }
+  /// The level position (integer pixels) of keypoint i of the last extract().
+  void level_position(std::size_t i, int& x, int& y) const noexcept {
+    x = level_xy_[i].x;
+    y = level_xy_[i].y;
+  }
+  const orb_stage_times& last_times() const noexcept { return times_; }
+  Enhancement& enhancement() noexcept { return enhance_; }
+  int width() const noexcept { return width_; }
+  int height() const noexcept { return height_; }
+
+  static status check_params(const orb_params& p) noexcept {
+    if (p.nfeatures < 1 || p.nfeatures > 100000)
+      return status(errc::invalid_argument, "nfeatures must be in [1, 100000]");
+    if (p.nlevels < 1 || p.nlevels > 16) return status(errc::invalid_argument, "nlevels must be in [1, 16]");
+    if (!(p.scale_factor > 1.0f && p.scale_factor <= 1.75f))
+      return status(errc::invalid_argument, "scale_factor must be in (1, 1.75]");
+    if (p.ini_threshold < 1 || p.ini_threshold > 254 || p.min_threshold < 1 ||
+        p.min_threshold > p.ini_threshold)
+      return status(errc::invalid_argument, "FAST thresholds must satisfy 1 <= min <= ini <= 254");
+    return status::success();
+  }
+
+ private:
+  struct xy {
+    int x, y;
+  };
+
+  static double ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+    return std::chrono::duration<double, std::milli>(b - a).count();
+  }
+
+  status prepare_checked(int w, int h) noexcept {
+    // prepare() allocates; with exceptions disabled a failed allocation terminates, which is the
+    // library-wide policy for set-up allocations.
+    QUADNAV_TRY(check_params(params_));
+    const int min_side = 2 * (detail::orb_edge - 3) + detail::orb_cell;
+    float s = 1.0f;
+    for (int l = 1; l < params_.nlevels; ++l) s *= params_.scale_factor;
+    const float inv = 1.0f / s;
+    if (std::nearbyint(static_cast<float>(w) * inv) < static_cast<float>(min_side) ||
+        std::nearbyint(static_cast<float>(h) * inv) < static_cast<float>(min_side))
+      return status(errc::bad_size, "the image is too small for the number of pyramid levels");
+    return prepare(w, h);
+  }
+
+  // FAST scores, local maxima, the per-cell threshold and the quadtree on level l. Leaves the
+  // retained candidates' indices in keep_ and returns their count.
+  int detect_level(const_gray8_view lv, int l) noexcept {
+    const int w = lv.width(), h = lv.height();
+    const int x0 = detail::orb_edge, y0 = detail::orb_edge;
+    const int x1 = w - detail::orb_edge, y1 = h - detail::orb_edge;
+    if (x1 <= x0 || y1 <= y0) return 0;
+    const gray8_view sc = scores_.sub(0, 0, w, h);
+    // Zero frame around the scored rectangle, so the 3x3 test sees 0 outside it.
+    std::memset(sc.row(y0 - 1) + x0 - 1, 0, static_cast<std::size_t>(x1 - x0 + 2));
+    std::memset(sc.row(y1) + x0 - 1, 0, static_cast<std::size_t>(x1 - x0 + 2));
+    for (int y = y0; y < y1; ++y) {
+      sc.row(y)[x0 - 1] = 0;
+      sc.row(y)[x1] = 0;
+    }
+    static_cast<void>(detector_.score(lv, x0, y0, x1, y1, params_.min_threshold, sc));
+    // ORB-SLAM's cell grid over [16, w-16): nCols = width / 30, wCell = ceil(width / nCols).
+    const int gw = w - 2 * (detail::orb_edge - 3), gh = h - 2 * (detail::orb_edge - 3);
+    const int ncols = std::max(1, gw / detail::orb_cell), nrows = std::max(1, gh / detail::orb_cell);
+    const int wcell = (gw + ncols - 1) / ncols, hcell = (gh + nrows - 1) / nrows;
+    std::fill(cell_strong_.begin(), cell_strong_.begin() + ncols * nrows + ncols + nrows + 1, 0);
+    const int ini = params_.ini_threshold;
+    std::size_t n = 0;
+    const std::size_t cap = candidates_.size();
+    for (int y = y0; y < y1 && n < cap; ++y) {
+      const std::uint8_t* up = sc.row(y - 1);
+      const std::uint8_t* row = sc.row(y);
+      const std::uint8_t* dn = sc.row(y + 1);
+      const int cy = std::min((y - y0) / hcell, nrows - 1);
+      int x = x0;
+      while (x < x1) {
+        if (x + 8 <= x1) {
+          std::uint64_t word;
+          std::memcpy(&word, row + x, 8);
+          if (word == 0) {
+            x += 8;
+            continue;
+          }
+        }
+        const int s = row[x];
+        if (s != 0 && s > row[x - 1] && s > row[x + 1] && s > up[x - 1] && s > up[x] &&
+            s > up[x + 1] && s > dn[x - 1] && s > dn[x] && s > dn[x + 1]) {
+          const int cx = std::min((x - x0) / wcell, ncols - 1);
+          detail::candidate& c = candidates_[n++];
+          c.x = x;
+          c.y = y;
+          c.score = s;
+          c.rank = rank_of(lv, x, y, s);
+          if (s >= ini) cell_strong_[static_cast<std::size_t>(cy * ncols + cx)] = 1;
+          if (n == cap) break;
+        }
+        ++x;
+      }
+    }
+    // Keep strong corners, and weak ones only in cells without a strong one.
+    std::size_t m = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const detail::candidate c = candidates_[i];
+      const int cx = std::min((c.x - x0) / wcell, ncols - 1);
+      const int cy = std::min((c.y - y0) / hcell, nrows - 1);
+      if (c.score >= ini || cell_strong_[static_cast<std::size_t>(cy * ncols + cx)] == 0)
+        candidates_[m++] = c;
+    }
+    const int minb = detail::orb_edge - 3;
+    const int kept = tree_.distribute(candidates_.data(), static_cast<int>(m), minb, w - minb, minb,
+                                      h - minb, budget_[l], keep_.data());
+    return std::min(kept, budget_[l] + 3);
+  }
+
+  // The retention key inside a quadtree node (larger wins).
+  int rank_of(const_gray8_view lv, int x, int y, int score) const noexcept {
+    if (params_.retain == retain_rule::orbslam) return score;
+    // Score first; among equal scores, the larger contrast between the opposite circle pixels
+    // (a cheap stand-in for corner strength that breaks the many FAST-score ties).
+    const std::uint8_t* p = lv.row(y) + x;
+    const std::ptrdiff_t st = lv.stride();
+    const int dx = std::abs(static_cast<int>(p[3]) - static_cast<int>(p[-3]));
+    const int dy = std::abs(static_cast<int>(p[3 * st]) - static_cast<int>(p[-3 * st]));
+    const int dd = std::abs(static_cast<int>(p[2 * st + 2]) - static_cast<int>(p[-2 * st - 2])) +
+                   std::abs(static_cast<int>(p[2 * st - 2]) - static_cast<int>(p[-2 * st + 2]));
+    return score * 2048 + std::min(2047, dx + dy + dd);
+  }
+
+  orb_params params_;
+  Enhancement enhance_;
+  Detector detector_{};
+  image::pyramid<PyramidKernel> pyr_;
+  image::gaussian7_blur blur_;
+  int width_ = 0, height_ = 0;
+  int budget_[16] = {};
+  std::size_t max_keypoints_ = 0;
+  int umax_[detail::orb_half_patch + 2] = {};
+  std::vector<std::uint8_t> scores_buf_, blur_buf_;
+  gray8_view scores_, blurred_;
+  std::vector<detail::candidate> candidates_;
+  std::vector<std::uint8_t> cell_strong_;
+  detail::quadtree tree_;
+  std::vector<int> keep_;
+  std::vector<xy> level_xy_;
+  orb_stage_times times_{};
+};
+
+}  // namespace quadnav::features

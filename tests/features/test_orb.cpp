@@ -1,0 +1,241 @@
+// quadnav-test: imgcodecs
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "quadnav/features/orb.hpp"
+#include "test_support.hpp"
+
+using namespace quadnav;
+using features::orb_descriptor;
+using features::orb_keypoint;
+
+namespace {
+
+const_gray8_view view_of(const cv::Mat& m) {
+  return const_gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
+}
+
+cv::Mat euroc_frame(int i, const char* cam = "cam0") {
+  const std::string dir = quadnav_test::test_data(std::string("euroc/V1_01_easy_mini/mav0/") + cam + "/data/");
+  static const char* names[] = {"1403715274312143104.png", "1403715274362142976.png",
+                                "1403715274412143104.png"};
+  return cv::imread(dir + names[i], cv::IMREAD_GRAYSCALE);
+}
+
+}  // namespace
+
+TEST_SUITE("features.orb") {
+  TEST_CASE("angle: equal to cv::fastAtan2 of the moments and within 0.3 deg of a double reference") {
+    cv::Mat im = euroc_frame(0);
+    REQUIRE(!im.empty());
+    features::orb_extractor<> orb;
+    std::vector<orb_keypoint> kps(features::orb_extractor<>::max_keypoints_for(orb.params()));
+    auto n = orb.extract(view_of(im), kps, {});
+    REQUIRE(n.has_value());
+    REQUIRE(*n > 900);
+    int umax[17];
+    features::detail::circular_patch(15, umax);
+    double worst = 0;
+    for (std::size_t i = 0; i < *n; ++i) {
+      int x = 0, y = 0;
+      orb.level_position(i, x, y);
+      const auto lv = orb.level(kps[i].octave);
+      // Double-precision reference: centroid over the disc of radius 15 (umax rows).
+      double m10 = 0, m01 = 0;
+      for (int v = -15; v <= 15; ++v)
+        for (int u = -umax[std::abs(v)]; u <= umax[std::abs(v)]; ++u) {
+          const double p = lv(x + u, y + v);
+          m10 += u * p;
+          m01 += v * p;
+        }
+      double ref = std::atan2(m01, m10) * 180.0 / 3.14159265358979323846;
+      if (ref < 0) ref += 360.0;
+      double d = std::fabs(ref - static_cast<double>(kps[i].angle));
+      d = std::min(d, 360.0 - d);
+      worst = std::max(worst, d);
+      CHECK(kps[i].angle == cv::fastAtan2(static_cast<float>(m01), static_cast<float>(m10)));
+      CHECK(kps[i].angle >= 0.0f);
+      CHECK(kps[i].angle < 360.0f);
+    }
+    MESSAGE("largest angle error against double atan2: " << worst << " deg");
+    CHECK(worst < 0.3);
+  }
+
+  TEST_CASE("rBRIEF bits equal cv::ORB::compute for the same keypoint, angle and blurred level") {
+    cv::Mat im = euroc_frame(1);
+    REQUIRE(!im.empty());
+    features::orb_extractor<> orb;
+    std::vector<orb_keypoint> kps(features::orb_extractor<>::max_keypoints_for(orb.params()));
+    auto n = orb.extract(view_of(im), kps, {});
+    REQUIRE(n.has_value());
+    auto cv_orb = cv::ORB::create(5000, 1.2f, 1, 19, 0, 2, cv::ORB::FAST_SCORE, 31, 20);
+    std::size_t compared = 0, equal = 0;
+    for (int l = 0; l < orb.levels(); ++l) {
+      const auto lv = orb.level(l);
+      cv::Mat level(lv.height(), lv.width(), CV_8UC1, const_cast<std::uint8_t*>(lv.data()),
+                    static_cast<std::size_t>(lv.stride()));
+      level = level.clone();
+      // OpenCV ORB pads the level (reflect-101) and blurs it in place as a region of the padded
+      // image (7x7, sigma 2); that path can differ by one grey level from a blur of the bare
+      // image, so the reference blur is made the same way.
+      cv::Mat padded;
+      cv::copyMakeBorder(level, padded, 32, 32, 32, 32, cv::BORDER_REFLECT_101);
+      cv::Mat blurred = padded(cv::Rect(32, 32, level.cols, level.rows));
+      cv::GaussianBlur(blurred, blurred, cv::Size(7, 7), 2, 2, cv::BORDER_REFLECT_101);
+      std::vector<cv::KeyPoint> cvk;
+      std::vector<std::size_t> idx;
+      for (std::size_t i = 0; i < *n; ++i) {
+        if (kps[i].octave != l) continue;
+        int x = 0, y = 0;
+        orb.level_position(i, x, y);
+        cvk.emplace_back(static_cast<float>(x), static_cast<float>(y), 31.f, kps[i].angle,
+                         kps[i].response, 0);
+        cvk.back().class_id = static_cast<int>(i);
+      }
+      cv::Mat desc;
+      cv_orb->compute(level, cvk, desc);
+      for (std::size_t k = 0; k < cvk.size(); ++k) {
+        const std::size_t i = static_cast<std::size_t>(cvk[k].class_id);
+        int x = 0, y = 0;
+        orb.level_position(i, x, y);
+        orb_descriptor ours{};
+        features::detail::rbrief_describe(blurred.ptr<std::uint8_t>(y) + x,
+                                          static_cast<std::ptrdiff_t>(blurred.step),
+                                          kps[i].angle, ours.bytes);
+        ++compared;
+        equal += std::memcmp(ours.bytes, desc.ptr<std::uint8_t>(static_cast<int>(k)), 32) == 0 ? 1u : 0u;
+      }
+    }
+    MESSAGE("descriptors compared: " << compared << ", bit-identical: " << equal);
+    CHECK(compared > 800);
+    CHECK(equal == compared);
+  }
+
+  TEST_CASE("keypoints: count, levels, borders, sizes as ORB-SLAM defines them") {
+    cv::Mat im = euroc_frame(0);
+    REQUIRE(!im.empty());
+    features::orb_extractor<> orb;
+    std::vector<orb_keypoint> kps(features::orb_extractor<>::max_keypoints_for(orb.params()));
+    std::vector<orb_descriptor> desc(kps.size());
+    auto n = orb.extract(view_of(im), kps, desc);
+    REQUIRE(n.has_value());
+    CHECK(*n >= 950);
+    CHECK(*n <= orb.max_keypoints());
+    int per_level[8] = {};
+    for (std::size_t i = 0; i < *n; ++i) {
+      const auto& k = kps[i];
+      REQUIRE(k.octave >= 0);
+      REQUIRE(k.octave < 8);
+      ++per_level[k.octave];
+      const float s = orb.scale(k.octave);
+      CHECK(k.size == doctest::Approx(31.0 * std::pow(1.2, k.octave)).epsilon(1e-5));
+      int x = 0, y = 0;
+      orb.level_position(i, x, y);
+      CHECK(x >= 19);
+      CHECK(y >= 19);
+      CHECK(x < orb.level(k.octave).width() - 19);
+      CHECK(y < orb.level(k.octave).height() - 19);
+      CHECK(k.x == static_cast<float>(x) * (k.octave == 0 ? 1.0f : s));
+      CHECK(k.response >= 7.0f);
+    }
+    // Budgets: the geometric series, each level near its share.
+    for (int l = 0; l < 8; ++l) {
+      CHECK(per_level[l] <= orb.level_budget(l) + 3);
+      CHECK(per_level[l] >= orb.level_budget(l) * 8 / 10);
+    }
+    CHECK(orb.level_budget(0) == 217);  // 1000 (1 - 1/1.2) / (1 - 1.2^-8), rounded
+  }
+
+  TEST_CASE("zero heap allocations per frame after warm-up") {
+    cv::Mat a = euroc_frame(0), b = euroc_frame(2);
+    features::orb_extractor<> orb;
+    REQUIRE(orb.prepare(a.cols, a.rows).ok());
+    std::vector<orb_keypoint> kps(orb.max_keypoints());
+    std::vector<orb_descriptor> desc(orb.max_keypoints());
+    REQUIRE(orb.extract(view_of(a), kps, desc).has_value());
+    quadnav_test::alloc_counter allocs;
+    for (int i = 0; i < 3; ++i) {
+      auto n = orb.extract(view_of(i % 2 ? a : b), kps, desc);
+      CHECK(n.has_value());
+    }
+    CHECK(allocs.count() == 0);
+  }
+
+  TEST_CASE("deterministic: the same frame twice gives the same output") {
+    cv::Mat a = euroc_frame(0);
+    features::orb_extractor<> orb;
+    std::vector<orb_keypoint> k1(orb.max_keypoints_for(orb.params())), k2(k1.size());
+    std::vector<orb_descriptor> d1(k1.size()), d2(k1.size());
+    auto n1 = orb.extract(view_of(a), k1, d1);
+    auto n2 = orb.extract(view_of(a), k2, d2);
+    REQUIRE(n1.has_value());
+    REQUIRE(*n1 == *n2);
+    CHECK(std::memcmp(k1.data(), k2.data(), *n1 * sizeof(orb_keypoint)) == 0);
+    CHECK(std::memcmp(d1.data(), d2.data(), *n1 * sizeof(orb_descriptor)) == 0);
+  }
+
+  TEST_CASE("the mask drops keypoints on zero pixels") {
+    cv::Mat a = euroc_frame(0);
+    cv::Mat mask(a.size(), CV_8UC1, cv::Scalar(255));
+    mask.colRange(0, a.cols / 2).setTo(0);
+    features::orb_extractor<> orb;
+    std::vector<orb_keypoint> kps(orb.max_keypoints_for(orb.params()));
+    std::vector<orb_descriptor> desc(kps.size());
+    auto n = orb.extract(view_of(a), view_of(mask), kps, desc);
+    REQUIRE(n.has_value());
+    CHECK(*n > 200);
+    for (std::size_t i = 0; i < *n; ++i) CHECK(kps[i].x >= static_cast<float>(a.cols / 2) - 0.5f);
+  }
+
+  TEST_CASE("bad input gets a clear error and leaves the outputs untouched") {
+    features::orb_extractor<> orb;
+    std::vector<orb_keypoint> kps(orb.max_keypoints_for(orb.params()));
+    std::vector<orb_descriptor> desc(kps.size());
+    kps[0].x = -1.0f;
+    gray8_image tiny(100, 80);
+    CHECK(orb.extract(tiny.cview(), kps, desc).error() == errc::bad_size);
+    CHECK(orb.extract(const_gray8_view(), kps, desc).error() == errc::empty_input);
+    gray8_image frame(752, 480);
+    gray8_image wrong_mask(100, 100);
+    CHECK(orb.extract(frame.cview(), wrong_mask.cview(), kps, desc).error() == errc::bad_size);
+    std::vector<orb_keypoint> few(10);
+    CHECK(orb.extract(frame.cview(), few, desc).error() == errc::capacity_exceeded);
+    const std::uint8_t dummy[16] = {};
+    CHECK(orb.extract(const_gray8_view(dummy, 752, 480, 100), kps, desc).error() == errc::bad_stride);
+    CHECK(kps[0].x == -1.0f);
+    features::orb_params p;
+    p.scale_factor = 3.0f;
+    features::orb_extractor<> bad(p);
+    CHECK(bad.extract(frame.cview(), kps, desc).error() == errc::invalid_argument);
+    p = features::orb_params{};
+    p.min_threshold = 30;
+    features::orb_extractor<> bad2(p);
+    CHECK(bad2.extract(frame.cview(), kps, desc).error() == errc::invalid_argument);
+    // A blank frame is valid and has no corners.
+    auto n = orb.extract(frame.cview(), kps, desc);
+    REQUIRE(n.has_value());
+    CHECK(*n == 0);
+  }
+
+  TEST_CASE("cv::FAST as the detector policy gives the same keypoints") {
+    cv::Mat a = euroc_frame(1);
+    features::orb_extractor<> ours;
+    features::orb_extractor<image::no_enhancement, image::bilinear_kernel<>, features::opencv_fast> ref;
+    std::vector<orb_keypoint> k1(ours.max_keypoints_for(ours.params())), k2(k1.size());
+    auto n1 = ours.extract(view_of(a), k1, {});
+    auto n2 = ref.extract(view_of(a), k2, {});
+    REQUIRE(n1.has_value());
+    REQUIRE(n2.has_value());
+    REQUIRE(*n1 == *n2);
+    CHECK(std::memcmp(k1.data(), k2.data(), *n1 * sizeof(orb_keypoint)) == 0);
+  }
+}
