@@ -28,6 +28,11 @@
 #include <cstring>
 #include <vector>
 
+#include "quadnav/simd/backend.hpp"
+#if QUADNAV_HAS_AVX2
+#include <immintrin.h>
+#endif
+
 #include "quadnav/core/span.hpp"
 #include "quadnav/core/status.hpp"
 #include "quadnav/features/detail/orientation.hpp"
@@ -325,29 +330,53 @@ class orb_extractor {
       const std::uint8_t* row = sc.row(y);
       const std::uint8_t* dn = sc.row(y + 1);
       const int cy = std::min((y - y0) / hcell, nrows - 1);
+      auto visit = [&](int x) {
+        const int sv = row[x];
+        const int cx = std::min((x - x0) / wcell, ncols - 1);
+        detail::candidate& c = candidates_[n++];
+        c.x = x;
+        c.y = y;
+        c.score = sv;
+        c.rank = rank_of(lv, x, y, sv);
+        if (sv >= ini) cell_strong_[static_cast<std::size_t>(cy * ncols + cx)] = 1;
+      };
+      auto is_max = [&](int x) {
+        const int sv = row[x];
+        return sv != 0 && sv > row[x - 1] && sv > row[x + 1] && sv > up[x - 1] && sv > up[x] &&
+               sv > up[x + 1] && sv > dn[x - 1] && sv > dn[x] && sv > dn[x + 1];
+      };
       int x = x0;
-      while (x < x1) {
+#if QUADNAV_HAS_AVX2
+      // 32 pixels at a time: strict 3x3 maxima as a bit mask (exact, like the scalar test).
+      for (; x + 32 <= x1 && n + 32 <= cap; x += 32) {
+        auto ld = [](const std::uint8_t* q) {
+          return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
+        };
+        const __m256i sv = ld(row + x);
+        if (_mm256_testz_si256(sv, sv)) continue;
+        __m256i m = _mm256_max_epu8(ld(row + x - 1), ld(row + x + 1));
+        m = _mm256_max_epu8(m, _mm256_max_epu8(ld(up + x - 1), ld(up + x)));
+        m = _mm256_max_epu8(m, _mm256_max_epu8(ld(up + x + 1), ld(dn + x - 1)));
+        m = _mm256_max_epu8(m, _mm256_max_epu8(ld(dn + x), ld(dn + x + 1)));
+        // sv > m  <=>  not (max(sv, m) == m); sv > m implies sv != 0.
+        const __m256i le = _mm256_cmpeq_epi8(_mm256_max_epu8(sv, m), m);
+        std::uint32_t bits = ~static_cast<std::uint32_t>(_mm256_movemask_epi8(le));
+        while (bits != 0) {
+          visit(x + __builtin_ctz(bits));
+          bits &= bits - 1;
+        }
+      }
+#endif
+      for (; x < x1 && n < cap; ++x) {
         if (x + 8 <= x1) {
           std::uint64_t word;
           std::memcpy(&word, row + x, 8);
           if (word == 0) {
-            x += 8;
+            x += 7;
             continue;
           }
         }
-        const int s = row[x];
-        if (s != 0 && s > row[x - 1] && s > row[x + 1] && s > up[x - 1] && s > up[x] &&
-            s > up[x + 1] && s > dn[x - 1] && s > dn[x] && s > dn[x + 1]) {
-          const int cx = std::min((x - x0) / wcell, ncols - 1);
-          detail::candidate& c = candidates_[n++];
-          c.x = x;
-          c.y = y;
-          c.score = s;
-          c.rank = rank_of(lv, x, y, s);
-          if (s >= ini) cell_strong_[static_cast<std::size_t>(cy * ncols + cx)] = 1;
-          if (n == cap) break;
-        }
-        ++x;
+        if (is_max(x)) visit(x);
       }
     }
     // Keep strong corners, and weak ones only in cells without a strong one.

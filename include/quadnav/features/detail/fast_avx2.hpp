@@ -27,8 +27,7 @@ inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
   auto ld = [](const std::uint8_t* p) {
     return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p));
   };
-  int x = 0;
-  for (; x + 32 <= n; x += 32) {
+  auto block = [&](int x) {
     const std::uint8_t* p = c + x;
     const __m256i v = ld(p);
     __m256i q[4];
@@ -40,7 +39,7 @@ inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
     const __m256i ok = _mm256_or_si256(okb, okd);
     if (_mm256_testz_si256(ok, ok)) {
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + x), _mm256_setzero_si256());
-      continue;
+      return;
     }
     __m256i b[16], d[16];
     for (int k = 0; k < 16; ++k) {
@@ -54,6 +53,14 @@ inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
         _mm256_set1_epi8(-1));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + x),
                         _mm256_and_si256(_mm256_sub_epi8(best, one), is_corner));
+  };
+  int x = 0;
+  for (; x + 32 <= n; x += 32) block(x);
+  // The tail: one more vector ending at n (pixels are independent, so recomputing a few is
+  // exact and reads nothing outside [c - 3, c + n + 3) on each row).
+  if (x < n && n >= 32) {
+    block(n - 32);
+    x = n;
   }
   fast9_row_sse(c + x, stride, n - x, threshold, out + x);
 }

@@ -22,8 +22,7 @@ inline void fast9_row_neon(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
   const uint8x16_t t = vdupq_n_u8(static_cast<std::uint8_t>(threshold));
   auto vmin = [](uint8x16_t a, uint8x16_t b) { return vminq_u8(a, b); };
   auto vmax = [](uint8x16_t a, uint8x16_t b) { return vmaxq_u8(a, b); };
-  int x = 0;
-  for (; x + 16 <= n; x += 16) {
+  auto block = [&](int x) {
     const std::uint8_t* p = c + x;
     const uint8x16_t v = vld1q_u8(p);
     uint8x16_t q[4];
@@ -34,7 +33,7 @@ inline void fast9_row_neon(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
     const uint8x16_t okd = vmin(vmax(below(0), below(2)), vmax(below(1), below(3)));
     if (vmaxvq_u8(vorrq_u8(okb, okd)) == 0) {
       vst1q_u8(out + x, vdupq_n_u8(0));
-      continue;
+      return;
     }
     uint8x16_t b[16], d[16];
     for (int k = 0; k < 16; ++k) {
@@ -45,6 +44,14 @@ inline void fast9_row_neon(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
     const uint8x16_t best = vmaxq_u8(fast_best_arc(b, vmin, vmax), fast_best_arc(d, vmin, vmax));
     const uint8x16_t is_corner = vcgtq_u8(best, t);
     vst1q_u8(out + x, vandq_u8(vsubq_u8(best, vdupq_n_u8(1)), is_corner));
+  };
+  int x = 0;
+  for (; x + 16 <= n; x += 16) block(x);
+  // The tail: one more vector ending at n (pixels are independent, so recomputing a few is
+  // exact and reads nothing outside [c - 3, c + n + 3) on each row).
+  if (x < n && n >= 16) {
+    block(n - 16);
+    x = n;
   }
   fast9_row_scalar(c, stride, x, n, threshold, out);
 }

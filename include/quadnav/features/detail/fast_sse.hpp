@@ -24,8 +24,7 @@ inline void fast9_row_sse(const std::uint8_t* c, std::ptrdiff_t stride, int n, i
   auto vmin = [](__m128i a, __m128i b) { return _mm_min_epu8(a, b); };
   auto vmax = [](__m128i a, __m128i b) { return _mm_max_epu8(a, b); };
   auto ld = [](const std::uint8_t* p) { return _mm_loadu_si128(reinterpret_cast<const __m128i*>(p)); };
-  int x = 0;
-  for (; x + 16 <= n; x += 16) {
+  auto block = [&](int x) {
     const std::uint8_t* p = c + x;
     const __m128i v = ld(p);
     // Quick rejection: a 9-arc holds circle pixel 0 or 8, and 4 or 12.
@@ -38,7 +37,7 @@ inline void fast9_row_sse(const std::uint8_t* c, std::ptrdiff_t stride, int n, i
     const __m128i ok = _mm_or_si128(okb, okd);
     if (_mm_testz_si128(ok, ok)) {
       _mm_storeu_si128(reinterpret_cast<__m128i*>(out + x), _mm_setzero_si128());
-      continue;
+      return;
     }
     __m128i b[16], d[16];
     for (int k = 0; k < 16; ++k) {
@@ -51,6 +50,14 @@ inline void fast9_row_sse(const std::uint8_t* c, std::ptrdiff_t stride, int n, i
         _mm_cmpeq_epi8(_mm_subs_epu8(best, t), _mm_setzero_si128()), _mm_set1_epi8(-1));
     _mm_storeu_si128(reinterpret_cast<__m128i*>(out + x),
                      _mm_and_si128(_mm_sub_epi8(best, one), is_corner));
+  };
+  int x = 0;
+  for (; x + 16 <= n; x += 16) block(x);
+  // The tail: one more vector ending at n (pixels are independent, so recomputing a few is
+  // exact and reads nothing outside [c - 3, c + n + 3) on each row).
+  if (x < n && n >= 16) {
+    block(n - 16);
+    x = n;
   }
   fast9_row_scalar(c, stride, x, n, threshold, out);
 }
