@@ -204,12 +204,15 @@ struct truncated_agc_params {
   double gate_mean = 80.0;
   /// Eq. 1: lambda = stddev / 255 <= this is the low-contrast class.
   double contrast_threshold = 0.25;
-  /// Eq. 3 weighting exponent for the high-contrast class.
+  /// Eq. 3 weighting exponent for the high-contrast class (Huang et al.'s 0.5; no dim
+  /// high-contrast frames were in the measured data, docs/agc.md).
   double alpha_high = 0.5;
-  /// Eq. 3 weighting exponent for the low-contrast class (the only thing the class changes).
-  double alpha_low = 0.5;
-  /// Eq. 8 truncation: gamma' = max(tau, gamma), in [0, 1]; 0 = untruncated.
-  double tau = 0.3;
+  /// Eq. 3 weighting exponent for the low-contrast class (the only thing the class changes);
+  /// 1.0 measured best on night frames (bench/RESULTS.md).
+  double alpha_low = 1.0;
+  /// Eq. 8 truncation: gamma' = max(tau, gamma), in [0, 1]; 0 = untruncated. Every tau > 0
+  /// measured lost correct graf1 -> graf3 matches at night; 0 is the default (docs/agc.md).
+  double tau = 0.0;
   /// Histogram row subsampling (1 = every row); the LUT error it causes is in bench/RESULTS.md.
   int row_step = 1;
 
