@@ -55,7 +55,11 @@ class night_sensor {
   }
 
   const night_sensor_params& params() const noexcept { return p_; }
-  void reseed(std::uint32_t seed) noexcept { rng_.seed(seed); }
+  /// Restarts the random sequence (the same seed then gives the same frames again).
+  void reseed(std::uint32_t seed) noexcept {
+    rng_.seed(seed);
+    has_spare_ = false;
+  }
 
   /// Renders the night frame of `clean` into `out` (same size; in place allowed).
   /// Errors (nothing written): invalid views, different sizes, overlapping distinct views,
