@@ -1,0 +1,275 @@
+// Camera and rectification benchmarks.
+//
+// Remap of a real 752x480 EuRoC frame through the cam0 rectification table, for every compiled
+// backend, against baselines in the same binary: a naive per-pixel float bilinear remap over
+// float maps (the obvious implementation), and OpenCV's cv::remap on its fixed-point
+// CV_16SC2 maps (single-threaded, cv::setNumThreads(1)). The `ratio_*` benchmarks time the
+// candidate and a baseline alternately inside one benchmark and report `ratio` = candidate
+// time / baseline time (below 1 = candidate faster). Also: projection and unprojection of the
+// radtan and equidistant models, float and double.
+#include <benchmark/benchmark.h>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <ctime>
+#include <cmath>
+#include <cstdint>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "quadnav/camera/calibration.hpp"
+#include "quadnav/camera/rectify.hpp"
+#include "quadnav/image/remap.hpp"
+
+namespace qc = quadnav::camera;
+namespace qi = quadnav::image;
+namespace qs = quadnav::simd;
+
+namespace {
+
+const std::string k_mav0 = std::string(QUADNAV_TEST_DATA_DIR) + "/euroc/V1_01_easy_mini/mav0";
+
+struct fixture {
+  cv::Mat frame;                // raw cam0 frame
+  qi::remap_table table;        // quadnav table
+  std::vector<float> mx, my;    // float maps (naive baseline)
+  cv::Mat cv_map1, cv_map2;     // OpenCV fixed-point maps
+  cv::Mat out;
+};
+
+const fixture& get() {
+  static fixture f = [] {
+    fixture x;
+    cv::setNumThreads(1);
+    x.frame = cv::imread(k_mav0 + "/cam0/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
+    if (x.frame.empty()) {
+      x.frame = cv::Mat(480, 752, CV_8UC1);
+      cv::randu(x.frame, 0, 256);
+    }
+    auto calib = qc::read_euroc_stereo(k_mav0);
+    auto rect = qc::stereo_rectify(*calib);
+    x.table = std::move(*qc::make_rectify_table(*rect, calib->cam0, 0));
+    const int w = rect->width, h = rect->height;
+    x.mx.assign(static_cast<std::size_t>(w * h), -1.0f);
+    x.my.assign(x.mx.size(), -1.0f);
+    const Eigen::Matrix3d cam_R_rect = rect->rect0_R_cam0.transpose();
+    for (int v = 0; v < h; ++v)
+      for (int u = 0; u < w; ++u) {
+        const Eigen::Vector3d ray((u - rect->cx) / rect->f, (v - rect->cy) / rect->f, 1.0);
+        Eigen::Vector2d uv = Eigen::Vector2d::Zero();
+        if (calib->cam0.model.project(cam_R_rect * ray, uv).ok()) {
+          x.mx[static_cast<std::size_t>(v * w + u)] = static_cast<float>(uv.x());
+          x.my[static_cast<std::size_t>(v * w + u)] = static_cast<float>(uv.y());
+        }
+      }
+    cv::Mat fx(h, w, CV_32FC1, x.mx.data()), fy(h, w, CV_32FC1, x.my.data());
+    cv::convertMaps(fx, fy, x.cv_map1, x.cv_map2, CV_16SC2);
+    x.out = cv::Mat(h, w, CV_8UC1);
+    return x;
+  }();
+  return f;
+}
+
+quadnav::const_gray8_view cview(const cv::Mat& m) {
+  return quadnav::const_gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
+}
+quadnav::gray8_view view(cv::Mat& m) {
+  return quadnav::gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
+}
+
+/// The naive baseline: per pixel, float bilinear interpolation straight from float maps.
+void naive_remap(const cv::Mat& src, const std::vector<float>& mx, const std::vector<float>& my,
+                 cv::Mat& dst) {
+  const int sw = src.cols, sh = src.rows;
+  for (int v = 0; v < dst.rows; ++v) {
+    std::uint8_t* o = dst.ptr<std::uint8_t>(v);
+    for (int u = 0; u < dst.cols; ++u) {
+      const std::size_t k = static_cast<std::size_t>(v * dst.cols + u);
+      const float x = mx[k], y = my[k];
+      if (!(x >= 0.0f && y >= 0.0f && x <= static_cast<float>(sw - 1) &&
+            y <= static_cast<float>(sh - 1))) {
+        o[u] = 0;
+        continue;
+      }
+      const int x0 = std::min(static_cast<int>(x), sw - 2), y0 = std::min(static_cast<int>(y), sh - 2);
+      const float ax = x - static_cast<float>(x0), ay = y - static_cast<float>(y0);
+      const std::uint8_t* p = src.ptr<std::uint8_t>(y0) + x0;
+      const std::uint8_t* q = p + src.step;
+      const float top = static_cast<float>(p[0]) + ax * static_cast<float>(p[1] - p[0]);
+      const float bot = static_cast<float>(q[0]) + ax * static_cast<float>(q[1] - q[0]);
+      o[u] = static_cast<std::uint8_t>(top + ay * (bot - top) + 0.5f);
+    }
+  }
+}
+
+void cv_remap(const fixture& f, cv::Mat& out) {
+  cv::remap(f.frame, out, f.cv_map1, f.cv_map2, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+}
+
+template <class B>
+void bm_remap(benchmark::State& st) {
+  const fixture& f = get();
+  cv::Mat out = f.out.clone();
+  for (auto _ : st) {
+    auto s = qi::remap<B>(f.table, cview(f.frame), view(out));
+    benchmark::DoNotOptimize(s);
+    benchmark::ClobberMemory();
+  }
+  st.SetItemsProcessed(static_cast<std::int64_t>(st.iterations()) * out.cols * out.rows);
+  st.SetLabel(B::name);
+}
+
+void bm_remap_naive_float(benchmark::State& st) {
+  const fixture& f = get();
+  cv::Mat out = f.out.clone();
+  for (auto _ : st) {
+    naive_remap(f.frame, f.mx, f.my, out);
+    benchmark::ClobberMemory();
+  }
+  st.SetItemsProcessed(static_cast<std::int64_t>(st.iterations()) * out.cols * out.rows);
+}
+
+void bm_remap_opencv(benchmark::State& st) {
+  const fixture& f = get();
+  cv::Mat out = f.out.clone();
+  for (auto _ : st) {
+    cv_remap(f, out);
+    benchmark::ClobberMemory();
+  }
+  st.SetItemsProcessed(static_cast<std::int64_t>(st.iterations()) * out.cols * out.rows);
+}
+
+/// This thread's CPU time in seconds (robust to other processes sharing the 2 cores).
+double thread_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+/// Alternates candidate and baseline runs and reports candidate/baseline thread CPU time.
+template <class Cand, class Base>
+void paired(benchmark::State& st, Cand cand, Base base) {
+  double tc = 0.0, tb = 0.0;
+  for (auto _ : st) {
+    const double t0 = thread_seconds();
+    cand();
+    const double t1 = thread_seconds();
+    base();
+    const double t2 = thread_seconds();
+    tc += t1 - t0;
+    tb += t2 - t1;
+    benchmark::ClobberMemory();
+  }
+  st.counters["ratio"] = tc / tb;
+  st.counters["candidate_us"] = 1e6 * tc / static_cast<double>(st.iterations());
+  st.counters["baseline_us"] = 1e6 * tb / static_cast<double>(st.iterations());
+}
+
+template <class B>
+void bm_ratio_remap_vs_naive(benchmark::State& st) {
+  const fixture& f = get();
+  cv::Mat a = f.out.clone(), b = f.out.clone();
+  paired(st, [&] { (void)qi::remap<B>(f.table, cview(f.frame), view(a)); },
+         [&] { naive_remap(f.frame, f.mx, f.my, b); });
+  st.SetLabel(B::name);
+}
+
+template <class B>
+void bm_ratio_remap_vs_opencv(benchmark::State& st) {
+  const fixture& f = get();
+  cv::Mat a = f.out.clone(), b = f.out.clone();
+  paired(st, [&] { (void)qi::remap<B>(f.table, cview(f.frame), view(a)); },
+         [&] { cv_remap(f, b); });
+  st.SetLabel(B::name);
+}
+
+template <class Cam>
+std::vector<typename Cam::vec3> bench_points() {
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> U(-0.7, 0.7);
+  std::vector<typename Cam::vec3> p(1024);
+  for (auto& x : p) x = typename Cam::vec3(static_cast<typename Cam::scalar>(U(rng)),
+                                           static_cast<typename Cam::scalar>(U(rng)),
+                                           typename Cam::scalar(1));
+  return p;
+}
+
+template <class Cam>
+Cam bench_camera() {
+  Cam c;
+  c.fx = typename Cam::scalar(458.654), c.fy = typename Cam::scalar(457.296);
+  c.cx = typename Cam::scalar(367.215), c.cy = typename Cam::scalar(248.375);
+  c.k1 = typename Cam::scalar(-0.28340811), c.k2 = typename Cam::scalar(0.07395907);
+  return c;
+}
+
+template <class Cam>
+void bm_project(benchmark::State& st) {
+  const Cam cam = bench_camera<Cam>();
+  const auto pts = bench_points<Cam>();
+  typename Cam::jac_point_t J;
+  for (auto _ : st) {
+    for (const auto& p : pts) {
+      typename Cam::vec2 uv;
+      auto s = cam.project(p, uv, st.range(0) != 0 ? &J : nullptr);
+      benchmark::DoNotOptimize(s);
+      benchmark::DoNotOptimize(uv);
+    }
+  }
+  st.SetItemsProcessed(static_cast<std::int64_t>(st.iterations()) * 1024);
+}
+
+template <class Cam>
+void bm_unproject(benchmark::State& st) {
+  const Cam cam = bench_camera<Cam>();
+  const auto pts = bench_points<Cam>();
+  std::vector<typename Cam::vec2> uvs;
+  for (const auto& p : pts) {
+    typename Cam::vec2 uv;
+    (void)cam.project(p, uv);
+    uvs.push_back(uv);
+  }
+  for (auto _ : st) {
+    for (const auto& uv : uvs) {
+      typename Cam::vec3 b;
+      auto s = cam.unproject(uv, b);
+      benchmark::DoNotOptimize(s);
+      benchmark::DoNotOptimize(b);
+    }
+  }
+  st.SetItemsProcessed(static_cast<std::int64_t>(st.iterations()) * 1024);
+}
+
+}  // namespace
+
+BENCHMARK(bm_remap_naive_float)->Unit(benchmark::kMicrosecond);
+BENCHMARK(bm_remap_opencv)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(bm_remap, qs::scalar_t)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(bm_ratio_remap_vs_naive, qs::scalar_t)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(bm_ratio_remap_vs_opencv, qs::scalar_t)->Unit(benchmark::kMicrosecond);
+#if QUADNAV_HAS_SSE
+BENCHMARK_TEMPLATE(bm_remap, qs::sse_t)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(bm_ratio_remap_vs_naive, qs::sse_t)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(bm_ratio_remap_vs_opencv, qs::sse_t)->Unit(benchmark::kMicrosecond);
+#endif
+#if QUADNAV_HAS_AVX2
+BENCHMARK_TEMPLATE(bm_remap, qs::avx2_t)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(bm_ratio_remap_vs_naive, qs::avx2_t)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(bm_ratio_remap_vs_opencv, qs::avx2_t)->Unit(benchmark::kMicrosecond);
+#endif
+#if QUADNAV_HAS_NEON
+BENCHMARK_TEMPLATE(bm_remap, qs::neon_t)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(bm_ratio_remap_vs_naive, qs::neon_t)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(bm_ratio_remap_vs_opencv, qs::neon_t)->Unit(benchmark::kMicrosecond);
+#endif
+BENCHMARK_TEMPLATE(bm_project, qc::pinhole_radtan<float>)->Arg(0)->Arg(1);
+BENCHMARK_TEMPLATE(bm_project, qc::pinhole_radtan<double>)->Arg(0)->Arg(1);
+BENCHMARK_TEMPLATE(bm_project, qc::equidistant<float>)->Arg(0)->Arg(1);
+BENCHMARK_TEMPLATE(bm_unproject, qc::pinhole_radtan<float>);
+BENCHMARK_TEMPLATE(bm_unproject, qc::pinhole_radtan<double>);
+BENCHMARK_TEMPLATE(bm_unproject, qc::equidistant<float>);
+
+BENCHMARK_MAIN();
