@@ -2,6 +2,7 @@
 // on real images darkened by the night sensor model and on real night photos. Prints Markdown
 // tables (the ones in bench/RESULTS.md). The evaluation itself is tests/image/night_eval.hpp,
 // shared with the test that asserts the thresholds.
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <sstream>
@@ -139,6 +140,25 @@ int run_night(int argc, char** argv) {
         std::printf(" %d kp, %.2f |", r.per_policy[i].keypoints, r.per_policy[i].share_near);
       std::printf("\n");
     }
+  }
+  std::printf("\nLUT error of the row-subsampled histogram (default policy, all darkened frames): "
+              "largest LUT difference over the levels present / mean absolute pixel difference\n\n"
+              "| row step | max level diff (worst frame) | mean pixel diff (mean over frames) |\n"
+              "|---|---|---|\n");
+  for (int step : {2, 4, 8}) {
+    int worst = 0;
+    double mean = 0.0;
+    std::uint32_t sseed = static_cast<std::uint32_t>(seed0);
+    int n = 0;
+    for (double e : exposures)
+      for (const auto& c : clean) {
+        const auto err = quadnav_eval::lut_error_of_subsampling(
+            quadnav_eval::darken(c.gray, e, sseed++), step);
+        worst = std::max(worst, err.max_level_diff);
+        mean += err.mean_pixel_diff;
+        ++n;
+      }
+    std::printf("| %d | %d | %.3f |\n", step, worst, n ? mean / n : 0.0);
   }
   std::printf("\nPer frame (count ratio / share within 3 px) for: none, default, agcwd, iagcwd\n\n"
               "| frame | exposure | night mean | clean kp | none | default | agcwd | iagcwd |\n"

@@ -265,6 +265,35 @@ inline std::vector<named_image> load_clean_frames(const std::string& opencv_doc_
   return out;
 }
 
+/// LUT error of the row-subsampled histogram against the full one, for the default policy:
+/// the largest difference over the levels present in the frame and the mean absolute
+/// difference per pixel (gray levels).
+struct subsample_error {
+  int max_level_diff = 0;
+  double mean_pixel_diff = 0.0;
+};
+inline subsample_error lut_error_of_subsampling(const cv::Mat& night, int row_step) {
+  namespace qi = quadnav::image;
+  cv::Mat out(night.size(), CV_8UC1);
+  qi::truncated_agc full;
+  qi::truncated_agc_params p;
+  p.row_step = row_step;
+  qi::truncated_agc sub(p);
+  subsample_error e;
+  if (!full.apply(cview(night), view(out)).ok() || !sub.apply(cview(night), view(out)).ok())
+    return e;
+  const auto& h = full.histogram();
+  double sum = 0.0;
+  for (int a = 0; a < 256; ++a) {
+    if (h.bins[a] == 0) continue;
+    const int d = std::abs(int{full.lut().v[a]} - int{sub.lut().v[a]});
+    e.max_level_diff = std::max(e.max_level_diff, d);
+    sum += static_cast<double>(d) * h.bins[a];
+  }
+  e.mean_pixel_diff = h.count ? sum / h.count : 0.0;
+  return e;
+}
+
 inline double median(std::vector<double> v) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());

@@ -24,50 +24,51 @@ using quadnav_test::guarded_image;
 
 namespace {
 
-/// Eqs. 1-9 computed straight from the pixels in long double (no histogram code shared).
+/// Eqs. 1-9 computed straight from the pixels in double precision with std::pow (no code
+/// shared with the library's histogram or LUT build).
 struct reference_lut {
   int v[256];
-  long double mean, stddev;
+  double mean, stddev;
 };
-reference_lut reference(const cv::Mat& g, long double alpha, long double tau, bool negative) {
-  std::vector<long double> count(256, 0.0L);
-  long double s = 0.0L;
-  const long double n = static_cast<long double>(g.total());
+reference_lut reference(const cv::Mat& g, double alpha, double tau, bool negative) {
+  std::vector<double> count(256, 0.0);
+  double s = 0.0;
+  const double n = static_cast<double>(g.total());
   for (int y = 0; y < g.rows; ++y)
     for (int x = 0; x < g.cols; ++x) {
       const int a = g.at<std::uint8_t>(y, x);
-      count[static_cast<std::size_t>(negative ? 255 - a : a)] += 1.0L;
+      count[static_cast<std::size_t>(negative ? 255 - a : a)] += 1.0;
       s += a;
     }
   reference_lut r{};
   r.mean = s / n;
-  long double s2 = 0.0L;
+  double s2 = 0.0;
   for (int y = 0; y < g.rows; ++y)
     for (int x = 0; x < g.cols; ++x) {
-      const long double d = g.at<std::uint8_t>(y, x) - r.mean;
+      const double d = g.at<std::uint8_t>(y, x) - r.mean;
       s2 += d * d;
     }
   r.stddev = std::sqrt(s2 / n);
-  std::vector<long double> p(256), pwd(256);
-  long double pmin = 1.0L, pmax = 0.0L;
+  std::vector<double> p(256), pwd(256);
+  double pmin = 1.0, pmax = 0.0;
   for (std::size_t a = 0; a < 256; ++a) {
     p[a] = count[a] / n;  // eq. 2
     pmin = std::min(pmin, p[a]);
     pmax = std::max(pmax, p[a]);
   }
-  long double total = 0.0L;
+  double total = 0.0;
   for (std::size_t a = 0; a < 256; ++a) {  // eqs. 3-4
     pwd[a] = pmax > pmin ? pmax * std::pow((p[a] - pmin) / (pmax - pmin), alpha) : pmax;
     total += pwd[a];
   }
-  long double run = 0.0L;
+  double run = 0.0;
   int fwd[256];
   for (int a = 0; a < 256; ++a) {
     run += pwd[static_cast<std::size_t>(a)];
-    const long double cwd = run / total;                        // eq. 5 as a running sum
-    const long double gamma = std::max(tau, 1.0L - cwd);        // eqs. 6 and 8
-    const long double y = 255.0L * std::pow(a / 255.0L, std::max(gamma, 0.0L));  // eq. 9
-    fwd[a] = a == 0 ? 0 : static_cast<int>(std::floor(y + 0.5L));
+    const double cwd = run / total;                        // eq. 5 as a running sum
+    const double gamma = std::max(tau, 1.0 - cwd);        // eqs. 6 and 8
+    const double y = 255.0 * std::pow(a / 255.0, std::max(gamma, 0.0));  // eq. 9
+    fwd[a] = a == 0 ? 0 : static_cast<int>(std::floor(y + 0.5));
   }
   for (int a = 0; a < 256; ++a) r.v[a] = negative ? 255 - fwd[255 - a] : fwd[a];
   return r;
@@ -153,7 +154,7 @@ TEST_SUITE("image/agc") {
       }
       agcwd w;
       REQUIRE(w.apply(view_of(g), view_of(out)).ok());
-      check_lut(w.lut(), reference(g, 0.5L, 0.0L, false));
+      check_lut(w.lut(), reference(g, 0.5, 0.0, false));
       CHECK(w.lut().is_monotonic());
     }
   }
@@ -167,11 +168,11 @@ TEST_SUITE("image/agc") {
       if (t < -0.3) {
         CHECK(q.report().brightness == brightness_class::dim);
         CHECK(q.report().applied);
-        check_lut(q.lut(), reference(g, 0.75L, 0.5L, false));
+        check_lut(q.lut(), reference(g, 0.75, 0.5, false));
       } else if (t > 0.3) {
         CHECK(q.report().brightness == brightness_class::bright);
         CHECK(q.report().negative);
-        check_lut(q.lut(), reference(g, 0.25L, 0.0L, true));
+        check_lut(q.lut(), reference(g, 0.25, 0.0, true));
       } else {
         CHECK_FALSE(q.report().applied);
       }
@@ -186,7 +187,7 @@ TEST_SUITE("image/agc") {
     REQUIRE(q.apply(view_of(bright), view_of(out)).ok());
     CHECK(q.report().brightness == brightness_class::bright);
     CHECK(q.report().negative);
-    check_lut(q.lut(), reference(bright, 0.25L, 0.0L, true));
+    check_lut(q.lut(), reference(bright, 0.25, 0.0, true));
     CHECK(q.lut().is_monotonic());
   }
 
