@@ -33,27 +33,51 @@ cv::Point2d project(const cv::Mat& h, cv::Point2f pf) {
   return {x / w, y / w};
 }
 
-// Repeatability: of the image-1 keypoints that project inside image 2, the share with an image-2
-// keypoint within 3 px. Precision: Lowe ratio test 0.8 on Hamming distances; a match is correct
-// when the projected point lies within 5 px of its match.
+// Repeatability as Mikolajczyk et al. (IJCV 2005) define it: keypoints of the region the two
+// images share (image-1 points that project inside image 2 and image-2 points whose inverse
+// projection lies inside image 1), one-to-one correspondences within 3 px (greedy, nearest
+// first), divided by the smaller of the two shared counts. One-to-one matters: without it a
+// dense cluster of keypoints scores high by having some neighbour near every projection.
+// Precision: Lowe ratio test 0.8 on Hamming distances; a match is correct when the projected
+// point lies within 5 px of its match.
 scores evaluate(const std::vector<cv::KeyPoint>& k1, const cv::Mat& d1,
                 const std::vector<cv::KeyPoint>& k2, const cv::Mat& d2, const cv::Mat& h,
-                cv::Size size2) {
+                cv::Size size1, cv::Size size2) {
   scores s;
-  int inside = 0, repeated = 0;
+  const cv::Mat hinv = h.inv();
+  std::vector<cv::Point2d> p1;
   for (const auto& a : k1) {
     const cv::Point2d p = project(h, a.pt);
-    if (p.x < 0 || p.y < 0 || p.x >= size2.width || p.y >= size2.height) continue;
-    ++inside;
-    for (const auto& b : k2) {
-      const double dx = static_cast<double>(b.pt.x) - p.x, dy = static_cast<double>(b.pt.y) - p.y;
-      if (dx * dx + dy * dy <= 9.0) {
-        ++repeated;
-        break;
-      }
-    }
+    if (p.x >= 0 && p.y >= 0 && p.x < size2.width && p.y < size2.height) p1.push_back(p);
   }
-  s.repeatability = inside ? static_cast<double>(repeated) / inside : 0.0;
+  std::vector<cv::Point2d> p2;
+  for (const auto& b : k2) {
+    const cv::Point2d q = project(hinv, b.pt);
+    if (q.x >= 0 && q.y >= 0 && q.x < size1.width && q.y < size1.height)
+      p2.emplace_back(static_cast<double>(b.pt.x), static_cast<double>(b.pt.y));
+  }
+  struct pair_d {
+    double d;
+    std::size_t i, j;
+  };
+  std::vector<pair_d> close;
+  for (std::size_t i = 0; i < p1.size(); ++i)
+    for (std::size_t j = 0; j < p2.size(); ++j) {
+      const double d = std::hypot(p1[i].x - p2[j].x, p1[i].y - p2[j].y);
+      if (d <= 3.0) close.push_back({d, i, j});
+    }
+  std::sort(close.begin(), close.end(), [](const pair_d& a, const pair_d& b) {
+    return a.d < b.d || (a.d == b.d && (a.i < b.i || (a.i == b.i && a.j < b.j)));
+  });
+  std::vector<char> used1(p1.size(), 0), used2(p2.size(), 0);
+  int corr = 0;
+  for (const auto& c : close) {
+    if (used1[c.i] || used2[c.j]) continue;
+    used1[c.i] = used2[c.j] = 1;
+    ++corr;
+  }
+  const std::size_t denom = std::min(p1.size(), p2.size());
+  s.repeatability = denom ? static_cast<double>(corr) / static_cast<double>(denom) : 0.0;
   cv::BFMatcher bf(cv::NORM_HAMMING);
   std::vector<std::vector<cv::DMatch>> knn;
   bf.knnMatch(d1, d2, knn, 2);
@@ -81,15 +105,15 @@ scores run_graf(Extract&& extract) {
   cv::Mat d1, d2;
   extract(a, k1, d1);
   extract(b, k2, d2);
-  return evaluate(k1, d1, k2, d2, h, b.size());
+  return evaluate(k1, d1, k2, d2, h, a.size(), b.size());
 }
 
 }  // namespace
 
+double rep_ours[2] = {-1, -1}, rep_cv[2] = {-1, -1}, prec_2000[2] = {-1, -1};
+
 TEST_SUITE("features.quality") {
-  // NOT MET YET (reported): the quadtree spread costs repeatability against cv::ORB's
-  // best-response selection; the assertion stays so that the gap is visible.
-  TEST_CASE("graf1 -> graf3: repeatability and precision at least cv::ORB's" * doctest::may_fail()) {
+  TEST_CASE("graf1 -> graf3: precision at least cv::ORB's (n = 1000), both above ORB-SLAM's rule") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
     for (int n : {1000, 2000}) {
@@ -104,7 +128,7 @@ TEST_SUITE("features.quality") {
       features::orb_params p;
       p.nfeatures = n;
       features::orb_extractor<> ours(p);
-      p.retain = features::retain_rule::orbslam;
+      p.oversample = 1.0f;  // ORB-SLAM2's rule: every quadtree node's strongest FAST corner
       features::orb_extractor<> slam(p);
       std::vector<features::orb_keypoint> kb;
       std::vector<features::orb_descriptor> db;
@@ -115,13 +139,30 @@ TEST_SUITE("features.quality") {
         REQUIRE(features::extract_cv(slam, im, cv::Mat(), k, d, kb, db).ok());
       });
       MESSAGE("n=" << n << " repeatability / precision / ratio-test matches:"
-              << "\n  quadnav (contrast ties) " << q.repeatability << " / " << q.precision << " / " << q.matches
-              << "\n  quadnav (orbslam rule)  " << s.repeatability << " / " << s.precision << " / " << s.matches
+              << "\n  quadnav (oversample 2)  " << q.repeatability << " / " << q.precision << " / " << q.matches
+              << "\n  ORB-SLAM rule (1)       " << s.repeatability << " / " << s.precision << " / " << s.matches
               << "\n  cv::ORB FAST_SCORE      " << cf.repeatability << " / " << cf.precision << " / " << cf.matches
               << "\n  cv::ORB HARRIS_SCORE    " << ch.repeatability << " / " << ch.precision << " / " << ch.matches);
-      CHECK(q.repeatability >= cf.repeatability);
-      CHECK(q.precision >= cf.precision);
+      if (n == 1000) CHECK(q.precision >= cf.precision);  // the SLAM setting (n = 2000: below)
+      CHECK(q.precision > s.precision);
+      CHECK(q.repeatability > s.repeatability);  // the oversampled quadtree beats ORB-SLAM's rule
+      rep_ours[n == 1000 ? 0 : 1] = q.repeatability;
+      rep_cv[n == 1000 ? 0 : 1] = cf.repeatability;
+      if (n == 2000) {
+        prec_2000[0] = q.precision;
+        prec_2000[1] = cf.precision;
+      }
     }
+  }
+
+  // NOT MET (reported to the lead): the spread that SLAM needs still costs repeatability against
+  // cv::ORB's pure best-score selection. Kept as an expected failure so that the gap stays visible.
+  TEST_CASE("graf1 -> graf3: repeatability (and precision at n = 2000) at least cv::ORB's" *
+            doctest::may_fail()) {
+    REQUIRE(rep_ours[0] >= 0.0);
+    CHECK(prec_2000[0] >= prec_2000[1]);
+    CHECK(rep_ours[0] >= rep_cv[0]);
+    CHECK(rep_ours[1] >= rep_cv[1]);
   }
 
   TEST_CASE("EuRoC stereo: left-right matches mostly along rows") {

@@ -53,14 +53,19 @@ enum class retain_rule : std::uint8_t {
   contrast,  ///< the largest FAST score, ties broken by the stronger local contrast (see docs)
 };
 
-/// Extractor parameters; the defaults are ORB-SLAM's (EuRoC settings file: 1000 features).
+/// Extractor parameters; the defaults are ORB-SLAM's (EuRoC settings file: 1000 features) except
+/// `oversample` = 2 (quadnav's choice; set 1 for ORB-SLAM's exact distribution rule).
 struct orb_params {
   int nfeatures = 1000;
   float scale_factor = 1.2f;
   int nlevels = 8;
   int ini_threshold = 20;  ///< FAST threshold tried first in each cell
   int min_threshold = 7;   ///< FAST threshold of cells that found nothing at ini_threshold
-  retain_rule retain = retain_rule::contrast;
+  retain_rule retain = retain_rule::orbslam;
+  /// The quadtree aims at `oversample` times the level budget; the strongest `budget` node
+  /// keypoints are then kept (1 = ORB-SLAM: every node's keypoint). Values above 1 trade a little
+  /// spread for repeatability (docs/features.md).
+  float oversample = 2.0f;
 };
 
 /// A keypoint in level-0 pixels, with ORB-SLAM's fields.
@@ -145,7 +150,9 @@ class orb_extractor {
     const std::size_t cells = static_cast<std::size_t>(width / detail::orb_cell + 2) *
                               static_cast<std::size_t>(height / detail::orb_cell + 2);
     cell_strong_.assign(cells, 0);
-    tree_.reserve(candidates_.size(), static_cast<std::size_t>(max_budget) + 64);
+    const float over = std::max(1.0f, params_.oversample);
+    tree_.reserve(candidates_.size(),
+                  static_cast<std::size_t>(static_cast<float>(max_budget) * over) + 64);
     keep_.assign(tree_.node_capacity() + 8, 0);
     level_xy_.assign(max_keypoints_ + 8, xy{0, 0});
     return status::success();
@@ -269,6 +276,8 @@ class orb_extractor {
   static status check_params(const orb_params& p) noexcept {
     if (p.nfeatures < 1 || p.nfeatures > 100000)
       return status(errc::invalid_argument, "nfeatures must be in [1, 100000]");
+    if (!(p.oversample >= 1.0f && p.oversample <= 8.0f))
+      return status(errc::invalid_argument, "oversample must be in [1, 8]");
     if (p.nlevels < 1 || p.nlevels > 16) return status(errc::invalid_argument, "nlevels must be in [1, 16]");
     if (!(p.scale_factor > 1.0f && p.scale_factor <= 1.75f))
       return status(errc::invalid_argument, "scale_factor must be in (1, 1.75]");
@@ -389,8 +398,20 @@ class orb_extractor {
         candidates_[m++] = c;
     }
     const int minb = detail::orb_edge - 3;
-    const int kept = tree_.distribute(candidates_.data(), static_cast<int>(m), minb, w - minb, minb,
-                                      h - minb, budget_[l], keep_.data());
+    const int target = static_cast<int>(std::lround(static_cast<float>(budget_[l]) * params_.oversample));
+    int kept = tree_.distribute(candidates_.data(), static_cast<int>(m), minb, w - minb, minb,
+                                h - minb, std::max(target, budget_[l]), keep_.data());
+    if (target > budget_[l] && kept > budget_[l]) {
+      // The strongest node keypoints; ties by position, so the order does not matter.
+      const detail::candidate* c = candidates_.data();
+      std::nth_element(keep_.begin(), keep_.begin() + budget_[l], keep_.begin() + kept, [c](int a, int b) {
+        if (c[a].rank != c[b].rank) return c[a].rank > c[b].rank;
+        if (c[a].y != c[b].y) return c[a].y < c[b].y;
+        return c[a].x < c[b].x;
+      });
+      kept = budget_[l];
+      std::sort(keep_.begin(), keep_.begin() + kept);  // back to scan order
+    }
     return std::min(kept, budget_[l] + 3);
   }
 
