@@ -53,6 +53,9 @@ foreach(src IN LISTS QUADNAV_TEST_SOURCES)
 endforeach()
 
 # Every public header compiles on its own, with -fno-exceptions and the strict warnings.
+# Native builds only: the cross build compiles the same code (and every NEON path) through the
+# tests, and one TU per header costs minutes on a 2-core machine.
+if(NOT CMAKE_CROSSCOMPILING)
 file(GLOB_RECURSE QUADNAV_PUBLIC_HEADERS CONFIGURE_DEPENDS
      RELATIVE ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/include/quadnav/*.hpp)
 set(_syntax_sources "")
@@ -65,6 +68,7 @@ endforeach()
 add_library(quadnav_header_check OBJECT ${_syntax_sources})
 target_link_libraries(quadnav_header_check PRIVATE quadnav::quadnav quadnav_project_options)
 target_compile_options(quadnav_header_check PRIVATE -fno-exceptions)
+endif()
 
 # Package consumers: the build tree through find_package(quadnav), like a user's project would.
 if(NOT CMAKE_CROSSCOMPILING)
