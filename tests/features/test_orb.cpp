@@ -107,10 +107,18 @@ TEST_SUITE("features.orb") {
         const std::size_t i = static_cast<std::size_t>(cvk[k].class_id);
         int x = 0, y = 0;
         orb.level_position(i, x, y);
-        orb_descriptor ours{};
-        features::detail::rbrief_describe(blurred.ptr<std::uint8_t>(y) + x,
-                                          static_cast<std::ptrdiff_t>(blurred.step),
-                                          kps[i].angle, ours.bytes);
+        // Every compiled backend of the pattern rotation, scalar included.
+        orb_descriptor ours{}, scalar{};
+        const std::uint8_t* centre = blurred.ptr<std::uint8_t>(y) + x;
+        const auto step = static_cast<std::ptrdiff_t>(blurred.step);
+        features::detail::rbrief_describe<simd::best_backend>(centre, step, kps[i].angle, ours.bytes);
+        features::detail::rbrief_describe<simd::scalar_t>(centre, step, kps[i].angle, scalar.bytes);
+#if QUADNAV_HAS_SSE
+        orb_descriptor sse{};
+        features::detail::rbrief_describe<simd::sse_t>(centre, step, kps[i].angle, sse.bytes);
+        CHECK(std::memcmp(sse.bytes, scalar.bytes, 32) == 0);
+#endif
+        CHECK(std::memcmp(ours.bytes, scalar.bytes, 32) == 0);
         ++compared;
         equal += std::memcmp(ours.bytes, desc.ptr<std::uint8_t>(static_cast<int>(k)), 32) == 0 ? 1u : 0u;
       }

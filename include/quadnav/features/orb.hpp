@@ -235,7 +235,7 @@ class orb_extractor {
       times_.blur += ms(tc, td);
       for (std::size_t i = first; i < count; ++i) {
         const auto p = level_xy_[i];
-        detail::rbrief_describe(bl.row(p.y) + p.x, bl.stride(), keypoints[i].angle,
+        detail::rbrief_describe<backend>(bl.row(p.y) + p.x, bl.stride(), keypoints[i].angle,
                                 descriptors[i].bytes);
       }
       times_.describe += ms(td, clock::now());
