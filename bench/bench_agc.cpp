@@ -5,14 +5,15 @@
 // Frames: the shipped EuRoC frame resized to 752x480, 640x480 and 1280x720 and darkened by the
 // night sensor model (so the dim gate opens). OpenCV runs single-threaded (cv::setNumThreads(1)).
 // The `ratio_*` benchmarks time a candidate and its baseline alternately inside one benchmark
-// and report `ratio` = candidate time / baseline time (below 1 = candidate faster).
+// (thread CPU time, so other processes on a shared machine do not bias one side) and report
+// `ratio` = candidate time / baseline time (below 1 = candidate faster). On a loaded machine
+// read the CPU column of the other benchmarks.
 #include <benchmark/benchmark.h>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -20,6 +21,8 @@
 #include <random>
 #include <string>
 #include <utility>
+
+#include <time.h>
 
 #include "quadnav/image/agc.hpp"
 #include "quadnav/image/sensor_model.hpp"
@@ -219,20 +222,26 @@ void baseline_memcpy(benchmark::State& st) {
 
 // ---- paired ratios (candidate / baseline, interleaved in one benchmark) ------------------------
 
+/// This thread's CPU time in seconds: robust to other processes on a shared machine.
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 template <class Cand, class Base>
 void paired(benchmark::State& st, Cand cand, Base base) {
-  using clk = std::chrono::steady_clock;
   double tc = 0.0, tb = 0.0;
   for (auto _ : st) {
-    const auto t0 = clk::now();
+    const double t0 = thread_cpu_seconds();
     cand();
     benchmark::ClobberMemory();
-    const auto t1 = clk::now();
+    const double t1 = thread_cpu_seconds();
     base();
     benchmark::ClobberMemory();
-    const auto t2 = clk::now();
-    tc += std::chrono::duration<double>(t1 - t0).count();
-    tb += std::chrono::duration<double>(t2 - t1).count();
+    const double t2 = thread_cpu_seconds();
+    tc += t1 - t0;
+    tb += t2 - t1;
   }
   st.counters["ratio"] = tb > 0.0 ? tc / tb : 0.0;
   st.counters["cand_us"] = 1e6 * tc / static_cast<double>(st.iterations());
