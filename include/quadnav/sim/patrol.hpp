@@ -86,6 +86,35 @@ struct patrol_config {
   Eigen::Vector3d body_p_camera = Eigen::Vector3d(0.25, 0.0, 0.08);  ///< camera in the body frame
 };
 
+/// Composes the 3-D body state from a planar base motion (position, heading and their
+/// derivatives; `v`, `a` in the world frame) plus the gait offsets (height, roll, pitch, and
+/// lateral sway along the base's left normal). Shared by the patrol and the closed-loop robot.
+inline body_state compose_body_state(double t, const Eigen::Vector2d& p, double yaw,
+                                     const Eigen::Vector2d& v, const Eigen::Vector2d& a,
+                                     double yaw_rate, double yaw_acc, double base_height,
+                                     const gait_offsets& g, double phase) noexcept {
+  const double ch = std::cos(yaw), sh = std::sin(yaw);
+  const Eigen::Vector3d tan(ch, sh, 0.0), nor(-sh, ch, 0.0);
+  body_state out;
+  out.t = t;
+  out.gait_phase = phase;
+  const double y = g.lateral.q, dy = g.lateral.dq, ddy = g.lateral.ddq;
+  // d/dt N = -yaw' T, d/dt T = yaw' N
+  out.p = Eigen::Vector3d(p.x(), p.y(), base_height + g.height.q) + y * nor;
+  out.v = Eigen::Vector3d(v.x(), v.y(), g.height.dq) + dy * nor - y * yaw_rate * tan;
+  out.a = Eigen::Vector3d(a.x(), a.y(), g.height.ddq) + ddy * nor - 2.0 * dy * yaw_rate * tan -
+          y * yaw_acc * tan - y * yaw_rate * yaw_rate * nor;
+  const double roll = g.roll.q, pitch = g.pitch.q;
+  out.q = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
+                             Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
+                             Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()));
+  const double dr = g.roll.dq, dp = g.pitch.dq;
+  const double cr = std::cos(roll), sr = std::sin(roll), cp = std::cos(pitch), sp = std::sin(pitch);
+  out.omega = Eigen::Vector3d(dr - yaw_rate * sp, dp * cr + yaw_rate * cp * sr,
+                              -dp * sr + yaw_rate * cp * cr);
+  return out;
+}
+
 /// The analytic body motion of a patrol (no sensors). Construct with `make`.
 class patrol_motion {
  public:
@@ -112,34 +141,16 @@ class patrol_motion {
     double s = 0.0, v = 0.0, at = 0.0, jerk = 0.0;
     speed_profile(t, s, v, at, jerk);
     const path_point pp = route_.at(s);
-    const double th = pp.heading, ch = std::cos(th), sh = std::sin(th);
-    const Eigen::Vector3d tan(ch, sh, 0.0), nor(-sh, ch, 0.0);
+    const double th = pp.heading;
+    const Eigen::Vector2d tan(std::cos(th), std::sin(th)), nor(-std::sin(th), std::cos(th));
     const double yaw_rate = v * pp.curvature;
     const double yaw_acc = at * pp.curvature + v * v * pp.dcurvature;
-
     const double phase_rate = k_two_pi * gait_.stride_frequency;
     const double phase = phase_rate * t;
     const double e = v / speed_, de = at / speed_, dde = jerk / speed_;
     const gait_offsets g = evaluate_gait(gait_, phase, phase_rate, e, de, dde);
-
-    body_state out;
-    out.t = t;
-    out.gait_phase = phase;
-    // planar base + height + lateral sway along the (rotating) normal
-    const double y = g.lateral.q, dy = g.lateral.dq, ddy = g.lateral.ddq;
-    out.p = Eigen::Vector3d(pp.p.x(), pp.p.y(), height_ + g.height.q) + y * nor;
-    // d/dt N = -yaw' T, d/dt T = yaw' N
-    out.v = v * tan + Eigen::Vector3d(0, 0, g.height.dq) + dy * nor - y * yaw_rate * tan;
-    out.a = at * tan + v * v * pp.curvature * nor + Eigen::Vector3d(0, 0, g.height.ddq) +
-            ddy * nor - 2.0 * dy * yaw_rate * tan - y * yaw_acc * tan - y * yaw_rate * yaw_rate * nor;
-    const double roll = g.roll.q, pitch = g.pitch.q;
-    out.q = Eigen::Quaterniond(Eigen::AngleAxisd(th, Eigen::Vector3d::UnitZ()) *
-                               Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
-                               Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()));
-    const double dr = g.roll.dq, dp = g.pitch.dq, dyaw = yaw_rate;
-    const double cr = std::cos(roll), sr = std::sin(roll), cp = std::cos(pitch), sp = std::sin(pitch);
-    out.omega = Eigen::Vector3d(dr - dyaw * sp, dp * cr + dyaw * cp * sr, -dp * sr + dyaw * cp * cr);
-    return out;
+    return compose_body_state(t, pp.p, th, v * tan, at * tan + v * v * pp.curvature * nor, yaw_rate,
+                              yaw_acc, height_, g, phase);
   }
 
   const smooth_route& route() const noexcept { return route_; }
@@ -199,6 +210,52 @@ class patrol_motion {
   double stop_s_ = 0.0;
 };
 
+/// The ideal (noise-free, bias-free) IMU readings of a body state (eq. 13 without noise).
+inline void ideal_imu(const body_state& s, double gravity, Eigen::Vector3d& accel,
+                      Eigen::Vector3d& gyro) noexcept {
+  imu::eq13_ideal<double>(s.q.toRotationMatrix(), s.a, s.omega, imu::gravity_world<double>(gravity),
+                          Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), accel, gyro);
+}
+
+/// Eq. 13 sensor: turns body states sampled every `1 / rate` seconds into IMU samples with
+/// turn-on biases, bias random walks and white noise. Own random streams of the seed; no
+/// allocation.
+class imu_simulator {
+ public:
+  imu_simulator(const imu::noise_densities<double>& noise, double rate, double gyro_bias_initial,
+                double accel_bias_initial, double gravity, std::uint64_t seed) noexcept
+      : dn_(noise.discretise(1.0 / rate)), gravity_(gravity), rng_(seed, 100) {
+    rng bias_rng(seed, 101);
+    for (int i = 0; i < 3; ++i) bg_[i] = gyro_bias_initial * bias_rng.normal();
+    for (int i = 0; i < 3; ++i) ba_[i] = accel_bias_initial * bias_rng.normal();
+  }
+
+  /// The sample of state `s`; the biases walk one step before every sample but the first.
+  imu::imu_sample<double> sample(const body_state& s) noexcept {
+    if (started_) {
+      for (int i = 0; i < 3; ++i) bg_[i] += dn_.gyro_bias_sigma * rng_.normal();
+      for (int i = 0; i < 3; ++i) ba_[i] += dn_.accel_bias_sigma * rng_.normal();
+    }
+    started_ = true;
+    Eigen::Vector3d acc, gyr;
+    ideal_imu(s, gravity_, acc, gyr);
+    imu::imu_sample<double> m;
+    m.t_ns = std::llround(s.t * 1e9);
+    for (int i = 0; i < 3; ++i) m.gyro[i] = gyr[i] + bg_[i] + dn_.gyro_sigma * rng_.normal();
+    for (int i = 0; i < 3; ++i) m.accel[i] = acc[i] + ba_[i] + dn_.accel_sigma * rng_.normal();
+    return m;
+  }
+  const Eigen::Vector3d& gyro_bias() const noexcept { return bg_; }
+  const Eigen::Vector3d& accel_bias() const noexcept { return ba_; }
+
+ private:
+  imu::discrete_noise<double> dn_;
+  double gravity_;
+  rng rng_;
+  Eigen::Vector3d bg_ = Eigen::Vector3d::Zero(), ba_ = Eigen::Vector3d::Zero();
+  bool started_ = false;
+};
+
 /// Everything a patrol simulation produces.
 struct patrol_data {
   metrics::trajectory ground_truth;          ///< at the IMU rate, with extras (v, true biases)
@@ -207,13 +264,6 @@ struct patrol_data {
   std::vector<visual_pose_measurement> visual;  ///< at the camera rate (dark frames: valid false)
   std::vector<double> camera_height;         ///< camera z at each visual frame [m] (fig. 3)
 };
-
-/// The ideal (noise-free, bias-free) IMU readings of a body state (eq. 13 without noise).
-inline void ideal_imu(const body_state& s, double gravity, Eigen::Vector3d& accel,
-                      Eigen::Vector3d& gyro) noexcept {
-  imu::eq13_ideal<double>(s.q.toRotationMatrix(), s.a, s.omega, imu::gravity_world<double>(gravity),
-                          Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), accel, gyro);
-}
 
 /// Runs the patrol: samples the motion at the IMU rate from t = 0 to `duration`, corrupts the
 /// IMU per eq. 13 and produces the visual stream at the camera rate (camera frames fall on IMU
@@ -233,12 +283,9 @@ inline expected<patrol_data> simulate_patrol(const patrol_config& c, std::uint64
   out.imu.reserve(n);
   out.gait_phase.reserve(n);
 
-  rng imu_rng(seed, 100), bias_rng(seed, 101);
-  Eigen::Vector3d bg, ba;
-  for (int i = 0; i < 3; ++i) bg[i] = c.gyro_bias_initial * bias_rng.normal();
-  for (int i = 0; i < 3; ++i) ba[i] = c.accel_bias_initial * bias_rng.normal();
+  imu_simulator sensor(c.imu_noise, c.imu_rate, c.gyro_bias_initial, c.accel_bias_initial,
+                       c.gravity, seed);
   const double dt = 1.0 / c.imu_rate;
-  const imu::discrete_noise<double> dn = c.imu_noise.discretise(dt);
   visual_pose_model camera(c.visual, seed);
   const double cam_period = 1.0 / c.camera_rate;
   long long next_frame = 0;
@@ -246,18 +293,7 @@ inline expected<patrol_data> simulate_patrol(const patrol_config& c, std::uint64
   for (std::size_t k = 0; k < n; ++k) {
     const double t = static_cast<double>(k) * dt;
     const body_state s = motion->state_at(t);
-    if (k > 0) {
-      for (int i = 0; i < 3; ++i) bg[i] += dn.gyro_bias_sigma * imu_rng.normal();
-      for (int i = 0; i < 3; ++i) ba[i] += dn.accel_bias_sigma * imu_rng.normal();
-    }
-    Eigen::Vector3d acc, gyr;
-    ideal_imu(s, c.gravity, acc, gyr);
-    imu::imu_sample<double> m;
-    m.t_ns = std::llround(t * 1e9);
-    for (int i = 0; i < 3; ++i) m.gyro[i] = gyr[i] + bg[i] + dn.gyro_sigma * imu_rng.normal();
-    for (int i = 0; i < 3; ++i) m.accel[i] = acc[i] + ba[i] + dn.accel_sigma * imu_rng.normal();
-    out.imu.push_back(m);
-
+    out.imu.push_back(sensor.sample(s));
     metrics::stamped_pose gt;
     gt.t = t;
     gt.p = s.p;
@@ -265,8 +301,8 @@ inline expected<patrol_data> simulate_patrol(const patrol_config& c, std::uint64
     out.ground_truth.poses.push_back(gt);
     metrics::euroc_state_extra x;
     x.v = s.v;
-    x.bw = bg;
-    x.ba = ba;
+    x.bw = sensor.gyro_bias();
+    x.ba = sensor.accel_bias();
     out.ground_truth.extras.push_back(x);
     out.gait_phase.push_back(s.gait_phase);
 
