@@ -1,0 +1,292 @@
+// quadnav-test: imgcodecs
+// Stereo matching of ORB features on rectified rows: triangulation covariance against Monte
+// Carlo, sub-pixel disparities on a real photo shifted by a known fractional disparity, the real
+// EuRoC pairs (rectified by quadnav) against an independent 2-D SSD refinement, no allocation.
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "quadnav/camera/calibration.hpp"
+#include "quadnav/camera/euroc_folder.hpp"
+#include "quadnav/camera/rectify.hpp"
+#include "quadnav/features/orb.hpp"
+#include "quadnav/image/remap.hpp"
+#include "quadnav/vo/stereo_match.hpp"
+#include "test_support.hpp"
+
+using namespace quadnav;
+using quadnav::features::orb_descriptor;
+using quadnav::features::orb_keypoint;
+
+namespace {
+
+std::string euroc_mini() { return quadnav_test::test_data("euroc/V1_01_easy_mini/mav0"); }
+
+const_gray8_view cview(const cv::Mat& m) {
+  return const_gray8_view(m.ptr<std::uint8_t>(), m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
+}
+
+// The image shifted left by `d` pixels (right(x, y) = left(x + d, y)), double bilinear, 0 outside.
+cv::Mat shifted(const cv::Mat& src, double d) {
+  cv::Mat out(src.rows, src.cols, CV_8UC1, cv::Scalar(0));
+  for (int y = 0; y < src.rows; ++y)
+    for (int x = 0; x < src.cols; ++x) {
+      const double xs = x + d;
+      const int x0 = static_cast<int>(std::floor(xs));
+      if (x0 < 0 || x0 + 1 >= src.cols) continue;
+      const double a = xs - x0;
+      const double v = (1 - a) * src.at<std::uint8_t>(y, x0) + a * src.at<std::uint8_t>(y, x0 + 1);
+      out.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(std::lround(v));
+    }
+  return out;
+}
+
+struct frame_features {
+  features::orb_extractor<> orb;
+  std::vector<orb_keypoint> kp;
+  std::vector<orb_descriptor> desc;
+  std::size_t n = 0;
+  explicit frame_features(int nfeatures) : orb(params(nfeatures)) {
+    kp.resize(features::orb_extractor<>::max_keypoints_for(params(nfeatures)));
+    desc.resize(kp.size());
+  }
+  static features::orb_params params(int n) {
+    features::orb_params p;
+    p.nfeatures = n;
+    return p;
+  }
+  void extract(const cv::Mat& im) {
+    auto r = orb.extract(cview(im), kp, desc);
+    REQUIRE(r.has_value());
+    n = *r;
+  }
+  span<const orb_keypoint> keys() const { return span<const orb_keypoint>(kp.data(), n); }
+  span<const orb_descriptor> descs() const { return span<const orb_descriptor>(desc.data(), n); }
+};
+
+double median(std::vector<double> v) {
+  REQUIRE(!v.empty());
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+// Independent sub-pixel disparity at level 0: 9x9 SSD along the row, parabola through the best.
+bool ssd_disparity(const cv::Mat& L, const cv::Mat& R, double ul, double vl, double ur, double& d) {
+  const int h = 4, s = 3;
+  const int ax = static_cast<int>(std::lround(ul)), ay = static_cast<int>(std::lround(vl));
+  const int bx = static_cast<int>(std::lround(ur));
+  if (ax < h || ay < h || ax + h >= L.cols || ay + h >= L.rows) return false;
+  if (bx - h - s < 0 || bx + h + s >= R.cols) return false;
+  double ssd[2 * s + 1];
+  for (int o = -s; o <= s; ++o) {
+    double acc = 0;
+    for (int y = -h; y <= h; ++y)
+      for (int x = -h; x <= h; ++x) {
+        const double e = static_cast<double>(L.at<std::uint8_t>(ay + y, ax + x)) -
+                         static_cast<double>(R.at<std::uint8_t>(ay + y, bx + o + x));
+        acc += e * e;
+      }
+    ssd[o + s] = acc;
+  }
+  int b = 0;
+  for (int i = 1; i < 2 * s + 1; ++i)
+    if (ssd[i] < ssd[b]) b = i;
+  if (b == 0 || b == 2 * s) return false;
+  const double den = ssd[b - 1] - 2 * ssd[b] + ssd[b + 1];
+  if (!(den > 0)) return false;
+  const double xr = bx + (b - s) + 0.5 * (ssd[b - 1] - ssd[b + 1]) / den;
+  d = ax - xr;
+  return true;
+}
+
+}  // namespace
+
+TEST_SUITE("vo/stereo_match") {
+  TEST_CASE("triangulation and its covariance agree with Monte Carlo") {
+    const vo::stereo_rig rig{431.7f, 364.4f, 254.2f, 0.110f};
+    std::mt19937 rng(1);
+    for (const auto& c : {std::array<double, 3>{500.0, 100.0, 460.0},
+                          std::array<double, 3>{120.0, 400.0, 111.0},
+                          std::array<double, 3>{364.0, 254.0, 356.5}}) {
+      Eigen::Vector3d p = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+      const double sigma = 0.3;
+      REQUIRE(vo::triangulate<double>(rig, c[0], c[1], c[2], sigma, p, &cov));
+      // Z = f b / d, X and Y by similar triangles.
+      const double d = c[0] - c[2];
+      CHECK(p.z() == doctest::Approx(double(rig.f) * double(rig.baseline) / d));
+      CHECK(p.x() == doctest::Approx((c[0] - double(rig.cx)) * p.z() / double(rig.f)));
+      CHECK(p.y() == doctest::Approx((c[1] - double(rig.cy)) * p.z() / double(rig.f)));
+      // Small noise: the empirical covariance matches the first-order one within 5 %.
+      std::normal_distribution<double> N(0.0, sigma * 0.05);
+      Eigen::Matrix3d acc = Eigen::Matrix3d::Zero();
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      const int n = 20000;
+      std::vector<Eigen::Vector3d> s(n);
+      for (int i = 0; i < n; ++i) {
+        Eigen::Vector3d q = Eigen::Vector3d::Zero();
+        REQUIRE(vo::triangulate<double>(rig, c[0] + N(rng), c[1] + N(rng), c[2] + N(rng), 0.0, q));
+        s[static_cast<std::size_t>(i)] = q;
+        mean += q / n;
+      }
+      for (const auto& q : s) acc += (q - mean) * (q - mean).transpose() / (n - 1);
+      const Eigen::Matrix3d expect = cov * 0.05 * 0.05;
+      for (int i = 0; i < 3; ++i) {
+        CHECK(acc(i, i) == doctest::Approx(expect(i, i)).epsilon(0.05));
+      }
+      CHECK(acc(0, 2) == doctest::Approx(expect(0, 2)).epsilon(0.1).scale(std::sqrt(expect(0, 0) * expect(2, 2))));
+      // sigma_Z ~ sqrt(2) sigma Z^2 / (f b).
+      CHECK(std::sqrt(cov(2, 2)) == doctest::Approx(std::sqrt(2.0) * sigma * p.z() * p.z() /
+                                                    (double(rig.f) * double(rig.baseline))));
+    }
+    Eigen::Vector3d q = Eigen::Vector3d::Zero();
+    CHECK_FALSE(vo::triangulate<double>(rig, 100.0, 100.0, 100.0, 1.0, q));
+    CHECK_FALSE(vo::triangulate<double>(rig, 100.0, 100.0, 101.0, 1.0, q));
+  }
+
+  TEST_CASE("a real photo shifted by a known sub-pixel disparity") {
+    const cv::Mat left = cv::imread(euroc_mini() + "/cam0/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
+    REQUIRE(!left.empty());
+    const vo::stereo_rig rig{430.0f, 376.0f, 240.0f, 0.11f};
+    frame_features fl(1000), fr(1000);
+    fl.extract(left);
+    vo::stereo_matcher matcher(fl.kp.size());
+    std::vector<vo::stereo_match> out(fl.kp.size());
+    for (double D : {3.6, 14.37, 40.81}) {
+      CAPTURE(D);
+      const cv::Mat right = shifted(left, D);
+      fr.extract(right);
+      auto n = matcher.match(rig, fl.keys(), fl.descs(), fr.keys(), fr.descs(),
+                             vo::pyramid_ref::of(fl.orb), vo::pyramid_ref::of(fr.orb), out);
+      REQUIRE(n.has_value());
+      std::vector<double> err;
+      int within = 0;
+      for (std::size_t i = 0; i < fl.n; ++i) {
+        if (!out[i].valid()) continue;
+        const double e = std::abs(static_cast<double>(out[i].disparity) - D);
+        err.push_back(e);
+        within += e < 0.5 ? 1 : 0;
+        CHECK(out[i].depth == doctest::Approx(double(rig.f) * double(rig.baseline) /
+                                              static_cast<double>(out[i].disparity)).epsilon(1e-4));
+        CHECK(out[i].depth_sigma > 0.0f);
+      }
+      MESSAGE("shift " << D << " px: " << *n << " of " << fl.n << " left keypoints matched, median |disparity error| "
+                       << median(err) << " px, " << 100.0 * within / static_cast<double>(err.size())
+                       << "% within 0.5 px");
+      CHECK(*n == err.size());
+      CHECK(*n > fl.n / 2);
+      CHECK(median(err) < 0.15);
+      CHECK(within > 0.9 * static_cast<double>(err.size()));
+    }
+  }
+
+  TEST_CASE("real EuRoC pairs rectified by quadnav: matches agree with an independent 2-D SSD") {
+    auto calib = camera::read_euroc_stereo(euroc_mini());
+    REQUIRE(calib.has_value());
+    auto rect = camera::stereo_rectify(*calib);
+    REQUIRE(rect.has_value());
+    auto t0 = camera::make_rectify_table(*rect, calib->cam0, 0);
+    auto t1 = camera::make_rectify_table(*rect, calib->cam1, 1);
+    REQUIRE(t0.has_value());
+    REQUIRE(t1.has_value());
+    auto pairs = camera::list_euroc_stereo_pairs(euroc_mini());
+    REQUIRE(pairs.has_value());
+    const vo::stereo_rig rig{static_cast<float>(rect->f), static_cast<float>(rect->cx),
+                             static_cast<float>(rect->cy), static_cast<float>(rect->baseline)};
+    frame_features fl(1000), fr(1000);
+    vo::stereo_matcher matcher(fl.kp.size());
+    std::vector<vo::stereo_match> out(fl.kp.size());
+    cv::Mat rl(rect->height, rect->width, CV_8UC1), rr(rect->height, rect->width, CV_8UC1);
+    std::vector<double> diff, diff0, depth;
+    std::size_t matched = 0, total = 0;
+    long long allocs_in_match = 0;
+    for (std::size_t k = 0; k < pairs->size(); k += 4) {
+      const cv::Mat l = cv::imread((*pairs)[k].left, cv::IMREAD_GRAYSCALE);
+      const cv::Mat r = cv::imread((*pairs)[k].right, cv::IMREAD_GRAYSCALE);
+      REQUIRE(image::remap(*t0, cview(l), gray8_view(rl.data, rl.cols, rl.rows, static_cast<std::ptrdiff_t>(rl.step))).ok());
+      REQUIRE(image::remap(*t1, cview(r), gray8_view(rr.data, rr.cols, rr.rows, static_cast<std::ptrdiff_t>(rr.step))).ok());
+      fl.extract(rl);
+      fr.extract(rr);
+      quadnav_test::alloc_counter allocs;
+      auto n = matcher.match(rig, fl.keys(), fl.descs(), fr.keys(), fr.descs(),
+                             vo::pyramid_ref::of(fl.orb), vo::pyramid_ref::of(fr.orb), out);
+      allocs_in_match += allocs.count();
+      REQUIRE(n.has_value());
+      matched += *n;
+      total += fl.n;
+      for (std::size_t i = 0; i < fl.n; ++i) {
+        if (!out[i].valid()) continue;
+        depth.push_back(static_cast<double>(out[i].depth));
+        double d = 0;
+        if (ssd_disparity(rl, rr, static_cast<double>(fl.kp[i].x), static_cast<double>(fl.kp[i].y),
+                          static_cast<double>(out[i].u_right), d)) {
+          diff.push_back(std::abs(d - static_cast<double>(out[i].disparity)));
+          if (fl.kp[i].octave == 0) diff0.push_back(diff.back());
+        }
+      }
+    }
+    const double med_diff = median(diff), med_diff0 = median(diff0), med_depth = median(depth);
+    std::size_t close = 0;
+    for (double x : diff) close += x < 0.5 ? 1 : 0;
+    MESSAGE("EuRoC V1_01 mini, 5 rectified pairs: " << matched << " of " << total
+            << " left keypoints matched; median |disparity - independent SSD disparity| " << med_diff
+            << " px (" << 100.0 * static_cast<double>(close) / static_cast<double>(diff.size())
+            << "% within 0.5 px), on octave 0 alone " << med_diff0 << " px over " << diff0.size()
+            << "; median depth " << med_depth << " m");
+    CHECK(allocs_in_match == 0);
+    CHECK(static_cast<double>(matched) > 0.3 * static_cast<double>(total));
+    // Both estimators carry noise on real pairs (they differ in window, score and pyramid level);
+    // on the shifted photo above, where the truth is known, the matcher's median error is 0.05 px.
+    CHECK(med_diff < 0.3);
+    CHECK(med_diff0 < 0.25);
+    CHECK(static_cast<double>(close) > 0.65 * static_cast<double>(diff.size()));
+    CHECK(med_depth > 1.0);  // the Vicon room: walls and floor a few metres away
+    CHECK(med_depth < 8.0);
+  }
+
+  TEST_CASE("bad input is refused and leaves the output untouched") {
+    const cv::Mat left = cv::imread(euroc_mini() + "/cam0/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
+    REQUIRE(!left.empty());
+    frame_features fl(300);
+    fl.extract(left);
+    const vo::stereo_rig rig{430.0f, 376.0f, 240.0f, 0.11f};
+    const auto lp = vo::pyramid_ref::of(fl.orb);
+    std::vector<vo::stereo_match> out(fl.kp.size());
+    out[0].right = 1234;
+    vo::stereo_matcher small(10);
+    CHECK(small.match(rig, fl.keys(), fl.descs(), fl.keys(), fl.descs(), lp, lp, out).error() ==
+          errc::capacity_exceeded);
+    vo::stereo_matcher m(fl.kp.size());
+    CHECK(m.match(vo::stereo_rig{0.0f, 1.0f, 1.0f, 0.1f}, fl.keys(), fl.descs(), fl.keys(),
+                  fl.descs(), lp, lp, out).error() == errc::invalid_argument);
+    CHECK(m.match(rig, fl.keys(), fl.descs().first(1), fl.keys(), fl.descs(), lp, lp, out)
+              .error() == errc::bad_size);
+    CHECK(m.match(rig, fl.keys(), fl.descs(), fl.keys(), fl.descs(), lp, lp,
+                  span<vo::stereo_match>(out.data(), 1)).error() == errc::bad_size);
+    vo::pyramid_ref shallow = lp;
+    shallow.levels = 1;
+    bool has_upper = false;
+    for (const auto& k : fl.keys()) has_upper |= k.octave > 0;
+    REQUIRE(has_upper);
+    CHECK(m.match(rig, fl.keys(), fl.descs(), fl.keys(), fl.descs(), shallow, shallow, out)
+              .error() == errc::invalid_argument);
+    std::vector<orb_keypoint> bad(fl.kp.begin(), fl.kp.begin() + 3);
+    bad[1].x = NAN;
+    CHECK(m.match(rig, span<const orb_keypoint>(bad.data(), 3), fl.descs(), fl.keys(), fl.descs(),
+                  lp, lp, out).error() == errc::not_finite);
+    CHECK(out[0].right == 1234);
+    // Identical images: every match has (near) zero disparity, kept as "far" (0.01 px).
+    auto n = m.match(rig, fl.keys(), fl.descs(), fl.keys(), fl.descs(), lp, lp, out);
+    REQUIRE(n.has_value());
+    CHECK(*n > fl.n / 2);
+    for (std::size_t i = 0; i < fl.n; ++i)
+      if (out[i].valid()) CHECK(out[i].disparity < 0.6f);
+  }
+}
