@@ -43,13 +43,13 @@ TEST_SUITE("control/closed_loop") {
     CHECK(o.res.tracker_refusals == 0);
     // The perfect camera has zero latency: the first frame is there at once.
     CHECK(o.res.ticks_without_estimate == 0);
-    CHECK(o.res.progress > 24.0);  // two laps in a minute, slowed at the corners
+    CHECK(o.res.progress > 18.0);  // 1.5 laps a minute, stopping to turn at the corners
     // The true pose sways about 6 mm, so the estimate error is the sway, not zero.
     CHECK(o.res.estimate_error.rmse() < 1e-9);
     MESSAGE("perfect camera: cross-track RMSE " << o.res.cross_track.rmse() << " m, max "
                                                 << o.res.cross_track.max_abs << " m");
-    CHECK(o.res.cross_track.max_abs < 0.25);
-    CHECK(o.res.cross_track.rmse() < 0.08);
+    CHECK(o.res.cross_track.max_abs < 0.05);  // the sway (6 mm) and the turn offsets
+    CHECK(o.res.cross_track.rmse() < 0.02);
   }
 
   TEST_CASE("latency: the vision-only tracker waits for the first pose to arrive") {
@@ -93,13 +93,14 @@ TEST_SUITE("control/closed_loop") {
     const double med_f = 0.5 * (all_f[9] + all_f[10]);
     MESSAGE("median vision " << med_v << " m, fused " << med_f << " m; worst max vision "
                              << worst_v << " m, fused " << worst_f << " m");
-    // The mean (what the issue asks), the median and the worst case all favour the fused pose.
-    // Per seed it is closer: on a seed without a dark stretch or an outlier, the camera's
-    // latency makes the vision-only robot turn later, which cancels part of pure pursuit's
-    // corner cutting (docs/control.md).
+    // The mean (what the issue asks), the median and the worst case all favour the fused pose,
+    // and so do most seeds one by one. (With corner stops off, pure pursuit's corner cutting
+    // dominates the cross-track error and the camera's latency, which delays the turns,
+    // partly cancels it: see docs/control.md.)
     CHECK(sum_f < sum_v);
     CHECK(med_f < med_v);
     CHECK(worst_f < worst_v);
+    CHECK(fused_better >= seeds * 8 / 10);
   }
 
   TEST_CASE("a closed-loop run allocates nothing") {

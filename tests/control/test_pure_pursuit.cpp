@@ -94,16 +94,16 @@ TEST_SUITE("control/pure_pursuit") {
     const pure_pursuit_params& prm = pp.params();
     const motion_limits& lim = prm.limits;
     const run_log log = run(pp, pose2d{}, 90.0);
-    // Three laps or more at the walking speed, slowed at the corners.
-    CHECK(log.reports.back().progress > 36.0);
-    // Cutting a 90-degree corner with look-ahead L cannot leave the route by more than about
-    // L (1 - 1/sqrt 2) in pure geometry; the regulated speed shortens L at corners.
-    const double geometric_bound = prm.lookahead_max * (1.0 - 1.0 / std::sqrt(2.0));
+    // Two laps or more at the walking speed, stopping to turn at each corner (36 s a lap:
+    // 4 x (6 s walking + ramps + a quarter turn)).
+    CHECK(log.reports.back().progress > 24.0);
+    // Stopping at the corners, the path stays on the route up to the turn's small offsets.
     const double worst = max_of(log.true_ct);
     const double rmse = rms(log.true_ct);
-    MESSAGE("square, perfect pose: cross-track max " << worst << " m, RMSE " << rmse << " m");
-    CHECK(worst < geometric_bound);
-    CHECK(rmse < 0.5 * worst);
+    MESSAGE("square, perfect pose, corner stops: cross-track max " << worst << " m, RMSE " << rmse
+                                                                   << " m");
+    CHECK(worst < 2.0 * prm.corner_tolerance);
+    CHECK(rmse < 0.01);
     body_command prev{};
     for (const body_command& u : log.cmds) {
       CHECK(u.vx <= lim.vx_max + 1e-12);
@@ -117,8 +117,11 @@ TEST_SUITE("control/pure_pursuit") {
     }
   }
 
-  TEST_CASE("corners: slows down, cuts to the inside, and leaves aligned with the next side") {
+  TEST_CASE("rounding corners (no corner stops): slows, cuts inside, leaves aligned") {
     pure_pursuit pp;
+    pure_pursuit_params prm;
+    prm.corner_stop_angle = 0.0;
+    REQUIRE(pp.set_params(prm).ok());
     REQUIRE(pp.set_route(*square_route(3.0, 0.6)).ok());
     const run_log log = run(pp, pose2d{}, 22.0);  // a lap and some
     const double corner_x[3] = {3, 3, 0};
@@ -149,6 +152,57 @@ TEST_SUITE("control/pure_pursuit") {
         }
       }
     }
+  }
+
+  TEST_CASE("rounding corners stays within the geometric bound of pure pursuit") {
+    pure_pursuit pp;
+    pure_pursuit_params prm;
+    prm.corner_stop_angle = 0.0;
+    REQUIRE(pp.set_params(prm).ok());
+    REQUIRE(pp.set_route(*square_route(3.0, 0.5)).ok());
+    const run_log log = run(pp, pose2d{}, 90.0);
+    CHECK(log.reports.back().progress > 36.0);  // three laps: no stops
+    // Cutting a 90-degree corner with look-ahead L cannot leave the route by more than about
+    // L (1 - 1/sqrt 2) in pure geometry; the regulated speed shortens L at corners.
+    const double geometric_bound = prm.lookahead_max * (1.0 - 1.0 / std::sqrt(2.0));
+    const double worst = max_of(log.true_ct);
+    MESSAGE("square, perfect pose, rounding: cross-track max " << worst << " m, RMSE "
+                                                             << rms(log.true_ct) << " m");
+    CHECK(worst < geometric_bound);
+    CHECK(rms(log.true_ct) < 0.5 * worst);
+  }
+
+  TEST_CASE("corner stops: decelerates into each vertex, turns on the spot, walks on") {
+    pure_pursuit pp;
+    REQUIRE(pp.set_route(*square_route(3.0, 0.5)).ok());
+    const pure_pursuit_params& prm = pp.params();
+    const run_log log = run(pp, pose2d{}, 40.0);
+    const double corner_x[4] = {3, 3, 0, 0};
+    const double corner_y[4] = {0, 3, 3, 0};
+    for (int c = 0; c < 4; ++c) {
+      CAPTURE(c);
+      // The robot turns in place near the vertex: every turning step is at the vertex and
+      // commands no forward speed.
+      int turning_steps = 0;
+      for (std::size_t i = 0; i < log.poses.size(); ++i) {
+        const double d = std::hypot(log.poses[i].x - corner_x[c], log.poses[i].y - corner_y[c]);
+        if (log.reports[i].rotating_in_place && d < 0.1) {
+          ++turning_steps;
+          CHECK(log.cmds[i].vx <= log.cmds[i > 0 ? i - 1 : 0].vx + 1e-12);
+          CHECK(d < prm.corner_tolerance + 0.02);
+        }
+      }
+      CHECK(turning_steps > 5);  // a quarter turn at <= 1.5 rad/s takes > 1 s = 20 steps
+    }
+    // Approaching a corner the regulated speed follows the approach ramp.
+    for (std::size_t i = 0; i < log.reports.size(); ++i) {
+      const double dc = log.reports[i].to_corner;
+      if (dc < prm.approach_distance && !log.reports[i].rotating_in_place) {
+        CHECK(log.reports[i].speed_target <=
+              std::fmax(0.5 * dc / prm.approach_distance, prm.approach_min_speed) + 1e-12);
+      }
+    }
+    CHECK(log.reports.back().progress > 11.5);  // about a lap in 40 s
   }
 
   TEST_CASE("slows on the approach and stops at the goal of an open route") {
@@ -236,7 +290,7 @@ TEST_SUITE("control/pure_pursuit") {
     const run_log noisy = run(pp, pose2d{}, 48.0, 0.02, 5);
     MESSAGE("cross-track RMSE clean " << rms(clean.true_ct) << " m, noisy " << rms(noisy.true_ct));
     CHECK(rms(noisy.true_ct) < rms(clean.true_ct) + 0.03);
-    CHECK(noisy.reports.back().progress > 20.0);
+    CHECK(noisy.reports.back().progress > 12.0);
   }
 
   TEST_CASE("bad input returns a status and changes nothing") {

@@ -62,6 +62,19 @@ struct pure_pursuit_params {
   double goal_tolerance = 0.05;  ///< stop once the remaining progress is below this
   /// Turn in place when the carrot is more than this off the heading (<= 0 disables).
   double rotate_in_place_angle = 1.2;
+  /// Corners that turn by more than this (rad) are walked to and turned on the spot: the
+  /// carrot stops at the vertex, the speed ramps down as for a goal, and once the robot is
+  /// within `goal_tolerance` of the vertex it turns in place onto the next side. This is how a
+  /// legged patrol takes the 90-degree corners of the paper's square without cutting them.
+  /// 0 disables it: pure pursuit then rounds every corner (cutting it by up to about
+  /// L (1 - 1/sqrt 2) for a look-ahead L).
+  double corner_stop_angle = 1.0;
+  /// Within this distance (m) of a stop corner the robot turns on the spot ...
+  double corner_tolerance = 0.02;
+  /// ... until the carrot on the next side is this close (rad) to its heading.
+  double corner_align_angle = 0.08;
+  /// Proportional gain (1/s) of that turn (the yaw-rate limit still applies).
+  double corner_turn_gain = 3.0;
   /// Gain (1/s) of the lateral side-step against the cross-track error; 0 = no side-step.
   double lateral_gain = 0.0;
   /// Laps of a closed route before stopping at its start; 0 = patrol for ever.
@@ -77,8 +90,9 @@ struct pure_pursuit_params {
     const double all[] = {l.vx_max, l.vx_min, l.vy_max, l.yaw_rate_max, l.ax_max, l.ay_max,
                           l.yaw_acc_max, lookahead_time, lookahead_min, lookahead_max,
                           regulate_min_radius, min_speed, approach_distance, approach_min_speed,
-                          goal_tolerance, rotate_in_place_angle, lateral_gain, search_behind,
-                          max_dt};
+                          goal_tolerance, rotate_in_place_angle, corner_stop_angle, corner_tolerance,
+                          corner_align_angle, corner_turn_gain, lateral_gain,
+                          search_behind, max_dt};
     for (double v : all) {
       if (!std::isfinite(v)) return status(errc::not_finite, "a tracker parameter is not finite");
     }
@@ -91,6 +105,8 @@ struct pure_pursuit_params {
     }
     if (regulate_min_radius < 0.0 || min_speed < 0.0 || approach_distance < 0.0 ||
         approach_min_speed < 0.0 || goal_tolerance < 0.0 || lateral_gain < 0.0 ||
+        corner_stop_angle < 0.0 || corner_tolerance < 0.0 || corner_align_angle < 0.0 ||
+        !(corner_turn_gain > 0.0) ||
         search_behind < 0.0 || !(max_dt > 0.0) || laps < 0) {
       return status(errc::invalid_argument, "a tracker parameter is negative");
     }
@@ -108,6 +124,8 @@ struct tracking_report {
   double carrot_x = 0.0, carrot_y = 0.0;  ///< carrot in the world frame
   double speed_target = 0.0;   ///< regulated speed before the acceleration limits (m/s)
   double remaining = std::numeric_limits<double>::infinity();  ///< progress left to the goal
+  /// Progress left to the next corner the robot stops at (infinity: none within reach).
+  double to_corner = std::numeric_limits<double>::infinity();
   bool rotating_in_place = false;
   bool goal_reached = false;
 };
@@ -145,6 +163,8 @@ class pure_pursuit {
   void reset() noexcept {
     located_ = false;
     progress_ = 0.0;
+    released_corner_ = -std::numeric_limits<double>::infinity();
+    turning_ = false;
     last_ = body_command{};
     report_ = tracking_report{};
   }
@@ -206,12 +226,26 @@ class pure_pursuit {
       return status::success();
     }
 
-    // 3. Adaptive look-ahead and the carrot.
+    // 3. Adaptive look-ahead; a sharp corner ahead acts as an intermediate goal.
     double look = std::fabs(last_.vx) * p.lookahead_time;
     look = std::fmin(std::fmax(look, p.lookahead_min), p.lookahead_max);
     rep.lookahead = look;
+    double released = released_corner_;
+    bool turning = turning_;
+    double target_goal = goal;
+    if (p.corner_stop_angle > 0.0) {
+      const double d_corner =
+          next_sharp_corner(proj, progress, look + p.approach_distance, released);
+      if (d_corner <= p.corner_tolerance) {
+        released = progress + d_corner;  // at the vertex: turn onto the next side
+        turning = true;
+      } else if (progress + d_corner < target_goal) {
+        target_goal = progress + d_corner;
+        rep.to_corner = d_corner;
+      }
+    }
     double carrot_x = 0.0, carrot_y = 0.0, carrot_speed = 0.0;
-    find_carrot(pose, proj, progress, goal, look, carrot_x, carrot_y, carrot_speed);
+    find_carrot(pose, proj, progress, target_goal, look, carrot_x, carrot_y, carrot_speed);
     rep.carrot_x = carrot_x;
     rep.carrot_y = carrot_y;
 
@@ -232,13 +266,25 @@ class pure_pursuit {
       v *= 1.0 / (std::fabs(kappa) * p.regulate_min_radius);  // R / R_min
     }
     v = std::fmax(v, std::fmin(p.min_speed, lim.vx_max));
-    if (p.approach_distance > 0.0 && remaining < p.approach_distance) {
-      v = std::fmin(v, std::fmax(v * remaining / p.approach_distance, p.approach_min_speed));
+    const double to_target = target_goal - progress;
+    if (p.approach_distance > 0.0 && to_target < p.approach_distance) {
+      v = std::fmin(v, std::fmax(v * to_target / p.approach_distance, p.approach_min_speed));
     }
 
-    // 5. Turn in place, or follow the arc.
-    // |angle to the carrot| > threshold  <=>  cos(angle) = bx / |b| < cos(threshold).
-    if (p.rotate_in_place_angle > 0.0 && d2 > 1e-12 && bx < cos_rotate_ * std::sqrt(d2)) {
+    // 5. Turn on the spot at a stop corner, turn in place when the carrot is far off the
+    //    heading, or follow the arc.
+    if (turning) {
+      const double alpha = std::atan2(by, bx);
+      if (std::fabs(alpha) <= p.corner_align_angle) turning = false;
+    }
+    if (turning) {
+      rep.rotating_in_place = true;
+      const double alpha = std::atan2(by, bx);
+      target.vx = 0.0;
+      target.yaw_rate = p.corner_turn_gain * alpha;
+      v = 0.0;
+    } else if (p.rotate_in_place_angle > 0.0 && d2 > 1e-12 && bx < cos_rotate_ * std::sqrt(d2)) {
+      // |angle to the carrot| > threshold  <=>  cos(angle) = bx / |b| < cos(threshold).
       rep.rotating_in_place = true;
       target.vx = 0.0;
       target.yaw_rate = by >= 0.0 ? lim.yaw_rate_max : -lim.yaw_rate_max;
@@ -262,6 +308,8 @@ class pure_pursuit {
     rep.speed_target = target.vx;
     out = limit_acceleration(target, kappa, dt);
     commit(progress, out, rep);
+    released_corner_ = released;
+    turning_ = turning;
     return status::success();
   }
 
@@ -269,6 +317,32 @@ class pure_pursuit {
   double goal_progress() const noexcept {
     if (!route_.closed()) return route_.length();
     if (params_.laps > 0) return route_.length() * static_cast<double>(params_.laps);
+    return std::numeric_limits<double>::infinity();
+  }
+
+  /// Progress from the projection to the end of the first segment ahead whose corner turns
+  /// by more than corner_stop_angle, searching `reach` metres; infinity when there is none.
+  /// A corner at unwrapped progress within 0.1 m of `released` (already turned) is skipped.
+  double next_sharp_corner(const route_projection& proj, double progress, double reach,
+                           double released) const noexcept {
+    const std::size_t n = route_.segment_count();
+    std::size_t i = proj.segment;
+    const route_segment& first = route_.segment(i);
+    double d = first.s0 + first.length - proj.s;
+    for (std::size_t k = 0; k < n && d <= reach; ++k) {
+      const route_segment& g = route_.segment(i);
+      if (std::fabs(g.turn_at_end) > params_.corner_stop_angle &&
+          std::fabs(progress + d - released) > 0.1) {
+        return d;
+      }
+      if (i + 1 == n) {
+        if (!route_.closed()) break;
+        i = 0;
+      } else {
+        ++i;
+      }
+      d += route_.segment(i).length;
+    }
     return std::numeric_limits<double>::infinity();
   }
 
@@ -371,6 +445,8 @@ class pure_pursuit {
   pure_pursuit_params params_{};
   double cos_rotate_ = std::cos(pure_pursuit_params{}.rotate_in_place_angle);
   double progress_ = 0.0;
+  double released_corner_ = -std::numeric_limits<double>::infinity();
+  bool turning_ = false;
   bool located_ = false;
   body_command last_{};
   tracking_report report_{};

@@ -50,6 +50,9 @@ struct route_segment {
   double s0 = 0.0;            ///< progress at the start point (m)
   double speed = 0.0;         ///< m/s
   double heading = 0.0;       ///< atan2(uy, ux)
+  /// Turn (rad, CCW positive) from this segment to the next at the segment's end; 0 at the
+  /// end of an open route.
+  double turn_at_end = 0.0;
 };
 
 /// A point of the route at a given progress.
@@ -125,6 +128,11 @@ class route {
       seg.heading = std::atan2(dy, dx);
       s += seg.length;
       static_cast<void>(r.segments_.push_back(seg));  // cannot fail: segments <= k_max_points
+    }
+    for (std::size_t i = 0; i < segments; ++i) {
+      if (!closed && i + 1 == segments) break;
+      route_segment& g = r.segments_[i];
+      g.turn_at_end = wrap_angle(r.segments_[(i + 1) % segments].heading - g.heading);
     }
     r.length_ = s;
     r.end_x_ = closed ? points[0].x : points[n - 1].x;

@@ -1,0 +1,243 @@
+// quadnav track: closed-loop path tracking in simulation. The robot walks a route under the
+// regulated pure-pursuit tracker fed by the vision-only pose or by the fused pose, and the
+// command reports the TRUE cross-track and heading errors (control/closed_loop.hpp).
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <sys/stat.h>
+
+#include "cli.hpp"
+#include "quadnav/control/closed_loop.hpp"
+#include "quadnav/control/loop_models.hpp"
+
+namespace {
+
+const char* const k_usage =
+    "usage: quadnav track [--route square3m] [--pose-source fused|vision|truth] [--seed S]\n"
+    "                     [--seconds T] [--speed V] [--json] [--plot DIR]\n\n"
+    "Walks the simulated robot around the route (the paper's 3 x 3 m square) under the\n"
+    "regulated pure-pursuit tracker at 20 Hz, fed by the pose the chosen source estimates:\n"
+    "  vision  the stereo-SLAM-like visual pose stream alone (latest arrived pose, held)\n"
+    "  fused   the visual poses fused with the robot's odometry and gyro (delayed updates)\n"
+    "  truth   the true pose (the tracker's own error, for reference)\n"
+    "and reports the cross-track error (distance of the TRUE pose to the route) and the heading\n"
+    "error, as RMSE and max.\n\n"
+    "options:\n"
+    "  --route NAME        route (default square3m)\n"
+    "  --pose-source SRC   fused (default), vision or truth\n"
+    "  --seed S            seed of the robot and camera models (default 1)\n"
+    "  --seconds T         duration in seconds (default 120)\n"
+    "  --speed V           route speed in m/s (default 0.5)\n"
+    "  --json              print one JSON object\n"
+    "  --plot DIR          write DIR/track_<source>_seed<S>.svg (path over the route, and the\n"
+    "                      cross-track error over time)\n";
+
+/// A localiser that returns the true planar pose (the plant is read through a pointer).
+struct truth_localiser {
+  const quadnav::control::planar_walker* plant = nullptr;
+  template <class Sample>
+  void on_sample(const Sample&) noexcept {}
+  void on_visual(const quadnav::sim::visual_pose_measurement&) noexcept {}
+  bool estimate(double, quadnav::control::pose2d& out) const noexcept {
+    const auto s = plant->truth();
+    out = quadnav::control::planar_pose(s.p, s.q);
+    return true;
+  }
+};
+
+struct recorder {
+  std::vector<quadnav::control::closed_loop_tick>* ticks;
+  void operator()(const quadnav::control::closed_loop_tick& t) { ticks->push_back(t); }
+};
+
+bool write_svg(const std::string& path, const quadnav::control::route& r,
+               const std::vector<quadnav::control::closed_loop_tick>& ticks,
+               const std::string& title) {
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  if (f == nullptr) return false;
+  // Left panel: the path over the route (metres); right panel: cross-track over time.
+  double xmin = 1e9, xmax = -1e9, ymin = 1e9, ymax = -1e9;
+  for (std::size_t i = 0; i < r.segment_count(); ++i) {
+    xmin = std::fmin(xmin, r.segment(i).x0);
+    xmax = std::fmax(xmax, r.segment(i).x0);
+    ymin = std::fmin(ymin, r.segment(i).y0);
+    ymax = std::fmax(ymax, r.segment(i).y0);
+  }
+  for (const auto& t : ticks) {
+    xmin = std::fmin(xmin, t.truth.x);
+    xmax = std::fmax(xmax, t.truth.x);
+    ymin = std::fmin(ymin, t.truth.y);
+    ymax = std::fmax(ymax, t.truth.y);
+  }
+  const double pad = 0.3;
+  xmin -= pad, xmax += pad, ymin -= pad, ymax += pad;
+  const double side = std::fmax(xmax - xmin, ymax - ymin);
+  const double W = 420.0, ox = 50.0, oy = 80.0;
+  auto px = [&](double x) { return ox + (x - xmin) / side * W; };
+  auto py = [&](double y) { return oy + W - (y - ymin) / side * W; };
+  std::fprintf(f,
+               "<svg xmlns='http://www.w3.org/2000/svg' width='1000' height='570' "
+               "font-family='sans-serif' font-size='13'>\n<rect width='1000' height='570' "
+               "fill='white'/>\n<text x='20' y='25' font-size='16'>%s</text>\n",
+               title.c_str());
+  std::fprintf(f, "<rect x='%.1f' y='%.1f' width='%.1f' height='%.1f' fill='none' stroke='#888'/>\n",
+               ox, oy, W, W);
+  // Route.
+  std::fprintf(f, "<polyline fill='none' stroke='#999' stroke-width='6' stroke-opacity='0.5' points='");
+  for (std::size_t i = 0; i < r.segment_count(); ++i)
+    std::fprintf(f, "%.1f,%.1f ", px(r.segment(i).x0), py(r.segment(i).y0));
+  if (r.closed()) std::fprintf(f, "%.1f,%.1f", px(r.segment(0).x0), py(r.segment(0).y0));
+  std::fprintf(f, "'/>\n");
+  // True path and estimate.
+  std::fprintf(f, "<polyline fill='none' stroke='#d62728' stroke-width='1' stroke-opacity='0.6' points='");
+  for (std::size_t i = 0; i < ticks.size(); i += 2)
+    if (ticks[i].has_estimate) std::fprintf(f, "%.1f,%.1f ", px(ticks[i].estimate.x), py(ticks[i].estimate.y));
+  std::fprintf(f, "'/>\n<polyline fill='none' stroke='#1f77b4' stroke-width='1.5' points='");
+  for (std::size_t i = 0; i < ticks.size(); i += 2)
+    std::fprintf(f, "%.1f,%.1f ", px(ticks[i].truth.x), py(ticks[i].truth.y));
+  std::fprintf(f, "'/>\n");
+  for (int k = 0; k <= 4; ++k) {
+    const double v = xmin + side * k / 4.0;
+    std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='middle'>%.1f</text>\n", px(v), oy + W + 18, v);
+    const double w = ymin + side * k / 4.0;
+    std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='end'>%.1f</text>\n", ox - 6, py(w) + 4, w);
+  }
+  std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='middle'>x (m)</text>\n", ox + W / 2, oy + W + 36);
+  std::fprintf(f, "<line x1='%.1f' y1='48' x2='%.1f' y2='48' stroke='#1f77b4' stroke-width='2'/>"
+                  "<text x='%.1f' y='52'>true path</text>\n", ox, ox + 25, ox + 30);
+  std::fprintf(f, "<line x1='%.1f' y1='48' x2='%.1f' y2='48' stroke='#d62728' stroke-width='2'/>"
+                  "<text x='%.1f' y='52'>pose seen by the tracker</text>\n", ox + 120, ox + 145, ox + 150);
+  // Right panel: cross-track over time.
+  const double gx = 560.0, gy = 80.0, gw = 400.0, gh = W;
+  double tmax = ticks.empty() ? 1.0 : ticks.back().t;
+  double cmax = 0.05;
+  for (const auto& t : ticks) cmax = std::fmax(cmax, t.cross_track);
+  cmax *= 1.1;
+  std::fprintf(f, "<rect x='%.1f' y='%.1f' width='%.1f' height='%.1f' fill='none' stroke='#888'/>\n",
+               gx, gy, gw, gh);
+  std::fprintf(f, "<polyline fill='none' stroke='#1f77b4' stroke-width='1' points='");
+  for (const auto& t : ticks)
+    std::fprintf(f, "%.1f,%.1f ", gx + t.t / tmax * gw, gy + gh - t.cross_track / cmax * gh);
+  std::fprintf(f, "'/>\n");
+  for (int k = 0; k <= 4; ++k) {
+    std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='middle'>%.0f</text>\n", gx + gw * k / 4.0,
+                 gy + gh + 18, tmax * k / 4.0);
+    std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='end'>%.3f</text>\n", gx - 6,
+                 gy + gh - gh * k / 4.0 + 4, cmax * k / 4.0);
+  }
+  std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='middle'>time (s)</text>\n", gx + gw / 2, gy + gh + 36);
+  std::fprintf(f, "<text x='%.1f' y='%.1f'>cross-track error of the true pose (m)</text>\n", gx, gy - 8);
+  std::fprintf(f, "</svg>\n");
+  return std::fclose(f) == 0;
+}
+
+int run_track(int argc, char** argv) {
+  quadnav_cli::args a(argc, argv, {"route", "pose-source", "seed", "seconds", "speed", "plot"},
+                      {"json"});
+  const long seed = a.get_int("seed", 1, 0, 2147483647L);
+  const double seconds = a.get_double("seconds", 120.0, 1.0, 36000.0);
+  const double speed = a.get_double("speed", 0.5, 0.05, 1.0);
+  const std::string source = a.get("pose-source", "fused");
+  const std::string route_name = a.get("route", "square3m");
+  if (a.ok() && source != "fused" && source != "vision" && source != "truth") {
+    a.fail("--pose-source expects fused, vision or truth, got '" + source + "'");
+  }
+  if (a.ok() && !a.positional().empty()) a.fail("unexpected argument '" + a.positional()[0] + "'");
+  const int early = quadnav_cli::handle_help_and_errors(a, k_usage);
+  if (early >= 0) return early;
+
+  using namespace quadnav;
+  using namespace quadnav::control;
+  auto r = named_route(route_name.c_str(), speed);
+  if (!r) {
+    std::fprintf(stderr, "error: --route %s: %s\n\n%s", route_name.c_str(), r.error().message(), k_usage);
+    return 2;
+  }
+  pure_pursuit pp;
+  if (!pp.set_route(*r).ok()) return 1;
+  const auto useed = static_cast<std::uint64_t>(seed);
+  const route_segment& s0 = r->segment(0);
+  pose2d start;
+  start.x = s0.x0;
+  start.y = s0.y0;
+  start.yaw = s0.heading;
+  planar_walker robot(planar_walker_params{}, start, useed);
+  sim::visual_pose_model camera(sim::visual_pose_params{}, useed);
+  closed_loop_config cfg;
+  cfg.seconds = seconds;
+  closed_loop_result res;
+  std::vector<closed_loop_tick> ticks;
+  ticks.reserve(static_cast<std::size_t>(seconds * cfg.rate_hz) + 1);
+  recorder rec{&ticks};
+  status st;
+  if (source == "vision") {
+    vision_localiser loc;
+    st = run_closed_loop(robot, loc, camera, pp, cfg, res, rec);
+  } else if (source == "fused") {
+    planar_fusion loc;
+    st = run_closed_loop(robot, loc, camera, pp, cfg, res, rec);
+  } else {
+    truth_localiser loc{&robot};
+    st = run_closed_loop(robot, loc, camera, pp, cfg, res, rec);
+  }
+  if (!st.ok()) {
+    std::fprintf(stderr, "error: the closed loop stopped: %s (%s)\n", st.message(), to_string(st.code()));
+    return 1;
+  }
+  const char* localiser = source == "vision" ? "vision_localiser (latest visual pose, held)"
+                          : source == "fused" ? "planar_fusion (odometry + gyro + visual EKF)"
+                                              : "ground truth";
+  std::string plot_path;
+  if (a.has("plot")) {
+    const std::string dir = a.get("plot");
+    ::mkdir(dir.c_str(), 0755);
+    plot_path = dir + "/track_" + source + "_seed" + std::to_string(seed) + ".svg";
+    char title[256];
+    std::snprintf(title, sizeof title,
+                  "quadnav track: %s, pose source %s, seed %ld: cross-track RMSE %.3f m, max %.3f m",
+                  route_name.c_str(), source.c_str(), seed, res.cross_track.rmse(),
+                  res.cross_track.max_abs);
+    if (!write_svg(plot_path, *r, ticks, title)) {
+      std::fprintf(stderr, "error: cannot write %s\n", plot_path.c_str());
+      return 1;
+    }
+  }
+  const double laps = res.progress / r->length();
+  if (a.flag("json")) {
+    std::printf(
+        "{\"route\": \"%s\", \"pose_source\": \"%s\", \"seed\": %ld, \"seconds\": %.3f, "
+        "\"rate_hz\": %.1f, \"cross_track\": {\"rmse\": %.6f, \"max\": %.6f}, "
+        "\"heading_error\": {\"rmse\": %.6f, \"max\": %.6f}, "
+        "\"estimate_error\": {\"rmse\": %.6f, \"max\": %.6f}, \"progress\": %.3f, "
+        "\"laps\": %.3f, \"visual_poses\": %zu, \"ticks_without_estimate\": %zu, "
+        "\"plant\": \"planar_walker\", \"localiser\": \"%s\"%s%s%s}\n",
+        route_name.c_str(), source.c_str(), seed, seconds, cfg.rate_hz, res.cross_track.rmse(),
+        res.cross_track.max_abs, res.heading.rmse(), res.heading.max_abs,
+        res.estimate_error.rmse(), res.estimate_error.max_abs, res.progress, laps,
+        res.visual_received, res.ticks_without_estimate, localiser,
+        plot_path.empty() ? "" : ", \"plot\": \"", plot_path.c_str(),
+        plot_path.empty() ? "" : "\"");
+  } else {
+    std::printf("route %s (%.1f m%s), pose source %s, seed %ld, %.0f s at %.0f Hz\n",
+                route_name.c_str(), r->length(), r->closed() ? " loop" : "", source.c_str(), seed,
+                seconds, cfg.rate_hz);
+    std::printf("  localiser        %s\n", localiser);
+    std::printf("  cross-track      RMSE %.4f m   max %.4f m\n", res.cross_track.rmse(),
+                res.cross_track.max_abs);
+    std::printf("  heading error    RMSE %.4f rad max %.4f rad (corners included)\n",
+                res.heading.rmse(), res.heading.max_abs);
+    std::printf("  estimate error   RMSE %.4f m   max %.4f m\n", res.estimate_error.rmse(),
+                res.estimate_error.max_abs);
+    std::printf("  progress         %.2f m (%.2f laps), %zu visual poses\n", res.progress, laps,
+                res.visual_received);
+    if (!plot_path.empty()) std::printf("  plot             %s\n", plot_path.c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+QUADNAV_COMMAND("track", "closed-loop path tracking on the simulated patrol (vision vs fused pose)",
+                run_track);
