@@ -34,6 +34,24 @@ cv::Mat euroc_frame(int i, const char* cam = "cam0") {
 }  // namespace
 
 TEST_SUITE("features.orb") {
+  TEST_CASE_TEMPLATE_DEFINE("patch moments: backends equal scalar", B, moment_backends) {
+    quadnav_test::guarded_image img(97, 71);
+    img.fill_random(11);
+    int umax[17];
+    features::detail::circular_patch(15, umax);
+    const features::detail::moment_weights w(umax);
+    for (int y = 16; y < 71 - 16; y += 3)
+      for (int x = 16; x < 97 - 17; x += 5) {
+        int a10 = 0, a01 = 0, b10 = 0, b01 = 0;
+        const std::uint8_t* c = img.cview().row(y) + x;
+        features::detail::patch_moments(c, img.cview().stride(), umax, 15, a10, a01);
+        features::detail::patch_moments_simd<B>(c, img.cview().stride(), w, umax, b10, b01);
+        CHECK(a10 == b10);
+        CHECK(a01 == b01);
+      }
+  }
+  TEST_CASE_TEMPLATE_APPLY(moment_backends, simd::all_backends);
+
   TEST_CASE("angle: equal to cv::fastAtan2 of the moments and within 0.3 deg of a double reference") {
     cv::Mat im = euroc_frame(0);
     REQUIRE(!im.empty());

@@ -110,9 +110,8 @@ class orb_extractor {
   using enhancement_type = Enhancement;
   using backend = typename PyramidKernel::backend;
 
-  explicit orb_extractor(const orb_params& p = {}, Enhancement e = {}) : params_(p), enhance_(e) {
-    detail::circular_patch(detail::orb_half_patch, umax_);
-  }
+  explicit orb_extractor(const orb_params& p = {}, Enhancement e = {})
+      : params_(p), enhance_(e), weights_(make_umax(umax_)) {}
 
   /// Checks the parameters and allocates for `width` x `height` frames. Allocates.
   status prepare(int width, int height) {
@@ -209,7 +208,7 @@ class orb_extractor {
           if (mask(mx, my) == 0) continue;
         }
         int m10 = 0, m01 = 0;
-        detail::patch_moments(lv.row(c.y) + c.x, lv.stride(), umax_, detail::orb_half_patch, m10, m01);
+        detail::patch_moments_simd<backend>(lv.row(c.y) + c.x, lv.stride(), weights_, umax_, m10, m01);
         orb_keypoint& kp = keypoints[count++];
         kp.x = x0;
         kp.y = y0;
@@ -291,6 +290,11 @@ class orb_extractor {
   struct xy {
     int x, y;
   };
+
+  static const int* make_umax(int* umax) noexcept {
+    detail::circular_patch(detail::orb_half_patch, umax);
+    return umax;
+  }
 
   static double ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
     return std::chrono::duration<double, std::milli>(b - a).count();
@@ -437,7 +441,8 @@ class orb_extractor {
   int width_ = 0, height_ = 0;
   int budget_[16] = {};
   std::size_t max_keypoints_ = 0;
-  int umax_[detail::orb_half_patch + 2] = {};
+  int umax_[detail::orb_half_patch + 2];
+  detail::moment_weights weights_;
   std::vector<std::uint8_t> scores_buf_, blur_buf_;
   gray8_view scores_, blurred_;
   std::vector<detail::candidate> candidates_;

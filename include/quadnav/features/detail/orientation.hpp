@@ -8,7 +8,17 @@
 #include <cstdint>
 #include <cstdlib>
 
+#include <type_traits>
+
 #include "quadnav/features/detail/fp_barrier.hpp"
+#include "quadnav/simd/backend.hpp"
+
+#if QUADNAV_HAS_SSE || QUADNAV_HAS_AVX2
+#include <immintrin.h>
+#endif
+#if QUADNAV_HAS_NEON
+#include <arm_neon.h>
+#endif
 
 namespace quadnav::features::detail {
 
@@ -46,6 +56,108 @@ inline void patch_moments(const std::uint8_t* center, std::ptrdiff_t stride, con
   }
   m10 = a;
   m01 = b;
+}
+
+/// Per-row weights of the patch moments for SIMD: for row v (0..30 = -15..15) and column
+/// u = -15..16, `wu = u` and `wv = v` inside the circle, 0 outside (and 0 for u = 16).
+struct moment_weights {
+  alignas(32) std::int8_t wu[31][32];
+  alignas(32) std::int8_t wv[31][32];
+  alignas(32) std::int16_t wu16[31][32];
+  alignas(32) std::int16_t wv16[31][32];
+  explicit moment_weights(const int* umax) noexcept {
+    for (int r = 0; r < 31; ++r) {
+      const int v = r - 15;
+      const int d = umax[v < 0 ? -v : v];
+      for (int c = 0; c < 32; ++c) {
+        const int u = c - 15;
+        const bool in = u >= -d && u <= d;
+        wu[r][c] = static_cast<std::int8_t>(in ? u : 0);
+        wv[r][c] = static_cast<std::int8_t>(in ? v : 0);
+        wu16[r][c] = wu[r][c];
+        wv16[r][c] = wv[r][c];
+      }
+    }
+  }
+};
+
+/// patch_moments with backend `Backend` (radius 15 only); equal to the scalar sums. Reads the 32
+/// bytes [x - 15, x + 17) of each of the 31 rows.
+template <class Backend>
+inline void patch_moments_simd(const std::uint8_t* center, std::ptrdiff_t stride,
+                               const moment_weights& w, const int* umax, int& m10,
+                               int& m01) noexcept {
+#if QUADNAV_HAS_AVX2 && QUADNAV_HAS_SSE
+  if constexpr (std::is_same_v<Backend, simd::avx2_t>) {
+    const __m256i ones = _mm256_set1_epi16(1);
+    __m256i a10 = _mm256_setzero_si256(), a01 = _mm256_setzero_si256();
+    const std::uint8_t* p = center - 15 * stride - 15;
+    for (int r = 0; r < 31; ++r, p += stride) {
+      const __m256i px = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p));
+      const __m256i su = _mm256_maddubs_epi16(px, _mm256_load_si256(reinterpret_cast<const __m256i*>(w.wu[r])));
+      const __m256i sv = _mm256_maddubs_epi16(px, _mm256_load_si256(reinterpret_cast<const __m256i*>(w.wv[r])));
+      a10 = _mm256_add_epi32(a10, _mm256_madd_epi16(su, ones));
+      a01 = _mm256_add_epi32(a01, _mm256_madd_epi16(sv, ones));
+    }
+    auto hsum = [](__m256i v) {
+      __m128i s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+      s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0x4E));
+      s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0xB1));
+      return _mm_cvtsi128_si32(s);
+    };
+    m10 = hsum(a10);
+    m01 = hsum(a01);
+    return;
+  }
+#endif
+#if QUADNAV_HAS_SSE
+  if constexpr (std::is_same_v<Backend, simd::sse_t>) {
+    const __m128i ones = _mm_set1_epi16(1);
+    __m128i a10 = _mm_setzero_si128(), a01 = _mm_setzero_si128();
+    const std::uint8_t* p = center - 15 * stride - 15;
+    for (int r = 0; r < 31; ++r, p += stride) {
+      for (int h = 0; h < 2; ++h) {
+        const __m128i px = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p + 16 * h));
+        const __m128i su = _mm_maddubs_epi16(px, _mm_load_si128(reinterpret_cast<const __m128i*>(w.wu[r] + 16 * h)));
+        const __m128i sv = _mm_maddubs_epi16(px, _mm_load_si128(reinterpret_cast<const __m128i*>(w.wv[r] + 16 * h)));
+        a10 = _mm_add_epi32(a10, _mm_madd_epi16(su, ones));
+        a01 = _mm_add_epi32(a01, _mm_madd_epi16(sv, ones));
+      }
+    }
+    auto hsum = [](__m128i s) {
+      s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0x4E));
+      s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0xB1));
+      return _mm_cvtsi128_si32(s);
+    };
+    m10 = hsum(a10);
+    m01 = hsum(a01);
+    return;
+  }
+#endif
+#if QUADNAV_HAS_NEON
+  if constexpr (std::is_same_v<Backend, simd::neon_t>) {
+    int32x4_t a10 = vdupq_n_s32(0), a01 = vdupq_n_s32(0);
+    const std::uint8_t* p = center - 15 * stride - 15;
+    for (int r = 0; r < 31; ++r, p += stride) {
+      for (int h = 0; h < 2; ++h) {
+        const uint8x16_t px = vld1q_u8(p + 16 * h);
+        const int16x8_t lo = vreinterpretq_s16_u16(vmovl_u8(vget_low_u8(px)));
+        const int16x8_t hi = vreinterpretq_s16_u16(vmovl_u8(vget_high_u8(px)));
+        const int16x8_t u0 = vld1q_s16(w.wu16[r] + 16 * h), u1 = vld1q_s16(w.wu16[r] + 16 * h + 8);
+        const int16x8_t v0 = vld1q_s16(w.wv16[r] + 16 * h), v1 = vld1q_s16(w.wv16[r] + 16 * h + 8);
+        // |pixel * weight| <= 3825 and two of them fit int16: multiply in 16 bits, widen pairs.
+        a10 = vpadalq_s16(a10, vmulq_s16(lo, u0));
+        a10 = vpadalq_s16(a10, vmulq_s16(hi, u1));
+        a01 = vpadalq_s16(a01, vmulq_s16(lo, v0));
+        a01 = vpadalq_s16(a01, vmulq_s16(hi, v1));
+      }
+    }
+    m10 = vaddvq_s32(a10);
+    m01 = vaddvq_s32(a01);
+    return;
+  }
+#endif
+  patch_moments(center, stride, umax, 15, m10, m01);
 }
 
 /// OpenCV's `cv::fastAtan2` (degrees in [0, 360), about 0.3 degree accuracy), written out so that
