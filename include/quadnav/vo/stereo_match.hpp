@@ -276,7 +276,34 @@ class stereo_matcher {
     return status::success();
   }
 
-  /// SAD refinement on the left keypoint's level; see step 3 of the file comment.
+  /// Scores of the (2w+1)^2 patch at shifts -r..r: ORB-SLAM's centre-subtracted SAD and the
+  /// zero-mean SSD. `W` > 0 fixes the half-width at compile time (else `w_runtime`).
+  template <int W>
+  static void patch_scores(const_gray8_view L, const_gray8_view R, int ul, int vl, int ur0, int r,
+                           int* sad, double* zssd, int w_runtime = W) noexcept {
+    const int w = W > 0 ? W : w_runtime;
+    const int side = 2 * w + 1;
+    const double n = static_cast<double>(side * side);
+    const int cl = L(ul, vl);
+    for (int s = -r; s <= r; ++s) {
+      const int c0 = cl - R(ur0 + s, vl);
+      int acc = 0, se = 0, se2 = 0;
+      for (int y = -w; y <= w; ++y) {
+        const std::uint8_t* pl = L.row(vl + y) + ul - w;
+        const std::uint8_t* pr = R.row(vl + y) + ur0 + s - w;
+        for (int x = 0; x < side; ++x) {
+          const int e = pl[x] - pr[x];
+          acc += std::abs(e - c0);
+          se += e;
+          se2 += e * e;
+        }
+      }
+      sad[s + r] = acc;
+      zssd[s + r] = static_cast<double>(se2) - static_cast<double>(se) * static_cast<double>(se) / n;
+    }
+  }
+
+  /// Sub-pixel refinement on the left keypoint's level; see step 3 of the file comment.
   bool refine(const features::orb_keypoint& kl, const features::orb_keypoint& kr,
               const pyramid_ref& lp, const pyramid_ref& rp, float& u_right,
               int& best_sad) const noexcept {
@@ -290,30 +317,17 @@ class stereo_matcher {
     if (vl - w < 0 || vl + w >= L.height() || vl + w >= R.height()) return false;
     if (ul - w < 0 || ul + w >= L.width()) return false;
     if (ur0 - r - w < 0 || ur0 + r + w >= R.width()) return false;
-    const int cl = L(ul, vl);
     if (r > 32) return false;
     int sad[2 * 32 + 1];
     double zssd[2 * 32 + 1];
-    const double n = static_cast<double>((2 * w + 1) * (2 * w + 1));
-    int best = -1;
-    for (int s = -r; s <= r; ++s) {
-      const int cr = R(ur0 + s, vl);
-      int acc = 0;
-      long long se = 0, se2 = 0;
-      for (int y = -w; y <= w; ++y) {
-        const std::uint8_t* pl = L.row(vl + y) + ul - w;
-        const std::uint8_t* pr = R.row(vl + y) + ur0 + s - w;
-        for (int x = 0; x <= 2 * w; ++x) {
-          acc += std::abs((pl[x] - cl) - (pr[x] - cr));
-          const int e = pl[x] - pr[x];
-          se += e;
-          se2 += e * e;
-        }
-      }
-      sad[s + r] = acc;
-      zssd[s + r] = static_cast<double>(se2) - static_cast<double>(se) * static_cast<double>(se) / n;
-      if (best < 0 || zssd[s + r] < zssd[best]) best = s + r;
+    if (w == 5) {
+      patch_scores<5>(L, R, ul, vl, ur0, r, sad, zssd);  // the default: a fixed-size inner loop
+    } else {
+      patch_scores<0>(L, R, ul, vl, ur0, r, sad, zssd, w);
     }
+    int best = 0;
+    for (int k = 1; k <= 2 * r; ++k)
+      if (zssd[k] < zssd[best]) best = k;
     if (best == 0 || best == 2 * r) return false;
     const double d1 = zssd[best - 1], d2 = zssd[best], d3 = zssd[best + 1];
     const double den = 2.0 * (d1 + d3 - 2.0 * d2);

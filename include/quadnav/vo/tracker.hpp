@@ -16,7 +16,7 @@
 ///     also gives the 6x6 covariance of the camera pose. Without a RANSAC consensus, the
 ///     refinement starts from the prediction.
 ///  4. Keyframes (local_map.hpp): a new one when the inliers fall under `keyframe_inlier_ratio`
-///     of the reference keyframe's points, or the camera moved more than `keyframe_distance` /
+///     of the inliers of the frame that made the newest keyframe, or the camera moved more than `keyframe_distance` /
 ///     `keyframe_angle_deg` from it, or (with fewer than `keyframe_min_inliers`) to keep tracking.
 ///  5. Loss: fewer than `min_inliers` inliers. While lost, each frame is matched with the wide
 ///     radius around the last good pose (the motion model is reset to rest); success is a
@@ -55,7 +55,7 @@ struct tracker_params {
   std::size_t max_features = 2000;    ///< frame features accepted per call
   std::size_t max_keyframes = 6;
   std::size_t max_points_per_keyframe = 800;
-  double max_depth_baselines = 80.0;  ///< map points up to this many baselines deep
+  double max_depth_baselines = 40.0;  ///< map points up to this many baselines deep (ORB-SLAM's "close")
   std::size_t min_init_features = 40; ///< stereo features needed to (re)initialise
   std::size_t min_inliers = 20;       ///< fewer after refinement: tracking is lost
   std::size_t min_matches = 30;       ///< fewer guided matches: retry with the wide radius
@@ -238,6 +238,7 @@ class stereo_tracker {
         auto ins = map_.insert(cam_, cam_T_world, feats, timestamp, frame_,
                                p_.max_depth_baselines * cam_.baseline);
         r.keyframe_inserted = ins.has_value();
+        if (r.keyframe_inserted) ref_inliers_ = best.inliers;
       }
     } else {
       // Lost: keep the last good pose (or follow the caller's prediction).
@@ -281,6 +282,7 @@ class stereo_tracker {
     auto ins = map_.insert(cam_, cam_T_world, feats, timestamp, frame_,
                            p_.max_depth_baselines * cam_.baseline);
     if (!ins) return false;
+    ref_inliers_ = map_.slot(*ins).count;
     last_cam_T_world_ = cam_T_world;
     velocity_ = Eigen::Isometry3d::Identity();
     have_prev_ = false;
@@ -297,8 +299,8 @@ class stereo_tracker {
     const double angle = so3_log(rel.linear()).norm() * 180.0 / 3.14159265358979323846;
     if (rel.translation().norm() > p_.keyframe_distance || angle > p_.keyframe_angle_deg) return true;
     if (inliers < p_.keyframe_min_inliers) return true;
-    return static_cast<double>(kf_matches_[ref]) <
-           p_.keyframe_inlier_ratio * static_cast<double>(k.count);
+    return static_cast<double>(inliers) <
+           p_.keyframe_inlier_ratio * static_cast<double>(ref_inliers_);
   }
 
   /// Buckets the features into the grid (counting sort; no allocation).
@@ -351,10 +353,10 @@ class stereo_tracker {
               const std::uint32_t j = cell_items_[k];
               const stereo_feature& f = feats[j];
               if (std::abs(f.octave - mp.octave) > 1) continue;
-              const double du = f.u - u, dv = f.v - v;
+              const double du = static_cast<double>(f.u) - u, dv = static_cast<double>(f.v) - v;
               if (du * du + dv * dv > radius * radius) continue;
               // A stereo feature must agree on the disparity too (within the radius).
-              if (f.has_depth() && std::abs((f.u - f.ur) - (u - ur)) > radius) continue;
+              if (f.has_depth() && std::abs(static_cast<double>(f.u - f.ur) - (u - ur)) > radius) continue;
               const int h = hamming256(mp.desc, f.desc);
               if (h < best) {
                 best = h;
@@ -437,6 +439,7 @@ class stereo_tracker {
   std::vector<std::size_t> kf_matches_;
   int gw_ = 0, gh_ = 0;
   std::size_t ncorr_ = 0;
+  std::size_t ref_inliers_ = 0;  ///< inliers of the frame that made the newest keyframe
   tracking_state state_ = tracking_state::not_initialized;
   Eigen::Isometry3d last_cam_T_world_ = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d velocity_ = Eigen::Isometry3d::Identity();
