@@ -47,6 +47,18 @@ inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
       b[k] = _mm256_subs_epu8(r, v);
       d[k] = _mm256_subs_epu8(v, r);
     }
+    // Second rejection: a 9-arc holds k or k + 8 for every k, so each of the 8 opposite pairs
+    // needs a pixel beyond the threshold.
+    __m256i pb = vmax(b[0], b[8]), pd = vmax(d[0], d[8]);
+    for (int k = 1; k < 8; ++k) {
+      pb = vmin(pb, vmax(b[k], b[k + 8]));
+      pd = vmin(pd, vmax(d[k], d[k + 8]));
+    }
+    const __m256i ok2 = _mm256_or_si256(_mm256_subs_epu8(pb, t), _mm256_subs_epu8(pd, t));
+    if (_mm256_testz_si256(ok2, ok2)) {
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + x), _mm256_setzero_si256());
+      return;
+    }
     const __m256i best = vmax(fast_best_arc(b, vmin, vmax), fast_best_arc(d, vmin, vmax));
     const __m256i is_corner = _mm256_xor_si256(
         _mm256_cmpeq_epi8(_mm256_subs_epu8(best, t), _mm256_setzero_si256()),

@@ -124,6 +124,17 @@ class quadtree {
   // Splits node i in four (ORB-SLAM's ceil halves); the first non-empty child replaces it, the
   // others are appended. Returns false when the node pool is full.
   bool split(const candidate* c, int minx, int miny, std::size_t i, std::size_t cap) noexcept {
+    // A split that leaves all keys in one child is repeated on that child (up to 32 times), so
+    // each call separates keys when it can; this saves whole rounds of re-sorting.
+    for (int repeat = 0; repeat < 32; ++repeat) {
+      const std::size_t before = nodes_.size();
+      if (!split_once(c, minx, miny, i, cap)) return false;
+      if (nodes_.size() != before || nodes_[i].end - nodes_[i].begin <= 1) break;
+    }
+    return true;
+  }
+
+  bool split_once(const candidate* c, int minx, int miny, std::size_t i, std::size_t cap) noexcept {
     const node nd = nodes_[i];
     const int hx = std::max(1, (nd.bx - nd.ux + 1) / 2);  // ceil((bx - ux) / 2)
     const int hy = std::max(1, (nd.by - nd.uy + 1) / 2);
