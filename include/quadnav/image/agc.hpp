@@ -14,7 +14,7 @@
 /// How each ambiguity of the paper was resolved, and the measurements behind the defaults, are
 /// in docs/agc.md.
 ///
-/// Every policy object holds its histogram, scratch and LUT inline (about 5.5 KiB): `apply`
+/// Every policy object holds its histogram, scratch and LUT inline (about 9.5 KiB): `apply`
 /// never allocates. `in` and `out` may be the same pixels (in place). On an error nothing is
 /// written and the report of the previous frame is kept.
 #pragma once

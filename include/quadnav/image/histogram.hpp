@@ -2,7 +2,7 @@
 /// 256-bin histograms of 8-bit images, full or row-subsampled, and the statistics the adaptive
 /// gamma corrections need (mean, standard deviation; paper section 2.2, eqs. 1, 2 and 7).
 ///
-/// Every backend runs the same kernel (detail/histogram_scalar.hpp: four interleaved
+/// Every backend runs the same kernel (detail/histogram_scalar.hpp: eight interleaved
 /// sub-histograms, 8 bytes per load). x86 SSE/AVX2 and NEON have no scatter-increment, and
 /// vector histogram schemes do not beat the interleaved scalar one for 256 bins; the `Backend`
 /// parameter keeps the API uniform with the LUT kernels and leaves room for one.
@@ -46,7 +46,7 @@ struct histogram256 {
   }
 };
 
-/// Scratch for compute_histogram: 4 KiB, so callers on small stacks can keep it in an object.
+/// Scratch for compute_histogram: 8 KiB, so callers on small stacks can keep it in an object.
 using histogram_scratch = detail::histogram_accumulator;
 
 /// Histogram of `in`, counting every `row_step`-th row starting at row 0 (1 = every row; every
@@ -74,7 +74,7 @@ inline status compute_histogram(const_gray8_view in, histogram256& h, histogram_
   return status::success();
 }
 
-/// Convenience overload with scratch on the stack (4 KiB).
+/// Convenience overload with scratch on the stack (8 KiB).
 template <class Backend = simd::best_backend>
 inline status compute_histogram(const_gray8_view in, histogram256& h, int row_step = 1) noexcept {
   histogram_scratch scratch;
