@@ -6,7 +6,10 @@
 // CV_16SC2 maps (single-threaded, cv::setNumThreads(1)). The `ratio_*` benchmarks time the
 // candidate and a baseline alternately inside one benchmark and report `ratio` = candidate
 // time / baseline time (below 1 = candidate faster). Also: projection and unprojection of the
-// radtan and equidistant models, float and double.
+// radtan and equidistant models, float and double. Stereo matching of 1000 ORB features per
+// image of the first rectified EuRoC pair (vo::stereo_matcher, with sub-pixel refinement and
+// triangulation) against a naive matcher that scans every right keypoint with the same gates
+// but does no refinement, and against cv::BFMatcher (all pairs, cross-checked).
 #include <benchmark/benchmark.h>
 
 #include <opencv2/core.hpp>
@@ -22,7 +25,9 @@
 
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/camera/rectify.hpp"
+#include "quadnav/features/orb.hpp"
 #include "quadnav/image/remap.hpp"
+#include "quadnav/vo/stereo_match.hpp"
 
 namespace qc = quadnav::camera;
 namespace qi = quadnav::image;
@@ -243,8 +248,109 @@ void bm_unproject(benchmark::State& st) {
   st.SetItemsProcessed(static_cast<std::int64_t>(st.iterations()) * 1024);
 }
 
+struct stereo_fixture {
+  cv::Mat left, right;
+  quadnav::features::orb_extractor<> orb_l, orb_r;
+  std::vector<quadnav::features::orb_keypoint> kl, kr;
+  std::vector<quadnav::features::orb_descriptor> dl, dr;
+  std::size_t nl = 0, nr = 0;
+  quadnav::vo::stereo_rig rig;
+  cv::Mat cv_dl, cv_dr;
+};
+
+stereo_fixture& get_stereo() {
+  static stereo_fixture* f = [] {
+    auto* x = new stereo_fixture();
+    auto calib = qc::read_euroc_stereo(k_mav0);
+    auto rect = qc::stereo_rectify(*calib);
+    auto t0 = qc::make_rectify_table(*rect, calib->cam0, 0);
+    auto t1 = qc::make_rectify_table(*rect, calib->cam1, 1);
+    const cv::Mat l = cv::imread(k_mav0 + "/cam0/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
+    const cv::Mat r = cv::imread(k_mav0 + "/cam1/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
+    x->left = cv::Mat(rect->height, rect->width, CV_8UC1);
+    x->right = cv::Mat(rect->height, rect->width, CV_8UC1);
+    (void)qi::remap(*t0, cview(l), view(x->left));
+    (void)qi::remap(*t1, cview(r), view(x->right));
+    const std::size_t cap = quadnav::features::orb_extractor<>::max_keypoints_for({});
+    x->kl.resize(cap);
+    x->kr.resize(cap);
+    x->dl.resize(cap);
+    x->dr.resize(cap);
+    x->nl = x->orb_l.extract(cview(x->left), x->kl, x->dl).value_or(0);
+    x->nr = x->orb_r.extract(cview(x->right), x->kr, x->dr).value_or(0);
+    x->rig = quadnav::vo::stereo_rig{static_cast<float>(rect->f), static_cast<float>(rect->cx),
+                                     static_cast<float>(rect->cy),
+                                     static_cast<float>(rect->baseline)};
+    x->cv_dl = cv::Mat(static_cast<int>(x->nl), 32, CV_8UC1, x->dl.data());
+    x->cv_dr = cv::Mat(static_cast<int>(x->nr), 32, CV_8UC1, x->dr.data());
+    return x;
+  }();
+  return *f;
+}
+
+void run_matcher(stereo_fixture& f, quadnav::vo::stereo_matcher& m,
+                 std::vector<quadnav::vo::stereo_match>& out) {
+  using quadnav::span;
+  auto n = m.match(f.rig, span<const quadnav::features::orb_keypoint>(f.kl.data(), f.nl),
+                   span<const quadnav::features::orb_descriptor>(f.dl.data(), f.nl),
+                   span<const quadnav::features::orb_keypoint>(f.kr.data(), f.nr),
+                   span<const quadnav::features::orb_descriptor>(f.dr.data(), f.nr),
+                   quadnav::vo::pyramid_ref::of(f.orb_l), quadnav::vo::pyramid_ref::of(f.orb_r),
+                   span<quadnav::vo::stereo_match>(out.data(), out.size()));
+  benchmark::DoNotOptimize(n);
+}
+
+/// The naive baseline: every right keypoint for every left one, same gates, no refinement.
+int naive_stereo(const stereo_fixture& f) {
+  int found = 0;
+  for (std::size_t i = 0; i < f.nl; ++i) {
+    int best = 76;
+    for (std::size_t j = 0; j < f.nr; ++j) {
+      const auto& a = f.kl[i];
+      const auto& b = f.kr[j];
+      if (b.octave < a.octave - 1 || b.octave > a.octave + 1) continue;
+      if (std::abs(b.y - a.y) > 2.0f * f.orb_r.scale(b.octave)) continue;
+      const float d = a.x - b.x;
+      if (d < 0.0f || d > f.rig.f) continue;
+      best = std::min(best, quadnav::vo::hamming(f.dl[i], f.dr[j]));
+    }
+    found += best <= 75 ? 1 : 0;
+  }
+  return found;
+}
+
+void bm_stereo_match(benchmark::State& st) {
+  stereo_fixture& f = get_stereo();
+  quadnav::vo::stereo_matcher m(f.kl.size());
+  std::vector<quadnav::vo::stereo_match> out(f.kl.size());
+  for (auto _ : st) run_matcher(f, m, out);
+  std::size_t valid = 0;
+  for (std::size_t i = 0; i < f.nl; ++i) valid += out[i].valid() ? 1u : 0u;
+  st.counters["left"] = static_cast<double>(f.nl);
+  st.counters["matched"] = static_cast<double>(valid);
+}
+
+void bm_ratio_stereo_vs_naive(benchmark::State& st) {
+  stereo_fixture& f = get_stereo();
+  quadnav::vo::stereo_matcher m(f.kl.size());
+  std::vector<quadnav::vo::stereo_match> out(f.kl.size());
+  paired(st, [&] { run_matcher(f, m, out); }, [&] { benchmark::DoNotOptimize(naive_stereo(f)); });
+}
+
+void bm_ratio_stereo_vs_bfmatcher(benchmark::State& st) {
+  stereo_fixture& f = get_stereo();
+  quadnav::vo::stereo_matcher m(f.kl.size());
+  std::vector<quadnav::vo::stereo_match> out(f.kl.size());
+  cv::BFMatcher bf(cv::NORM_HAMMING, true);
+  std::vector<cv::DMatch> dm;
+  paired(st, [&] { run_matcher(f, m, out); }, [&] { bf.match(f.cv_dl, f.cv_dr, dm); });
+}
+
 }  // namespace
 
+BENCHMARK(bm_stereo_match)->Unit(benchmark::kMicrosecond);
+BENCHMARK(bm_ratio_stereo_vs_naive)->Unit(benchmark::kMicrosecond);
+BENCHMARK(bm_ratio_stereo_vs_bfmatcher)->Unit(benchmark::kMicrosecond);
 BENCHMARK(bm_remap_naive_float)->Unit(benchmark::kMicrosecond);
 BENCHMARK(bm_remap_opencv)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(bm_remap, qs::scalar_t)->Unit(benchmark::kMicrosecond);

@@ -57,8 +57,8 @@ struct stereo_match_params {
   float min_disparity = 0.0f;      ///< pixels
   float max_disparity = -1.0f;     ///< pixels; < 0: f (depths down to one baseline, ORB-SLAM)
   int max_descriptor_distance = 75;  ///< Hamming, (TH_HIGH + TH_LOW) / 2 of ORB-SLAM
-  int patch_half = 5;              ///< 11x11 SAD patch
-  int search_radius = 5;           ///< +-5 pixel SAD search on the level
+  int patch_half = 5;              ///< 11x11 patch (1..15)
+  int search_radius = 5;           ///< +-5 pixel search on the level (1..32)
   float sad_outlier_factor = 2.1f;   ///< 1.5 * 1.4 in ORB-SLAM
   float pixel_sigma = 1.0f;        ///< keypoint position sigma on level 0, pixels
 };
@@ -247,7 +247,8 @@ class stereo_matcher {
         out.size() < left.size()) {
       return status(errc::bad_size, "stereo_matcher: descriptor or output spans too short");
     }
-    if (params_.patch_half < 1 || params_.search_radius < 1 || !(params_.band >= 0.0f) ||
+    if (params_.patch_half < 1 || params_.patch_half > 15 || params_.search_radius < 1 ||
+        params_.search_radius > 32 || !(params_.band >= 0.0f) ||
         !(params_.pixel_sigma > 0.0f) || !(params_.sad_outlier_factor > 0.0f)) {
       return status(errc::invalid_argument, "stereo_matcher: bad parameters");
     }
@@ -317,7 +318,6 @@ class stereo_matcher {
     if (vl - w < 0 || vl + w >= L.height() || vl + w >= R.height()) return false;
     if (ul - w < 0 || ul + w >= L.width()) return false;
     if (ur0 - r - w < 0 || ur0 + r + w >= R.width()) return false;
-    if (r > 32) return false;
     int sad[2 * 32 + 1];
     double zssd[2 * 32 + 1];
     if (w == 5) {
