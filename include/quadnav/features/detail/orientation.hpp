@@ -161,7 +161,8 @@ inline void patch_moments_simd(const std::uint8_t* center, std::ptrdiff_t stride
 }
 
 /// OpenCV's `cv::fastAtan2` (degrees in [0, 360), about 0.3 degree accuracy), written out so that
-/// angles equal OpenCV's and ORB-SLAM's bit for bit (the products are not fused).
+/// angles equal OpenCV's and ORB-SLAM's bit for bit: products not fused on x86 (OpenCV's baseline
+/// build), fused on AArch64 (as GCC compiles OpenCV there); both checked against cv::fastAtan2.
 inline float fast_atan2_deg(float y, float x) noexcept {
   constexpr float k = static_cast<float>(180.0 / 3.14159265358979323846);
   const float p1 = 0.9997878412794807f * k, p3 = -0.3258083974640975f * k,
@@ -172,6 +173,13 @@ inline float fast_atan2_deg(float y, float x) noexcept {
   float c = flat ? ay / (ax + eps) : ax / (ay + eps);
   float c2 = c * c;
   QUADNAV_FP_BARRIER(c2);
+#if defined(__aarch64__)
+  // OpenCV's AArch64 build fuses the polynomial's multiply-adds (GCC contracts by default there),
+  // so the same fused operations reproduce its fastAtan2 bit for bit.
+  float t = std::fma(p7, c2, p5);
+  t = std::fma(t, c2, p3);
+  t = std::fma(t, c2, p1);
+#else
   float t = p7 * c2;
   QUADNAV_FP_BARRIER(t);
   t = t + p5;
@@ -181,9 +189,14 @@ inline float fast_atan2_deg(float y, float x) noexcept {
   t = t * c2;
   QUADNAV_FP_BARRIER(t);
   t = t + p1;
+#endif
+#if defined(__aarch64__)
+  float a = flat ? t * c : std::fma(-t, c, 90.f);
+#else
   float a = t * c;
   QUADNAV_FP_BARRIER(a);
   if (!flat) a = 90.f - a;
+#endif
   if (x < 0) a = 180.f - a;
   if (y < 0) a = 360.f - a;
   return a;
