@@ -37,7 +37,8 @@ const char* const k_usage =
     "  DIR/mav0/imu0/data.csv, sensor.yaml      eq. 13 IMU of the same trajectory\n"
     "  DIR/mav0/state_groundtruth_estimate0/data.csv   body (= IMU) poses, v, true biases\n"
     "  DIR/mav0/body.yaml, DIR/groundtruth_tum.txt (body poses at the IMU rate, TUM)\n"
-    "  DIR/render_frames.csv   per frame: t_ns, light, exposure [s], collected fraction, night\n\n"
+    "  DIR/render_frames.csv   per frame: t_ns, light, exposure [s], collected fraction, night\n"
+    "Time stamps are the simulation time + 1 s (EuRoC readers need positive stamps).\n\n"
     "  --seconds T     duration (default 10)\n"
     "  --seed S        seed of the scene dressing, IMU noise and sensor noise (default 1)\n"
     "  --night         dark stretches: light levels 0.12, 0.05, 0.03, 0.08 on the four sides\n"
@@ -202,8 +203,16 @@ int run_render(int argc, char** argv) {
   }
   const double period = 1.0 / rate;
   const long frames = static_cast<long>(std::floor((seconds - 0.5 * ex.max_exposure) / period));
-  std::vector<std::int64_t> stamps;
-  for (long k = 1; k <= frames; ++k) stamps.push_back(std::llround(static_cast<double>(k) * period * 1e9));
+  // file stamps are simulation time + 1 s: EuRoC readers take positive nanoseconds only, and the
+  // simulation starts at t = 0
+  const std::int64_t t0_ns = 1000000000;
+  std::vector<std::int64_t> sim_ns, stamps;
+  for (long k = 1; k <= frames; ++k) {
+    sim_ns.push_back(std::llround(static_cast<double>(k) * period * 1e9));
+    stamps.push_back(sim_ns.back() + t0_ns);
+  }
+  for (auto& smp : data->imu) smp.t_ns += t0_ns;
+  for (auto& p : data->ground_truth.poses) p.t += 1.0;
   bool ok = render::write_euroc_camera_yaml(mav + "/cam0/sensor.yaml", rig.cam0, "quadnav cam0").ok() &&
             render::write_euroc_camera_yaml(mav + "/cam1/sensor.yaml", rig.cam1, "quadnav cam1").ok() &&
             render::write_euroc_camera_csv(mav + "/cam0/data.csv", stamps).ok() &&
@@ -233,7 +242,7 @@ int run_render(int argc, char** argv) {
   const auto t_start = std::chrono::steady_clock::now();
   long night_frames = 0;
   for (std::size_t k = 0; k < stamps.size(); ++k) {
-    const double t = static_cast<double>(stamps[k]) * 1e-9;
+    const double t = static_cast<double>(sim_ns[k]) * 1e-9;
     const Eigen::Isometry3d wb = world_T_body(t);
     const control::route_projection pr =
         light_route->project(control::pose2d{wb.translation().x(), wb.translation().y(), 0.0});
