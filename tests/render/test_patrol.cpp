@@ -87,8 +87,9 @@ TEST_CASE("patrol frames: stereo disparity matches f b / Z of the ground-truth p
         // textured pixels on smooth depth only
         const double z = r0.depth_at(w_c0, x, y);
         bool smooth = std::isfinite(z);
-        for (int j = -3; j <= 3 && smooth; ++j)
-          for (int i = -5; i <= 5 && smooth; ++i)
+        // the hall is planar pieces: a 3x3 grid over the patch finds any depth edge in it
+        for (int j = -3; j <= 3 && smooth; j += 3)
+          for (int i = -5; i <= 5 && smooth; i += 5)
             smooth = std::abs(r0.depth_at(w_c0, x + i, y + j) - z) < 0.02 * z;
         if (!smooth) continue;
         double grad = 0.0;
