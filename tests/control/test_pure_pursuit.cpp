@@ -239,6 +239,22 @@ TEST_SUITE("control/pure_pursuit") {
     CHECK(std::hypot(log.poses.back().x, log.poses.back().y) < 0.1);
   }
 
+  TEST_CASE("a robot at the seam of a closed loop starts its first lap, not its second") {
+    pure_pursuit pp;
+    pure_pursuit_params prm;
+    prm.laps = 1;
+    REQUIRE(pp.set_params(prm).ok());
+    REQUIRE(pp.set_route(*square_route()).ok());
+    pose2d start;
+    start.y = 0.005;  // closer to the last side (x = 0) than to the first (y = 0)
+    CHECK(pp.current_route().project(start).s > 11.9);
+    const run_log log = run(pp, start, 50.0);
+    CHECK(std::fabs(log.reports[0].progress) < 0.01);
+    CHECK_FALSE(log.reports[0].goal_reached);
+    CHECK(log.reports.back().goal_reached);
+    CHECK(log.reports.back().progress == doctest::Approx(12.0).epsilon(0.01));
+  }
+
   TEST_CASE("turns in place when the route is behind, then follows it") {
     pure_pursuit pp;
     REQUIRE(pp.set_route(*square_route()).ok());

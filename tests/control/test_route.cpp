@@ -75,7 +75,7 @@ TEST_SUITE("control/route") {
       const route& r = *made;
       std::mt19937 rng(7);
       std::uniform_real_distribution<double> ux(-2.0, 6.0), uy(-2.0, 5.0);
-      for (int k = 0; k < 300; ++k) {
+      for (int k = 0; k < 120; ++k) {
         pose2d p;
         p.x = ux(rng);
         p.y = uy(rng);

@@ -133,7 +133,7 @@ struct closed_loop_result {
   error_stats cross_track;    ///< distance of the TRUE pose to the route (m)
   error_stats heading;        ///< true yaw minus the route heading at the closest point (rad)
   error_stats estimate_error; ///< planar position error of the estimate the tracker saw (m)
-  double progress = 0.0;      ///< route progress of the tracker at the end (m)
+  double progress = 0.0;      ///< route progress made by the tracker during the run (m)
   std::size_t ticks = 0;
   std::size_t ticks_without_estimate = 0;
   std::size_t visual_received = 0;  ///< valid visual poses handed to the localiser
@@ -187,6 +187,7 @@ status run_closed_loop(Plant& plant, Localiser& localiser, sim::visual_pose_mode
   detail::sample_forwarder<Localiser> sink{&localiser};
   result = closed_loop_result{};
   body_command u{};
+  double first_progress = std::numeric_limits<double>::quiet_NaN();
   for (std::size_t k = 0; k < ticks; ++k) {
     const double t = plant.time();
     const metrics::stamped_pose truth = plant.truth();
@@ -211,6 +212,7 @@ status run_closed_loop(Plant& plant, Localiser& localiser, sim::visual_pose_mode
       body_command next;
       if (tracker.step(tick.estimate, dt, next).ok()) {
         u = next;
+        if (std::isnan(first_progress)) first_progress = tracker.report().progress;
       } else {
         ++result.tracker_refusals;  // keep the previous command for one period
       }
@@ -235,7 +237,8 @@ status run_closed_loop(Plant& plant, Localiser& localiser, sim::visual_pose_mode
     // 4. Walk one period.
     QUADNAV_TRY(plant.advance(u, dt, sink));
   }
-  result.progress = tracker.report().progress;
+  result.progress =
+      std::isnan(first_progress) ? 0.0 : tracker.report().progress - first_progress;
   return status::success();
 }
 

@@ -195,6 +195,11 @@ class pure_pursuit {
     if (!located_) {
       proj = route_.project(pose);
       progress = proj.s;
+      // On a closed loop a robot standing at the seam (the start) may project onto the end of
+      // the last side; count it as at the start, not a lap ahead.
+      if (route_.closed() && progress > route_.length() - p.search_behind) {
+        progress -= route_.length();
+      }
     } else {
       proj = route_.project_near(pose, progress_, p.search_behind,
                                  p.lookahead_max + p.search_behind);
@@ -234,6 +239,20 @@ class pure_pursuit {
     bool turning = turning_;
     double target_goal = goal;
     if (p.corner_stop_angle > 0.0) {
+      // A stop corner just behind the projection that was never turned at: the robot came in
+      // off the route (inside the corner) and the closest point moved to the next side before
+      // it got within corner_tolerance. It is there: turn now rather than round the corner.
+      const std::size_t n_seg = route_.segment_count();
+      if (route_.closed() || proj.segment > 0) {
+        const route_segment& cur = route_.segment(proj.segment);
+        const route_segment& before = route_.segment(proj.segment == 0 ? n_seg - 1 : proj.segment - 1);
+        const double since = proj.s - cur.s0;
+        if (std::fabs(before.turn_at_end) > p.corner_stop_angle && since < 0.3 &&
+            std::fabs(progress - since - released) > 0.1 && progress - since > 0.1) {
+          released = progress - since;
+          turning = true;
+        }
+      }
       const double d_corner =
           next_sharp_corner(proj, progress, look + p.approach_distance, released);
       if (d_corner <= p.corner_tolerance) {
