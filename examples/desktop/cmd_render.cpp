@@ -29,7 +29,8 @@ namespace {
 const char* const k_usage =
     "usage: quadnav render --out DIR [--route square3m] [--seconds T] [--seed S] [--night]\n"
     "                      [--light L0,L1,...] [--size WxH] [--rate HZ] [--imu-rate HZ]\n"
-    "                      [--subframes N] [--scene hall|room] [--textures DIR] [--threads 1|2]\n\n"
+    "                      [--subframes N] [--scene hall|room] [--textures DIR] [--threads 1|2]\n"
+    "                      [--distort]\n\n"
     "Renders the simulated Go1 patrol of the 3 x 3 m square with a calibrated stereo pair\n"
     "(EuRoC-like pinhole, 11 cm baseline, on the Go1's head, gait vibration included) in a\n"
     "textured scene of real photographs, and writes an EuRoC-format folder:\n"
@@ -51,6 +52,8 @@ const char* const k_usage =
     "  --textures DIR  folder of the photo textures (default tests/data/render, from the\n"
     "                 working directory: run it from the project root)\n"
     "  --threads N     render the two cameras in parallel (2) or not (1, default)\n"
+    "  --distort       give both cameras the real EuRoC cam0 radial-tangential distortion\n"
+    "                  (k1 k2 p1 p2 = -0.2834 0.07396 0.0001936 1.762e-05); default none\n"
     "  --help          this text\n\n"
     "Exit status: 0 on success, 1 on a failure to render or write, 2 on bad arguments.\n";
 
@@ -113,7 +116,7 @@ int run_render(int argc, char** argv) {
   quadnav_cli::args a(argc, argv,
                       {"route", "seconds", "seed", "light", "size", "rate", "imu-rate", "subframes",
                        "scene", "textures", "threads", "out"},
-                      {"night"});
+                      {"night", "distort"});
   if (const int rc = quadnav_cli::handle_help_and_errors(a, k_usage); rc >= 0) return rc;
   if (!a.has("out")) a.fail("--out DIR is required");
   if (a.get("route", "square3m") != "square3m") a.fail("--route: only square3m is known");
@@ -180,8 +183,17 @@ int run_render(int argc, char** argv) {
   }
 
   // the cameras
-  const camera::stereo_calibration rig =
-      render::go1_stereo_rig(width, height, 0.11, pc.body_p_camera);
+  camera::stereo_calibration rig = render::go1_stereo_rig(width, height, 0.11, pc.body_p_camera);
+  if (a.flag("distort")) {
+    // EuRoC V1 cam0 (sensor.yaml of the data set); the coefficients act on normalised
+    // coordinates, so they hold at any image size
+    for (camera::camera_calibration* c : {&rig.cam0, &rig.cam1}) {
+      c->model.params[4] = -0.28340811;
+      c->model.params[5] = 0.07395907;
+      c->model.params[6] = 0.00019359;
+      c->model.params[7] = 1.76187114e-05;
+    }
+  }
   render::exposure_params ex;
   ex.subframes = static_cast<int>(subframes);
   auto cams = render::stereo_camera::make(sc, rig, ex, static_cast<std::uint64_t>(seed));
