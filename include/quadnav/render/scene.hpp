@@ -259,8 +259,9 @@ struct light_schedule {
   std::vector<double> segment_level;  ///< empty = everywhere 1
   double ramp = 0.5;                  ///< [m]
 
-  /// The level at progress `s` (m) on a route whose segment `i` starts at `seg_start[i]`;
-  /// `closed` wraps the blend from the last segment to the first. No allocation.
+  /// The level `s_in_segment` metres into route segment `segment` (taken modulo the number of
+  /// levels); the blend into segment 0 starts from the last level (a closed loop). Empty
+  /// `segment_level`: 1. No allocation.
   double level(std::size_t segment, double s_in_segment) const noexcept {
     const std::size_t n = segment_level.size();
     if (n == 0) return 1.0;
