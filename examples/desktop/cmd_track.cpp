@@ -11,12 +11,13 @@
 #include "cli.hpp"
 #include "quadnav/control/closed_loop.hpp"
 #include "quadnav/control/loop_models.hpp"
+#include "quadnav/sim/robot.hpp"
 
 namespace {
 
 const char* const k_usage =
     "usage: quadnav track [--route square3m] [--pose-source fused|vision|truth] [--seed S]\n"
-    "                     [--seconds T] [--speed V] [--json] [--plot DIR]\n\n"
+    "                     [--seconds T] [--speed V] [--plant planar|go1] [--json] [--plot DIR]\n\n"
     "Walks the simulated robot around the route (the paper's 3 x 3 m square) under the\n"
     "regulated pure-pursuit tracker at 20 Hz, fed by the pose the chosen source estimates:\n"
     "  vision  the stereo-SLAM-like visual pose stream alone (latest arrived pose, held)\n"
@@ -30,13 +31,17 @@ const char* const k_usage =
     "  --seed S            seed of the robot and camera models (default 1)\n"
     "  --seconds T         duration in seconds (default 120)\n"
     "  --speed V           route speed in m/s (default 0.5)\n"
+    "  --plant P           planar: control::planar_walker with leg odometry and gyro (default);\n"
+    "                      go1: sim::robot (measured trot, eq. 13 IMU; vision and truth only,\n"
+    "                      fused needs the IMU fusion filter, not wired here yet)\n"
     "  --json              print one JSON object\n"
     "  --plot DIR          write DIR/track_<source>_seed<S>.svg (path over the route, and the\n"
     "                      cross-track error over time)\n";
 
 /// A localiser that returns the true planar pose (the plant is read through a pointer).
+template <class Plant>
 struct truth_localiser {
-  const quadnav::control::planar_walker* plant = nullptr;
+  const Plant* plant = nullptr;
   template <class Sample>
   void on_sample(const Sample&) noexcept {}
   void on_visual(const quadnav::sim::visual_pose_measurement&) noexcept {}
@@ -134,7 +139,7 @@ bool write_svg(const std::string& path, const quadnav::control::route& r,
 }
 
 int run_track(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv, {"route", "pose-source", "seed", "seconds", "speed", "plot"},
+  quadnav_cli::args a(argc, argv, {"route", "pose-source", "seed", "seconds", "speed", "plot", "plant"},
                       {"json"});
   const long seed = a.get_int("seed", 1, 0, 2147483647L);
   const double seconds = a.get_double("seconds", 120.0, 1.0, 36000.0);
@@ -143,6 +148,14 @@ int run_track(int argc, char** argv) {
   const std::string route_name = a.get("route", "square3m");
   if (a.ok() && source != "fused" && source != "vision" && source != "truth") {
     a.fail("--pose-source expects fused, vision or truth, got '" + source + "'");
+  }
+  const std::string plant = a.get("plant", "planar");
+  if (a.ok() && plant != "planar" && plant != "go1") {
+    a.fail("--plant expects planar or go1, got '" + plant + "'");
+  }
+  if (a.ok() && plant == "go1" && source == "fused") {
+    a.fail("--plant go1 --pose-source fused needs the IMU fusion filter, not wired here yet "
+           "(use --plant planar for the fused pose)");
   }
   if (a.ok() && !a.positional().empty()) a.fail("unexpected argument '" + a.positional()[0] + "'");
   const int early = quadnav_cli::handle_help_and_errors(a, k_usage);
@@ -164,6 +177,11 @@ int run_track(int argc, char** argv) {
   start.y = s0.y0;
   start.yaw = s0.heading;
   planar_walker robot(planar_walker_params{}, start, useed);
+  sim::robot_params go1_params;
+  go1_params.x0 = start.x;
+  go1_params.y0 = start.y;
+  go1_params.yaw0 = start.yaw;
+  sim::robot go1(go1_params, useed);
   sim::visual_pose_model camera(sim::visual_pose_params{}, useed);
   closed_loop_config cfg;
   cfg.seconds = seconds;
@@ -172,14 +190,22 @@ int run_track(int argc, char** argv) {
   ticks.reserve(static_cast<std::size_t>(seconds * cfg.rate_hz) + 1);
   recorder rec{&ticks};
   status st;
-  if (source == "vision") {
+  if (plant == "go1") {
+    if (source == "vision") {
+      vision_localiser loc;
+      st = run_closed_loop(go1, loc, camera, pp, cfg, res, rec);
+    } else {
+      truth_localiser<sim::robot> loc{&go1};
+      st = run_closed_loop(go1, loc, camera, pp, cfg, res, rec);
+    }
+  } else if (source == "vision") {
     vision_localiser loc;
     st = run_closed_loop(robot, loc, camera, pp, cfg, res, rec);
   } else if (source == "fused") {
     planar_fusion loc;
     st = run_closed_loop(robot, loc, camera, pp, cfg, res, rec);
   } else {
-    truth_localiser loc{&robot};
+    truth_localiser<planar_walker> loc{&robot};
     st = run_closed_loop(robot, loc, camera, pp, cfg, res, rec);
   }
   if (!st.ok()) {
@@ -212,17 +238,20 @@ int run_track(int argc, char** argv) {
         "\"heading_error\": {\"rmse\": %.6f, \"max\": %.6f}, "
         "\"estimate_error\": {\"rmse\": %.6f, \"max\": %.6f}, \"progress\": %.3f, "
         "\"laps\": %.3f, \"visual_poses\": %zu, \"ticks_without_estimate\": %zu, "
-        "\"plant\": \"planar_walker\", \"localiser\": \"%s\"%s%s%s}\n",
+        "\"plant\": \"%s\", \"localiser\": \"%s\"%s%s%s}\n",
         route_name.c_str(), source.c_str(), seed, seconds, cfg.rate_hz, res.cross_track.rmse(),
         res.cross_track.max_abs, res.heading.rmse(), res.heading.max_abs,
         res.estimate_error.rmse(), res.estimate_error.max_abs, res.progress, laps,
-        res.visual_received, res.ticks_without_estimate, localiser,
+        res.visual_received, res.ticks_without_estimate,
+        plant == "go1" ? "sim::robot" : "planar_walker", localiser,
         plot_path.empty() ? "" : ", \"plot\": \"", plot_path.c_str(),
         plot_path.empty() ? "" : "\"");
   } else {
     std::printf("route %s (%.1f m%s), pose source %s, seed %ld, %.0f s at %.0f Hz\n",
                 route_name.c_str(), r->length(), r->closed() ? " loop" : "", source.c_str(), seed,
                 seconds, cfg.rate_hz);
+    std::printf("  plant            %s\n", plant == "go1" ? "sim::robot (Go1-like trot, eq. 13 IMU)"
+                                                         : "planar_walker (leg odometry, gyro)");
     std::printf("  localiser        %s\n", localiser);
     std::printf("  cross-track      RMSE %.4f m   max %.4f m\n", res.cross_track.rmse(),
                 res.cross_track.max_abs);

@@ -6,6 +6,7 @@
 
 #include "quadnav/control/closed_loop.hpp"
 #include "quadnav/control/loop_models.hpp"
+#include "quadnav/sim/robot.hpp"
 #include "test_support.hpp"
 
 using namespace quadnav;
@@ -101,6 +102,33 @@ TEST_SUITE("control/closed_loop") {
     CHECK(med_f < med_v);
     CHECK(worst_f < worst_v);
     CHECK(fused_better >= seeds * 8 / 10);
+  }
+
+  TEST_CASE("the simulator's Go1-like robot (trot, eq. 13 IMU) closes the same loop") {
+    sim::robot bot(sim::robot_params{}, 7);
+    sim::visual_pose_model camera(sim::visual_pose_params::perfect(), 7);
+    pure_pursuit pp;
+    REQUIRE(pp.set_route(*square_route(3.0, 0.5)).ok());
+    vision_localiser loc;
+    closed_loop_config cfg;
+    cfg.seconds = 45.0;
+    closed_loop_result res;
+    quadnav_test::alloc_counter allocs;
+    REQUIRE(run_closed_loop(bot, loc, camera, pp, cfg, res).ok());
+    CHECK(allocs.count() == 0);
+    MESSAGE("sim::robot, perfect camera: cross-track RMSE " << res.cross_track.rmse() << " m, max "
+                                                            << res.cross_track.max_abs << " m, "
+                                                            << res.progress << " m walked");
+    CHECK(res.progress > 12.0);  // a lap in 45 s
+    CHECK(res.cross_track.max_abs < 0.06);
+    // With the default camera model the vision-only loop still completes.
+    sim::robot bot2(sim::robot_params{}, 8);
+    sim::visual_pose_model camera2(sim::visual_pose_params{}, 8);
+    vision_localiser loc2;
+    pure_pursuit pp2;
+    REQUIRE(pp2.set_route(*square_route(3.0, 0.5)).ok());
+    REQUIRE(run_closed_loop(bot2, loc2, camera2, pp2, cfg, res).ok());
+    CHECK(res.progress > 10.0);
   }
 
   TEST_CASE("a closed-loop run allocates nothing") {
