@@ -22,6 +22,8 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+#include <opencv2/features2d.hpp>
 
 #include "latency.hpp"
 #include "quadnav/control/closed_loop.hpp"
@@ -160,15 +162,18 @@ struct options {
   long frames = 0;  // 0: all (replay) / until stopped (camera)
   double rate = 20.0;
   int nfeatures = 1000;
+  bool compare_opencv = false;  // also time cv::ORB on each pair (outside the pipeline)
 };
 
 const char* const k_usage =
     "usage: quadnav_jetson (--replay EUROC_FOLDER | --v4l2 /dev/videoN [--size WxH])\n"
-    "                      [--frames N] [--rate HZ] [--nfeatures N]\n\n"
+    "                      [--frames N] [--rate HZ] [--nfeatures N] [--compare-opencv]\n\n"
     "The per-frame loop of quadnav on a Jetson at a fixed rate (default 20 Hz): enhance (truncated\n"
     "AGC) -> stereo ORB -> the caller's SLAM/VO -> fuse with the IMU -> track the 3 x 3 m square\n"
     "patrol (regulated pure pursuit) -> body velocity command. Prints per-stage latency (median,\n"
-    "p99, max), deadline overruns and the heap allocations made after warm-up (must be 0).\n";
+    "p99, max), deadline overruns and the heap allocations made after warm-up (must be 0).\n"
+    "--compare-opencv also times cv::ORB (same features, single thread) on each pair, outside\n"
+    "the pipeline and its allocation count, and prints the ratio.\n";
 
 int run(const options& opt) {
   using namespace quadnav;
@@ -219,7 +224,15 @@ int run(const options& opt) {
   bool route_set = false;
   const std::size_t cap = opt.frames > 0 ? static_cast<std::size_t>(opt.frames) + 1 : 100000;
   stage_stats s_capture("capture", cap), s_enhance("enhance", cap), s_extract("extract", cap),
-      s_vo("slam/vo", cap), s_fuse("fuse", cap), s_track("track", cap), s_total("total", cap);
+      s_vo("slam/vo", cap), s_fuse("fuse", cap), s_track("track", cap), s_total("total", cap),
+      s_cv_orb("cv::ORB x2", cap);
+  cv::Ptr<cv::ORB> cv_orb;
+  std::vector<cv::KeyPoint> cv_kp;
+  cv::Mat cv_desc;
+  if (opt.compare_opencv) {
+    cv::setNumThreads(1);
+    cv_orb = cv::ORB::create(opt.nfeatures, 1.2f, 8, 31, 0, 2, cv::ORB::FAST_SCORE, 31, 20);
+  }
   const vo_callback slam = &ground_truth_vo::call;
 
   std::printf("quadnav_jetson: %s %dx%d stereo, %.0f Hz loop, %d ORB features per image\n",
@@ -317,6 +330,13 @@ int run(const options& opt) {
     }
     if (frames > 0) pipeline_allocs += g_heap_allocations.load() - allocs_before;
     s_total.add(std::chrono::duration<double, std::milli>(clock::now() - t_start).count());
+    if (opt.compare_opencv) {  // the baseline, after the pipeline's allocation count
+      stage_timer t(s_cv_orb);
+      for (const std::vector<std::uint8_t>* img : {&enh_left, &enh_right}) {
+        const cv::Mat m(h, w, CV_8UC1, const_cast<std::uint8_t*>(img->data()));
+        cv_orb->detectAndCompute(m, cv::noArray(), cv_kp, cv_desc);
+      }
+    }
     ++frames;
     deadline += period;
     const auto now = clock::now();
@@ -343,6 +363,13 @@ int run(const options& opt) {
   for (const stage_stats* s : {&s_capture, &s_enhance, &s_extract, &s_vo, &s_fuse, &s_track, &s_total}) {
     const auto m = s->summarise();
     std::printf("  %-10s %10.3f %10.3f %10.3f\n", s->name(), m.median, m.p99, m.max);
+  }
+  if (opt.compare_opencv) {
+    const auto m = s_cv_orb.summarise();
+    const auto e = s_extract.summarise();
+    std::printf("  %-10s %10.3f %10.3f %10.3f   (baseline, not in total: one thread, both images in turn)\n",
+                s_cv_orb.name(), m.median, m.p99, m.max);
+    std::printf("  extract latency / cv::ORB x2 latency (medians): %.2f (extract runs the pair on 2 threads)\n", m.median > 0 ? e.median / m.median : 0.0);
   }
   std::printf("\n  deadline overruns: %ld of %ld frames\n", overruns, frames);
   std::printf("  heap allocations in the pipeline after the first frame: %lld\n", pipeline_allocs);
@@ -386,6 +413,8 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "error: --size expects WxH, got '%s'\n", s);
         return 2;
       }
+    } else if (a == "--compare-opencv") {
+      opt.compare_opencv = true;
     } else if (a == "--frames") {
       opt.frames = static_cast<long>(number("--frames", 1, 1e7));
     } else if (a == "--rate") {
