@@ -1,0 +1,268 @@
+// Stereo VO benchmarks: the full per-frame stereo pipeline at 752x480 (enhance + ORB x2 +
+// keypoint rectification + row stereo match + track) on the 20 real EuRoC V1_01 pairs shipped in
+// tests/data, with a per-stage breakdown (counters, ms per frame), and its baselines in the same
+// binary: OpenCV's cv::ORB detectAndCompute on both images plus a brute-force cv::BFMatcher
+// (Hamming, cross-check) between them, the OpenCV way to get the same stereo features without
+// rows; and, per stage, the row matcher against a naive all-pairs matcher.
+//
+// Single core: cv::setNumThreads(1). The `ratio_*` benchmarks alternate candidate and baseline
+// inside one benchmark on thread CPU time (so other load on a shared machine biases neither) and
+// report `ratio` = candidate / baseline.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#include <benchmark/benchmark.h>
+
+#include <opencv2/core.hpp>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <time.h>
+
+#include "quadnav/camera/calibration.hpp"
+#include "quadnav/camera/rectify.hpp"
+#include "quadnav/image/agc.hpp"
+#include "quadnav/vo/frontend.hpp"
+#include "quadnav/vo/tracker.hpp"
+
+namespace {
+
+using namespace quadnav;
+
+struct pair_frame {
+  double t;
+  cv::Mat left, right;
+};
+
+struct dataset {
+  std::vector<pair_frame> pairs;
+  camera::stereo_calibration calib;
+  camera::stereo_rectification rect;
+  bool ok = false;
+};
+
+const dataset& data() {
+  static dataset d = [] {
+    dataset out;
+    const std::string dir = std::string(QUADNAV_TEST_DATA_DIR) + "/euroc/V1_01_easy_mini/mav0";
+    auto c = camera::read_euroc_stereo(dir);
+    if (!c) return out;
+    auto r = camera::stereo_rectify(*c);
+    if (!r) return out;
+    out.calib = *c;
+    out.rect = *r;
+    std::ifstream csv(dir + "/cam0/data.csv");
+    std::string line;
+    while (std::getline(csv, line)) {
+      if (line.empty() || line[0] == '#') continue;
+      const std::string stamp = line.substr(0, line.find(','));
+      pair_frame f;
+      f.t = std::stod(stamp) * 1e-9;
+      f.left = cv::imread(dir + "/cam0/data/" + stamp + ".png", cv::IMREAD_GRAYSCALE);
+      f.right = cv::imread(dir + "/cam1/data/" + stamp + ".png", cv::IMREAD_GRAYSCALE);
+      if (!f.left.empty() && !f.right.empty()) out.pairs.push_back(f);
+    }
+    out.ok = !out.pairs.empty();
+    return out;
+  }();
+  return d;
+}
+
+const_gray8_view cview(const cv::Mat& m) {
+  return const_gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
+}
+
+double thread_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
+}
+
+/// The quadnav pipeline, kept across iterations (the sequence loops; timestamps keep rising).
+template <class Enhancement>
+struct pipeline {
+  vo::stereo_frontend<Enhancement> fe;
+  std::unique_ptr<vo::stereo_tracker> tr;
+  std::size_t k = 0;
+  double t = 0;
+  vo::frontend_times ft{};
+  vo::track_times tt{};
+  std::size_t tracked = 0, frames = 0;
+
+  pipeline() : fe(data().calib, data().rect) {
+    (void)fe.prepare(data().rect.width, data().rect.height);
+    tr = std::make_unique<vo::stereo_tracker>(fe.camera());
+  }
+  void step() {
+    const auto& p = data().pairs[k % data().pairs.size()];
+    ++k;
+    t += 0.05;
+    auto feats = fe.process(cview(p.left), cview(p.right));
+    if (!feats) return;
+    auto r = tr->track(t, *feats);
+    if (!r) return;
+    const auto& f = fe.last_times();
+    ft.extract_left += f.extract_left;
+    ft.extract_right += f.extract_right;
+    ft.enhance += f.enhance;
+    ft.rectify += f.rectify;
+    ft.stereo += f.stereo;
+    tt.total += r->times.total;
+    tt.ransac += r->times.ransac;
+    tt.refine += r->times.refine;
+    tt.match += r->times.match;
+    ++frames;
+    tracked += r->state == vo::tracking_state::tracking ? 1u : 0u;
+  }
+  void report(benchmark::State& s) const {
+    const double n = frames ? static_cast<double>(frames) : 1.0;
+    s.counters["extract_left_ms"] = ft.extract_left / n;
+    s.counters["extract_right_ms"] = ft.extract_right / n;
+    s.counters["enhance_ms"] = ft.enhance / n;
+    s.counters["rectify_ms"] = ft.rectify / n;
+    s.counters["stereo_ms"] = ft.stereo / n;
+    s.counters["track_ms"] = tt.total / n;
+    s.counters["track_match_ms"] = tt.match / n;
+    s.counters["track_ransac_ms"] = tt.ransac / n;
+    s.counters["track_refine_ms"] = tt.refine / n;
+    s.counters["tracked_fraction"] = static_cast<double>(tracked) / n;
+  }
+};
+
+/// OpenCV baseline: cv::ORB on both images + brute-force cross-checked Hamming matching.
+struct opencv_baseline {
+  cv::Ptr<cv::ORB> orb = cv::ORB::create(1000, 1.2f, 8, 31, 0, 2, cv::ORB::HARRIS_SCORE, 31, 20);
+  cv::BFMatcher bf{cv::NORM_HAMMING, true};
+  std::size_t k = 0;
+  std::size_t matches = 0;
+  void step() {
+    const auto& p = data().pairs[k++ % data().pairs.size()];
+    std::vector<cv::KeyPoint> kl, kr;
+    cv::Mat dl, dr;
+    orb->detectAndCompute(p.left, cv::noArray(), kl, dl);
+    orb->detectAndCompute(p.right, cv::noArray(), kr, dr);
+    std::vector<cv::DMatch> m;
+    if (!dl.empty() && !dr.empty()) bf.match(dl, dr, m);
+    matches += m.size();
+    benchmark::DoNotOptimize(m.data());
+  }
+};
+
+void pipeline_none(benchmark::State& s) {
+  cv::setNumThreads(1);
+  if (!data().ok) {
+    s.SkipWithError("tests/data/euroc/V1_01_easy_mini not found");
+    return;
+  }
+  pipeline<image::no_enhancement> p;
+  for (int i = 0; i < 3; ++i) p.step();  // warm-up: first keyframe
+  p = pipeline<image::no_enhancement>();
+  for (auto _ : s) p.step();
+  p.report(s);
+}
+
+void pipeline_truncated_agc(benchmark::State& s) {
+  cv::setNumThreads(1);
+  if (!data().ok) {
+    s.SkipWithError("tests/data/euroc/V1_01_easy_mini not found");
+    return;
+  }
+  pipeline<image::truncated_agc> p;
+  for (auto _ : s) p.step();
+  p.report(s);
+}
+
+void baseline_opencv_orb_bf(benchmark::State& s) {
+  cv::setNumThreads(1);
+  if (!data().ok) {
+    s.SkipWithError("tests/data/euroc/V1_01_easy_mini not found");
+    return;
+  }
+  opencv_baseline b;
+  for (auto _ : s) b.step();
+  s.counters["matches"] = static_cast<double>(b.matches) / static_cast<double>(s.iterations());
+}
+
+/// Whole quadnav pipeline (with tracking) vs OpenCV's feature extraction + matching only.
+void ratio_pipeline_vs_opencv(benchmark::State& s) {
+  cv::setNumThreads(1);
+  if (!data().ok) {
+    s.SkipWithError("tests/data/euroc/V1_01_easy_mini not found");
+    return;
+  }
+  pipeline<image::truncated_agc> p;
+  opencv_baseline b;
+  double tq = 0, tb = 0;
+  for (auto _ : s) {
+    const double t0 = thread_ms();
+    p.step();
+    const double t1 = thread_ms();
+    b.step();
+    tb += thread_ms() - t1;
+    tq += t1 - t0;
+  }
+  s.counters["quadnav_ms"] = tq / static_cast<double>(s.iterations());
+  s.counters["opencv_ms"] = tb / static_cast<double>(s.iterations());
+  s.counters["ratio"] = tq / tb;
+}
+
+/// Stage: row matching vs a naive all-pairs matcher (same acceptance rules, no row index).
+void ratio_stereo_rows_vs_all_pairs(benchmark::State& s) {
+  if (!data().ok) {
+    s.SkipWithError("tests/data/euroc/V1_01_easy_mini not found");
+    return;
+  }
+  // Features of the first pair from the front end.
+  static std::vector<vo::stereo_feature> left, right;
+  if (left.empty()) {
+    vo::stereo_frontend<> fe(data().calib, data().rect);
+    (void)fe.prepare(data().rect.width, data().rect.height);
+    auto f = fe.process(cview(data().pairs[0].left), cview(data().pairs[0].right));
+    if (f) left.assign(f->begin(), f->end());
+    auto g = fe.process(cview(data().pairs[0].right), cview(data().pairs[0].right));
+    if (g) right.assign(g->begin(), g->end());
+  }
+  vo::detail::stereo_row_matcher m;
+  m.prepare(right.size());
+  std::vector<vo::stereo_feature> work = left;
+  double tq = 0, tb = 0;
+  std::size_t naive_matched = 0;
+  for (auto _ : s) {
+    const double t0 = thread_ms();
+    auto n = m.match(span<vo::stereo_feature>(work.data(), work.size()),
+                     span<const vo::stereo_feature>(right.data(), right.size()), 1.2);
+    benchmark::DoNotOptimize(n);
+    const double t1 = thread_ms();
+    for (auto& l : work) {  // naive: every right feature for every left one
+      int best = 256;
+      float bu = -1;
+      for (const auto& r : right) {
+        if (std::abs(r.v - l.v) > 2.0f * 3.6f || l.u - r.u < 1.0f || l.u - r.u > 160.0f) continue;
+        const int h = vo::hamming256(l.desc, r.desc);
+        if (h < best) {
+          best = h;
+          bu = r.u;
+        }
+      }
+      naive_matched += best <= 75 ? 1u : 0u;
+      benchmark::DoNotOptimize(bu);
+    }
+    tb += thread_ms() - t1;
+    tq += t1 - t0;
+  }
+  s.counters["rows_ms"] = tq / static_cast<double>(s.iterations());
+  s.counters["all_pairs_ms"] = tb / static_cast<double>(s.iterations());
+  s.counters["ratio"] = tq / tb;
+}
+
+}  // namespace
+
+BENCHMARK(pipeline_none)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(pipeline_truncated_agc)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(baseline_opencv_orb_bf)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(ratio_pipeline_vs_opencv)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(ratio_stereo_rows_vs_all_pairs)->Unit(benchmark::kMicrosecond);
+BENCHMARK_MAIN();
