@@ -19,6 +19,13 @@
 #include "quadnav/simd/backend.hpp"
 #include "quadnav/vo/frontend.hpp"
 #include "quadnav/vo/tracker.hpp"
+#if __has_include("quadnav/fusion/offline.hpp")
+#include "quadnav/fusion/offline.hpp"
+#include "quadnav/imu/euroc_reader.hpp"
+#define QUADNAV_REPLAY_HAS_FUSION 1
+#else
+#define QUADNAV_REPLAY_HAS_FUSION 0
+#endif
 
 namespace {
 
@@ -29,7 +36,9 @@ const char* const k_usage =
     "data.csv, data/*.png and sensor.yaml; any resolution, pinhole-radtan or equidistant):\n"
     "enhance -> ORB on both images -> keypoint rectification -> row stereo matching -> tracking.\n"
     "Writes DIR/vo_tum.txt: the raw camera-0 pose per tracked frame (TUM: t tx ty tz qx qy qz qw,\n"
-    "the first keyframe is the origin). Fusion with imu0 is not wired in yet (see docs/vo.md).\n\n"
+    "the first keyframe is the origin). With FOLDER/mav0/imu0/data.csv it also runs the error-state\n"
+    "EKF (fusion/offline.hpp, default densities inflated as `quadnav fuse` does, T_imu_cam from\n"
+    "cam0/sensor.yaml) on the VO poses and writes DIR/fused_tum.txt (map_T_imu per IMU sample).\n\n"
     "  --out DIR       output folder (created if missing)\n"
     "  --enhance P     none (default) or truncated (the paper's adaptive gamma correction)\n"
     "  --max-frames N  stop after N stereo pairs\n"
@@ -173,15 +182,62 @@ int replay(const std::string& folder, const std::string& out_dir, const char* en
     std::fprintf(stderr, "error: cannot write %s\n", out_path.c_str());
     return 2;
   }
+  // Fusion with the IMU, when the folder has one (and the fusion module is built in).
+  std::size_t fused_count = 0;
+  const char* fusion_state = "no imu0";
+#if QUADNAV_REPLAY_HAS_FUSION
+  {
+    const std::string imu_path = mav0 + "/imu0/data.csv";
+    std::vector<imu::imu_sample<double>> imu_samples;
+    if (imu::read_euroc_imu_csv(imu_path.c_str(), imu_samples).ok()) {
+      fusion::eskf_params<double> params;
+      params.imu = imu::noise_densities<double>{}.scaled(6.0, 2.0);
+      params.imu_T_cam.q = Eigen::Quaterniond(calib->cam0.body_T_cam.linear()).normalized();
+      params.imu_T_cam.p = calib->cam0.body_T_cam.translation();
+      std::vector<fusion::timed_pose> poses;
+      for (const auto& sp : traj.poses) {
+        fusion::timed_pose z;
+        z.t_meas = z.t_arrival = sp.t;
+        z.q = sp.q;
+        z.p = sp.p;
+        poses.push_back(z);
+      }
+      std::vector<fusion::fused_sample> fused;
+      fusion::offline_summary sum;
+      if (fusion::run_offline(imu_samples, poses, params, {}, fused, sum).ok()) {
+        metrics::trajectory ft;
+        for (const auto& f : fused) {
+          metrics::stamped_pose sp;
+          sp.t = static_cast<double>(f.t_ns) * 1e-9;
+          sp.p = f.p;
+          sp.q = f.q;
+          ft.poses.push_back(sp);
+        }
+        const std::string fused_path = out_dir + "/fused_tum.txt";
+        if (metrics::write_tum(fused_path, ft, "t tx ty tz qx qy qz qw (quadnav replay: map_T_imu)", &err).ok()) {
+          fused_count = ft.poses.size();
+          fusion_state = "fused";
+        } else {
+          fusion_state = "cannot write fused_tum.txt";
+        }
+      } else {
+        fusion_state = "fusion failed (too little IMU data or no still start)";
+      }
+    }
+  }
+#else
+  fusion_state = "fusion module not built in";
+#endif
   const double mean_inliers = tracked ? inl / static_cast<double>(tracked) : 0.0;
   if (json) {
     std::printf("{\"folder\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"backend\":\"%s\","
                 "\"width\":%d,\"height\":%d,\"frames\":%zu,\"tracked\":%zu,\"lost\":%zu,"
                 "\"skipped\":%zu,\"keyframes_inserted\":%zu,\"relocalized\":%zu,"
-                "\"reinitialized\":%zu,\"mean_inliers\":%.1f,\"stages_ms\":{",
+                "\"reinitialized\":%zu,\"mean_inliers\":%.1f,\"fusion\":\"%s\",\"fused_poses\":%zu,"
+                "\"stages_ms\":{",
                 folder.c_str(), out_path.c_str(), enhance_name, simd::best_backend_name(),
                 rect->width, rect->height, used, tracked, lost, skipped, kf, reloc, reinit,
-                mean_inliers);
+                mean_inliers, fusion_state, fused_count);
     for (std::size_t i = 0; i < 10; ++i) {
       std::printf("%s\"%s\":{\"mean\":%.4f,\"median\":%.4f,\"p95\":%.4f,\"max\":%.4f}",
                   i ? "," : "", st[i].name, st[i].mean(), st[i].pct(0.5), st[i].pct(0.95),
@@ -198,7 +254,9 @@ int replay(const std::string& folder, const std::string& out_dir, const char* en
     for (const auto& s : st)
       std::printf("%-32s %9.3f %9.3f %9.3f %9.3f\n", s.name, s.mean(), s.pct(0.5), s.pct(0.95),
                   s.pct(1.0));
-    std::printf("wrote %s (%zu poses)\n", out_path.c_str(), traj.poses.size());
+    std::printf("wrote %s (%zu poses); fusion: %s", out_path.c_str(), traj.poses.size(), fusion_state);
+    if (fused_count > 0) std::printf(", wrote %s/fused_tum.txt (%zu poses)", out_dir.c_str(), fused_count);
+    std::printf("\n");
   }
   return tracked > 0 ? 0 : 3;
 }
