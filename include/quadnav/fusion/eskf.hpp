@@ -1,0 +1,720 @@
+/// @file
+/// The visual-inertial fusion filter of the paper's section 3: a 15-state error-state EKF
+/// (position, velocity, orientation, accelerometer and gyro biases) propagated by the IMU model
+/// of eq. 13 and corrected by 6-DoF camera poses from a visual odometry / SLAM in its own map
+/// frame (eqs. 14-16 on the error state).
+///
+/// Frames and conventions:
+///   - world: z up, gravity g_world = (0, 0, -g); the filter's own frame, fixed at
+///     initialisation (origin and yaw arbitrary, tilt from gravity).
+///   - imu: the body frame the IMU measures in. The nominal state is world_p_imu, world_v_imu,
+///     world_q_imu (Hamilton, rotating imu to world), b_a, b_g.
+///   - cam: the camera, at imu_T_cam (Kalibr's `T_imu_cam`, camera to IMU).
+///   - map: the visual odometry's frame. map_T_cam is what the VO publishes. The filter keeps
+///     world_T_map (the anchor), set from the current estimate at the first accepted pose and
+///     re-set ("re-anchoring") when the VO jumps (relocalisation, map reset) instead of letting
+///     the jump drag the state.
+///   - error state (15): dx = [dp, dv, dtheta, dba, dbg] with world_R_imu = R_hat Exp(dtheta)
+///     (a local, body-frame angle error; Sola, "Quaternion kinematics for the error-state
+///     Kalman filter", 2017, sec. 7 uses the same choice).
+///
+/// Propagation per IMU sample (zero-order hold of the previous sample over the interval, which
+/// lets a delayed pose split an interval exactly the same way whether it arrives late or in
+/// order): p += v dt + a_w dt^2 / 2, v += a_w dt, q = q Exp(w dt) with a_w = R (a_m - b_a) + g
+/// and w = w_m - b_g. The covariance P = F P F^T + Q is computed block-wise on the 3x3 blocks
+/// that F actually has (no dense 15x15 triple product); `dense_covariance` selects the plain
+/// dense computation of the same filter (the benchmark baseline and the test reference).
+///
+/// Visual update: the camera pose map_T_cam becomes world_T_cam = world_T_map map_T_cam; the
+/// residual is r = [p_meas - (p + R p_ic), Log((R R_ic)^T R_meas)] with H non-zero only in the
+/// dp and dtheta columns (structured too). R (measurement noise) is configurable, or adaptive
+/// (a Sage-Husa style innovation-based estimate, Mehra 1972). Every update is gated at a
+/// chi-square(6) quantile.
+///
+/// Time: a bounded history (fixed capacity `History` events, no heap) of IMU samples and poses
+/// with the filter state after each; a pose older than the newest event is inserted at its own
+/// timestamp, the state is restored from just before it, and everything after it is replayed,
+/// so a late pose gives exactly the result of the same pose delivered in order.
+///
+/// Errors: every input is validated (NaN, time going back, duplicated samples, gaps over
+/// `max_imu_gap`, poses older than the history) and rejected with a status that leaves the
+/// filter as it was. Allocation: none after construction. The object is large (about
+/// History * 2 kB for double); create it once (e.g. with std::make_unique) and reuse it.
+#pragma once
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <type_traits>
+
+#include "quadnav/core/span.hpp"
+#include "quadnav/core/status.hpp"
+#include "quadnav/filter/chi_square.hpp"
+#include "quadnav/filter/detail/joseph.hpp"
+#include "quadnav/fusion/so3.hpp"
+#include "quadnav/imu/imu_model.hpp"
+
+namespace quadnav::fusion {
+
+/// Covariance computation policies.
+struct structured_covariance {};  ///< block-sparse F and H (default)
+struct dense_covariance {};       ///< dense 15x15 F and 6x15 H (baseline, reference)
+
+/// The nominal state.
+template <class S>
+struct nominal_state {
+  using vec3 = Eigen::Matrix<S, 3, 1>;
+  vec3 p = vec3::Zero();                                    ///< world_p_imu [m]
+  vec3 v = vec3::Zero();                                    ///< world_v_imu [m/s]
+  Eigen::Quaternion<S> q = Eigen::Quaternion<S>::Identity();  ///< world_q_imu
+  vec3 ba = vec3::Zero();                                   ///< accelerometer bias [m/s^2]
+  vec3 bg = vec3::Zero();                                   ///< gyro bias [rad/s]
+};
+
+/// A rigid transform a_T_b as rotation and translation.
+template <class S>
+struct rigid {
+  Eigen::Quaternion<S> q = Eigen::Quaternion<S>::Identity();
+  Eigen::Matrix<S, 3, 1> p = Eigen::Matrix<S, 3, 1>::Zero();
+  rigid inverse() const noexcept {
+    rigid r;
+    r.q = q.conjugate();
+    r.p = -(r.q * p);
+    return r;
+  }
+  friend rigid operator*(const rigid& a, const rigid& b) noexcept {
+    rigid r;
+    r.q = (a.q * b.q).normalized();
+    r.p = a.p + a.q * b.p;
+    return r;
+  }
+};
+
+/// Filter settings. The IMU densities default to the EuRoC datasheet (Kalibr) values; a real
+/// platform needs them inflated (docs/fusion.md measured x12 white, x4 walk on EuRoC).
+template <class S>
+struct eskf_params {
+  /// IMU continuous-time densities used for the process noise (already inflated: the effective
+  /// noise of a real IMU on a moving platform is several times its datasheet values).
+  imu::noise_densities<S> imu{};
+  S gravity = S(9.81);                ///< [m/s^2]
+  rigid<S> imu_T_cam{};               ///< camera to IMU (Kalibr T_imu_cam)
+  S pose_position_sigma = S(0.005);   ///< visual position noise, 1 sigma per axis [m]
+  S pose_rotation_sigma = S(0.005);   ///< visual rotation noise, 1 sigma per axis [rad]
+  bool adaptive_noise = false;        ///< estimate R from the innovations instead
+  S adaptive_forgetting = S(0.05);    ///< weight of a new innovation in the adaptive estimate
+  S adaptive_min_sigma = S(0.001);    ///< floor of the adaptive position/rotation sigma
+  S adaptive_max_sigma = S(0.10);     ///< ceiling
+  S gate_probability = S(0.999);      ///< chi-square(6) gate; >= 1 disables the gate
+  S vibration_accel_psd = S(0);       ///< extra white acceleration (gait vibration) [m^2/s^3]
+  S max_imu_gap = S(0.05);            ///< largest accepted IMU period [s]
+  int reanchor_after = 3;             ///< consecutive consistent rejections that re-anchor
+  S reanchor_position_tolerance = S(0.05);  ///< agreement of the rejected poses' anchors [m]
+  S reanchor_rotation_tolerance = S(0.03);  ///< ... [rad]
+  /// A disagreement larger than this re-anchors; a smaller one widens P instead (recovery).
+  S reanchor_min_jump_position = S(0.05);   ///< [m]
+  S reanchor_min_jump_rotation = S(0.03);   ///< [rad]
+};
+
+/// Counters kept by the filter (part of its state, so a replay recounts consistently).
+struct eskf_stats {
+  std::uint32_t imu_samples = 0;
+  std::uint32_t poses_accepted = 0;
+  std::uint32_t poses_rejected = 0;  ///< gated out (includes those that triggered a re-anchor)
+  std::uint32_t reanchors = 0;       ///< anchor re-set after a jump or a map reset
+  std::uint32_t recoveries = 0;      ///< covariance widened after consistent small rejections
+};
+
+/// What happened to one pose.
+enum class pose_outcome : std::uint8_t { accepted, anchored, rejected, reanchored };
+
+/// The result of a static initialisation.
+template <class S>
+struct static_init {
+  Eigen::Quaternion<S> q = Eigen::Quaternion<S>::Identity();  ///< world_q_imu, yaw 0
+  Eigen::Matrix<S, 3, 1> gyro_bias = Eigen::Matrix<S, 3, 1>::Zero();
+  S accel_norm_std = S(0);  ///< spread of |a| over the interval [m/s^2]
+  S gyro_std = S(0);        ///< spread of the gyro over the interval [rad/s]
+};
+
+/// Static initialisation from a still interval: the mean accelerometer gives the gravity
+/// direction (roll and pitch; yaw is set to 0), the mean gyro the gyro bias. Fails with
+/// `empty_input` (fewer than 20 samples) or `not_converged` (not still: the spread of |a|
+/// exceeds `max_accel_std` or of the gyro `max_gyro_std`). No allocation.
+template <class S>
+inline expected<static_init<S>> initialize_static(span<const imu::imu_sample<S>> samples,
+                                                  S max_accel_std = S(0.3),
+                                                  S max_gyro_std = S(0.05)) noexcept {
+  using vec3 = Eigen::Matrix<S, 3, 1>;
+  if (samples.size() < 20) return status(errc::empty_input, "initialize_static: too few samples");
+  vec3 ma = vec3::Zero(), mg = vec3::Zero();
+  double mn = 0;
+  for (const auto& s : samples) {
+    if (!s.finite()) return status(errc::not_finite, "initialize_static: a sample is not finite");
+    ma += s.accel;
+    mg += s.gyro;
+    mn += static_cast<double>(s.accel.norm());
+  }
+  const S n = static_cast<S>(samples.size());
+  ma /= n;
+  mg /= n;
+  mn /= static_cast<double>(samples.size());
+  double va = 0, vg = 0;
+  for (const auto& s : samples) {
+    const double d = static_cast<double>(s.accel.norm()) - mn;
+    va += d * d;
+    vg += static_cast<double>((s.gyro - mg).squaredNorm());
+  }
+  static_init<S> out;
+  out.accel_norm_std = static_cast<S>(std::sqrt(va / static_cast<double>(samples.size())));
+  out.gyro_std = static_cast<S>(std::sqrt(vg / (3.0 * static_cast<double>(samples.size()))));
+  if (out.accel_norm_std > max_accel_std || out.gyro_std > max_gyro_std)
+    return status(errc::not_converged, "initialize_static: the interval is not still");
+  // world_R_imu maps the measured "up" (mean specific force) to world +z.
+  out.q = Eigen::Quaternion<S>::FromTwoVectors(ma.normalized(), vec3::UnitZ());
+  // Remove yaw: keep only the tilt (rotate about world z so that the imu x axis has no y part).
+  const vec3 x_w = out.q * vec3::UnitX();
+  const S yaw = std::atan2(x_w.y(), x_w.x());
+  out.q = (Eigen::Quaternion<S>(Eigen::AngleAxis<S>(-yaw, vec3::UnitZ())) * out.q).normalized();
+  out.gyro_bias = mg;
+  return out;
+}
+
+/// The complete mutable state of an `eskf` (what a replay restores).
+template <class S>
+struct eskf_state {
+  using vec3 = Eigen::Matrix<S, 3, 1>;
+  std::int64_t t_ns = 0;
+  nominal_state<S> x{};
+  Eigen::Matrix<S, 15, 15> P = Eigen::Matrix<S, 15, 15>::Identity();
+  vec3 held_gyro = vec3::Zero();  ///< the IMU input held over the current interval
+  vec3 held_accel = vec3::Zero();
+  rigid<S> world_T_map{};
+  bool anchored = false;
+  bool reset_requested = false;
+  S adaptive_var_p = S(0), adaptive_var_r = S(0);
+  int rejections_in_row = 0;
+  rigid<S> last_candidate{};  ///< the anchor the last rejected pose implied
+  eskf_stats stats{};
+};
+
+/// The error-state EKF. @tparam S float or double. @tparam History capacity of the event
+/// history (IMU samples + poses); a pose older than the oldest event is `too_old`.
+/// @tparam Policy `structured_covariance` or `dense_covariance`.
+template <class S, std::size_t History = 256, class Policy = structured_covariance>
+class eskf {
+  static_assert(History >= 4, "eskf: the history needs a few events");
+
+ public:
+  static constexpr int N = 15;
+  using vec3 = Eigen::Matrix<S, 3, 1>;
+  using mat3 = Eigen::Matrix<S, 3, 3>;
+  using quat = Eigen::Quaternion<S>;
+  using cov_t = Eigen::Matrix<S, N, N>;
+  using vec15 = Eigen::Matrix<S, N, 1>;
+  using mat6 = Eigen::Matrix<S, 6, 6>;
+  using vec6 = Eigen::Matrix<S, 6, 1>;
+  using sample_t = imu::imu_sample<S>;
+
+  /// The complete mutable filter state (restored on a replay).
+  using filter_state = eskf_state<S>;
+
+  /// Precondition (QUADNAV_ENSURE): `params` is valid (see `set_params`).
+  explicit eskf(const eskf_params<S>& params = eskf_params<S>()) noexcept {
+    const status s = set_params(params);
+    QUADNAV_ENSURE(s.ok(), "eskf: invalid parameters");
+  }
+
+  /// Changes the settings (takes effect for the next event; not replayed). Fails with
+  /// `invalid_argument` for non-positive noise or a non-unit extrinsic rotation.
+  status set_params(const eskf_params<S>& p) noexcept {
+    if (!p.imu.valid() || !(p.pose_position_sigma > S(0)) || !(p.pose_rotation_sigma > S(0)) ||
+        !(p.max_imu_gap > S(0)) || !(p.gravity > S(0)) || !(p.vibration_accel_psd >= S(0)) ||
+        std::abs(p.imu_T_cam.q.norm() - S(1)) > S(1e-3) || !p.imu_T_cam.p.allFinite() ||
+        p.reanchor_after < 1 || !(p.adaptive_min_sigma > S(0)) ||
+        !(p.adaptive_max_sigma >= p.adaptive_min_sigma))
+      return status(errc::invalid_argument, "eskf: invalid parameters");
+    params_ = p;
+    params_.imu_T_cam.q.normalize();
+    gate_ = p.gate_probability >= S(1)
+                ? std::numeric_limits<S>::infinity()
+                : static_cast<S>(filter::chi_square_quantile(static_cast<double>(p.gate_probability), 6.0));
+    return status::success();
+  }
+  const eskf_params<S>& params() const noexcept { return params_; }
+
+  /// Starts the filter at the IMU sample `first` with the given nominal state and covariance.
+  /// Clears the history. Fails with `not_finite` / `not_positive_definite` (P) and then changes
+  /// nothing.
+  status initialize(const sample_t& first, const nominal_state<S>& x0, const cov_t& P0) noexcept {
+    if (!first.finite() || !x0.p.allFinite() || !x0.v.allFinite() || !x0.q.coeffs().allFinite() ||
+        !x0.ba.allFinite() || !x0.bg.allFinite() || !P0.allFinite())
+      return status(errc::not_finite, "eskf::initialize: input not finite");
+    const cov_t Ps = S(0.5) * (P0 + P0.transpose());
+    Eigen::LDLT<cov_t> ldlt(Ps);
+    if (!filter::detail::ldlt_positive_definite<S, N>(ldlt))
+      return status(errc::not_positive_definite, "eskf::initialize: P0 not positive definite");
+    filter_state s;
+    s.t_ns = first.t_ns;
+    s.x = x0;
+    s.x.q.normalize();
+    s.P = Ps;
+    s.held_gyro = first.gyro;
+    s.held_accel = first.accel;
+    s.adaptive_var_p = params_.pose_position_sigma * params_.pose_position_sigma;
+    s.adaptive_var_r = params_.pose_rotation_sigma * params_.pose_rotation_sigma;
+    s.stats.imu_samples = 1;
+    head_ = 0;
+    count_ = 0;
+    event& e = slot(count_++);
+    e.kind = event_kind::imu;
+    e.t_ns = first.t_ns;
+    e.gyro = first.gyro;
+    e.accel = first.accel;
+    e.post = s;
+    initialized_ = true;
+    return status::success();
+  }
+
+  bool initialized() const noexcept { return initialized_; }
+  /// The current (newest) filter state.
+  const filter_state& current() const noexcept { return last().post; }
+  const nominal_state<S>& state() const noexcept { return last().post.x; }
+  const cov_t& covariance() const noexcept { return last().post.P; }
+  std::int64_t time_ns() const noexcept { return last().post.t_ns; }
+  const eskf_stats& stats() const noexcept { return last().post.stats; }
+  bool anchored() const noexcept { return last().post.anchored; }
+  const rigid<S>& world_T_map() const noexcept { return last().post.world_T_map; }
+  std::size_t history_size() const noexcept { return count_; }
+  static constexpr std::size_t history_capacity() noexcept { return History; }
+  /// The gate threshold in use (chi-square(6) quantile).
+  S gate_threshold() const noexcept { return gate_; }
+
+  /// Fixes the anchor world_T_map (a known map alignment) instead of taking it from the first
+  /// pose. Not replayed into the past. Fails with `not_initialized` / `not_finite`.
+  status set_anchor(const rigid<S>& world_T_map) noexcept {
+    if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
+    if (!world_T_map.q.coeffs().allFinite() || !world_T_map.p.allFinite())
+      return status(errc::not_finite, "eskf::set_anchor: not finite");
+    filter_state& s = last().post;
+    s.world_T_map = world_T_map;
+    s.world_T_map.q.normalize();
+    s.anchored = true;
+    return status::success();
+  }
+
+  /// Declares that the VO has reset its map: the next pose re-anchors.
+  void reset_map() noexcept {
+    if (initialized_) last().post.reset_requested = true;
+  }
+
+  /// Propagates to the IMU sample `s` (the previous sample's reading held over the interval).
+  /// Fails, leaving everything unchanged, with `not_initialized`, `not_finite`,
+  /// `out_of_order` (time not after the newest event: duplicated or older samples) or
+  /// `time_gap` (more than `max_imu_gap` after the previous event: use `bridge_gap`).
+  /// No allocation.
+  status push_imu(const sample_t& s) noexcept {
+    if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
+    if (!s.finite()) return status(errc::not_finite, "eskf::push_imu: sample not finite");
+    const std::int64_t t_last = last().t_ns;
+    if (s.t_ns <= t_last) return status(errc::out_of_order, "eskf::push_imu: time not increasing");
+    if (static_cast<double>(s.t_ns - t_last) * 1e-9 > static_cast<double>(params_.max_imu_gap))
+      return status(errc::time_gap, "eskf::push_imu: gap larger than max_imu_gap");
+    return append_imu(s);
+  }
+
+  /// Accepts a sample after a gap larger than `max_imu_gap`: coasts over it on the held input
+  /// (the covariance grows by the process noise of the whole gap). Fails like `push_imu` except
+  /// for `time_gap`; rejects gaps over 10 s (`time_gap`).
+  status bridge_gap(const sample_t& s) noexcept {
+    if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
+    if (!s.finite()) return status(errc::not_finite, "eskf::bridge_gap: sample not finite");
+    const std::int64_t t_last = last().t_ns;
+    if (s.t_ns <= t_last) return status(errc::out_of_order, "eskf::bridge_gap: time not increasing");
+    if (static_cast<double>(s.t_ns - t_last) * 1e-9 > 10.0)
+      return status(errc::time_gap, "eskf::bridge_gap: gap over 10 s; re-initialise");
+    return append_imu(s);
+  }
+
+  /// Applies the camera pose map_T_cam = (`map_q_cam`, `map_p_cam`) measured at `t_ns`.
+  /// A pose older than the newest event is applied at its own time and the newer events are
+  /// replayed. `outcome` (optional) says what happened. Fails, leaving the filter unchanged,
+  /// with `not_initialized`, `not_finite` (or a quaternion far from unit norm), `too_old`
+  /// (older than the history), `time_gap` (more than `max_imu_gap` ahead of the newest IMU
+  /// sample), `not_positive_definite` (S). A gated-out pose returns `rejected_by_gate`: the
+  /// estimate is unchanged, only the re-anchoring bookkeeping and the counters move.
+  /// No allocation.
+  status push_pose(std::int64_t t_ns, const quat& map_q_cam, const vec3& map_p_cam,
+                   pose_outcome* outcome = nullptr) noexcept {
+    if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
+    if (!map_q_cam.coeffs().allFinite() || !map_p_cam.allFinite())
+      return status(errc::not_finite, "eskf::push_pose: pose not finite");
+    if (std::abs(map_q_cam.norm() - S(1)) > S(1e-3))
+      return status(errc::invalid_argument, "eskf::push_pose: quaternion not unit");
+    const std::int64_t newest = last().t_ns;
+    if (t_ns > newest &&
+        static_cast<double>(t_ns - newest) * 1e-9 > static_cast<double>(params_.max_imu_gap))
+      return status(errc::time_gap, "eskf::push_pose: pose too far ahead of the IMU");
+    // Insertion point: after every event with time <= t_ns.
+    std::size_t pos = count_;
+    while (pos > 0 && at(pos - 1).t_ns > t_ns) --pos;
+    if (pos == 0) return status(errc::too_old, "eskf::push_pose: older than the history");
+    event ev;
+    ev.kind = event_kind::pose;
+    ev.t_ns = t_ns;
+    ev.pose.q = map_q_cam.normalized();
+    ev.pose.p = map_p_cam;
+    ev.post = at(pos - 1).post;
+    const status st = advance(ev.post, ev);
+    if (st != errc::ok && st != errc::rejected_by_gate) return st;  // nothing stored
+    // Replay the newer events on a scratch copy first, so that a failure leaves us unchanged.
+    filter_state s = ev.post;
+    for (std::size_t i = pos; i < count_; ++i) {
+      const status sr = advance(s, at(i));
+      if (sr != errc::ok && sr != errc::rejected_by_gate)
+        return status(errc::not_finite, "eskf::push_pose: replay failed");
+    }
+    // Commit: replay again in place (deterministic, identical results).
+    const std::size_t ins = insert(pos, ev);
+    for (std::size_t i = ins + 1; i < count_; ++i) {
+      filter_state prev = at(i - 1).post;
+      static_cast<void>(advance(prev, at(i)));
+      at(i).post = prev;
+    }
+    if (outcome != nullptr) *outcome = at(ins).outcome;
+    return st;
+  }
+
+  /// Convenience: the same with the camera pose as a `rigid`.
+  status push_pose(std::int64_t t_ns, const rigid<S>& map_T_cam, pose_outcome* outcome = nullptr) noexcept {
+    return push_pose(t_ns, map_T_cam.q, map_T_cam.p, outcome);
+  }
+
+  /// The error-state Jacobian F and the process noise Q of one propagation step from `s` over
+  /// `dt` (for tests and the dense policy).
+  void transition(const filter_state& s, S dt, cov_t& F, cov_t& Q) const noexcept {
+    const mat3 R = s.x.q.toRotationMatrix();
+    const vec3 a = s.held_accel - s.x.ba;
+    const vec3 w = s.held_gyro - s.x.bg;
+    const mat3 W = R * hat<S>(a);
+    F.setIdentity();
+    F.template block<3, 3>(0, 3) = mat3::Identity() * dt;
+    F.template block<3, 3>(0, 6) = -S(0.5) * dt * dt * W;
+    F.template block<3, 3>(0, 9) = -S(0.5) * dt * dt * R;
+    F.template block<3, 3>(3, 6) = -dt * W;
+    F.template block<3, 3>(3, 9) = -dt * R;
+    F.template block<3, 3>(6, 6) = so3_exp<S>(w * dt).toRotationMatrix().transpose();
+    F.template block<3, 3>(6, 12) = -mat3::Identity() * dt;
+    Q.setZero();
+    add_noise(Q, dt);
+  }
+
+  /// One covariance propagation P <- F P F^T + Q for the state `s` over `dt`, by the policy
+  /// (exposed for the structured == dense test and the benchmark).
+  void propagate_covariance(const filter_state& s, S dt, cov_t& P) const noexcept {
+    propagate_cov(s, dt, P, Policy{});
+  }
+
+ private:
+  enum class event_kind : std::uint8_t { imu, pose };
+  struct event {
+    event_kind kind = event_kind::imu;
+    pose_outcome outcome = pose_outcome::accepted;
+    std::int64_t t_ns = 0;
+    vec3 gyro = vec3::Zero(), accel = vec3::Zero();
+    rigid<S> pose{};
+    filter_state post{};
+  };
+
+  event& slot(std::size_t logical) noexcept { return ring_[(head_ + logical) % History]; }
+  event& at(std::size_t i) noexcept { return ring_[(head_ + i) % History]; }
+  const event& at(std::size_t i) const noexcept { return ring_[(head_ + i) % History]; }
+  event& last() noexcept { return at(count_ - 1); }
+  const event& last() const noexcept { return at(count_ - 1); }
+
+  /// Inserts `ev` at logical index `pos` (>= 1), dropping the oldest event when full; returns
+  /// the index the event ended up at.
+  std::size_t insert(std::size_t pos, const event& ev) noexcept {
+    if (count_ == History) {  // drop the oldest
+      head_ = (head_ + 1) % History;
+      --count_;
+      --pos;
+    }
+    ++count_;
+    for (std::size_t i = count_ - 1; i > pos; --i) at(i) = at(i - 1);
+    at(pos) = ev;
+    return pos;
+  }
+
+  status append_imu(const sample_t& s) noexcept {
+    event ev;
+    ev.kind = event_kind::imu;
+    ev.t_ns = s.t_ns;
+    ev.gyro = s.gyro;
+    ev.accel = s.accel;
+    ev.post = last().post;
+    const status st = advance(ev.post, ev);
+    if (!st.ok()) return st;
+    if (count_ == History) {
+      head_ = (head_ + 1) % History;
+      --count_;
+    }
+    at(count_++) = ev;
+    return status::success();
+  }
+
+  /// Moves `s` forward to the event `ev` and applies it. Pure function of (s, ev, params).
+  status advance(filter_state& s, event& ev) const noexcept {
+    const S dt = static_cast<S>(static_cast<double>(ev.t_ns - s.t_ns) * 1e-9);
+    filter_state n = s;
+    if (dt > S(0)) propagate(n, dt);
+    n.t_ns = ev.t_ns;
+    if (!n.x.p.allFinite() || !n.x.v.allFinite() || !n.P.allFinite())
+      return status(errc::not_finite, "eskf: propagation not finite");
+    if (ev.kind == event_kind::imu) {
+      n.held_gyro = ev.gyro;
+      n.held_accel = ev.accel;
+      ++n.stats.imu_samples;
+      s = n;
+      return status::success();
+    }
+    const status st = update_pose(n, ev.pose, ev.outcome);
+    if (st == errc::ok || st == errc::rejected_by_gate) s = n;
+    return st;
+  }
+
+  void add_noise(cov_t& P, S dt) const noexcept {
+    const S qv = params_.imu.velocity_variance(dt) + params_.vibration_accel_psd * dt;
+    const S qt = params_.imu.angle_variance(dt);
+    const S qa = params_.imu.accel_bias_variance(dt);
+    const S qg = params_.imu.gyro_bias_variance(dt);
+    for (int i = 0; i < 3; ++i) {
+      P(3 + i, 3 + i) += qv;
+      P(6 + i, 6 + i) += qt;
+      P(9 + i, 9 + i) += qa;
+      P(12 + i, 12 + i) += qg;
+    }
+  }
+
+  void propagate(filter_state& s, S dt) const noexcept {
+    propagate_cov(s, dt, s.P, Policy{});
+    // Nominal state (after the covariance, which linearises at the start of the interval).
+    const mat3 R = s.x.q.toRotationMatrix();
+    const vec3 a = s.held_accel - s.x.ba;
+    const vec3 w = s.held_gyro - s.x.bg;
+    const vec3 acc_w = R * a + vec3(S(0), S(0), -params_.gravity);
+    s.x.p += s.x.v * dt + S(0.5) * dt * dt * acc_w;
+    s.x.v += acc_w * dt;
+    s.x.q = (s.x.q * so3_exp<S>(w * dt)).normalized();
+  }
+
+  // Block-wise F P F^T + Q: F differs from I only in the blocks (p,v), (p,th), (p,ba), (v,th),
+  // (v,ba), (th,th), (th,bg); see `transition`.
+  void propagate_cov(const filter_state& s, S dt, cov_t& P, structured_covariance) const noexcept {
+    const mat3 R = s.x.q.toRotationMatrix();
+    const vec3 a = s.held_accel - s.x.ba;
+    const vec3 w = s.held_gyro - s.x.bg;
+    const mat3 W = R * hat<S>(a);
+    const mat3 C = so3_exp<S>(w * dt).toRotationMatrix().transpose();
+    const S h = S(0.5) * dt * dt;
+    cov_t M;
+    // Rows: M = F P.
+    Eigen::Matrix<S, 3, N> T;
+    T.noalias() = W * P.template middleRows<3>(6);
+    T.noalias() += R * P.template middleRows<3>(9);
+    M.template middleRows<3>(0) = P.template middleRows<3>(0) + dt * P.template middleRows<3>(3) - h * T;
+    M.template middleRows<3>(3) = P.template middleRows<3>(3) - dt * T;
+    M.template middleRows<3>(6).noalias() = C * P.template middleRows<3>(6);
+    M.template middleRows<3>(6) -= dt * P.template middleRows<3>(12);
+    M.template middleRows<6>(9) = P.template middleRows<6>(9);
+    // Columns: P = M F^T.
+    Eigen::Matrix<S, N, 3> U;
+    U.noalias() = M.template middleCols<3>(6) * W.transpose();
+    U.noalias() += M.template middleCols<3>(9) * R.transpose();
+    P.template middleCols<3>(0) = M.template middleCols<3>(0) + dt * M.template middleCols<3>(3) - h * U;
+    P.template middleCols<3>(3) = M.template middleCols<3>(3) - dt * U;
+    P.template middleCols<3>(6).noalias() = M.template middleCols<3>(6) * C.transpose();
+    P.template middleCols<3>(6) -= dt * M.template middleCols<3>(12);
+    P.template middleCols<6>(9) = M.template middleCols<6>(9);
+    add_noise(P, dt);
+    P = S(0.5) * (P + P.transpose()).eval();
+  }
+
+  void propagate_cov(const filter_state& s, S dt, cov_t& P, dense_covariance) const noexcept {
+    cov_t F, Q;
+    transition(s, dt, F, Q);
+    cov_t Pn;
+    Pn.noalias() = F * P * F.transpose();
+    Pn += Q;
+    P = S(0.5) * (Pn + Pn.transpose());
+  }
+
+  /// The visual update on `s` (already at the pose's time).
+  status update_pose(filter_state& s, const rigid<S>& map_T_cam, pose_outcome& outcome) const noexcept {
+    const rigid<S>& ic = params_.imu_T_cam;
+    rigid<S> world_T_imu;
+    world_T_imu.q = s.x.q;
+    world_T_imu.p = s.x.p;
+    const rigid<S> world_T_cam_hat = world_T_imu * ic;
+    const rigid<S> candidate = world_T_cam_hat * map_T_cam.inverse();  // anchor it implies
+    if (!s.anchored || s.reset_requested) {
+      const bool re = s.anchored;
+      s.world_T_map = candidate;
+      s.anchored = true;
+      s.reset_requested = false;
+      s.rejections_in_row = 0;
+      if (re) ++s.stats.reanchors;
+      outcome = re ? pose_outcome::reanchored : pose_outcome::anchored;
+      return status::success();
+    }
+    const rigid<S> world_T_cam = s.world_T_map * map_T_cam;
+    const mat3 R = s.x.q.toRotationMatrix();
+    const mat3 Ric = ic.q.toRotationMatrix();
+    vec6 r;
+    r.template head<3>() = world_T_cam.p - world_T_cam_hat.p;
+    r.template tail<3>() = so3_log<S>(world_T_cam_hat.q.conjugate() * world_T_cam.q);
+    const mat3 Hpt = -R * hat<S>(ic.p);  // d p_cam / d dtheta
+    const mat3 Htt = Ric.transpose();    // d theta_cam / d dtheta
+    mat6 Rm = mat6::Zero();
+    const S vp = params_.adaptive_noise ? s.adaptive_var_p : params_.pose_position_sigma * params_.pose_position_sigma;
+    const S vr = params_.adaptive_noise ? s.adaptive_var_r : params_.pose_rotation_sigma * params_.pose_rotation_sigma;
+    Rm.diagonal() << vp, vp, vp, vr, vr, vr;
+
+    Eigen::Matrix<S, N, 6> PHt;
+    mat6 Sm;
+    Eigen::Matrix<S, 6, N> H;
+    Eigen::LDLT<mat6> ldlt;
+    for (int pass = 0;; ++pass) {
+      compute_PHt(s.P, Hpt, Htt, PHt, H, Policy{});
+      compute_S(PHt, Hpt, Htt, H, Sm, Policy{});
+      Sm += Rm;
+      Sm = S(0.5) * (Sm + Sm.transpose()).eval();
+      ldlt.compute(Sm);
+      if (!filter::detail::ldlt_positive_definite<S, 6>(ldlt))
+        return status(errc::not_positive_definite, "eskf: innovation covariance not PD");
+      const S nis = r.dot(ldlt.solve(r));
+      last_nis_ = nis;
+      if (nis <= gate_ || pass > 0) break;
+      // Gated out. Consecutive rejections that agree with each other mean either that the VO's
+      // frame jumped (relocalisation, map reset: re-anchor) or, when the disagreement is small,
+      // that the filter has become overconfident (recover: inflate P and take the pose).
+      // Agreement is judged at the camera: the pose mapped through the previous rejected pose's
+      // anchor must land on the current estimate (free of the map origin's lever arm).
+      const rigid<S> via_prev = s.last_candidate * map_T_cam;
+      const bool consistent =
+          s.rejections_in_row > 0 &&
+          (via_prev.p - world_T_cam_hat.p).norm() < params_.reanchor_position_tolerance &&
+          so3_log<S>(via_prev.q.conjugate() * world_T_cam_hat.q).norm() < params_.reanchor_rotation_tolerance;
+      s.rejections_in_row = consistent ? s.rejections_in_row + 1 : 1;
+      s.last_candidate = candidate;
+      ++s.stats.poses_rejected;
+      if (s.rejections_in_row < params_.reanchor_after) {
+        outcome = pose_outcome::rejected;
+        return status(errc::rejected_by_gate, "eskf: pose outside the gate");
+      }
+      s.rejections_in_row = 0;
+      const S jump_p = r.template head<3>().norm(), jump_r = r.template tail<3>().norm();
+      if (jump_p > params_.reanchor_min_jump_position || jump_r > params_.reanchor_min_jump_rotation) {
+        s.world_T_map = candidate;
+        ++s.stats.reanchors;
+        outcome = pose_outcome::reanchored;
+        return status::success();
+      }
+      // Recovery: widen position, velocity and attitude by the disagreement, then update.
+      const S add_p = jump_p * jump_p / S(3) + vp, add_r = jump_r * jump_r / S(3) + vr;
+      for (int i = 0; i < 3; ++i) {
+        s.P(i, i) += add_p;
+        s.P(3 + i, 3 + i) += S(4) * add_p;  // the disagreement built up over ~0.5 s
+        s.P(6 + i, 6 + i) += add_r;
+      }
+      ++s.stats.recoveries;
+    }
+    const Eigen::Matrix<S, N, 6> K = filter::detail::gain<S, N, 6>(PHt, ldlt);
+    const vec15 dx = K * r;
+    cov_t Pn;
+    if constexpr (std::is_same_v<Policy, dense_covariance>) {
+      // The textbook dense Joseph form (the baseline).
+      const cov_t A = cov_t::Identity() - K * H;
+      const Eigen::Matrix<S, N, 6> KR = K * Rm;
+      Pn.noalias() = A * s.P * A.transpose();
+      Pn.noalias() += KR * K.transpose();
+      Pn = S(0.5) * (Pn + Pn.transpose()).eval();
+    } else {
+      // The same Joseph form at O(n^2 m): A P = P - K (P H^T)^T, (A P) A^T = A P - (A P H^T) K^T.
+      cov_t AP = s.P;
+      AP.noalias() -= K * PHt.transpose();
+      Eigen::Matrix<S, N, 6> AP_Ht;
+      compute_PHt(AP, Hpt, Htt, AP_Ht, H, Policy{});
+      filter::detail::joseph_finish<S, N, 6>(AP, AP_Ht, K, Rm, Pn);
+    }
+    if (!dx.allFinite() || !Pn.allFinite())
+      return status(errc::not_finite, "eskf: correction not finite");
+    if (params_.adaptive_noise) {
+      // Innovation-based estimate of R (Mehra 1972; Sage-Husa form): E[r r^T] = H P H^T + R.
+      const mat6 HPHt = Sm - Rm;
+      const S a = params_.adaptive_forgetting;
+      const S ep = (r.template head<3>().squaredNorm() - HPHt.template topLeftCorner<3, 3>().trace()) / S(3);
+      const S er = (r.template tail<3>().squaredNorm() - HPHt.template bottomRightCorner<3, 3>().trace()) / S(3);
+      const S lo = params_.adaptive_min_sigma * params_.adaptive_min_sigma;
+      const S hi = params_.adaptive_max_sigma * params_.adaptive_max_sigma;
+      s.adaptive_var_p = std::min(hi, std::max(lo, (S(1) - a) * s.adaptive_var_p + a * ep));
+      s.adaptive_var_r = std::min(hi, std::max(lo, (S(1) - a) * s.adaptive_var_r + a * er));
+    }
+    s.x.p += dx.template segment<3>(0);
+    s.x.v += dx.template segment<3>(3);
+    s.x.q = (s.x.q * so3_exp<S>(vec3(dx.template segment<3>(6)))).normalized();
+    s.x.ba += dx.template segment<3>(9);
+    s.x.bg += dx.template segment<3>(12);
+    s.P = Pn;
+    s.rejections_in_row = 0;
+    ++s.stats.poses_accepted;
+    outcome = pose_outcome::accepted;
+    return status::success();
+  }
+
+  // P H^T with H = [[I, 0, Hpt, 0, 0], [0, 0, Htt, 0, 0]].
+  static void compute_PHt(const cov_t& P, const mat3& Hpt, const mat3& Htt,
+                          Eigen::Matrix<S, N, 6>& PHt, Eigen::Matrix<S, 6, N>&,
+                          structured_covariance) noexcept {
+    PHt.template leftCols<3>() = P.template middleCols<3>(0);
+    PHt.template leftCols<3>().noalias() += P.template middleCols<3>(6) * Hpt.transpose();
+    PHt.template rightCols<3>().noalias() = P.template middleCols<3>(6) * Htt.transpose();
+  }
+  static void compute_S(const Eigen::Matrix<S, N, 6>& PHt, const mat3& Hpt, const mat3& Htt,
+                        const Eigen::Matrix<S, 6, N>&, mat6& Sm, structured_covariance) noexcept {
+    Sm.template topRows<3>() = PHt.template middleRows<3>(0);
+    Sm.template topRows<3>().noalias() += Hpt * PHt.template middleRows<3>(6);
+    Sm.template bottomRows<3>().noalias() = Htt * PHt.template middleRows<3>(6);
+  }
+  static void compute_PHt(const cov_t& P, const mat3& Hpt, const mat3& Htt,
+                          Eigen::Matrix<S, N, 6>& PHt, Eigen::Matrix<S, 6, N>& H,
+                          dense_covariance) noexcept {
+    H.setZero();
+    H.template block<3, 3>(0, 0).setIdentity();
+    H.template block<3, 3>(0, 6) = Hpt;
+    H.template block<3, 3>(3, 6) = Htt;
+    PHt.noalias() = P * H.transpose();
+  }
+  static void compute_S(const Eigen::Matrix<S, N, 6>& PHt, const mat3&, const mat3&,
+                        const Eigen::Matrix<S, 6, N>& H, mat6& Sm, dense_covariance) noexcept {
+    Sm.noalias() = H * PHt;
+  }
+
+ public:
+  /// The NIS of the most recent update attempt (diagnostics; mutable bookkeeping).
+  S last_nis() const noexcept { return last_nis_; }
+
+ private:
+  eskf_params<S> params_{};
+  S gate_ = S(0);
+  event ring_[History];
+  std::size_t head_ = 0, count_ = 0;
+  bool initialized_ = false;
+  mutable S last_nis_ = S(0);
+};
+
+}  // namespace quadnav::fusion

@@ -1,0 +1,492 @@
+// Tests of the 15-state error-state EKF on synthetic data with an exact truth: Monte-Carlo
+// NEES/NIS consistency, the gate's rejection rate, late == in order, dropouts, re-anchoring,
+// bad inputs, no allocation, float vs double, structured == dense.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#endif
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <vector>
+
+#include "quadnav/filter/chi_square.hpp"
+#include "quadnav/fusion/eskf.hpp"
+#include "synthetic.hpp"
+#include "test_support.hpp"
+
+using namespace quadnav;
+using namespace quadnav::fusion;
+
+namespace {
+
+template <class S, class Policy = structured_covariance>
+using filter_t = eskf<S, 256, Policy>;
+
+template <class S, class Policy = structured_covariance>
+std::unique_ptr<filter_t<S, Policy>> start(const qn_synth::dataset& d, const qn_synth::options& o,
+                                           std::uint64_t seed, bool perturb = true,
+                                           bool gate = true) {
+  auto prm = qn_synth::params_for<S>(o, d.imu_T_cam);
+  if (!gate) prm.gate_probability = S(1);  // no gate: decisions cannot differ between variants
+  auto f = std::make_unique<filter_t<S, Policy>>(prm);
+  nominal_state<S> x0;
+  if (perturb) {
+    x0 = qn_synth::perturbed_start<S>(d.truth[0], seed);
+  } else {
+    x0.p = d.truth[0].p.cast<S>();
+    x0.v = d.truth[0].v.cast<S>();
+    x0.q = d.truth[0].q.cast<S>();
+    x0.ba = d.truth[0].ba.cast<S>();
+    x0.bg = d.truth[0].bg.cast<S>();
+  }
+  REQUIRE(f->initialize(qn_synth::cast_sample<S>(d.imu[0]), x0,
+                        qn_synth::initial_cov().cast<S>()).ok());
+  REQUIRE(f->set_anchor(rigid<S>{}).ok());  // the synthetic map frame is the world frame
+  return f;
+}
+
+template <class F>
+bool same_state(const F& a, const F& b) {
+  const auto& x = a.current();
+  const auto& y = b.current();
+  return x.t_ns == y.t_ns && x.x.p == y.x.p && x.x.v == y.x.v && x.x.q.coeffs() == y.x.q.coeffs() &&
+         x.x.ba == y.x.ba && x.x.bg == y.x.bg && x.P == y.P && x.stats.poses_accepted == y.stats.poses_accepted &&
+         a.history_size() == b.history_size();
+}
+
+}  // namespace
+
+template class quadnav::fusion::eskf<double, 16>;
+template class quadnav::fusion::eskf<float, 16>;
+template class quadnav::fusion::eskf<double, 16, quadnav::fusion::dense_covariance>;
+
+TEST_SUITE("fusion/eskf") {
+  TEST_CASE("Monte-Carlo NEES and NIS lie inside their chi-square bounds (30 runs x 60 s)") {
+    qn_synth::options o;
+    o.noise = o.noise.scaled(5.0, 2.0);  // a noisier IMU than the datasheet, like the real one
+    const int runs = 30;
+    std::vector<double> nees_sum;  // per check time, summed over runs
+    double nis_sum = 0, nees_all = 0;
+    long nis_n = 0, nees_n = 0, rejected = 0;
+    for (int r = 0; r < runs; ++r) {
+      const auto seed = static_cast<std::uint64_t>(1000 + r);
+      const auto d = qn_synth::make(o, seed);
+      auto f = start<double>(d, o, seed);
+      std::size_t next_pose = 0;
+      std::size_t check = 0;
+      for (std::size_t k = 1; k < d.imu.size(); ++k) {
+        REQUIRE(f->push_imu(d.imu[k]).ok());
+        while (next_pose < d.poses.size() && d.poses[next_pose].imu_index == k) {
+          const auto& m = d.poses[next_pose++];
+          const status s = f->push_pose(m.t_ns, m.q, m.p);
+          CHECK((s.ok() || s == errc::rejected_by_gate));
+          if (s == errc::rejected_by_gate) ++rejected;
+          nis_sum += f->last_nis();
+          ++nis_n;
+        }
+        if (k % 400 == 0 && k >= 1000) {  // every 2 s after 5 s
+          const auto e = qn_synth::error_state(d.truth[k], f->state());
+          const double nees = e.dot(f->covariance().ldlt().solve(e));
+          if (nees_sum.size() <= check) nees_sum.push_back(0);
+          nees_sum[check++] += nees;
+          nees_all += nees;
+          ++nees_n;
+        }
+      }
+    }
+    // NEES: the average over runs at each check time, against the two-sided 99 % interval of
+    // an average of `runs` chi-square(15) draws; at most 10 % of the check times outside.
+    const auto b = filter::average_chi_square_bounds(0.99, 15, runs);
+    int outside = 0;
+    for (double s : nees_sum) {
+      const double avg = s / runs;
+      if (avg < b.lo || avg > b.hi) ++outside;
+    }
+    MESSAGE("NEES per time: bounds [" << b.lo << ", " << b.hi << "], " << outside << " of "
+                                      << nees_sum.size() << " outside; overall mean "
+                                      << nees_all / static_cast<double>(nees_n));
+    CHECK(outside <= static_cast<int>(nees_sum.size()) / 10);
+    // Overall average NEES: time points are correlated, so use the bounds of `runs` draws.
+    const double nees_mean = nees_all / static_cast<double>(nees_n);
+    CHECK(nees_mean > b.lo);
+    CHECK(nees_mean < b.hi);
+    // NIS: innovations of a consistent filter are white, so all updates count.
+    const auto bn = filter::average_chi_square_bounds(0.999, 6, static_cast<double>(nis_n));
+    const double nis_mean = nis_sum / static_cast<double>(nis_n);
+    MESSAGE("NIS mean " << nis_mean << " in [" << bn.lo << ", " << bn.hi << "] over " << nis_n);
+    CHECK(nis_mean > bn.lo);
+    CHECK(nis_mean < bn.hi);
+    // The 0.999 gate rejects about 0.1 % (binomial 4.5-sigma band).
+    const double rate = static_cast<double>(rejected) / static_cast<double>(nis_n);
+    CHECK(rate < 0.001 + 4.5 * std::sqrt(0.001 * 0.999 / static_cast<double>(nis_n)));
+  }
+
+  TEST_CASE("the gate rejects at the rate its threshold promises (95 % gate)") {
+    qn_synth::options o;
+    o.duration = 30;
+    long rejected = 0, total = 0;
+    for (int r = 0; r < 10; ++r) {
+      const auto d = qn_synth::make(o, 77 + static_cast<std::uint64_t>(r));
+      auto p = qn_synth::params_for<double>(o, d.imu_T_cam);
+      p.gate_probability = 0.95;
+      filter_t<double> f(p);
+      nominal_state<double> x0 = qn_synth::perturbed_start<double>(d.truth[0], 5);
+      REQUIRE(f.initialize(d.imu[0], x0, qn_synth::initial_cov()).ok());
+      REQUIRE(f.set_anchor(rigid<double>{}).ok());
+      std::size_t next = 0;
+      for (std::size_t k = 1; k < d.imu.size(); ++k) {
+        REQUIRE(f.push_imu(d.imu[k]).ok());
+        while (next < d.poses.size() && d.poses[next].imu_index == k) {
+          const auto& m = d.poses[next++];
+          const status s = f.push_pose(m.t_ns, m.q, m.p);
+          if (k > 1000) {
+            ++total;
+            if (s == errc::rejected_by_gate) ++rejected;
+          }
+        }
+      }
+      CHECK(f.stats().reanchors == 0);
+    }
+    const double rate = static_cast<double>(rejected) / static_cast<double>(total);
+    const double sigma = std::sqrt(0.05 * 0.95 / static_cast<double>(total));
+    MESSAGE("rejected " << rate * 100 << " % of " << total << " (expected 5 % +- " << 4 * sigma * 100 << ")");
+    CHECK(std::abs(rate - 0.05) < 4 * sigma);
+  }
+
+  TEST_CASE("a late pose equals the same pose in order, out-of-order arrivals included") {
+    qn_synth::options o;
+    o.duration = 20;
+    o.pose_offset_s = 0.0023;  // between IMU samples: partial propagation
+    const auto d = qn_synth::make(o, 4242);
+    auto in_order = start<double>(d, o, 1);
+    auto late = start<double>(d, o, 1);
+    // in_order: each pose right after the first IMU sample at or after its time;
+    // late: each pose 80 ms (16 samples) after that, and every 5th pair swapped.
+    std::vector<std::pair<std::size_t, std::size_t>> arrivals;  // (imu index of arrival, pose)
+    for (std::size_t i = 0; i < d.poses.size(); ++i) arrivals.push_back({d.poses[i].imu_index + 1 + 16, i});
+    for (std::size_t i = 0; i + 1 < arrivals.size(); i += 5) std::swap(arrivals[i].second, arrivals[i + 1].second);
+    std::size_t next_in = 0, next_late = 0;
+    for (std::size_t k = 1; k < d.imu.size(); ++k) {
+      REQUIRE(in_order->push_imu(d.imu[k]).ok());
+      REQUIRE(late->push_imu(d.imu[k]).ok());
+      while (next_in < d.poses.size() && d.poses[next_in].imu_index + 1 == k) {
+        const auto& m = d.poses[next_in++];
+        const status st = in_order->push_pose(m.t_ns, m.q, m.p);
+        REQUIRE((st.ok() || st == errc::rejected_by_gate));
+      }
+      while (next_late < arrivals.size() && arrivals[next_late].first == k) {
+        const auto& m = d.poses[arrivals[next_late++].second];
+        const status st = late->push_pose(m.t_ns, m.q, m.p);
+        REQUIRE((st.ok() || st == errc::rejected_by_gate));
+      }
+    }
+    while (next_in < d.poses.size()) {
+      const auto& m = d.poses[next_in++];
+      const status st = in_order->push_pose(m.t_ns, m.q, m.p);
+      REQUIRE((st.ok() || st == errc::rejected_by_gate));
+    }
+    while (next_late < arrivals.size()) {  // the last ones arrive after the last IMU sample
+      const auto& m = d.poses[arrivals[next_late++].second];
+      const status st = late->push_pose(m.t_ns, m.q, m.p);
+      REQUIRE((st.ok() || st == errc::rejected_by_gate));
+    }
+    CHECK(in_order->stats().poses_accepted + in_order->stats().poses_rejected == d.poses.size());
+    CHECK(in_order->stats().poses_rejected <= 3);
+    CHECK(same_state(*in_order, *late));
+    // A pose older than the history is refused with too_old and changes nothing.
+    auto before = late->current();
+    CHECK(late->push_pose(d.imu[d.imu.size() - 300].t_ns, d.poses[0].q, d.poses[0].p) == errc::too_old);
+    CHECK(late->current().P == before.P);
+  }
+
+  TEST_CASE("structured propagation and update equal the dense ones") {
+    // One step on random states and covariances.
+    std::mt19937 rng(5);
+    std::normal_distribution<double> n01(0, 1);
+    filter_t<double> sf;
+    filter_t<double, dense_covariance> df;
+    for (int trial = 0; trial < 20; ++trial) {
+      filter_t<double>::filter_state s;
+      s.x.q = so3_exp<double>(Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
+      s.x.ba = 0.1 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+      s.x.bg = 0.01 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+      s.held_accel = Eigen::Vector3d(n01(rng), n01(rng), 9.81 + n01(rng));
+      s.held_gyro = Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+      Eigen::Matrix<double, 15, 15> A;
+      for (int i = 0; i < 225; ++i) A(i) = n01(rng);
+      const Eigen::Matrix<double, 15, 15> P0 = A * A.transpose() + Eigen::Matrix<double, 15, 15>::Identity();
+      Eigen::Matrix<double, 15, 15> P1 = P0, P2 = P0;
+      const double dt = 0.001 + 0.01 * std::abs(n01(rng));
+      sf.propagate_covariance(s, dt, P1);
+      df.propagate_covariance(s, dt, P2);
+      // The plain F P F^T + Q from the exposed F, in long double, as a third reference.
+      Eigen::Matrix<double, 15, 15> F, Q;
+      sf.transition(s, dt, F, Q);
+      const Eigen::Matrix<long double, 15, 15> Fl = F.cast<long double>();
+      const Eigen::Matrix<long double, 15, 15> Pl = Fl * P0.cast<long double>() * Fl.transpose() + Q.cast<long double>();
+      const double scale = P0.cwiseAbs().maxCoeff();
+      CHECK((P1 - P2).cwiseAbs().maxCoeff() < 1e-12 * scale);
+      CHECK((P1.cast<long double>() - Pl).cwiseAbs().maxCoeff() < 1e-12L * static_cast<long double>(scale));
+    }
+    // A whole run with updates and late poses: both policies give the same trajectory.
+    qn_synth::options o;
+    o.duration = 10;
+    const auto d = qn_synth::make(o, 99);
+    auto a = start<double>(d, o, 3, true, false);
+    auto b = start<double, dense_covariance>(d, o, 3, true, false);
+    std::size_t next = 0;
+    for (std::size_t k = 1; k < d.imu.size(); ++k) {
+      REQUIRE(a->push_imu(d.imu[k]).ok());
+      REQUIRE(b->push_imu(d.imu[k]).ok());
+      while (next < d.poses.size() && d.poses[next].imu_index + 8 == k) {
+        const auto& m = d.poses[next++];
+        REQUIRE(a->push_pose(m.t_ns, m.q, m.p).ok());
+        REQUIRE(b->push_pose(m.t_ns, m.q, m.p).ok());
+      }
+    }
+    CHECK((a->state().p - b->state().p).norm() < 1e-9);
+    CHECK((a->covariance() - b->covariance()).cwiseAbs().maxCoeff() < 1e-9 * a->covariance().cwiseAbs().maxCoeff());
+  }
+
+  TEST_CASE("dropouts: coasting grows the covariance honestly and vision resumes without a re-anchor") {
+    qn_synth::options o;
+    o.duration = 30;
+    o.noise = o.noise.scaled(5.0, 2.0);
+    const int runs = 30;
+    double nees_end = 0, nees_pos_end = 0;
+    for (int r = 0; r < runs; ++r) {
+      const auto d = qn_synth::make(o, 300 + static_cast<std::uint64_t>(r));
+      auto f = start<double>(d, o, 300 + static_cast<std::uint64_t>(r));
+      std::size_t next = 0;
+      double prev_trace = 0;
+      const std::int64_t dark_begin = d.imu[0].t_ns + 20000000000LL, dark_end = dark_begin + 2000000000LL;
+      for (std::size_t k = 1; k < d.imu.size(); ++k) {
+        REQUIRE(f->push_imu(d.imu[k]).ok());
+        const double tr = f->covariance().topLeftCorner<3, 3>().trace();
+        if (d.imu[k].t_ns > dark_begin && d.imu[k].t_ns < dark_end) {
+          CHECK(tr >= prev_trace);  // grows monotonically while coasting
+        }
+        if (d.imu[k].t_ns >= dark_end && d.imu[k - 1].t_ns < dark_end) {
+          const auto e = qn_synth::error_state(d.truth[k], f->state());
+          nees_end += e.dot(f->covariance().ldlt().solve(e));
+          const Eigen::Vector3d ep = e.head<3>();
+          nees_pos_end += ep.dot(f->covariance().topLeftCorner<3, 3>().ldlt().solve(ep));
+          CHECK(std::sqrt(tr) > 0.01);  // it did grow: > 1 cm after 2 s
+        }
+        prev_trace = tr;
+        while (next < d.poses.size() && d.poses[next].imu_index == k) {
+          const auto& m = d.poses[next++];
+          if (m.t_ns >= dark_begin && m.t_ns < dark_end) continue;
+          const status s = f->push_pose(m.t_ns, m.q, m.p);
+          CHECK((s.ok() || s == errc::rejected_by_gate));
+        }
+      }
+      CHECK(f->stats().reanchors == 0);
+    }
+    const auto b15 = filter::average_chi_square_bounds(0.99, 15, runs);
+    const auto b3 = filter::average_chi_square_bounds(0.99, 3, runs);
+    MESSAGE("NEES at the end of the dropout " << nees_end / runs << " in [" << b15.lo << ", " << b15.hi
+                                             << "]; position part " << nees_pos_end / runs);
+    CHECK(nees_end / runs > b15.lo);
+    CHECK(nees_end / runs < b15.hi);
+    CHECK(nees_pos_end / runs > b3.lo);
+    CHECK(nees_pos_end / runs < b3.hi);
+  }
+
+  TEST_CASE("a relocalisation jump re-anchors instead of dragging the state; reset_map too") {
+    qn_synth::options o;
+    o.duration = 30;
+    const auto d = qn_synth::make(o, 12);
+    auto f = start<double>(d, o, 12, false);
+    // From 15 s on, the VO reports in a map frame shifted by 0.4 m and rotated 10 deg in yaw;
+    // at 18 s a single gross outlier; at 24 s the VO resets its map (announced).
+    rigid<double> jump;
+    jump.q = Eigen::Quaterniond(Eigen::AngleAxisd(0.17, Eigen::Vector3d::UnitZ()));
+    jump.p = Eigen::Vector3d(0.4, -0.2, 0.05);
+    rigid<double> reset;
+    reset.q = Eigen::Quaterniond(Eigen::AngleAxisd(-1.0, Eigen::Vector3d::UnitZ()));
+    reset.p = Eigen::Vector3d(-3, 2, 0);
+    std::size_t next = 0;
+    double worst = 0;
+    int outcomes_reanchored = 0;
+    bool announced = false;
+    for (std::size_t k = 1; k < d.imu.size(); ++k) {
+      REQUIRE(f->push_imu(d.imu[k]).ok());
+      while (next < d.poses.size() && d.poses[next].imu_index == k) {
+        const auto& m = d.poses[next++];
+        const double t = static_cast<double>(m.t_ns - d.imu[0].t_ns) * 1e-9;
+        rigid<double> z;
+        z.q = m.q;
+        z.p = m.p;
+        if (t >= 15) z = jump.inverse() * z;  // map_T_cam in the moved map frame
+        if (t >= 24) {
+          if (!announced) {
+            f->reset_map();
+            announced = true;
+          }
+          z = reset.inverse() * z;
+        }
+        if (std::abs(t - 18.0) < 0.026) z.p += Eigen::Vector3d(0.3, 0.3, 0);
+        pose_outcome out{};
+        const status s = f->push_pose(m.t_ns, z, &out);
+        CHECK((s.ok() || s == errc::rejected_by_gate));
+        if (out == pose_outcome::reanchored) ++outcomes_reanchored;
+      }
+      worst = std::max(worst, (f->state().p - d.truth[k].p).norm());
+    }
+    CHECK(f->stats().reanchors == 2);
+    CHECK(outcomes_reanchored == 2);
+    CHECK(f->stats().poses_rejected <= 4);  // 2 before the re-anchor + the outlier (+1 chance)
+    MESSAGE("worst position error through the jump and the reset: " << worst << " m");
+    CHECK(worst < 0.03);  // never dragged towards the 0.45 m jump
+  }
+
+  TEST_CASE_TEMPLATE("bad input is rejected with a status and the filter stays as it was", S, float, double) {
+    qn_synth::options o;
+    o.duration = 2;
+    const auto d = qn_synth::make(o, 8);
+    auto f = start<S>(d, o, 8);
+    for (std::size_t k = 1; k < 200; ++k) REQUIRE(f->push_imu(qn_synth::cast_sample<S>(d.imu[k])).ok());
+    auto ref = std::make_unique<filter_t<S>>(*f);
+    auto s = qn_synth::cast_sample<S>(d.imu[200]);
+    const S nan = std::numeric_limits<S>::quiet_NaN();
+    auto bad = s;
+    bad.accel.x() = nan;
+    CHECK(f->push_imu(bad) == errc::not_finite);
+    bad = s;
+    bad.gyro.z() = std::numeric_limits<S>::infinity();
+    CHECK(f->push_imu(bad) == errc::not_finite);
+    bad = qn_synth::cast_sample<S>(d.imu[199]);
+    CHECK(f->push_imu(bad) == errc::out_of_order);  // duplicate
+    bad = qn_synth::cast_sample<S>(d.imu[150]);
+    CHECK(f->push_imu(bad) == errc::out_of_order);  // older
+    bad = s;
+    bad.t_ns += 200000000;  // 200 ms gap
+    CHECK(f->push_imu(bad) == errc::time_gap);
+    const auto q = d.poses[5].q.template cast<S>();
+    const auto p = d.poses[5].p.template cast<S>();
+    CHECK(f->push_pose(d.poses[5].t_ns, q, Eigen::Matrix<S, 3, 1>(nan, S(0), S(0))) == errc::not_finite);
+    Eigen::Quaternion<S> q2 = q;
+    q2.coeffs() *= S(2);
+    CHECK(f->push_pose(d.poses[5].t_ns, q2, p) == errc::invalid_argument);
+    CHECK(f->push_pose(d.imu[199].t_ns + 500000000, q, p) == errc::time_gap);
+    CHECK(f->push_pose(d.imu[0].t_ns - 1, q, p) == errc::too_old);
+    CHECK(same_state(*f, *ref));
+    // The not-yet-initialised filter refuses everything.
+    filter_t<S> fresh;
+    CHECK(fresh.push_imu(s) == errc::not_initialized);
+    CHECK(fresh.push_pose(s.t_ns, q, p) == errc::not_initialized);
+    // A gap can be bridged explicitly; the covariance grows by the whole gap's noise.
+    bad = s;
+    bad.t_ns += 200000000;
+    const S before = f->covariance().template block<3, 3>(3, 3).trace();
+    CHECK(f->bridge_gap(bad).ok());
+    CHECK(f->covariance().template block<3, 3>(3, 3).trace() > before);
+    // Invalid parameters are refused.
+    auto prm = f->params();
+    prm.pose_position_sigma = S(-1);
+    CHECK(f->set_params(prm) == errc::invalid_argument);
+  }
+
+  TEST_CASE("no heap allocation per IMU sample, per update and per late update") {
+    qn_synth::options o;
+    o.duration = 5;
+    const auto d = qn_synth::make(o, 21);
+    auto f = start<double>(d, o, 21);
+    std::size_t next = 0;
+    quadnav_test::alloc_counter allocs;
+    for (std::size_t k = 1; k < d.imu.size(); ++k) {
+      CHECK(f->push_imu(d.imu[k]).ok());
+      while (next < d.poses.size() && d.poses[next].imu_index + 12 == k) {  // 60 ms late
+        const auto& m = d.poses[next++];
+        CHECK(f->push_pose(m.t_ns, m.q, m.p).ok());
+      }
+    }
+    CHECK(allocs.count() == 0);
+  }
+
+  TEST_CASE("float agrees with double: position within 2 mm, attitude within 0.5 mrad over 30 s") {
+    qn_synth::options o;
+    o.duration = 30;
+    const auto d = qn_synth::make(o, 31);
+    auto fd = start<double>(d, o, 31, true, false);
+    auto ff = start<float>(d, o, 31, true, false);
+    std::size_t next = 0;
+    double worst_p = 0, worst_r = 0;
+    for (std::size_t k = 1; k < d.imu.size(); ++k) {
+      REQUIRE(fd->push_imu(d.imu[k]).ok());
+      REQUIRE(ff->push_imu(qn_synth::cast_sample<float>(d.imu[k])).ok());
+      while (next < d.poses.size() && d.poses[next].imu_index + 4 == k) {
+        const auto& m = d.poses[next++];
+        REQUIRE(fd->push_pose(m.t_ns, m.q, m.p).ok());
+        REQUIRE(ff->push_pose(m.t_ns, m.q.cast<float>(), m.p.cast<float>()).ok());
+      }
+      worst_p = std::max(worst_p, (fd->state().p - ff->state().p.cast<double>()).norm());
+      worst_r = std::max(worst_r, so3_log<double>(fd->state().q.conjugate() * ff->state().q.cast<double>()).norm());
+    }
+    MESSAGE("float vs double: worst position " << worst_p << " m, attitude " << worst_r << " rad");
+    CHECK(worst_p < 2e-3);
+    CHECK(worst_r < 5e-4);
+  }
+
+  TEST_CASE("static initialisation: gravity direction and gyro bias; motion is refused") {
+    std::vector<imu::imu_sample<double>> still;
+    const Eigen::Quaterniond q_true(Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitX()) *
+                                    Eigen::AngleAxisd(-0.1, Eigen::Vector3d::UnitY()));
+    imu::noise_generator<double> gen(imu::noise_densities<double>{}, 3);
+    const Eigen::Vector3d bg(0.01, -0.02, 0.005);
+    gen.set_biases(Eigen::Vector3d::Zero(), bg);
+    for (int k = 0; k < 400; ++k) {
+      imu::imu_sample<double> s;
+      s.t_ns = 1000000000LL + 5000000LL * k;
+      gen.corrupt(0.005, q_true.conjugate() * Eigen::Vector3d(0, 0, 9.81), Eigen::Vector3d::Zero(), s.accel, s.gyro);
+      still.push_back(s);
+    }
+    const auto init = initialize_static<double>(span<const imu::imu_sample<double>>(still.data(), still.size()));
+    REQUIRE(init.has_value());
+    // Same tilt: the world z axis seen in the body frame agrees.
+    const Eigen::Vector3d up_true = q_true.conjugate() * Eigen::Vector3d::UnitZ();
+    const Eigen::Vector3d up_est = init->q.conjugate() * Eigen::Vector3d::UnitZ();
+    CHECK(std::acos(std::min(1.0, up_true.dot(up_est))) < 2e-3);
+    CHECK((init->gyro_bias - bg).norm() < 1e-3);
+    const Eigen::Vector3d x_w = init->q * Eigen::Vector3d::UnitX();
+    CHECK(std::abs(x_w.y()) < 1e-9);  // yaw removed
+    auto moving = still;
+    for (std::size_t k = 0; k < moving.size(); ++k) moving[k].gyro.x() += 0.5 * std::sin(0.1 * static_cast<double>(k));
+    CHECK(initialize_static<double>(span<const imu::imu_sample<double>>(moving.data(), moving.size())).error() ==
+          errc::not_converged);
+    CHECK(initialize_static<double>(span<const imu::imu_sample<double>>(still.data(), 5)).error() == errc::empty_input);
+  }
+
+  TEST_CASE("adaptive measurement noise converges towards the true pose noise") {
+    qn_synth::options o;
+    o.duration = 40;
+    o.sigma_p = 0.004;
+    o.sigma_r = 0.003;
+    const auto d = qn_synth::make(o, 55);
+    auto p = qn_synth::params_for<double>(o, d.imu_T_cam);
+    p.adaptive_noise = true;
+    p.pose_position_sigma = 0.02;  // 5x too large to begin with
+    p.pose_rotation_sigma = 0.015;
+    p.adaptive_forgetting = 0.02;
+    filter_t<double> f(p);
+    REQUIRE(f.initialize(d.imu[0], qn_synth::perturbed_start<double>(d.truth[0], 2), qn_synth::initial_cov()).ok());
+    REQUIRE(f.set_anchor(rigid<double>{}).ok());
+    std::size_t next = 0;
+    for (std::size_t k = 1; k < d.imu.size(); ++k) {
+      REQUIRE(f.push_imu(d.imu[k]).ok());
+      while (next < d.poses.size() && d.poses[next].imu_index == k) {
+        const auto& m = d.poses[next++];
+        const status s = f.push_pose(m.t_ns, m.q, m.p);
+        CHECK((s.ok() || s == errc::rejected_by_gate));
+      }
+    }
+    const double sp = std::sqrt(f.current().adaptive_var_p), sr = std::sqrt(f.current().adaptive_var_r);
+    MESSAGE("adaptive sigma: position " << sp << " (true 0.004), rotation " << sr << " (true 0.003)");
+    CHECK(sp == doctest::Approx(0.004).epsilon(0.35));
+    CHECK(sr == doctest::Approx(0.003).epsilon(0.35));
+  }
+}
