@@ -207,6 +207,11 @@ TEST_SUITE("camera/models") {
     b = Eigen::Vector3d(9, 9, 9);
     CHECK(barrel.unproject(Eigen::Vector2d(320 + 400 * 1.01 * r_max, 240), b) ==
           errc::not_converged);
+    // Further out Newton can reach a point-mirrored root past the fold (both eigenvalues of
+    // the distortion Jacobian negative); it must be refused as well.
+    for (double rd : {0.6, 0.72, 0.9, 1.2})
+      CHECK(barrel.unproject(Eigen::Vector2d(320 - 400 * 0.55 * rd, 240 - 400 * 0.83 * rd), b) ==
+            errc::not_converged);
     CHECK(uv == Eigen::Vector2d(-7, -7));
     CHECK(b == Eigen::Vector3d(9, 9, 9));
     pinhole_radtan_d bad = cam;

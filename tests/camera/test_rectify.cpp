@@ -176,6 +176,53 @@ TEST_SUITE("camera/rectify") {
     CHECK(checked > 100);
   }
 
+  TEST_CASE("a folding distortion polynomial gives no ghost pixels") {
+    // Strong barrel distortion with k1 alone: r (1 + k1 r^2) peaks at r = sqrt(-1 / (3 k1)) =
+    // 0.816; rays beyond it would project back inside the image, mirrored. With alpha = 1 the
+    // rectified field reaches past the fold.
+    stereo_calibration s;
+    any_camera<double>::params_t p;
+    p << 200, 200, 160, 120, -0.5, 0.0, 0.0, 0.0;
+    s.cam0.model = s.cam1.model = any_camera<double>(model_kind::pinhole_radtan, p);
+    s.cam0.width = s.cam1.width = 320;
+    s.cam0.height = s.cam1.height = 240;
+    s.cam1_T_cam0.translation() = Eigen::Vector3d(-0.1, 0.0, 0.0);
+    rectify_options o;
+    o.alpha = 1.0;
+    o.width = 160;
+    o.height = 120;
+    auto r = stereo_rectify(s, o);
+    REQUIRE_MESSAGE(r.has_value(), std::string(r.error().message()));
+    auto t = make_rectify_table(*r, s.cam0, 0);
+    REQUIRE(t.has_value());
+    // Independent check, pixel by pixel: a rectified pixel has a source only if its ray is the
+    // unprojection of that source (the round trip holds), and every pixel whose ray lies inside
+    // the fold has one.
+    int with_source = 0, ghosts = 0, missing = 0;
+    for (int v = 0; v < 120; ++v)
+      for (int u = 0; u < 160; ++u) {
+        const std::size_t k = static_cast<std::size_t>(v * 160 + u);
+        const bool has = (t->wx()[2 * k] | t->wx()[2 * k + 1]) != 0;
+        const Eigen::Vector3d ray = r->rect0_R_cam0.transpose() *
+                                    Eigen::Vector3d((u - r->cx) / r->f, (v - r->cy) / r->f, 1.0);
+        const bool inside_fold = std::hypot(ray.x(), ray.y()) / ray.z() < 0.80;
+        Eigen::Vector2d uv = Eigen::Vector2d::Zero();
+        const bool in_image = s.cam0.model.project(ray, uv).ok() && uv.x() >= 0 && uv.y() >= 0 &&
+                              uv.x() <= 319 && uv.y() <= 239;
+        if (has) {
+          ++with_source;
+          Eigen::Vector3d back = Eigen::Vector3d::Zero();
+          if (!s.cam0.model.unproject(uv, back).ok() || (back - ray.normalized()).norm() > 1e-6)
+            ++ghosts;
+        } else if (inside_fold && in_image) {
+          ++missing;
+        }
+      }
+    CHECK(with_source > 1000);
+    CHECK(ghosts == 0);
+    CHECK(missing == 0);
+  }
+
   TEST_CASE("bad calibrations are refused") {
     auto s = euroc_calib();
     rectify_options o;

@@ -80,8 +80,8 @@ struct pinhole_radtan {
 
   /// Inverts the distortion by Newton's method on the 2-D residual, starting from `d`.
   /// Returns `not_converged` (`n` untouched) when the residual stays above `tol` after
-  /// `max_iter` steps, the Jacobian becomes singular, or the root lies where the distortion
-  /// map reverses orientation (past the fold of the polynomial, outside the calibrated field).
+  /// `max_iter` steps, the Jacobian becomes singular, or the root lies past the fold of the
+  /// polynomial (J not positive: det <= 0 or trace <= 0), outside the calibrated field.
   status undistort(const vec2& d, vec2& n, int max_iter = 20,
                    Scalar tol = default_tolerance()) const noexcept {
     if (!d.allFinite()) return status(errc::not_finite, "undistort: the point is not finite");
@@ -91,9 +91,10 @@ struct pinhole_radtan {
       const vec2 r = distort(x, &J) - d;
       const Scalar det = J.determinant();
       if (r.norm() <= tol) {
-        // A root where the map is orientation-reversing lies past the fold of the
-        // polynomial: not a point the camera can see.
-        if (!(det > Scalar(0))) break;
+        // A root past the fold of the polynomial (where the radial map decreases, or the
+        // image is point-mirrored: both eigenvalues of J negative, det > 0 but trace < 0) is
+        // not a point the camera can see.
+        if (!(det > Scalar(0)) || !(J.trace() > Scalar(0))) break;
         n = x;
         return status::success();
       }

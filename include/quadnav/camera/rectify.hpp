@@ -216,28 +216,61 @@ inline status rectify_point(const stereo_rectification& rect, const camera_calib
   return status::success();
 }
 
+namespace detail {
+
+/// The largest normalized radius (radtan: r = |(x, y)|; equidistant: the angle theta) up to which
+/// the model's radial map keeps increasing, found by a fine scan (set-up time). Beyond it the
+/// polynomial folds and a ray far outside the calibrated field could land back in the image.
+inline double monotonic_radius(const any_camera<double>& cam) {
+  const auto& p = cam.params;
+  const double k1 = p[4], k2 = p[5];
+  if (cam.kind == model_kind::pinhole_radtan) {
+    // d/dr [r (1 + k1 r^2 + k2 r^4)] = 1 + 3 k1 r^2 + 5 k2 r^4 (tangential terms are small).
+    const double step = 1e-3, r_end = 20.0;
+    for (double r = step; r < r_end; r += step) {
+      const double r2 = r * r;
+      if (!(1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2 > 0.0)) return r - step;
+    }
+    return r_end;
+  }
+  const equidistant<double> e = cam.as_equidistant();
+  const double step = 1e-4;
+  for (double t = step; t < e.max_theta; t += step) {
+    double dtd = 0.0;
+    e.distort_angle(t, &dtd);
+    if (!(dtd > 0.0)) return t - step;
+  }
+  return e.max_theta;
+}
+
+}  // namespace detail
+
 /// The remap table that turns camera `which`'s raw image into its rectified image: for each
 /// rectified pixel, the ray K^-1 (u, v, 1) is turned back into the camera and projected by its
-/// distortion model. Allocates (set-up).
+/// distortion model. Rays beyond the monotonic part of the model's radial map
+/// (detail::monotonic_radius) get no source pixel, so that a polynomial folding back into the
+/// image far outside the calibrated field cannot produce ghost pixels. Allocates (set-up).
 inline expected<image::remap_table> make_rectify_table(const stereo_rectification& rect,
                                                        const camera_calibration& cam, int which) {
   if (which != 0 && which != 1) {
     return status(errc::invalid_argument, "make_rectify_table: camera index must be 0 or 1");
   }
+  QUADNAV_TRY(cam.model.validate());
   const Eigen::Matrix3d cam_R_rect =
       (which == 0 ? rect.rect0_R_cam0 : rect.rect1_R_cam1).transpose();
+  const double limit = detail::monotonic_radius(cam.model);
+  const bool radtan = cam.model.kind == model_kind::pinhole_radtan;
   return image::remap_table::build(
       rect.width, rect.height, cam.width, cam.height, [&](int u, int v, double& x, double& y) {
         const Eigen::Vector3d ray((u - rect.cx) / rect.f, (v - rect.cy) / rect.f, 1.0);
         const Eigen::Vector3d p = cam_R_rect * ray;
-        Eigen::Vector2d uv = Eigen::Vector2d::Zero();
-        if (!cam.model.project(p, uv).ok()) return false;
-        // Far outside the calibrated field a distortion polynomial can fold back into the
-        // image; keep only pixels whose unprojection is the ray itself.
-        Eigen::Vector3d back = Eigen::Vector3d::Zero();
-        if (!cam.model.unproject(uv, back).ok() || (back - p.normalized()).norm() > 1e-6) {
+        if (radtan) {
+          if (!(p.z() > 0.0) || std::hypot(p.x(), p.y()) > limit * p.z()) return false;
+        } else if (std::atan2(std::hypot(p.x(), p.y()), p.z()) > limit) {
           return false;
         }
+        Eigen::Vector2d uv = Eigen::Vector2d::Zero();
+        if (!cam.model.project(p, uv).ok()) return false;
         x = uv.x();
         y = uv.y();
         return true;
