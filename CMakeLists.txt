@@ -41,6 +41,12 @@ target_compile_options(quadnav_project_options INTERFACE
 if(QUADNAV_WERROR)
   target_compile_options(quadnav_project_options INTERFACE -Werror)
 endif()
+# GCC 12 reports false -Wmaybe-uninitialized inside Eigen's AVX-512 kernels (fixed-size LDLT
+# solves, copies of structs with Eigen members) once -march=native enables AVX-512; the warning
+# names Eigen's internals, not quadnav's code. Clang and other GCC versions keep the warning.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  target_compile_options(quadnav_project_options INTERFACE -Wno-maybe-uninitialized)
+endif()
 if(QUADNAV_NATIVE AND NOT CMAKE_CROSSCOMPILING)
   target_compile_options(quadnav_project_options INTERFACE -march=native)
 endif()
