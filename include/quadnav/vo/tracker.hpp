@@ -127,7 +127,7 @@ class stereo_tracker {
   stereo_tracker(const stereo_camera& cam, const tracker_params& p = {})
       : cam_(cam), p_(p), map_(p.max_keyframes, p.max_points_per_keyframe),
         corrs_(map_.max_points()), corr_point_(map_.max_points()), mask_(map_.max_points()),
-        feat_best_(p.max_features), feat_dist_(p.max_features), feat_kf_(p.max_features),
+        feat_best_(p.max_features), feat_dist_(p.max_features),
         cell_items_(p.max_features), kf_matches_(p.max_keyframes) {
     init_ = cam_.validate();
     if (init_.ok()) {
@@ -433,7 +433,6 @@ class stereo_tracker {
   std::vector<std::uint8_t> mask_;
   std::vector<std::uint32_t> feat_best_;
   std::vector<int> feat_dist_;
-  std::vector<std::uint32_t> feat_kf_;
   std::vector<std::uint32_t> cell_items_;
   std::vector<std::uint32_t> cell_start_, cell_fill_;
   std::vector<std::size_t> kf_matches_;
