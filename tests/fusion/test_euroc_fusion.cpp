@@ -63,10 +63,11 @@ std::pair<double, double> check_runs(const sequence& seq, const char* name,
   }
   double sum_r = 0, sum_j = 0;
   int n = 0;
+  const std::string label = std::string(name) + (dropouts ? " (dropouts)" : " (no dropouts)");
   for (std::uint64_t seed : seeds) {
     const auto sc = qn_euroc::run(seq.imu, seq.gt, vis, seed, params);
     REQUIRE(sc.frames > 100);
-    MESSAGE(std::string(name) + (dropouts ? " (dropouts)" : " (no dropouts)") << " seed " << seed << ": RMSE visual "
+    MESSAGE(label << " seed " << seed << ": RMSE visual "
                  << sc.rmse_visual * 1000 << " mm, fused " << sc.rmse_fused * 1000 << " mm (x"
                  << sc.rmse_ratio() << "); jitter visual " << sc.jitter_visual * 1000
                  << " mm, fused " << sc.jitter_fused * 1000 << " mm (x" << sc.jitter_ratio()
@@ -82,7 +83,7 @@ std::pair<double, double> check_runs(const sequence& seq, const char* name,
     sum_j += sc.jitter_ratio();
     ++n;
   }
-  MESSAGE(std::string(name) + (dropouts ? " (dropouts)" : " (no dropouts)") << ": mean RMSE ratio " << sum_r / n
+  MESSAGE(label << ": mean RMSE ratio " << sum_r / n
                << " (issue target 0.7), mean jitter ratio " << sum_j / n << " (target 0.2)");
   return {sum_r / n, sum_j / n};
 }
