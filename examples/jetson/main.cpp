@@ -28,7 +28,9 @@
 #include "latency.hpp"
 #include "quadnav/control/closed_loop.hpp"
 #include "quadnav/control/pure_pursuit.hpp"
+#include "quadnav/core/static_vector.hpp"
 #include "quadnav/features/stereo.hpp"
+#include "quadnav/fusion/eskf.hpp"
 #include "quadnav/image/agc.hpp"
 #include "quadnav/metrics/trajectory_io.hpp"
 #include "replay_source.hpp"
@@ -102,55 +104,83 @@ struct ground_truth_vo {
 
 // ---- fusion ---------------------------------------------------------------------------------------
 
-/// A small visual-inertial fuser: the attitude is propagated by the gyro between visual poses,
-/// the position by the velocity of the last two visual poses; each visual pose resets both.
-/// Stand-in for quadnav::fusion's error-state EKF (see docs/jetson.md), with the same role in
-/// the loop: an IMU-rate pose that survives the frames the SLAM loses. Allocation-free.
-class gyro_visual_fuser {
+/// The fusion stage: quadnav::fusion's 15-state error-state EKF (docs/fusion.md). The first
+/// second of IMU samples initialises it (gravity direction and gyro bias from a still interval;
+/// a wide covariance when the robot was moving), then every IMU sample propagates it and every
+/// visual pose updates it at the pose's own time. The filter and its event history are made once,
+/// before the loop; nothing here allocates per sample or per pose.
+class eskf_fuser {
  public:
+  using filter_t = quadnav::fusion::eskf<double, 256>;
+  static constexpr std::size_t k_init_samples = 200;  // 1 s at EuRoC's 200 Hz
+
+  eskf_fuser() : filter_(std::make_unique<filter_t>(default_params())) {}
+
   void on_imu(const quadnav::imu::imu_sample<double>& s) noexcept {
-    if (!s.finite()) return;
-    if (have_imu_ && have_pose_ && s.t_ns > last_imu_ns_) {
-      const double dt = static_cast<double>(s.t_ns - last_imu_ns_) * 1e-9;
-      const Eigen::Vector3d w = s.gyro * dt;
-      const double a = w.norm();
-      const Eigen::Quaterniond dq =
-          a > 1e-12 ? Eigen::Quaterniond(Eigen::AngleAxisd(a, w / a)) : Eigen::Quaterniond::Identity();
-      q_ = (q_ * dq).normalized();
-      p_ += v_ * dt;
-      t_ns_ = s.t_ns;
-    }
-    last_imu_ns_ = s.t_ns;
-    have_imu_ = true;
     ++imu_samples_;
-  }
-  void on_visual(const vo_pose& z) noexcept {
-    if (!z.p.allFinite() || !z.q.coeffs().allFinite()) return;
-    if (have_pose_ && z.t_ns > last_vo_ns_) {
-      const double dt = static_cast<double>(z.t_ns - last_vo_ns_) * 1e-9;
-      v_ = (z.p - last_vo_p_) / dt;
+    if (!filter_->initialized()) {
+      if (!s.finite() || (!init_.empty() && s.t_ns <= init_.back().t_ns)) {
+        ++rejected_;
+        return;
+      }
+      static_cast<void>(init_.push_back(s));
+      if (init_.full()) start();
+      return;
     }
-    last_vo_p_ = z.p;
-    last_vo_ns_ = z.t_ns;
-    p_ = z.p;
-    q_ = z.q.normalized();
-    t_ns_ = z.t_ns;
-    have_pose_ = true;
+    quadnav::status st = filter_->push_imu(s);
+    if (st == quadnav::errc::time_gap) st = filter_->bridge_gap(s);
+    if (!st.ok()) ++rejected_;
   }
+  /// `z` is the pose of the IMU frame in the SLAM's map (the stand-in SLAM reports it so, hence
+  /// an identity imu_T_cam; with a real SLAM set imu_T_cam from the Kalibr calibration).
+  void on_visual(const vo_pose& z) noexcept {
+    if (!filter_->initialized()) return;
+    const quadnav::status st = filter_->push_pose(z.t_ns, z.q.normalized(), z.p);
+    if (!st.ok() && st != quadnav::errc::rejected_by_gate) ++rejected_;
+  }
+  /// The fused planar pose, in the world frame of the filter (gravity-aligned, yaw of the start).
   bool pose(quadnav::control::pose2d& out) const noexcept {
-    if (!have_pose_) return false;
-    out = quadnav::control::planar_pose(p_, q_);
+    if (!filter_->initialized() || !filter_->anchored()) return false;
+    out = quadnav::control::planar_pose(filter_->state().p, filter_->state().q);
     return true;
   }
   long long imu_samples() const noexcept { return imu_samples_; }
+  long long rejected() const noexcept { return rejected_; }
+  const quadnav::fusion::eskf_stats& stats() const noexcept { return filter_->stats(); }
 
  private:
-  Eigen::Vector3d p_ = Eigen::Vector3d::Zero(), v_ = Eigen::Vector3d::Zero();
-  Eigen::Vector3d last_vo_p_ = Eigen::Vector3d::Zero();
-  Eigen::Quaterniond q_ = Eigen::Quaterniond::Identity();
-  std::int64_t t_ns_ = 0, last_imu_ns_ = 0, last_vo_ns_ = 0;
-  bool have_imu_ = false, have_pose_ = false;
-  long long imu_samples_ = 0;
+  static quadnav::fusion::eskf_params<double> default_params() noexcept {
+    quadnav::fusion::eskf_params<double> p;
+    // EuRoC datasheet densities inflated as docs/fusion.md measured (x12 white, x4 bias walk).
+    p.imu.accel_noise_density *= 12.0;
+    p.imu.gyro_noise_density *= 12.0;
+    p.imu.accel_random_walk *= 4.0;
+    p.imu.gyro_random_walk *= 4.0;
+    return p;
+  }
+  void start() noexcept {
+    using namespace quadnav;
+    const span<const imu::imu_sample<double>> window(init_.data(), init_.size());
+    auto init = fusion::initialize_static<double>(window);
+    const bool still = init.has_value();
+    if (!still) init = fusion::initialize_static<double>(window, 1e9, 1e9);
+    if (!init.has_value()) {
+      init_.clear();  // try again on the next second of samples
+      return;
+    }
+    fusion::nominal_state<double> x0;
+    x0.q = init->q;
+    x0.bg = init->gyro_bias;
+    Eigen::Matrix<double, 15, 1> sd;
+    const double sv = still ? 0.05 : 0.5, sq = still ? 0.01 : 0.05, sbg = still ? 0.003 : 0.02;
+    sd << 0.01, 0.01, 0.01, sv, sv, sv, sq, sq, sq, 0.1, 0.1, 0.1, sbg, sbg, sbg;
+    const Eigen::Matrix<double, 15, 15> P0 = sd.array().square().matrix().asDiagonal();
+    if (!filter_->initialize(init_.back(), x0, P0).ok()) init_.clear();
+  }
+
+  std::unique_ptr<filter_t> filter_;
+  quadnav::static_vector<quadnav::imu::imu_sample<double>, k_init_samples> init_;
+  long long imu_samples_ = 0, rejected_ = 0;
 };
 
 // ---- the loop ------------------------------------------------------------------------------------
@@ -219,7 +249,7 @@ int run(const options& opt) {
     std::fprintf(stderr, "error: ORB set-up for %dx%d: %s\n", w, h, st.message());
     return 1;
   }
-  gyro_visual_fuser fuser;
+  eskf_fuser fuser;
   control::pure_pursuit tracker;
   bool route_set = false;
   const std::size_t cap = opt.frames > 0 ? static_cast<std::size_t>(opt.frames) + 1 : 100000;
@@ -351,6 +381,11 @@ int run(const options& opt) {
   // --- report ---
   std::printf("  frames %ld, SLAM poses %ld, AGC applied on %ld left frames, IMU samples %lld\n", frames,
               tracked, agc_applied, fuser.imu_samples());
+  std::printf("  fusion (error-state EKF): poses accepted %u, gated out %u, re-anchors %u; "
+              "inputs refused %lld\n",
+              static_cast<unsigned>(fuser.stats().poses_accepted),
+              static_cast<unsigned>(fuser.stats().poses_rejected),
+              static_cast<unsigned>(fuser.stats().reanchors), fuser.rejected());
   if (frames > 0) {
     std::printf("  ORB keypoints per frame: left %.0f, right %.0f\n",
                 static_cast<double>(keypoints_left) / static_cast<double>(frames),
