@@ -3,6 +3,7 @@
 // command reports the TRUE cross-track and heading errors (control/closed_loop.hpp).
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -10,18 +11,21 @@
 
 #include "cli.hpp"
 #include "quadnav/control/closed_loop.hpp"
+#include "quadnav/control/fused_localiser.hpp"
 #include "quadnav/control/loop_models.hpp"
+#include "quadnav/sim/patrol.hpp"
 #include "quadnav/sim/robot.hpp"
 
 namespace {
 
 const char* const k_usage =
     "usage: quadnav track [--route square3m] [--pose-source fused|vision|truth] [--seed S]\n"
-    "                     [--seconds T] [--speed V] [--plant planar|go1] [--json] [--plot DIR]\n\n"
+    "                     [--seconds T] [--speed V] [--plant go1|planar] [--json] [--plot DIR]\n\n"
     "Walks the simulated robot around the route (the paper's 3 x 3 m square) under the\n"
     "regulated pure-pursuit tracker at 20 Hz, fed by the pose the chosen source estimates:\n"
     "  vision  the stereo-SLAM-like visual pose stream alone (latest arrived pose, held)\n"
-    "  fused   the visual poses fused with the robot's odometry and gyro (delayed updates)\n"
+    "  fused   the visual poses fused with the robot's IMU by quadnav's error-state EKF\n"
+    "          (fusion::eskf: delayed updates at the exposure time, gate, dropout coasting)\n"
     "  truth   the true pose (the tracker's own error, for reference)\n"
     "and reports the cross-track error (distance of the TRUE pose to the route) and the heading\n"
     "error, as RMSE and max.\n\n"
@@ -31,9 +35,10 @@ const char* const k_usage =
     "  --seed S            seed of the robot and camera models (default 1)\n"
     "  --seconds T         duration in seconds (default 120)\n"
     "  --speed V           route speed in m/s (default 0.5)\n"
-    "  --plant P           planar: control::planar_walker with leg odometry and gyro (default);\n"
-    "                      go1: sim::robot (measured trot, eq. 13 IMU; vision and truth only,\n"
-    "                      fused needs the IMU fusion filter, not wired here yet)\n"
+    "  --plant P           go1: sim::robot, the Go1-like robot with the measured trot and the\n"
+    "                      eq. 13 IMU, fused by fusion::eskf (default);\n"
+    "                      planar: control::planar_walker with leg odometry and gyro, fused by\n"
+    "                      the small planar EKF of control/loop_models.hpp (a reference)\n"
     "  --json              print one JSON object\n"
     "  --plot DIR          write DIR/track_<source>_seed<S>.svg (path over the route, and the\n"
     "                      cross-track error over time)\n";
@@ -149,13 +154,9 @@ int run_track(int argc, char** argv) {
   if (a.ok() && source != "fused" && source != "vision" && source != "truth") {
     a.fail("--pose-source expects fused, vision or truth, got '" + source + "'");
   }
-  const std::string plant = a.get("plant", "planar");
+  const std::string plant = a.get("plant", "go1");
   if (a.ok() && plant != "planar" && plant != "go1") {
     a.fail("--plant expects planar or go1, got '" + plant + "'");
-  }
-  if (a.ok() && plant == "go1" && source == "fused") {
-    a.fail("--plant go1 --pose-source fused needs the IMU fusion filter, not wired here yet "
-           "(use --plant planar for the fused pose)");
   }
   if (a.ok() && !a.positional().empty()) a.fail("unexpected argument '" + a.positional()[0] + "'");
   const int early = quadnav_cli::handle_help_and_errors(a, k_usage);
@@ -182,7 +183,8 @@ int run_track(int argc, char** argv) {
   go1_params.y0 = start.y;
   go1_params.yaw0 = start.yaw;
   sim::robot go1(go1_params, useed);
-  sim::visual_pose_model camera(sim::visual_pose_params{}, useed);
+  const sim::visual_pose_params vp{};
+  sim::visual_pose_model camera(vp, useed);
   closed_loop_config cfg;
   cfg.seconds = seconds;
   closed_loop_result res;
@@ -190,8 +192,29 @@ int run_track(int argc, char** argv) {
   ticks.reserve(static_cast<std::size_t>(seconds * cfg.rate_hz) + 1);
   recorder rec{&ticks};
   status st;
+  std::string filter_summary;
   if (plant == "go1") {
-    if (source == "vision") {
+    if (source == "fused") {
+      // The filter assumes the simulated IMU's densities and the visual model's per-frame
+      // scatter (white noise plus the rms of the gait-locked vibration).
+      eskf_localiser_params lp;
+      lp.filter.imu = go1_params.imu_noise;
+      lp.filter.gravity = go1_params.gravity;
+      lp.filter.pose_position_sigma = std::sqrt(vp.position_noise * vp.position_noise +
+                                                0.5 * vp.vibration_position * vp.vibration_position);
+      lp.filter.pose_rotation_sigma = std::sqrt(vp.rotation_noise * vp.rotation_noise +
+                                                0.5 * vp.vibration_rotation * vp.vibration_rotation);
+      auto loc = std::make_unique<eskf_localiser<>>(lp);
+      st = run_closed_loop(go1, *loc, camera, pp, cfg, res, rec);
+      const auto& fs = loc->filter().stats();
+      char buf[256];
+      std::snprintf(buf, sizeof buf,
+                    "{\"accepted\": %u, \"rejected\": %u, \"reanchors\": %u, \"recoveries\": %u, "
+                    "\"imu_refused\": %zu, \"poses_refused\": %zu}",
+                    fs.poses_accepted, fs.poses_rejected, fs.reanchors, fs.recoveries,
+                    loc->stats().imu_refused, loc->stats().poses_refused);
+      filter_summary = buf;
+    } else if (source == "vision") {
       vision_localiser loc;
       st = run_closed_loop(go1, loc, camera, pp, cfg, res, rec);
     } else {
@@ -213,8 +236,9 @@ int run_track(int argc, char** argv) {
     return 1;
   }
   const char* localiser = source == "vision" ? "vision_localiser (latest visual pose, held)"
-                          : source == "fused" ? "planar_fusion (odometry + gyro + visual EKF)"
-                                              : "ground truth";
+                          : source == "truth" ? "ground truth"
+                          : plant == "go1"    ? "eskf_localiser (fusion::eskf, IMU + visual poses)"
+                                              : "planar_fusion (odometry + gyro + visual EKF)";
   std::string plot_path;
   if (a.has("plot")) {
     const std::string dir = a.get("plot");
@@ -238,14 +262,15 @@ int run_track(int argc, char** argv) {
         "\"heading_error\": {\"rmse\": %.6f, \"max\": %.6f}, "
         "\"estimate_error\": {\"rmse\": %.6f, \"max\": %.6f}, \"progress\": %.3f, "
         "\"laps\": %.3f, \"visual_poses\": %zu, \"ticks_without_estimate\": %zu, "
-        "\"plant\": \"%s\", \"localiser\": \"%s\"%s%s%s}\n",
+        "\"plant\": \"%s\", \"localiser\": \"%s\"%s%s%s%s%s}\n",
         route_name.c_str(), source.c_str(), seed, seconds, cfg.rate_hz, res.cross_track.rmse(),
         res.cross_track.max_abs, res.heading.rmse(), res.heading.max_abs,
         res.estimate_error.rmse(), res.estimate_error.max_abs, res.progress, laps,
         res.visual_received, res.ticks_without_estimate,
         plant == "go1" ? "sim::robot" : "planar_walker", localiser,
         plot_path.empty() ? "" : ", \"plot\": \"", plot_path.c_str(),
-        plot_path.empty() ? "" : "\"");
+        plot_path.empty() ? "" : "\"", filter_summary.empty() ? "" : ", \"filter\": ",
+        filter_summary.c_str());
   } else {
     std::printf("route %s (%.1f m%s), pose source %s, seed %ld, %.0f s at %.0f Hz\n",
                 route_name.c_str(), r->length(), r->closed() ? " loop" : "", source.c_str(), seed,
@@ -261,6 +286,7 @@ int run_track(int argc, char** argv) {
                 res.estimate_error.max_abs);
     std::printf("  progress         %.2f m (%.2f laps), %zu visual poses\n", res.progress, laps,
                 res.visual_received);
+    if (!filter_summary.empty()) std::printf("  filter poses     %s\n", filter_summary.c_str());
     if (!plot_path.empty()) std::printf("  plot             %s\n", plot_path.c_str());
   }
   return 0;
