@@ -8,6 +8,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "quadnav/features/detail/maxima.hpp"
 #include "quadnav/features/fast.hpp"
 #include "quadnav/simd/backend.hpp"
 #include "test_support.hpp"
@@ -99,6 +100,39 @@ TEST_SUITE("features.fast") {
   }
 
   TEST_CASE_TEMPLATE_APPLY(fast_backends, simd::all_backends);
+
+  TEST_CASE_TEMPLATE_DEFINE("3x3 maxima scan: backends find exactly the brute-force maxima", B, maxima_backends) {
+    const quadnav_test::size2 sizes[] = {{9, 9},   {17, 12}, {33, 10}, {40, 9},   {65, 11},
+                                         {70, 12}, {129, 9}, {200, 14}, {329, 31}};
+    for (const auto& s : sizes) {
+      quadnav_test::guarded_image img(s.w, s.h), sc(s.w, s.h);
+      fill_blocky(img, static_cast<std::uint32_t>(s.w * 3 + s.h));
+      REQUIRE(features::fast9_score_map<simd::scalar_t>(img.cview(), 7, sc.view()).ok());
+      // Also plateaus (equal neighbours are not maxima) and isolated values next to zeros.
+      if (s.w > 20) sc.view()(10, 4) = sc.view()(11, 4) = 200;
+      const auto v = sc.cview();
+      for (int y = 1; y + 1 < s.h; ++y) {
+        for (int x0 : {1, 2}) {
+          for (int x1 : {s.w - 1, s.w - 2}) {
+            if (x1 <= x0) continue;
+            std::vector<int> got, want;
+            features::detail::scan_maxima_row<B>(v.row(y - 1), v.row(y), v.row(y + 1), x0, x1,
+                                                  [&](int x) { got.push_back(x); });
+            for (int x = x0; x < x1; ++x) {
+              const int c = v(x, y);
+              bool m = c != 0;
+              for (int dy = -1; dy <= 1; ++dy)
+                for (int dx = -1; dx <= 1; ++dx)
+                  if ((dx != 0 || dy != 0) && v(x + dx, y + dy) >= c) m = false;
+              if (m) want.push_back(x);
+            }
+            REQUIRE(got == want);
+          }
+        }
+      }
+    }
+  }
+  TEST_CASE_TEMPLATE_APPLY(maxima_backends, simd::all_backends);
 
   TEST_CASE("corners and scores equal cv::FAST (TYPE_9_16)") {
     for (int threshold : {7, 20}) {

@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -179,6 +180,72 @@ TEST_SUITE("features.orb") {
       CHECK(per_level[l] >= orb.level_budget(l) * 8 / 10);
     }
     CHECK(orb.level_budget(0) == 217);  // 1000 (1 - 1/1.2) / (1 - 1.2^-8), rounded
+  }
+
+  TEST_CASE_TEMPLATE_DEFINE("the whole extractor: every backend gives the scalar output", B, orb_backends) {
+    // Pyramid, FAST, 3x3 maxima, blur, moments and rBRIEF all run on backend B here.
+    using ext = features::orb_extractor<image::no_enhancement, image::bilinear_kernel<B>, features::simd_fast<B>>;
+    using ref_ext = features::orb_extractor<image::no_enhancement, image::bilinear_kernel<simd::scalar_t>,
+                                            features::simd_fast<simd::scalar_t>>;
+    for (int i = 0; i < 2; ++i) {
+      cv::Mat a = euroc_frame(i);
+      // An awkward width (not a multiple of 16 or 32 on any level).
+      if (i == 1) a = a(cv::Rect(3, 5, 701, 459)).clone();
+      REQUIRE(!a.empty());
+      ext got;
+      ref_ext ref;
+      std::vector<orb_keypoint> k1(ref.max_keypoints_for(ref.params())), k2(k1.size());
+      std::vector<orb_descriptor> d1(k1.size()), d2(k1.size());
+      auto n1 = ref.extract(view_of(a), k1, d1);
+      auto n2 = got.extract(view_of(a), k2, d2);
+      REQUIRE(n1.has_value());
+      REQUIRE(n2.has_value());
+      REQUIRE(*n1 == *n2);
+      CHECK(*n1 > 900);
+      CHECK(std::memcmp(k1.data(), k2.data(), *n1 * sizeof(orb_keypoint)) == 0);
+      CHECK(std::memcmp(d1.data(), d2.data(), *n1 * sizeof(orb_descriptor)) == 0);
+    }
+  }
+  TEST_CASE_TEMPLATE_APPLY(orb_backends, simd::all_backends);
+
+  TEST_CASE("descriptors from the windowed blur equal rBRIEF on the fully blurred level") {
+    // The extractor blurs only the 37x37 windows that rBRIEF reads; the reference blurs every
+    // level completely. Both retention rules and a mask (which reorders nothing but drops
+    // keypoints) are covered.
+    cv::Mat a = euroc_frame(2);
+    REQUIRE(!a.empty());
+    cv::Mat mask(a.size(), CV_8UC1, cv::Scalar(255));
+    mask.rowRange(a.rows / 3, a.rows / 2).setTo(0);
+    for (float over : {1.0f, 2.0f}) {
+      for (bool masked : {false, true}) {
+        features::orb_params p;
+        p.oversample = over;
+        features::orb_extractor<> orb(p);
+        std::vector<orb_keypoint> kps(orb.max_keypoints_for(p));
+        std::vector<orb_descriptor> desc(kps.size());
+        auto n = masked ? orb.extract(view_of(a), view_of(mask), kps, desc) : orb.extract(view_of(a), kps, desc);
+        REQUIRE(n.has_value());
+        REQUIRE(*n > 500);
+        image::gaussian7_blur blur;
+        blur.prepare(a.cols);
+        std::vector<gray8_image> full;
+        for (int l = 0; l < orb.levels(); ++l) {
+          const auto lv = orb.level(l);
+          full.emplace_back(lv.width(), lv.height());
+          REQUIRE(blur.run(lv, full.back().view()).ok());
+        }
+        std::size_t same = 0;
+        for (std::size_t i = 0; i < *n; ++i) {
+          int x = 0, y = 0;
+          orb.level_position(i, x, y);
+          const auto bl = full[static_cast<std::size_t>(kps[i].octave)].cview();
+          orb_descriptor d{};
+          features::detail::rbrief_describe(bl.row(y) + x, bl.stride(), kps[i].angle, d.bytes);
+          same += std::memcmp(d.bytes, desc[i].bytes, 32) == 0 ? 1u : 0u;
+        }
+        CHECK(same == *n);
+      }
+    }
   }
 
   TEST_CASE("zero heap allocations per frame after warm-up") {

@@ -57,6 +57,40 @@ TEST_SUITE("image.pyramid") {
   }
   TEST_CASE_TEMPLATE_APPLY(blur_backends, simd::all_backends);
 
+  TEST_CASE_TEMPLATE_DEFINE("7x7 Gaussian: row spans equal the whole-image blur (all backends)", B, span_backends) {
+    for (const auto& s : quadnav_test::awkward_sizes()) {
+      if (s.w < 4 || s.h < 4) continue;
+      quadnav_test::guarded_image src(s.w, s.h), ref(s.w, s.h), got(s.w, s.h);
+      src.fill_random(static_cast<std::uint32_t>(5 * s.w + s.h));
+      image::gaussian7_blur blur;
+      blur.prepare(s.w);
+      REQUIRE(blur.run<simd::scalar_t>(src.cview(), ref.view()).ok());
+      // Spans that start and end at the borders, inside, one pixel wide, and the whole row;
+      // the output outside the spans stays as it was (guard bytes and unwritten pixels).
+      std::uint32_t seed = static_cast<std::uint32_t>(s.w * 131 + s.h);
+      for (int y = 0; y < s.h; ++y) {
+        for (int k = 0; k < 4; ++k) {
+          seed = seed * 1664525u + 1013904223u;
+          int a = static_cast<int>((seed >> 8) % static_cast<std::uint32_t>(s.w));
+          seed = seed * 1664525u + 1013904223u;
+          int b = a + 1 + static_cast<int>((seed >> 8) % static_cast<std::uint32_t>(s.w - a));
+          if (k == 0) a = 0;
+          if (k == 1) b = s.w;
+          if (k == 2) b = a + 1;
+          blur.row_span<B>(src.cview(), got.view(), y, a, b);
+          bool equal = true;
+          for (int x = a; x < b; ++x) equal = equal && got.cview()(x, y) == ref.cview()(x, y);
+          REQUIRE(equal);
+        }
+      }
+      CHECK(got.guards_intact());
+      quadnav_test::guarded_image none(s.w, s.h);
+      for (int y = 0; y < s.h; ++y) blur.row_span<B>(src.cview(), none.view(), y, 0, s.w);
+      CHECK(none.same_pixels(ref));
+    }
+  }
+  TEST_CASE_TEMPLATE_APPLY(span_backends, simd::all_backends);
+
   TEST_CASE("resize against a double-precision bilinear reference and cv::resize") {
     quadnav_test::guarded_image src(331, 229);
     src.fill_random(5);

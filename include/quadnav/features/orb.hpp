@@ -26,15 +26,15 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "quadnav/simd/backend.hpp"
-#if QUADNAV_HAS_AVX2
-#include <immintrin.h>
-#endif
 
 #include "quadnav/core/span.hpp"
 #include "quadnav/core/status.hpp"
+#include "quadnav/features/detail/maxima.hpp"
 #include "quadnav/features/detail/orientation.hpp"
 #include "quadnav/features/detail/quadtree.hpp"
 #include "quadnav/features/detail/rbrief.hpp"
@@ -92,6 +92,7 @@ inline constexpr int orb_edge = 19;      ///< ORB-SLAM's EDGE_THRESHOLD
 inline constexpr int orb_patch = 31;     ///< PATCH_SIZE
 inline constexpr int orb_half_patch = 15;
 inline constexpr int orb_cell = 30;      ///< the FAST cell size
+inline constexpr int rbrief_radius = 18; ///< |rounded rotated pattern coordinate| <= 18
 }  // namespace detail
 
 /// The extractor. `Enhancement`: image/enhance.hpp policy applied to level 0. `PyramidKernel`:
@@ -117,6 +118,8 @@ class orb_extractor {
   status prepare(int width, int height) {
     QUADNAV_TRY(check_params(params_));
     if (width <= 0 || height <= 0) return status(errc::empty_input, "the image is empty");
+    if (width > 16383 || height > 16383)
+      return status(errc::bad_size, "the image is larger than 16383 pixels on a side");
     const int min_side = 2 * (detail::orb_edge - 3) + detail::orb_cell;  // one cell per level
     QUADNAV_TRY(pyr_.prepare(width, height, params_.nlevels, params_.scale_factor, min_side));
     width_ = width;
@@ -145,10 +148,13 @@ class orb_extractor {
     blur_buf_.assign(static_cast<std::size_t>(score_stride) * static_cast<std::size_t>(height), 0);
     blurred_ = gray8_view(blur_buf_.data(), width, height, score_stride);
     blur_.prepare(width);
+    blur_mask_.assign(static_cast<std::size_t>(height) *
+                          static_cast<std::size_t>(((width + 15) / 16 + 63) / 64), 0);
     candidates_.assign(area / 4 + static_cast<std::size_t>(width) + 16, detail::candidate{});
     const std::size_t cells = static_cast<std::size_t>(width / detail::orb_cell + 2) *
                               static_cast<std::size_t>(height / detail::orb_cell + 2);
     cell_strong_.assign(cells, 0);
+    cell_col_.assign(static_cast<std::size_t>(width) + 64, 0);
     const float over = std::max(1.0f, params_.oversample);
     tree_.reserve(candidates_.size(),
                   static_cast<std::size_t>(static_cast<float>(max_budget) * over) + 64);
@@ -221,15 +227,11 @@ class orb_extractor {
       auto tc = clock::now();
       times_.angle += ms(tb, tc);
       if (descriptors.empty() || count == first) continue;
-      // Blur the rows the descriptors read (the pattern stays within 19 pixels of the centre).
-      int ymin = height_, ymax = 0;
-      for (std::size_t i = first; i < count; ++i) {
-        ymin = std::min(ymin, level_xy_[i].y);
-        ymax = std::max(ymax, level_xy_[i].y);
-      }
+      // Blur only what rBRIEF reads: the rotated pattern stays within 18 pixels of the centre
+      // (coordinates in [-13, 13]), so the 37x37 windows around the keypoints, in blocks of
+      // 16 columns.
       const gray8_view bl = blurred_.sub(0, 0, lv.width(), lv.height());
-      QUADNAV_TRY(blur_.run<backend>(lv, bl, std::max(0, ymin - detail::orb_edge),
-                                     std::min(lv.height(), ymax + detail::orb_edge + 1)));
+      blur_windows(lv, bl, first, count);
       auto td = clock::now();
       times_.blur += ms(tc, td);
       for (std::size_t i = first; i < count; ++i) {
@@ -321,84 +323,54 @@ class orb_extractor {
     const int x0 = detail::orb_edge, y0 = detail::orb_edge;
     const int x1 = w - detail::orb_edge, y1 = h - detail::orb_edge;
     if (x1 <= x0 || y1 <= y0) return 0;
-    const gray8_view sc = scores_.sub(0, 0, w, h);
-    // Zero frame around the scored rectangle, so the 3x3 test sees 0 outside it.
-    std::memset(sc.row(y0 - 1) + x0 - 1, 0, static_cast<std::size_t>(x1 - x0 + 2));
-    std::memset(sc.row(y1) + x0 - 1, 0, static_cast<std::size_t>(x1 - x0 + 2));
-    for (int y = y0; y < y1; ++y) {
-      sc.row(y)[x0 - 1] = 0;
-      sc.row(y)[x1] = 0;
-    }
-    static_cast<void>(detector_.score(lv, x0, y0, x1, y1, params_.min_threshold, sc));
     // ORB-SLAM's cell grid over [16, w-16): nCols = width / 30, wCell = ceil(width / nCols).
     const int gw = w - 2 * (detail::orb_edge - 3), gh = h - 2 * (detail::orb_edge - 3);
     const int ncols = std::max(1, gw / detail::orb_cell), nrows = std::max(1, gh / detail::orb_cell);
     const int wcell = (gw + ncols - 1) / ncols, hcell = (gh + nrows - 1) / nrows;
     std::fill(cell_strong_.begin(), cell_strong_.begin() + ncols * nrows + ncols + nrows + 1, 0);
+    // Column -> cell column, so that no division runs per candidate.
+    for (int x = x0; x < x1; ++x)
+      cell_col_[static_cast<std::size_t>(x)] = static_cast<std::uint16_t>(std::min((x - x0) / wcell, ncols - 1));
     const int ini = params_.ini_threshold;
     std::size_t n = 0;
     const std::size_t cap = candidates_.size();
-    for (int y = y0; y < y1 && n < cap; ++y) {
-      const std::uint8_t* up = sc.row(y - 1);
-      const std::uint8_t* row = sc.row(y);
-      const std::uint8_t* dn = sc.row(y + 1);
-      const int cy = std::min((y - y0) / hcell, nrows - 1);
-      auto visit = [&](int x) {
+    auto scan = [&](const std::uint8_t* up, const std::uint8_t* row, const std::uint8_t* dn, int y) {
+      std::uint8_t* strong_row =
+          cell_strong_.data() + std::min((y - y0) / hcell, nrows - 1) * ncols;
+      detail::scan_maxima_row<backend>(up, row, dn, x0, x1, [&](int x) {
+        if (n >= cap) return;
         const int sv = row[x];
-        const int cx = std::min((x - x0) / wcell, ncols - 1);
         detail::candidate& c = candidates_[n++];
         c.x = x;
         c.y = y;
         c.score = sv;
         c.rank = rank_of(lv, x, y, sv);
-        if (sv >= ini) cell_strong_[static_cast<std::size_t>(cy * ncols + cx)] = 1;
-      };
-      auto is_max = [&](int x) {
-        const int sv = row[x];
-        return sv != 0 && sv > row[x - 1] && sv > row[x + 1] && sv > up[x - 1] && sv > up[x] &&
-               sv > up[x + 1] && sv > dn[x - 1] && sv > dn[x] && sv > dn[x + 1];
-      };
-      int x = x0;
-#if QUADNAV_HAS_AVX2
-      // 32 pixels at a time: strict 3x3 maxima as a bit mask (exact, like the scalar test).
-      for (; x + 32 <= x1 && n + 32 <= cap; x += 32) {
-        auto ld = [](const std::uint8_t* q) {
-          return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
-        };
-        const __m256i sv = ld(row + x);
-        if (_mm256_testz_si256(sv, sv)) continue;
-        __m256i m = _mm256_max_epu8(ld(row + x - 1), ld(row + x + 1));
-        m = _mm256_max_epu8(m, _mm256_max_epu8(ld(up + x - 1), ld(up + x)));
-        m = _mm256_max_epu8(m, _mm256_max_epu8(ld(up + x + 1), ld(dn + x - 1)));
-        m = _mm256_max_epu8(m, _mm256_max_epu8(ld(dn + x), ld(dn + x + 1)));
-        // sv > m  <=>  not (max(sv, m) == m); sv > m implies sv != 0.
-        const __m256i le = _mm256_cmpeq_epi8(_mm256_max_epu8(sv, m), m);
-        std::uint32_t bits = ~static_cast<std::uint32_t>(_mm256_movemask_epi8(le));
-        while (bits != 0) {
-          visit(x + __builtin_ctz(bits));
-          bits &= bits - 1;
-        }
+        if (sv >= ini) strong_row[cell_col_[static_cast<std::size_t>(x)]] = 1;
+      });
+    };
+    {
+      const gray8_view sc = scores_.sub(0, 0, w, h);
+      // Zero frame around the scored rectangle, so the 3x3 test sees 0 outside it.
+      std::memset(sc.row(y0 - 1) + x0 - 1, 0, static_cast<std::size_t>(x1 - x0 + 2));
+      std::memset(sc.row(y1) + x0 - 1, 0, static_cast<std::size_t>(x1 - x0 + 2));
+      for (int y = y0; y < y1; ++y) {
+        sc.row(y)[x0 - 1] = 0;
+        sc.row(y)[x1] = 0;
       }
-#endif
-      for (; x < x1 && n < cap; ++x) {
-        if (x + 8 <= x1) {
-          std::uint64_t word;
-          std::memcpy(&word, row + x, 8);
-          if (word == 0) {
-            x += 7;
-            continue;
-          }
-        }
-        if (is_max(x)) visit(x);
-      }
+      static_cast<void>(detector_.score(lv, x0, y0, x1, y1, params_.min_threshold, sc));
+      for (int y = y0; y < y1; ++y) scan(sc.row(y - 1), sc.row(y), sc.row(y + 1), y);
     }
     // Keep strong corners, and weak ones only in cells without a strong one.
     std::size_t m = 0;
+    int row_y = -1;
+    const std::uint8_t* strong_row = cell_strong_.data();
     for (std::size_t i = 0; i < n; ++i) {
       const detail::candidate c = candidates_[i];
-      const int cx = std::min((c.x - x0) / wcell, ncols - 1);
-      const int cy = std::min((c.y - y0) / hcell, nrows - 1);
-      if (c.score >= ini || cell_strong_[static_cast<std::size_t>(cy * ncols + cx)] == 0)
+      if (c.y != row_y) {
+        row_y = c.y;
+        strong_row = cell_strong_.data() + std::min((c.y - y0) / hcell, nrows - 1) * ncols;
+      }
+      if (c.score >= ini || strong_row[cell_col_[static_cast<std::size_t>(c.x)]] == 0)
         candidates_[m++] = c;
     }
     const int minb = detail::orb_edge - 3;
@@ -417,6 +389,56 @@ class orb_extractor {
       std::sort(keep_.begin(), keep_.begin() + kept);  // back to scan order
     }
     return std::min(kept, budget_[l] + 3);
+  }
+
+  // Blurs the union of the descriptor windows of keypoints [first, count) (level positions in
+  // level_xy_, any order) from `lv` into `bl`.
+  void blur_windows(const_gray8_view lv, gray8_view bl, std::size_t first, std::size_t count) noexcept {
+    constexpr int r = detail::rbrief_radius;
+    constexpr int block = 16;
+    const int lw = lv.width();
+    const int nblocks = (lw + block - 1) / block;
+    const int words = (nblocks + 63) / 64;
+    int ymin = lv.height(), ymax = 0;
+    for (std::size_t i = first; i < count; ++i) {
+      ymin = std::min(ymin, level_xy_[i].y);
+      ymax = std::max(ymax, level_xy_[i].y);
+    }
+    const int ya = std::max(0, ymin - r);
+    const int yb = std::min(lv.height(), ymax + r + 1);
+    std::uint64_t* mask = blur_mask_.data();
+    std::fill(mask + static_cast<std::ptrdiff_t>(ya) * words, mask + static_cast<std::ptrdiff_t>(yb) * words, 0);
+    for (std::size_t i = first; i < count; ++i) {
+      const int x = level_xy_[i].x, y = level_xy_[i].y;
+      const int b0 = std::max(0, x - r) / block, b1 = std::min(lw - 1, x + r) / block;
+      const int y0 = std::max(ya, y - r), y1 = std::min(yb, y + r + 1);
+      for (int wd = b0 / 64; wd <= b1 / 64; ++wd) {
+        const int lo = std::max(b0, 64 * wd) - 64 * wd, hi = std::min(b1, 64 * wd + 63) - 64 * wd;
+        const std::uint64_t bits = (~std::uint64_t{0} >> (63 - (hi - lo))) << lo;
+        for (int yy = y0; yy < y1; ++yy) mask[static_cast<std::ptrdiff_t>(yy) * words + wd] |= bits;
+      }
+    }
+    for (int y = ya; y < yb; ++y) {
+      const std::uint64_t* m = mask + static_cast<std::ptrdiff_t>(y) * words;
+      int b = 0;
+      while (b < nblocks) {
+        // The next run of set bits [b, e).
+        auto bit = [m](int k) { return (m[k >> 6] >> (k & 63)) & 1u; };
+        while (b < nblocks && !bit(b)) {
+          const std::uint64_t rest = m[b >> 6] >> (b & 63);
+          b = rest == 0 ? (b | 63) + 1 : b + __builtin_ctzll(rest);
+        }
+        if (b >= nblocks) break;
+        int e = b;
+        while (e < nblocks && bit(e)) {
+          const std::uint64_t rest = ~m[e >> 6] >> (e & 63);
+          e = rest == 0 ? (e | 63) + 1 : e + __builtin_ctzll(rest);
+        }
+        e = std::min(e, nblocks);
+        blur_.row_span<backend>(lv, bl, y, b * block, std::min(lw, e * block));
+        b = e;
+      }
+    }
   }
 
   // The retention key inside a quadtree node (larger wins).
@@ -446,7 +468,9 @@ class orb_extractor {
   std::vector<std::uint8_t> scores_buf_, blur_buf_;
   gray8_view scores_, blurred_;
   std::vector<detail::candidate> candidates_;
+  std::vector<std::uint64_t> blur_mask_;
   std::vector<std::uint8_t> cell_strong_;
+  std::vector<std::uint16_t> cell_col_;
   detail::quadtree tree_;
   std::vector<int> keep_;
   std::vector<xy> level_xy_;

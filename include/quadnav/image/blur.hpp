@@ -9,6 +9,7 @@
 /// gives the measured difference and its effect on descriptors.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -34,6 +35,30 @@ class gaussian7_blur {
   }
   int max_width() const noexcept { return max_width_; }
 
+  /// Blurs pixels [x_begin, x_end) of row `y` of `src` into the same pixels of `dst` (the same
+  /// values as run() gives there: the kernel reads the 7x7 neighbourhood, reflected at the image
+  /// border). Unchecked: the caller guarantees what run() checks, 0 <= y < height and
+  /// 0 <= x_begin < x_end <= width. Never allocates.
+  template <class Backend = simd::best_backend>
+  void row_span(const_gray8_view src, gray8_view dst, int y, int x_begin, int x_end) noexcept {
+    const int w = src.width();
+    const int h = src.height();
+    std::int16_t* v = row_.data() + 8;  // v[-3..-1] and v[w..w+4] hold the reflected border
+    const std::uint8_t* r[7];
+    // The vertical pass covers [x_begin - 3, x_end + 3) inside the image; the reflected columns
+    // outside it are copied from inside.
+    const int va = std::max(0, x_begin - 3), vb = std::min(w, x_end + 3);
+    for (int k = 0; k < 7; ++k) r[k] = src.row(reflect101(y + k - 3, h)) + va;
+    vertical<Backend>(r, v + va, vb - va);
+    if (x_begin < 3)
+      for (int k = 1; k <= 3; ++k) v[-k] = v[k];
+    if (x_end + 3 > w)
+      for (int k = 1; k <= 3; ++k) v[w - 1 + k] = v[w - 1 - k];
+    // The SIMD rows read one lane past x_end + 2 with weight 0: keep it a defined value.
+    v[vb == w ? w + 3 : vb] = 0;
+    horizontal<Backend>(v + x_begin, dst.row(y) + x_begin, x_end - x_begin);
+  }
+
   /// Blurs rows [y_begin, y_end) of `src` into the same rows of `dst` (whole image by default).
   /// Requires equal sizes, at least 4x4 pixels, width <= max_width(), and no overlap.
   template <class Backend = simd::best_backend>
@@ -51,18 +76,7 @@ class gaussian7_blur {
     if (y_end < 0) y_end = h;
     if (y_begin < 0 || y_begin > y_end || y_end > h)
       return status(errc::invalid_argument, "blur row range outside the image");
-    std::int16_t* v = row_.data() + 8;  // v[-3..-1] and v[w..w+4] hold the reflected border
-    for (int y = y_begin; y < y_end; ++y) {
-      const std::uint8_t* r[7];
-      for (int k = 0; k < 7; ++k) r[k] = src.row(reflect101(y + k - 3, h));
-      vertical<Backend>(r, v, w);
-      for (int k = 1; k <= 3; ++k) {
-        v[-k] = v[k];
-        v[w - 1 + k] = v[w - 1 - k];
-      }
-      v[w + 3] = 0;
-      horizontal<Backend>(v, dst.row(y), w);
-    }
+    for (int y = y_begin; y < y_end; ++y) row_span<Backend>(src, dst, y, 0, w);
     return status::success();
   }
 

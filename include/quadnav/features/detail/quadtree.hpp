@@ -35,12 +35,25 @@ class quadtree {
     if (nodes_.capacity() < max_nodes + 8) nodes_.reserve(max_nodes + 8);
     if (order_.capacity() < max_nodes + 8) order_.reserve(max_nodes + 8);
   }
+
+  /// A key holds the candidate's box position (x in bits 48-63, y in 32-47) and its index
+  /// (bits 0-31), so that splitting reads no candidate memory.
+  static std::uint64_t make_key(int x, int y, int index) noexcept {
+    return static_cast<std::uint64_t>(static_cast<std::uint16_t>(x)) << 48 |
+           static_cast<std::uint64_t>(static_cast<std::uint16_t>(y)) << 32 |
+           static_cast<std::uint32_t>(index);
+  }
+  static int key_x(std::uint64_t k) noexcept { return static_cast<int>(k >> 48); }
+  static int key_y(std::uint64_t k) noexcept { return static_cast<int>((k >> 32) & 0xFFFFu); }
+  static int key_index(std::uint64_t k) noexcept { return static_cast<int>(k & 0xFFFFFFFFu); }
   std::size_t node_capacity() const noexcept { return nodes_.capacity() - 8; }
 
   /// Distributes `n` candidates of the box [minx, maxx) x [miny, maxy) (level coordinates) into
   /// at least `target` nodes when there are that many, and writes the index of the retained
   /// candidate of each node to `keep` (capacity node_capacity()). Returns the count. The kept
   /// keypoint of a node is the one with the largest `rank`; ties go to the earliest candidate.
+  /// Requires the candidates inside the box, a box under 16384 pixels on a side and fewer than
+  /// 2^20 nodes (the packed sort keys).
   int distribute(const candidate* c, int n, int minx, int maxx, int miny, int maxy, int target,
                  int* keep) noexcept {
     nodes_.clear();
@@ -63,7 +76,8 @@ class quadtree {
     for (int r = 0; r < nini; ++r) starts[r + 1] = starts[r] + counts[r];
     int fill[64];
     for (int r = 0; r < nini; ++r) fill[r] = starts[r];
-    for (int i = 0; i < n; ++i) keys_[static_cast<std::size_t>(fill[root_of(i)]++)] = i;
+    for (int i = 0; i < n; ++i)
+      keys_[static_cast<std::size_t>(fill[root_of(i)]++)] = make_key(c[i].x - minx, c[i].y - miny, i);
     for (int r = 0; r < nini; ++r) {
       if (counts[r] == 0) continue;
       node nd{static_cast<int>(hx * static_cast<float>(r)), 0,
@@ -80,21 +94,24 @@ class quadtree {
         // Last rounds: split the most populated nodes first until the target is reached. Ties
         // are broken by position, so the result does not depend on the sort implementation.
         while (static_cast<int>(nodes_.size()) < target && guard++ < guard_max) {
+          // Sort keys: (more keys first, then uy, then ux), unique since nodes are disjoint;
+          // the node index rides in the low 20 bits.
           order_.clear();
-          for (std::size_t i = 0; i < nodes_.size(); ++i)
-            if (nodes_[i].end - nodes_[i].begin > 1) order_.push_back(static_cast<int>(i));
+          for (std::size_t i = 0; i < nodes_.size(); ++i) {
+            const node& nd = nodes_[i];
+            const int size = nd.end - nd.begin;
+            if (size > 1)
+              order_.push_back((static_cast<std::uint64_t>(0xFFFFFu - static_cast<unsigned>(size)) << 44) |
+                               (static_cast<std::uint64_t>(static_cast<unsigned>(nd.uy) & 0x3FFFu) << 34) |
+                               (static_cast<std::uint64_t>(static_cast<unsigned>(nd.ux) & 0x3FFFu) << 20) |
+                               static_cast<std::uint64_t>(i));
+          }
           if (order_.empty()) break;
-          std::sort(order_.begin(), order_.end(), [&](int a, int b) {
-            const node& p = nodes_[static_cast<std::size_t>(a)];
-            const node& q = nodes_[static_cast<std::size_t>(b)];
-            const int sp = p.end - p.begin, sq = q.end - q.begin;
-            if (sp != sq) return sp > sq;
-            if (p.uy != q.uy) return p.uy < q.uy;
-            return p.ux < q.ux;
-          });
+          std::sort(order_.begin(), order_.end());
           bool full = false;
-          for (int idx : order_) {
-            if (!split(c, minx, miny, static_cast<std::size_t>(idx), cap)) {
+          for (std::uint64_t o : order_) {
+            const std::size_t idx = static_cast<std::size_t>(o & 0xFFFFFu);
+            if (!split(idx, cap)) {
               full = true;
               break;
             }
@@ -106,13 +123,13 @@ class quadtree {
       }
       const std::size_t count = nodes_.size();
       for (std::size_t i = 0; i < count; ++i)
-        if (nodes_[i].end - nodes_[i].begin > 1) split(c, minx, miny, i, cap);
+        if (nodes_[i].end - nodes_[i].begin > 1) split(i, cap);
     }
     int kept = 0;
     for (const node& nd : nodes_) {
-      int best = keys_[static_cast<std::size_t>(nd.begin)];
+      int best = key_index(keys_[static_cast<std::size_t>(nd.begin)]);
       for (int k = nd.begin + 1; k < nd.end; ++k) {
-        const int i = keys_[static_cast<std::size_t>(k)];
+        const int i = key_index(keys_[static_cast<std::size_t>(k)]);
         if (c[i].rank > c[best].rank || (c[i].rank == c[best].rank && i < best)) best = i;
       }
       keep[kept++] = best;
@@ -123,27 +140,25 @@ class quadtree {
  private:
   // Splits node i in four (ORB-SLAM's ceil halves); the first non-empty child replaces it, the
   // others are appended. Returns false when the node pool is full.
-  bool split(const candidate* c, int minx, int miny, std::size_t i, std::size_t cap) noexcept {
+  bool split(std::size_t i, std::size_t cap) noexcept {
     // A split that leaves all keys in one child is repeated on that child (up to 32 times), so
     // each call separates keys when it can; this saves whole rounds of re-sorting.
     for (int repeat = 0; repeat < 32; ++repeat) {
       const std::size_t before = nodes_.size();
-      if (!split_once(c, minx, miny, i, cap)) return false;
+      if (!split_once(i, cap)) return false;
       if (nodes_.size() != before || nodes_[i].end - nodes_[i].begin <= 1) break;
     }
     return true;
   }
 
-  bool split_once(const candidate* c, int minx, int miny, std::size_t i, std::size_t cap) noexcept {
+  bool split_once(std::size_t i, std::size_t cap) noexcept {
     const node nd = nodes_[i];
     const int hx = std::max(1, (nd.bx - nd.ux + 1) / 2);  // ceil((bx - ux) / 2)
     const int hy = std::max(1, (nd.by - nd.uy + 1) / 2);
     const int mx = nd.ux + hx, my = nd.uy + hy;
     int cnt[4] = {0, 0, 0, 0};
-    auto child_of = [&](int k) {
-      const candidate& p = c[k];
-      const int x = p.x - minx, y = p.y - miny;
-      return (x < mx ? 0 : 1) + (y < my ? 0 : 2);
+    auto child_of = [mx, my](std::uint64_t k) {
+      return (key_x(k) < mx ? 0 : 1) + (key_y(k) < my ? 0 : 2);
     };
     for (int k = nd.begin; k < nd.end; ++k) ++cnt[child_of(keys_[static_cast<std::size_t>(k)])];
     int nonempty = 0;
@@ -154,7 +169,7 @@ class quadtree {
     for (int q = 1; q < 4; ++q) start[q] = start[q - 1] + cnt[q - 1];
     int pos[4] = {start[0], start[1], start[2], start[3]};
     for (int k = nd.begin; k < nd.end; ++k) {
-      const int key = keys_[static_cast<std::size_t>(k)];
+      const std::uint64_t key = keys_[static_cast<std::size_t>(k)];
       tmp_[static_cast<std::size_t>(pos[child_of(key)]++)] = key;
     }
     std::copy(tmp_.begin() + nd.begin, tmp_.begin() + nd.end, keys_.begin() + nd.begin);
@@ -175,9 +190,9 @@ class quadtree {
     return true;
   }
 
-  std::vector<int> keys_, tmp_;
+  std::vector<std::uint64_t> keys_, tmp_;
   std::vector<node> nodes_;
-  std::vector<int> order_;
+  std::vector<std::uint64_t> order_;
 };
 
 }  // namespace quadnav::features::detail
