@@ -8,3 +8,39 @@ target_link_libraries(quadnav_cli PRIVATE quadnav::quadnav opencv_imgcodecs open
                       quadnav_project_options)
 find_package(Threads REQUIRED)
 target_link_libraries(quadnav_cli PRIVATE Threads::Threads)
+
+# CLI tests: every subcommand answers --help (exit 0, its usage) and refuses an unknown option
+# (exit 2, a clear error), and a few commands run end to end on shipped or simulated data.
+if(QUADNAV_BUILD_TESTS)
+  set(_q ${CMAKE_CROSSCOMPILING_EMULATOR} $<TARGET_FILE:quadnav_cli>)
+  string(REPLACE ";" "|" _q_arg "${_q}")
+  function(quadnav_cli_test name rc regex)
+    string(REPLACE ";" "|" _args "${ARGN}")
+    add_test(NAME cli_${name}
+             COMMAND ${CMAKE_COMMAND} "-DCMD=${_q_arg}|${_args}" -DEXPECT_RC=${rc}
+                     "-DEXPECT_REGEX=${regex}" -P ${PROJECT_SOURCE_DIR}/cmake/quadnavRunExpect.cmake)
+    set_tests_properties(cli_${name} PROPERTIES LABELS "cli" TIMEOUT 600)
+  endfunction()
+  foreach(_cmd_src IN LISTS QUADNAV_CLI_COMMANDS)
+    get_filename_component(_cmd ${_cmd_src} NAME_WE)
+    string(REGEX REPLACE "^cmd_" "" _cmd ${_cmd})
+    quadnav_cli_test(${_cmd}_help 0 "usage: quadnav ${_cmd}" ${_cmd} --help)
+    quadnav_cli_test(${_cmd}_bad_option 2 "error: unknown option --no-such-option" ${_cmd} --no-such-option)
+  endforeach()
+  quadnav_cli_test(unknown_command 2 "error: unknown command" no-such-command)
+  quadnav_cli_test(version 0 "quadnav [0-9]+\\.[0-9]+\\.[0-9]+" --version)
+  quadnav_cli_test(track_fused_json 0 "\"cross_track\": {\"rmse\": [0-9.]+, \"max\": [0-9.]+}"
+                   track --pose-source fused --seconds 20 --seed 3 --json)
+  quadnav_cli_test(track_bad_source 2 "error: --pose-source expects" track --pose-source gps)
+  set(_sim ${CMAKE_CURRENT_BINARY_DIR}/cli_sim)
+  quadnav_cli_test(simulate_short 0 "" simulate --seconds 8 --seed 2 --out ${_sim})
+  quadnav_cli_test(fuse_simulated 0 "\"fused_samples\": [1-9][0-9]+"
+                   fuse --imu ${_sim}/imu0.csv --poses ${_sim}/visual_poses_tum.txt --out ${_sim}/fused.txt --json)
+  quadnav_cli_test(evaluate_simulated 0 "\"pairs\": [1-9][0-9]+"
+                   evaluate ${_sim}/visual_poses_tum.txt ${_sim}/groundtruth_tum.txt --align se3 --json)
+  quadnav_cli_test(evaluate_fused 0 "\"pairs\": [1-9][0-9]+"
+                   evaluate ${_sim}/fused.txt ${_sim}/groundtruth_tum.txt --align se3 --json)
+  quadnav_cli_test(evaluate_missing_file 1 "error: .*no_such_file" evaluate no_such_file.txt no_such_file2.txt)
+  set_tests_properties(cli_fuse_simulated cli_evaluate_simulated PROPERTIES DEPENDS cli_simulate_short)
+  set_tests_properties(cli_evaluate_fused PROPERTIES DEPENDS cli_fuse_simulated)
+endif()
