@@ -11,6 +11,7 @@
 
 #include "quadnav/fusion/offline.hpp"
 #include "quadnav/imu/euroc_reader.hpp"
+#include "quadnav/metrics/alignment.hpp"
 #include "quadnav/metrics/trajectory_io.hpp"
 #include "quadnav/sim/visual_pose_model.hpp"
 
@@ -21,10 +22,14 @@ using quadnav::fusion::rigid;
 struct scores {
   double rmse_visual = 0, rmse_fused = 0, jitter_visual = 0, jitter_fused = 0;
   double rmse_fused_all = 0;  // including the dropout stretches (fused only)
+  // After an SE(3) (Umeyama) alignment of each estimate to the ground truth, as evo / rpg and
+  // the paper's Table 1 score a trajectory (ATE); the raw figures above are in the VO's frame.
+  double ate_visual = 0, ate_fused = 0;
   std::size_t frames = 0, imu = 0, fused = 0;
   quadnav::fusion::offline_summary summary;
   double rmse_ratio() const { return rmse_fused / rmse_visual; }
   double jitter_ratio() const { return jitter_fused / jitter_visual; }
+  double ate_ratio() const { return ate_fused / ate_visual; }
 };
 
 inline rigid<double> imu_T_cam0() {
@@ -120,7 +125,7 @@ inline scores run(const std::vector<quadnav::imu::imu_sample<double>>& imu,
   const double t_end = imu.back().t();
   const rigid<double> ci = ic.inverse();
   std::vector<double> tv;
-  std::vector<Eigen::Vector3d> ev, ef;
+  std::vector<Eigen::Vector3d> ev, ef, pv, pf, pt;
   double sum_all = 0;
   std::size_t n_all = 0;
   std::size_t gi = 0;
@@ -138,6 +143,9 @@ inline scores run(const std::vector<quadnav::imu::imu_sample<double>>& imu,
     z.p = m.p;
     const Eigen::Vector3d p_vis = (z * ci).p;
     tv.push_back(m.t_meas);
+    pv.push_back(p_vis);
+    pf.push_back(e_f + p_true);
+    pt.push_back(p_true);
     ev.push_back(p_vis - p_true);
     ef.push_back(e_f);
   }
@@ -159,6 +167,15 @@ inline scores run(const std::vector<quadnav::imu::imu_sample<double>>& imu,
   sc.jitter_visual = std::sqrt(jv / static_cast<double>(nj));
   sc.jitter_fused = std::sqrt(jf / static_cast<double>(nj));
   sc.rmse_fused_all = std::sqrt(sum_all / static_cast<double>(n_all));
+  auto ate = [&](const std::vector<Eigen::Vector3d>& est) {
+    const auto a = quadnav::metrics::align(est, pt, {}, {}, quadnav::metrics::alignment_method::se3);
+    if (!a.has_value()) return std::nan("");
+    double s2 = 0;
+    for (std::size_t i = 0; i < est.size(); ++i) s2 += (a->apply(est[i]) - pt[i]).squaredNorm();
+    return std::sqrt(s2 / static_cast<double>(est.size()));
+  };
+  sc.ate_visual = ate(pv);
+  sc.ate_fused = ate(pf);
   return sc;
 }
 

@@ -91,7 +91,9 @@ inline dataset make(const options& o, std::uint64_t seed) {
     const double t = static_cast<double>(k) * dt;
     Eigen::Vector3d a_w, w_b;
     motion_at(t, o.motion, a_w, w_b);
-    const Eigen::Vector3d f_true = x.q.conjugate() * (a_w - g);
+    // The filter rotates the held specific force by the interval's midpoint attitude
+    // R Exp(w dt / 2): generate it so that this gives exactly a_w.
+    const Eigen::Vector3d f_true = (x.q * so3_exp<double>(0.5 * dt * w_b)).conjugate() * (a_w - g);
     quadnav::imu::imu_sample<double> s;
     s.t_ns = x.t_ns;
     gen.corrupt(dt, f_true, w_b, s.accel, s.gyro);
@@ -103,7 +105,9 @@ inline dataset make(const options& o, std::uint64_t seed) {
       // Truth at t_k + offset (same zero-order hold), then the camera pose with noise.
       const double off = o.pose_offset_s;
       truth_sample y = x;
-      y.p = x.p + x.v * off + 0.5 * a_w * off * off;
+      // The filter's split step over [t_k, t_k + off] (midpoint attitude of that part).
+      const Eigen::Vector3d a_off = (x.q * so3_exp<double>(0.5 * off * w_b)) * f_true + g;
+      y.p = x.p + x.v * off + 0.5 * a_off * off * off;
       y.q = (x.q * so3_exp<double>(w_b * off)).normalized();
       rigid<double> wi;
       wi.q = y.q;

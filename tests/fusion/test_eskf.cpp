@@ -296,6 +296,99 @@ TEST_SUITE("fusion/eskf") {
     CHECK(nees_pos_end / runs < b3.hi);
   }
 
+  TEST_CASE("a consistent disagreement of a few cm (a relocalisation step, a coasted error) recovers, not re-anchors") {
+    // From 15 s on the VO's poses are off by 8 cm and 25 mrad of yaw in the SAME map (a
+    // relocalisation step of its drift, 2-4 sigma of sim::visual_pose_model's jumps). The
+    // filter must follow them (recover: widen P and take the poses), not keep its old frame.
+    qn_synth::options o;
+    o.duration = 30;
+    const auto d = qn_synth::make(o, 21);
+    auto f = start<double>(d, o, 21, false);
+    // The step rotates about the robot's position at 15 s (as a relocalisation in a room does,
+    // the VO's origin being near), then shifts.
+    const Eigen::Vector3d c = d.truth[static_cast<std::size_t>(15.0 * o.imu_rate)].p;
+    rigid<double> step;
+    step.q = Eigen::Quaterniond(Eigen::AngleAxisd(0.025, Eigen::Vector3d::UnitZ()));
+    step.p = Eigen::Vector3d(0.06, -0.05, 0.02) + c - step.q * c;
+    std::size_t next = 0;
+    double end_err = 0;
+    for (std::size_t k = 1; k < d.imu.size(); ++k) {
+      REQUIRE(f->push_imu(d.imu[k]).ok());
+      while (next < d.poses.size() && d.poses[next].imu_index == k) {
+        const auto& m = d.poses[next++];
+        const double t = static_cast<double>(m.t_ns - d.imu[0].t_ns) * 1e-9;
+        rigid<double> z;
+        z.q = m.q;
+        z.p = m.p;
+        if (t >= 15) z = step * z;  // world_T_cam as the stepped VO reports it
+        const status s = f->push_pose(m.t_ns, z);
+        CHECK((s.ok() || s == errc::rejected_by_gate));
+      }
+    }
+    // Where the stepped VO says the IMU is at the end, against the filter.
+    rigid<double> wi;
+    wi.q = d.truth.back().q;
+    wi.p = d.truth.back().p;
+    const rigid<double> wi_stepped = step * wi;
+    end_err = (f->state().p - wi_stepped.p).norm();
+    MESSAGE("recoveries " << f->stats().recoveries << ", rejected " << f->stats().poses_rejected
+                          << ", distance to the stepped VO at the end " << end_err << " m");
+    CHECK(f->stats().reanchors == 0);
+    CHECK(f->stats().recoveries >= 1);
+    CHECK(f->stats().poses_rejected <= 8);
+    CHECK(end_err < 0.01);  // follows the VO (the step is 8 cm)
+  }
+
+  TEST_CASE("propagation: the midpoint attitude integrates a rotating body's specific force") {
+    // Constant body rate and body-frame specific force: closed form (long double) against the
+    // filter's nominal propagation at 200 Hz over 1 s; the start-attitude zero-order hold (the
+    // previous scheme), integrated here naively, is an order of magnitude worse.
+    using ld = long double;
+    const Eigen::Vector3d w(0.4, -0.3, 2.5);  // rad/s: a fast turn
+    const Eigen::Vector3d fb(1.5, 0.8, 9.81);  // m/s^2
+    eskf_params<double> prm;
+    prm.gate_probability = 1;
+    auto f = std::make_unique<eskf<double, 16>>(prm);
+    imu::imu_sample<double> s;
+    s.t_ns = 0;
+    s.gyro = w;
+    s.accel = fb;
+    REQUIRE(f->initialize(s, nominal_state<double>{}, Eigen::Matrix<double, 15, 15>::Identity() * 1e-4).ok());
+    const int n = 200;
+    const double dt = 0.005;
+    Eigen::Vector3d p0 = Eigen::Vector3d::Zero(), v0 = Eigen::Vector3d::Zero();
+    Eigen::Quaterniond q0 = Eigen::Quaterniond::Identity();
+    const Eigen::Vector3d g(0, 0, -9.81);
+    for (int k = 1; k <= n; ++k) {
+      s.t_ns = static_cast<std::int64_t>(k) * 5000000;
+      REQUIRE(f->push_imu(s).ok());
+      const Eigen::Vector3d a0 = q0 * fb + g;  // zero-order hold with the start attitude
+      p0 += v0 * dt + 0.5 * dt * dt * a0;
+      v0 += a0 * dt;
+      q0 = (q0 * so3_exp<double>(w * dt)).normalized();
+    }
+    // Closed form: R(t) = Exp(w t); v = (int_0^T Exp(w t) dt) fb + g T; p = (int_0^T (T - t) Exp(w t) dt) fb + g T^2 / 2.
+    const ld T = 1.0L, th = static_cast<ld>(w.norm());
+    const Eigen::Matrix<ld, 3, 3> K = hat<ld>(w.cast<ld>() / th);
+    const Eigen::Matrix<ld, 3, 3> I = Eigen::Matrix<ld, 3, 3>::Identity();
+    const ld x = th * T;
+    const Eigen::Matrix<ld, 3, 3> G1 = T * I + (1 - std::cos(x)) / th * K + (T - std::sin(x) / th) * K * K;
+    const Eigen::Matrix<ld, 3, 3> G2 = T * T / 2 * I + (T / th - std::sin(x) / (th * th)) * K +
+                                       (T * T / 2 - (1 - std::cos(x)) / (th * th)) * K * K;
+    const Eigen::Matrix<ld, 3, 1> gl = g.cast<ld>(), fl = fb.cast<ld>();
+    const Eigen::Matrix<ld, 3, 1> v_true = G1 * fl + gl * T, p_true = G2 * fl + gl * (T * T / 2);
+    const double ev = static_cast<double>((f->state().v.cast<ld>() - v_true).norm());
+    const double ep = static_cast<double>((f->state().p.cast<ld>() - p_true).norm());
+    const double ev0 = static_cast<double>((v0.cast<ld>() - v_true).norm());
+    const double ep0 = static_cast<double>((p0.cast<ld>() - p_true).norm());
+    MESSAGE("after 1 s at 2.5 rad/s: midpoint " << ev << " m/s, " << ep << " m; start-attitude hold " << ev0
+                                               << " m/s, " << ep0 << " m");
+    CHECK(ev < 0.05 * ev0);
+    CHECK(ep < 0.1 * ep0);
+    CHECK(ev < 1e-3);
+    CHECK(ep < 1e-3);
+  }
+
   TEST_CASE("a relocalisation jump re-anchors instead of dragging the state; reset_map too") {
     qn_synth::options o;
     o.duration = 30;

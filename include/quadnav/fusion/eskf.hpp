@@ -18,10 +18,13 @@
 ///     (a local, body-frame angle error; Sola, "Quaternion kinematics for the error-state
 ///     Kalman filter", 2017, sec. 7 uses the same choice).
 ///
-/// Propagation per IMU sample (zero-order hold of the previous sample over the interval, which
+/// Propagation per IMU sample (the previous sample's reading held over the interval, which
 /// lets a delayed pose split an interval exactly the same way whether it arrives late or in
-/// order): p += v dt + a_w dt^2 / 2, v += a_w dt, q = q Exp(w dt) with a_w = R (a_m - b_a) + g
-/// and w = w_m - b_g. The covariance P = F P F^T + Q is computed block-wise on the 3x3 blocks
+/// order): w = w_m - b_g, q+ = q Exp(w dt); the specific force is rotated into the world by the
+/// interval's MIDPOINT attitude R_mid = R Exp(w dt / 2), a_w = R_mid (a_m - b_a) + g, then
+/// p += v dt + a_w dt^2 / 2, v += a_w dt. (Rotating by the start attitude R, a zero-order hold
+/// of the attitude, errs by about |w| dt / 2 |a| per step; the midpoint matches the exact
+/// integral of a constant body-frame force to second order in |w| dt.) The covariance P = F P F^T + Q is computed block-wise on the 3x3 blocks
 /// that F actually has (no dense 15x15 triple product); `dense_covariance` selects the plain
 /// dense computation of the same filter (the benchmark baseline and the test reference).
 ///
@@ -39,7 +42,13 @@
 /// Errors: every input is validated (NaN, time going back, duplicated samples, gaps over
 /// `max_imu_gap`, poses older than the history) and rejected with a status that leaves the
 /// filter as it was. Allocation: none after construction. The object is large (about
-/// History * 2 kB for double); create it once (e.g. with std::make_unique) and reuse it.
+/// (History + 1) * 2 kB for double); create it once (e.g. with std::make_unique) and reuse it.
+///
+/// Cost: each IMU sample is propagated straight into its history slot (one state copy); the
+/// ring has one spare slot, so a failed step never overwrites the oldest event. A late pose is
+/// inserted and the newer events are replayed in place once; should the replay fail (a
+/// non-finite state), the pose is taken out again and the old events are recomputed, which
+/// restores them bit for bit (the propagation is deterministic).
 #pragma once
 
 #include <Eigen/Cholesky>
@@ -112,12 +121,19 @@ struct eskf_params {
   S gate_probability = S(0.999);      ///< chi-square(6) gate; >= 1 disables the gate
   S vibration_accel_psd = S(0);       ///< extra white acceleration (gait vibration) [m^2/s^3]
   S max_imu_gap = S(0.05);            ///< largest accepted IMU period [s]
-  int reanchor_after = 3;             ///< consecutive consistent rejections that re-anchor
+  /// Consecutive gated-out poses that agree with each other (see below) before the filter
+  /// acts on them: it either recovers (widens P by the disagreement and takes the pose) or,
+  /// for a large disagreement, re-anchors (new world_T_map).
+  int reanchor_after = 3;
   S reanchor_position_tolerance = S(0.05);  ///< agreement of the rejected poses' anchors [m]
   S reanchor_rotation_tolerance = S(0.03);  ///< ... [rad]
-  /// A disagreement larger than this re-anchors; a smaller one widens P instead (recovery).
-  S reanchor_min_jump_position = S(0.05);   ///< [m]
-  S reanchor_min_jump_rotation = S(0.03);   ///< [rad]
+  /// A consistent disagreement larger than this is a new map (re-anchor); a smaller one is the
+  /// filter's own error (coasting through a dropout, an overconfident P) or a relocalisation
+  /// step of the VO's drift in the same map, and is recovered from. Chosen by measurement
+  /// (docs/fusion.md): decimetres / several degrees, well above a 2-s coast on a real IMU and
+  /// the VO's relocalisation steps (2 cm / 10 mrad per axis), well below a map reset.
+  S reanchor_min_jump_position = S(0.25);   ///< [m]
+  S reanchor_min_jump_rotation = S(0.10);   ///< [rad]
 };
 
 /// Counters kept by the filter (part of its state, so a replay recounts consistently).
@@ -363,29 +379,40 @@ class eskf {
     std::size_t pos = count_;
     while (pos > 0 && at(pos - 1).t_ns > t_ns) --pos;
     if (pos == 0) return status(errc::too_old, "eskf::push_pose: older than the history");
-    event ev;
-    ev.kind = event_kind::pose;
-    ev.t_ns = t_ns;
-    ev.pose.q = map_q_cam.normalized();
-    ev.pose.p = map_p_cam;
-    ev.post = at(pos - 1).post;
-    const status st = advance(ev.post, ev);
-    if (st != errc::ok && st != errc::rejected_by_gate) return st;  // nothing stored
-    // Replay the newer events on a scratch copy first, so that a failure leaves us unchanged.
-    filter_state s = ev.post;
-    for (std::size_t i = pos; i < count_; ++i) {
-      const status sr = advance(s, at(i));
-      if (sr != errc::ok && sr != errc::rejected_by_gate)
+    if (pos == count_) {
+      // The newest event: built straight in the spare slot, nothing to replay.
+      event& e = at(count_);
+      set_pose_event(e, t_ns, map_q_cam, map_p_cam);
+      const status st = advance(at(pos - 1).post, e.post, e);
+      if (st != errc::ok && st != errc::rejected_by_gate) return st;  // nothing stored
+      const pose_outcome oc = e.outcome;
+      commit_append();
+      if (outcome != nullptr) *outcome = oc;
+      return st;
+    }
+    // A late pose: move the newer events up by one (into the spare slot), apply the pose at its
+    // own time and replay the newer events in place.
+    for (std::size_t i = count_; i > pos; --i) at(i) = at(i - 1);
+    event& e = at(pos);
+    set_pose_event(e, t_ns, map_q_cam, map_p_cam);
+    const status st = advance(at(pos - 1).post, e.post, e);
+    if (st != errc::ok && st != errc::rejected_by_gate) {
+      for (std::size_t i = pos; i < count_; ++i) at(i) = at(i + 1);
+      return st;  // nothing changed
+    }
+    for (std::size_t i = pos + 1; i <= count_; ++i) {
+      const status sr = advance(at(i - 1).post, at(i).post, at(i));
+      if (sr != errc::ok && sr != errc::rejected_by_gate) {
+        // Take the pose out again and recompute the old events: bit-identical to before.
+        for (std::size_t k = pos; k < count_; ++k) at(k) = at(k + 1);
+        for (std::size_t k = pos; k < count_; ++k)
+          static_cast<void>(advance(at(k - 1).post, at(k).post, at(k)));
         return status(errc::not_finite, "eskf::push_pose: replay failed");
+      }
     }
-    // Commit: replay again in place (deterministic, identical results).
-    const std::size_t ins = insert(pos, ev);
-    for (std::size_t i = ins + 1; i < count_; ++i) {
-      filter_state prev = at(i - 1).post;
-      static_cast<void>(advance(prev, at(i)));
-      at(i).post = prev;
-    }
-    if (outcome != nullptr) *outcome = at(ins).outcome;
+    const pose_outcome oc = at(pos).outcome;
+    commit_append();
+    if (outcome != nullptr) *outcome = oc;
     return st;
   }
 
@@ -397,18 +424,7 @@ class eskf {
   /// The error-state Jacobian F and the process noise Q of one propagation step from `s` over
   /// `dt` (for tests and the dense policy).
   void transition(const filter_state& s, S dt, cov_t& F, cov_t& Q) const noexcept {
-    const mat3 R = s.x.q.toRotationMatrix();
-    const vec3 a = s.held_accel - s.x.ba;
-    const vec3 w = s.held_gyro - s.x.bg;
-    const mat3 W = R * hat<S>(a);
-    F.setIdentity();
-    F.template block<3, 3>(0, 3) = mat3::Identity() * dt;
-    F.template block<3, 3>(0, 6) = -S(0.5) * dt * dt * W;
-    F.template block<3, 3>(0, 9) = -S(0.5) * dt * dt * R;
-    F.template block<3, 3>(3, 6) = -dt * W;
-    F.template block<3, 3>(3, 9) = -dt * R;
-    F.template block<3, 3>(6, 6) = so3_exp<S>(w * dt).toRotationMatrix().transpose();
-    F.template block<3, 3>(6, 12) = -mat3::Identity() * dt;
+    fill_transition(terms_of(s, dt), dt, F);
     Q.setZero();
     add_noise(Q, dt);
   }
@@ -416,7 +432,7 @@ class eskf {
   /// One covariance propagation P <- F P F^T + Q for the state `s` over `dt`, by the policy
   /// (exposed for the structured == dense test and the benchmark).
   void propagate_covariance(const filter_state& s, S dt, cov_t& P) const noexcept {
-    propagate_cov(s, dt, P, Policy{});
+    propagate_cov(terms_of(s, dt), dt, P, Policy{});
   }
 
  private:
@@ -430,61 +446,67 @@ class eskf {
     filter_state post{};
   };
 
-  event& slot(std::size_t logical) noexcept { return ring_[(head_ + logical) % History]; }
-  event& at(std::size_t i) noexcept { return ring_[(head_ + i) % History]; }
-  const event& at(std::size_t i) const noexcept { return ring_[(head_ + i) % History]; }
+  // The ring holds History + 1 slots: logical index count_ is always free (the spare slot),
+  // so a new event is built in place and committed only when it succeeded.
+  static constexpr std::size_t Slots = History + 1;
+  event& slot(std::size_t logical) noexcept { return ring_[(head_ + logical) % Slots]; }
+  event& at(std::size_t i) noexcept { return ring_[(head_ + i) % Slots]; }
+  const event& at(std::size_t i) const noexcept { return ring_[(head_ + i) % Slots]; }
   event& last() noexcept { return at(count_ - 1); }
   const event& last() const noexcept { return at(count_ - 1); }
 
-  /// Inserts `ev` at logical index `pos` (>= 1), dropping the oldest event when full; returns
-  /// the index the event ended up at.
-  std::size_t insert(std::size_t pos, const event& ev) noexcept {
-    if (count_ == History) {  // drop the oldest
-      head_ = (head_ + 1) % History;
-      --count_;
-      --pos;
-    }
-    ++count_;
-    for (std::size_t i = count_ - 1; i > pos; --i) at(i) = at(i - 1);
-    at(pos) = ev;
-    return pos;
+  /// Makes the event in the spare slot (logical index count_) part of the history, dropping
+  /// the oldest event when the history is full.
+  void commit_append() noexcept {
+    if (count_ == History)
+      head_ = (head_ + 1) % Slots;
+    else
+      ++count_;
+  }
+
+  static void set_pose_event(event& e, std::int64_t t_ns, const quat& q, const vec3& p) noexcept {
+    e.kind = event_kind::pose;
+    e.outcome = pose_outcome::accepted;
+    e.t_ns = t_ns;
+    e.pose.q = q.normalized();
+    e.pose.p = p;
   }
 
   status append_imu(const sample_t& s) noexcept {
-    event ev;
-    ev.kind = event_kind::imu;
-    ev.t_ns = s.t_ns;
-    ev.gyro = s.gyro;
-    ev.accel = s.accel;
-    ev.post = last().post;
-    const status st = advance(ev.post, ev);
+    event& e = at(count_);  // the spare slot: the history is untouched until the commit
+    e.kind = event_kind::imu;
+    e.outcome = pose_outcome::accepted;
+    e.t_ns = s.t_ns;
+    e.gyro = s.gyro;
+    e.accel = s.accel;
+    const status st = advance(last().post, e.post, e);
     if (!st.ok()) return st;
-    if (count_ == History) {
-      head_ = (head_ + 1) % History;
-      --count_;
-    }
-    at(count_++) = ev;
+    commit_append();
     return status::success();
   }
 
-  /// Moves `s` forward to the event `ev` and applies it. Pure function of (s, ev, params).
-  status advance(filter_state& s, event& ev) const noexcept {
-    const S dt = static_cast<S>(static_cast<double>(ev.t_ns - s.t_ns) * 1e-9);
-    filter_state n = s;
-    if (dt > S(0)) propagate(n, dt);
-    n.t_ns = ev.t_ns;
-    if (!n.x.p.allFinite() || !n.x.v.allFinite() || !n.P.allFinite())
+  /// `out` = `in` moved forward to the event `ev` with the event applied. A pure function of
+  /// (in, ev, params), kept out of line so that in-order steps and replays run the very same
+  /// machine code (bit-identical results). `out` must not alias `in`. On `rejected_by_gate`
+  /// `out` is the propagated state with the rejection bookkeeping; on another failure of a pose
+  /// it is the propagated state; on a non-finite propagation it is unusable.
+#if defined(__GNUC__)
+  __attribute__((noinline))
+#endif
+  status advance(const filter_state& in, filter_state& out, event& ev) const noexcept {
+    out = in;
+    const S dt = static_cast<S>(static_cast<double>(ev.t_ns - in.t_ns) * 1e-9);
+    if (dt > S(0)) propagate(out, dt);
+    out.t_ns = ev.t_ns;
+    if (!out.x.p.allFinite() || !out.x.v.allFinite() || !out.P.allFinite())
       return status(errc::not_finite, "eskf: propagation not finite");
     if (ev.kind == event_kind::imu) {
-      n.held_gyro = ev.gyro;
-      n.held_accel = ev.accel;
-      ++n.stats.imu_samples;
-      s = n;
+      out.held_gyro = ev.gyro;
+      out.held_accel = ev.accel;
+      ++out.stats.imu_samples;
       return status::success();
     }
-    const status st = update_pose(n, ev.pose, ev.outcome);
-    if (st == errc::ok || st == errc::rejected_by_gate) s = n;
-    return st;
+    return update_pose(out, ev.pose, ev.outcome);
   }
 
   void add_noise(cov_t& P, S dt) const noexcept {
@@ -500,26 +522,53 @@ class eskf {
     }
   }
 
+  /// What one propagation step needs, computed once per step: the bias-corrected inputs, the
+  /// midpoint attitude R_mid = R Exp(w dt / 2), the Jacobian blocks W = d(R_mid a)/d(-dtheta)
+  /// = R_mid [a]x Exp(w dt / 2)^T and C = Exp(w dt)^T, and the end rotation Exp(w dt).
+  struct step_terms {
+    vec3 a, w;
+    mat3 Rmid, W, C;
+    quat dq;
+  };
+  static step_terms terms_of(const filter_state& s, S dt) noexcept {
+    step_terms t;
+    t.a = s.held_accel - s.x.ba;
+    t.w = s.held_gyro - s.x.bg;
+    const quat half = so3_exp<S>(vec3(S(0.5) * dt * t.w));
+    t.dq = so3_exp<S>(vec3(dt * t.w));
+    t.Rmid = (s.x.q * half).toRotationMatrix();
+    t.W.noalias() = t.Rmid * hat<S>(t.a) * half.toRotationMatrix().transpose();
+    t.C = t.dq.toRotationMatrix().transpose();
+    return t;
+  }
+
   void propagate(filter_state& s, S dt) const noexcept {
-    propagate_cov(s, dt, s.P, Policy{});
+    const step_terms t = terms_of(s, dt);
+    propagate_cov(t, dt, s.P, Policy{});
     // Nominal state (after the covariance, which linearises at the start of the interval).
-    const mat3 R = s.x.q.toRotationMatrix();
-    const vec3 a = s.held_accel - s.x.ba;
-    const vec3 w = s.held_gyro - s.x.bg;
-    const vec3 acc_w = R * a + vec3(S(0), S(0), -params_.gravity);
+    const vec3 acc_w = t.Rmid * t.a + vec3(S(0), S(0), -params_.gravity);
     s.x.p += s.x.v * dt + S(0.5) * dt * dt * acc_w;
     s.x.v += acc_w * dt;
-    s.x.q = (s.x.q * so3_exp<S>(w * dt)).normalized();
+    s.x.q = (s.x.q * t.dq).normalized();
+  }
+
+  void fill_transition(const step_terms& t, S dt, cov_t& F) const noexcept {
+    F.setIdentity();
+    F.template block<3, 3>(0, 3) = mat3::Identity() * dt;
+    F.template block<3, 3>(0, 6) = -S(0.5) * dt * dt * t.W;
+    F.template block<3, 3>(0, 9) = -S(0.5) * dt * dt * t.Rmid;
+    F.template block<3, 3>(3, 6) = -dt * t.W;
+    F.template block<3, 3>(3, 9) = -dt * t.Rmid;
+    F.template block<3, 3>(6, 6) = t.C;
+    F.template block<3, 3>(6, 12) = -mat3::Identity() * dt;
   }
 
   // Block-wise F P F^T + Q: F differs from I only in the blocks (p,v), (p,th), (p,ba), (v,th),
   // (v,ba), (th,th), (th,bg); see `transition`.
-  void propagate_cov(const filter_state& s, S dt, cov_t& P, structured_covariance) const noexcept {
-    const mat3 R = s.x.q.toRotationMatrix();
-    const vec3 a = s.held_accel - s.x.ba;
-    const vec3 w = s.held_gyro - s.x.bg;
-    const mat3 W = R * hat<S>(a);
-    const mat3 C = so3_exp<S>(w * dt).toRotationMatrix().transpose();
+  void propagate_cov(const step_terms& t, S dt, cov_t& P, structured_covariance) const noexcept {
+    const mat3& W = t.W;
+    const mat3& R = t.Rmid;
+    const mat3& C = t.C;
     const S h = S(0.5) * dt * dt;
     cov_t M;
     // Rows: M = F P.
@@ -544,12 +593,12 @@ class eskf {
     P = S(0.5) * (P + P.transpose()).eval();
   }
 
-  void propagate_cov(const filter_state& s, S dt, cov_t& P, dense_covariance) const noexcept {
-    cov_t F, Q;
-    transition(s, dt, F, Q);
+  void propagate_cov(const step_terms& t, S dt, cov_t& P, dense_covariance) const noexcept {
+    cov_t F;
+    fill_transition(t, dt, F);
     cov_t Pn;
     Pn.noalias() = F * P * F.transpose();
-    Pn += Q;
+    add_noise(Pn, dt);
     P = S(0.5) * (Pn + Pn.transpose());
   }
 
@@ -584,12 +633,17 @@ class eskf {
     const S vr = params_.adaptive_noise ? s.adaptive_var_r : params_.pose_rotation_sigma * params_.pose_rotation_sigma;
     Rm.diagonal() << vp, vp, vp, vr, vr, vr;
 
+    // Transactional: nothing in `s` changes unless the pose is accepted, gated out (only the
+    // bookkeeping below) or re-anchors.
+    const cov_t* P = &s.P;
+    cov_t P_wide;  // the widened covariance of a recovery (rare)
+    eskf_stats stats = s.stats;
     Eigen::Matrix<S, N, 6> PHt;
     mat6 Sm;
     Eigen::Matrix<S, 6, N> H;
     Eigen::LDLT<mat6> ldlt;
     for (int pass = 0;; ++pass) {
-      compute_PHt(s.P, Hpt, Htt, PHt, H, Policy{});
+      compute_PHt(*P, Hpt, Htt, PHt, H, Policy{});
       compute_S(PHt, Hpt, Htt, H, Sm, Policy{});
       Sm += Rm;
       Sm = S(0.5) * (Sm + Sm.transpose()).eval();
@@ -599,39 +653,47 @@ class eskf {
       const S nis = r.dot(ldlt.solve(r));
       last_nis_ = nis;
       if (nis <= gate_ || pass > 0) break;
-      // Gated out. Consecutive rejections that agree with each other mean either that the VO's
-      // frame jumped (relocalisation, map reset: re-anchor) or, when the disagreement is small,
-      // that the filter has become overconfident (recover: inflate P and take the pose).
-      // Agreement is judged at the camera: the pose mapped through the previous rejected pose's
-      // anchor must land on the current estimate (free of the map origin's lever arm).
+      // Gated out. Consecutive rejections that agree with each other are not noise: either the
+      // filter's own estimate is off (after coasting through a dropout, or an overconfident P),
+      // or the VO's frame changed (map reset, a relocalisation into another map). Agreement is
+      // judged at the camera: the pose mapped through the previous rejected pose's anchor must
+      // land on the current estimate (free of the map origin's lever arm).
       const rigid<S> via_prev = s.last_candidate * map_T_cam;
       const bool consistent =
           s.rejections_in_row > 0 &&
           (via_prev.p - world_T_cam_hat.p).norm() < params_.reanchor_position_tolerance &&
           so3_log<S>(via_prev.q.conjugate() * world_T_cam_hat.q).norm() < params_.reanchor_rotation_tolerance;
-      s.rejections_in_row = consistent ? s.rejections_in_row + 1 : 1;
-      s.last_candidate = candidate;
-      ++s.stats.poses_rejected;
-      if (s.rejections_in_row < params_.reanchor_after) {
+      const int in_row = consistent ? s.rejections_in_row + 1 : 1;
+      ++stats.poses_rejected;
+      if (in_row < params_.reanchor_after) {
+        s.rejections_in_row = in_row;
+        s.last_candidate = candidate;
+        s.stats = stats;
         outcome = pose_outcome::rejected;
         return status(errc::rejected_by_gate, "eskf: pose outside the gate");
       }
-      s.rejections_in_row = 0;
       const S jump_p = r.template head<3>().norm(), jump_r = r.template tail<3>().norm();
       if (jump_p > params_.reanchor_min_jump_position || jump_r > params_.reanchor_min_jump_rotation) {
+        // A large, self-consistent jump: a new map. Keep the state, take the new anchor.
         s.world_T_map = candidate;
-        ++s.stats.reanchors;
+        s.rejections_in_row = 0;
+        s.last_candidate = candidate;
+        ++stats.reanchors;
+        s.stats = stats;
         outcome = pose_outcome::reanchored;
         return status::success();
       }
-      // Recovery: widen position, velocity and attitude by the disagreement, then update.
+      // Recovery: widen position, velocity and attitude by the disagreement, then update. The
+      // velocity gets the disagreement per 0.5 s (a coasted error builds up over the dropout).
       const S add_p = jump_p * jump_p / S(3) + vp, add_r = jump_r * jump_r / S(3) + vr;
+      P_wide = s.P;
       for (int i = 0; i < 3; ++i) {
-        s.P(i, i) += add_p;
-        s.P(3 + i, 3 + i) += S(4) * add_p;  // the disagreement built up over ~0.5 s
-        s.P(6 + i, 6 + i) += add_r;
+        P_wide(i, i) += add_p;
+        P_wide(3 + i, 3 + i) += S(4) * add_p;
+        P_wide(6 + i, 6 + i) += add_r;
       }
-      ++s.stats.recoveries;
+      P = &P_wide;
+      ++stats.recoveries;
     }
     const Eigen::Matrix<S, N, 6> K = filter::detail::gain<S, N, 6>(PHt, ldlt);
     const vec15 dx = K * r;
@@ -640,12 +702,12 @@ class eskf {
       // The textbook dense Joseph form (the baseline).
       const cov_t A = cov_t::Identity() - K * H;
       const Eigen::Matrix<S, N, 6> KR = K * Rm;
-      Pn.noalias() = A * s.P * A.transpose();
+      Pn.noalias() = A * (*P) * A.transpose();
       Pn.noalias() += KR * K.transpose();
       Pn = S(0.5) * (Pn + Pn.transpose()).eval();
     } else {
       // The same Joseph form at O(n^2 m): A P = P - K (P H^T)^T, (A P) A^T = A P - (A P H^T) K^T.
-      cov_t AP = s.P;
+      cov_t AP = *P;
       AP.noalias() -= K * PHt.transpose();
       Eigen::Matrix<S, N, 6> AP_Ht;
       compute_PHt(AP, Hpt, Htt, AP_Ht, H, Policy{});
@@ -670,8 +732,10 @@ class eskf {
     s.x.ba += dx.template segment<3>(9);
     s.x.bg += dx.template segment<3>(12);
     s.P = Pn;
+    if (stats.recoveries != s.stats.recoveries) s.last_candidate = candidate;
     s.rejections_in_row = 0;
-    ++s.stats.poses_accepted;
+    ++stats.poses_accepted;
+    s.stats = stats;
     outcome = pose_outcome::accepted;
     return status::success();
   }
@@ -711,7 +775,7 @@ class eskf {
  private:
   eskf_params<S> params_{};
   S gate_ = S(0);
-  event ring_[History];
+  event ring_[Slots];
   std::size_t head_ = 0, count_ = 0;
   bool initialized_ = false;
   mutable S last_nis_ = S(0);

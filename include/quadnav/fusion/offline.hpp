@@ -56,6 +56,7 @@ struct offline_summary {
   std::size_t poses_rejected = 0;   ///< gated out
   std::size_t poses_refused = 0;    ///< bad input or too old
   std::size_t reanchors = 0;
+  std::size_t recoveries = 0;       ///< consistent disagreements taken after widening P
   std::size_t dropouts = 0;
   bool static_init = false;         ///< the first window was still
   double accel_density = 0.0;       ///< white densities used [m/s^2/sqrt(Hz)], [rad/s/sqrt(Hz)]
@@ -182,6 +183,7 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   summary.poses_accepted = st_final.poses_accepted;
   summary.poses_rejected = st_final.poses_rejected;
   summary.reanchors = st_final.reanchors;
+  summary.recoveries = st_final.recoveries;
   // 3. Into the first anchor's map frame: map_T_imu = (world_T_map)^-1 world_T_imu.
   const rigid<double> map_T_world = first_anchor.inverse();
   for (auto& o : out) {
