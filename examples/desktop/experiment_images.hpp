@@ -1,0 +1,367 @@
+// The image pipeline of the desktop tools, shared by `quadnav replay` and the image-based
+// Table 1 of `quadnav experiment --images`:
+//  - run_replay_pipeline(): enhance -> ORB x2 -> stereo match -> VO tracking on an EuRoC-format
+//    folder, then (with imu0) the fusion module's offline error-state EKF, then (with ground
+//    truth in the folder) the ATE of VO and of the fused poses against it;
+//  - run_image_experiment(): renders (or takes) the night patrol and returns a Markdown section
+//    with Table 1-style rows for VO alone and VO + IMU, with and without AGC.
+// Tool code: allocates freely (the per-frame library calls inside do not).
+#pragma once
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <string>
+#include <sys/stat.h>
+#include <vector>
+
+#include "quadnav/camera/calibration.hpp"
+#include "quadnav/camera/rectify.hpp"
+#include "quadnav/image/agc.hpp"
+#include "quadnav/metrics/trajectory_error.hpp"
+#include "quadnav/metrics/trajectory_io.hpp"
+#include "quadnav/vo/frontend.hpp"
+#include "quadnav/vo/tracker.hpp"
+#if __has_include("quadnav/fusion/offline.hpp")
+#include "quadnav/fusion/offline.hpp"
+#include "quadnav/imu/euroc_reader.hpp"
+#define QUADNAV_IMAGES_HAS_FUSION 1
+#else
+#define QUADNAV_IMAGES_HAS_FUSION 0
+#endif
+
+namespace quadnav_cli {
+
+/// Settings of one replay.
+struct replay_options {
+  std::string folder;                 ///< EuRoC-format folder (FOLDER/mav0/...)
+  std::string enhance = "truncated";  ///< none or truncated (the paper's AGC)
+  quadnav::vo::stereo_method stereo = quadnav::vo::stereo_method::subpixel;
+  long max_frames = 0;                ///< 0: all
+  int features = 1000;                ///< ORB features per image
+  bool fuse = true;                   ///< run the offline ESKF when imu0 exists
+  /// IMU densities of the filter: imu0/sensor.yaml's times `yaml_scale` when that file exists
+  /// and yaml_scale > 0, else the module defaults inflated 6x (white) / 2x (walks) as
+  /// `quadnav fuse` does.
+  double yaml_scale = 0.0;
+  double init_window = 0.25;          ///< s of IMU for the filter's static initialisation
+  bool evaluate = true;               ///< ATE against the folder's ground truth when present
+};
+
+/// Per-stage timing of a replay (milliseconds per frame).
+struct stage_stats {
+  std::string name;
+  std::vector<double> ms;
+  double mean() const {
+    double s = 0;
+    for (double v : ms) s += v;
+    return ms.empty() ? 0.0 : s / static_cast<double>(ms.size());
+  }
+  double pct(double q) const {
+    if (ms.empty()) return 0.0;
+    std::vector<double> v = ms;
+    std::sort(v.begin(), v.end());
+    const auto i = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5);
+    return v[std::min(i, v.size() - 1)];
+  }
+};
+
+/// ATE statistics of one trajectory against the ground truth (SE(3) alignment).
+struct ate_summary {
+  bool valid = false;
+  std::size_t pairs = 0;
+  double rmse = 0, mean = 0, median = 0, std = 0, max = 0;  ///< m
+  double path_length = 0;                                    ///< m, matched ground truth
+  double percent_of_path() const { return path_length > 0 ? 100.0 * rmse / path_length : 0.0; }
+};
+
+/// Everything a replay produced.
+struct replay_result {
+  int width = 0, height = 0;
+  bool row_aligned = false, remapped = false;
+  std::size_t frames = 0, tracked = 0, lost = 0, skipped = 0, keyframes = 0, relocalized = 0,
+              reinitialized = 0;
+  double mean_inliers = 0;
+  quadnav::metrics::trajectory vo_cam0;  ///< world_T_cam0 per tracked frame
+  quadnav::metrics::trajectory vo_body;  ///< world_T_body = world_T_cam0 * cam0_T_body
+  quadnav::metrics::trajectory fused;    ///< map_T_imu per IMU sample (empty without imu0)
+  std::string fusion_state = "not run";
+  std::vector<stage_stats> stages;
+  std::vector<double> frame_times;  ///< every processed frame (tracked or not)
+  std::string ground_truth;  ///< the file used for the evaluation ("" when none)
+  ate_summary vo_ate, fused_ate;
+  double tracked_share() const {
+    return frames ? static_cast<double>(tracked) / static_cast<double>(frames) : 0.0;
+  }
+};
+
+namespace images_detail {
+
+inline quadnav::const_gray8_view view_of(const cv::Mat& m) {
+  return quadnav::const_gray8_view(m.ptr<std::uint8_t>(), m.cols, m.rows,
+                                   static_cast<std::ptrdiff_t>(m.step));
+}
+
+inline bool file_exists(const std::string& p) {
+  struct stat st {};
+  return ::stat(p.c_str(), &st) == 0;
+}
+
+struct frame_entry {
+  std::string stamp;
+  double t;
+};
+
+inline ate_summary ate_of(const quadnav::metrics::trajectory& est,
+                          const quadnav::metrics::trajectory& gt) {
+  ate_summary s;
+  if (est.poses.size() < 3) return s;
+  quadnav::metrics::ate_options o;
+  o.alignment = quadnav::metrics::alignment_method::se3;
+  auto r = quadnav::metrics::compute_ate(est, gt, o);
+  if (!r) return s;
+  s.valid = true;
+  s.pairs = r->data.pairs.size();
+  s.rmse = r->translation.rmse;
+  s.mean = r->translation.mean;
+  s.median = r->translation.median;
+  s.std = r->translation.std;
+  s.max = r->translation.max;
+  s.path_length = r->gt_path_length;
+  return s;
+}
+
+/// Ground truth of the folder: groundtruth_tum.txt (quadnav render) or the EuRoC state csv.
+inline bool read_ground_truth(const std::string& folder, quadnav::metrics::trajectory& gt,
+                              std::string& which) {
+  const std::string tum = folder + "/groundtruth_tum.txt";
+  const std::string csv = folder + "/mav0/state_groundtruth_estimate0/data.csv";
+  if (file_exists(tum)) {
+    auto r = quadnav::metrics::read_tum(tum);
+    if (r) {
+      gt = std::move(*r);
+      which = tum;
+      return true;
+    }
+  }
+  if (file_exists(csv)) {
+    auto r = quadnav::metrics::read_euroc_csv(csv);
+    if (r) {
+      gt = std::move(*r);
+      which = csv;
+      return true;
+    }
+  }
+  return false;
+}
+
+template <class Enhancement>
+bool replay_with(const replay_options& opt, replay_result& res, std::string& err) {
+  using namespace quadnav;
+  const std::string mav0 = opt.folder + "/mav0";
+  std::string diag;
+  auto calib = camera::read_euroc_stereo(mav0, &diag);
+  if (!calib) {
+    err = mav0 + ": " + calib.error().message() + " " + diag;
+    return false;
+  }
+  auto rect = camera::stereo_rectify(*calib);
+  if (!rect) {
+    err = std::string("rectification: ") + rect.error().message();
+    return false;
+  }
+  std::vector<frame_entry> frames;
+  {
+    std::ifstream csv(mav0 + "/cam0/data.csv");
+    if (!csv) {
+      err = "cannot read " + mav0 + "/cam0/data.csv";
+      return false;
+    }
+    std::string line;
+    while (std::getline(csv, line)) {
+      if (line.empty() || line[0] == '#') continue;
+      const auto comma = line.find(',');
+      std::string stamp = line.substr(0, comma);
+      while (!stamp.empty() && (stamp.back() == '\r' || stamp.back() == ' ')) stamp.pop_back();
+      char* end = nullptr;
+      const double ns = std::strtod(stamp.c_str(), &end);
+      if (stamp.empty() || *end != '\0') continue;
+      frames.push_back({stamp, ns * 1e-9});
+    }
+  }
+  if (frames.empty()) {
+    err = "no frames listed in " + mav0 + "/cam0/data.csv";
+    return false;
+  }
+  vo::frontend_params fp;
+  fp.orb.nfeatures = opt.features;
+  fp.method = opt.stereo;
+  vo::stereo_frontend<Enhancement> fe(*calib, *rect, fp);
+  const int raw_w = calib->cam0.width, raw_h = calib->cam0.height;
+  if (!fe.prepare(raw_w, raw_h).ok()) {
+    err = "bad frame size or ORB settings";
+    return false;
+  }
+  vo::stereo_tracker tr(fe.camera());
+  if (!tr.init_status().ok()) {
+    err = tr.init_status().message();
+    return false;
+  }
+  res.width = rect->width;
+  res.height = rect->height;
+  res.row_aligned = fe.row_aligned();
+  res.remapped = fe.remaps_images();
+  const char* names[] = {"remap (both images)",         "extract left (incl. enhance)",
+                         "extract right (incl. enhance)", "enhance (both, in extract)",
+                         "stereo match",                 "rectify keypoints / features",
+                         "track: match",                 "track: ransac",
+                         "track: refine",                "track: map",
+                         "total per frame"};
+  res.stages.clear();
+  for (const char* n : names) res.stages.push_back({n, {}});
+  double inl = 0;
+  const Eigen::Matrix3d rect_R_cam0 = rect->rect0_R_cam0;  // world_T_cam0 = world_T_rect * rect_R_cam0
+  const Eigen::Isometry3d cam0_T_body = calib->cam0.body_T_cam.inverse();
+  for (const frame_entry& f : frames) {
+    if (opt.max_frames > 0 && static_cast<long>(res.frames) >= opt.max_frames) break;
+    const cv::Mat l = cv::imread(mav0 + "/cam0/data/" + f.stamp + ".png", cv::IMREAD_GRAYSCALE);
+    const cv::Mat r = cv::imread(mav0 + "/cam1/data/" + f.stamp + ".png", cv::IMREAD_GRAYSCALE);
+    if (l.empty() || r.empty() || l.cols != raw_w || l.rows != raw_h || r.cols != l.cols ||
+        r.rows != l.rows) {
+      ++res.skipped;  // a missing or odd-sized pair (the EuRoC micro set lacks 4 cam1 files)
+      continue;
+    }
+    auto feats = fe.process(view_of(l), view_of(r));
+    if (!feats) {
+      ++res.skipped;
+      continue;
+    }
+    auto tk = tr.track(f.t, *feats);
+    if (!tk) {
+      ++res.skipped;
+      continue;
+    }
+    ++res.frames;
+    res.frame_times.push_back(f.t);
+    const auto& ft = fe.last_times();
+    const auto& tt = tk->times;
+    const double v[] = {ft.remap,  ft.extract_left, ft.extract_right, ft.enhance,
+                        ft.stereo, ft.rectify,      tt.match,         tt.ransac,
+                        tt.refine, tt.map,          ft.total + tt.total};
+    for (std::size_t i = 0; i < res.stages.size(); ++i) res.stages[i].ms.push_back(v[i]);
+    res.keyframes += tk->keyframe_inserted ? 1u : 0u;
+    res.relocalized += tk->event == vo::track_event::relocalized ? 1u : 0u;
+    res.reinitialized += tk->event == vo::track_event::reinitialized ? 1u : 0u;
+    if (tk->state != vo::tracking_state::tracking) {
+      ++res.lost;
+      continue;
+    }
+    ++res.tracked;
+    inl += static_cast<double>(tk->inliers);
+    Eigen::Isometry3d world_T_cam0 = tk->world_T_cam;
+    world_T_cam0.linear() = tk->world_T_cam.linear() * rect_R_cam0;
+    metrics::stamped_pose sp;
+    sp.t = f.t;
+    sp.p = world_T_cam0.translation();
+    sp.q = Eigen::Quaterniond(world_T_cam0.linear()).normalized();
+    res.vo_cam0.poses.push_back(sp);
+    const Eigen::Isometry3d world_T_body = world_T_cam0 * cam0_T_body;
+    sp.p = world_T_body.translation();
+    sp.q = Eigen::Quaterniond(world_T_body.linear()).normalized();
+    res.vo_body.poses.push_back(sp);
+  }
+  res.mean_inliers = res.tracked ? inl / static_cast<double>(res.tracked) : 0.0;
+
+#if QUADNAV_IMAGES_HAS_FUSION
+  res.fusion_state = "no imu0";
+  const std::string imu_path = mav0 + "/imu0/data.csv";
+  std::vector<imu::imu_sample<double>> imu_samples;
+  if (opt.fuse && file_exists(imu_path) &&
+      imu::read_euroc_imu_csv(imu_path.c_str(), imu_samples).ok()) {
+    fusion::eskf_params<double> params;
+    params.imu = imu::noise_densities<double>{}.scaled(6.0, 2.0);
+    const std::string imu_yaml = mav0 + "/imu0/sensor.yaml";
+    if (opt.yaml_scale > 0 && file_exists(imu_yaml)) {
+      auto d = imu::read_kalibr_imu_yaml(imu_yaml.c_str());
+      if (d) params.imu = d->scaled(opt.yaml_scale, opt.yaml_scale);
+    }
+    params.imu_T_cam.q = Eigen::Quaterniond(calib->cam0.body_T_cam.linear()).normalized();
+    params.imu_T_cam.p = calib->cam0.body_T_cam.translation();
+    std::vector<fusion::timed_pose> poses;
+    for (const auto& sp : res.vo_cam0.poses) {
+      fusion::timed_pose z;
+      z.t_meas = z.t_arrival = sp.t;
+      z.q = sp.q;
+      z.p = sp.p;
+      poses.push_back(z);
+    }
+    std::vector<fusion::fused_sample> fused;
+    fusion::offline_summary sum;
+    fusion::offline_options oo;
+    oo.init_window = opt.init_window;
+    if (!poses.empty() && fusion::run_offline(imu_samples, poses, params, oo, fused, sum).ok()) {
+      // only the span the camera covered (the IMU may start earlier)
+      const double t_first = poses.front().t_meas, t_last = res.vo_cam0.poses.back().t;
+      for (const auto& s : fused) {
+        metrics::stamped_pose sp;
+        sp.t = static_cast<double>(s.t_ns) * 1e-9;
+        if (sp.t < t_first || sp.t > t_last + 0.05) continue;
+        sp.p = s.p;
+        sp.q = s.q;
+        res.fused.poses.push_back(sp);
+      }
+      res.fusion_state = sum.static_init ? "fused" : "fused (no still start)";
+    } else if (!opt.fuse) {
+      res.fusion_state = "off";
+    } else {
+      res.fusion_state = "fusion failed (too little IMU data or no tracked pose)";
+    }
+  } else if (!opt.fuse) {
+    res.fusion_state = "off";
+  }
+#else
+  res.fusion_state = "fusion module not built in";
+#endif
+
+  if (opt.evaluate) {
+    metrics::trajectory gt;
+    if (read_ground_truth(opt.folder, gt, res.ground_truth)) {
+      res.vo_ate = ate_of(res.vo_body, gt);
+      if (!res.fused.poses.empty()) {
+        // the fused stream is at the IMU rate: evaluate it at every camera frame time (also
+        // those VO lost), so that both errors are sampled alike
+        metrics::trajectory at_cam;
+        std::size_t j = 0;
+        for (const double t : res.frame_times) {
+          while (j + 1 < res.fused.poses.size() &&
+                 std::abs(res.fused.poses[j + 1].t - t) <= std::abs(res.fused.poses[j].t - t))
+            ++j;
+          if (std::abs(res.fused.poses[j].t - t) < 0.003) at_cam.poses.push_back(res.fused.poses[j]);
+        }
+        res.fused_ate = ate_of(at_cam, gt);
+      }
+    }
+  }
+  return true;
+}
+
+}  // namespace images_detail
+
+/// Runs the replay pipeline (see the file comment). False with `err` set on unreadable input.
+inline bool run_replay_pipeline(const replay_options& opt, replay_result& res, std::string& err) {
+  res = replay_result{};
+  if (opt.enhance == "truncated")
+    return images_detail::replay_with<quadnav::image::truncated_agc>(opt, res, err);
+  if (opt.enhance == "none")
+    return images_detail::replay_with<quadnav::image::no_enhancement>(opt, res, err);
+  err = "unknown enhancement '" + opt.enhance + "' (none or truncated)";
+  return false;
+}
+
+}  // namespace quadnav_cli
