@@ -190,14 +190,18 @@ class orb_extractor {
 
     QUADNAV_TRY(enhance_.apply(image, pyr_.level(0)));
     const auto t1 = clock::now();
-    QUADNAV_TRY(pyr_.build());
-    const auto t2 = clock::now();
     times_ = orb_stage_times{};
     times_.enhance = ms(t0, t1);
-    times_.pyramid = ms(t1, t2);
     std::size_t count = 0;
     for (int l = 0; l < params_.nlevels; ++l) {
+      // Each level is made right before it is processed (it and the level before are in cache).
       auto ta = clock::now();
+      if (l > 0) {
+        QUADNAV_TRY(pyr_.build_level(l));
+        const auto tp = clock::now();
+        times_.pyramid += ms(ta, tp);
+        ta = tp;
+      }
       const const_gray8_view lv = pyr_.level(l);
       int n = detect_level(lv, l);
       auto tb = clock::now();

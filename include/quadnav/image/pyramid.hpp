@@ -73,6 +73,14 @@ class pyramid {
   gray8_view level(int l) noexcept { return views_[l]; }
   const_gray8_view level(int l) const noexcept { return views_[l]; }
 
+  /// Builds level `l` (1 <= l < levels()) from level l - 1, which must be built already. Lets a
+  /// caller process each level right after making it, while it is in cache. Never allocates.
+  status build_level(int l) noexcept {
+    if (levels_ == 0) return status(errc::not_initialized, "pyramid::prepare was not called");
+    if (l < 1 || l >= levels_) return status(errc::invalid_argument, "pyramid level out of range");
+    return kernel_.run(resizers_[l], views_[l - 1], views_[l]);
+  }
+
   /// Builds levels 1.. from level 0 (which the caller has written). Never allocates.
   status build() noexcept {
     if (levels_ == 0) return status(errc::not_initialized, "pyramid::prepare was not called");

@@ -59,7 +59,14 @@ inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + x), _mm256_setzero_si256());
       return;
     }
-    const __m256i best = vmax(fast_best_arc(b, vmin, vmax), fast_best_arc(d, vmin, vmax));
+    // One arc reduction instead of two: a bright arc with a positive minimum holds both pixels
+    // of one opposite pair (its ends), so pd = 0; likewise pb = 0 under a dark arc. Hence the
+    // dark score is 0 wherever pd = 0 and the bright score is 0 wherever pd > 0, and the score
+    // is the arc reduction of b where pd = 0 and of d elsewhere.
+    const __m256i use_b = _mm256_cmpeq_epi8(pd, _mm256_setzero_si256());
+    __m256i e[16];
+    for (int k = 0; k < 16; ++k) e[k] = _mm256_blendv_epi8(d[k], b[k], use_b);
+    const __m256i best = fast_best_arc(e, vmin, vmax);
     const __m256i is_corner = _mm256_xor_si256(
         _mm256_cmpeq_epi8(_mm256_subs_epu8(best, t), _mm256_setzero_si256()),
         _mm256_set1_epi8(-1));

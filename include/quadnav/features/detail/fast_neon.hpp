@@ -41,7 +41,14 @@ inline void fast9_row_neon(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
       b[k] = vqsubq_u8(r, v);
       d[k] = vqsubq_u8(v, r);
     }
-    const uint8x16_t best = vmaxq_u8(fast_best_arc(b, vmin, vmax), fast_best_arc(d, vmin, vmax));
+    // One arc reduction instead of two (see fast_avx2.hpp): with the opposite-pair minimum pd,
+    // the dark score is 0 where pd = 0 and the bright score is 0 where pd > 0.
+    uint8x16_t pd = vmax(d[0], d[8]);
+    for (int k = 1; k < 8; ++k) pd = vmin(pd, vmax(d[k], d[k + 8]));
+    const uint8x16_t use_b = vceqq_u8(pd, vdupq_n_u8(0));
+    uint8x16_t e[16];
+    for (int k = 0; k < 16; ++k) e[k] = vbslq_u8(use_b, b[k], d[k]);
+    const uint8x16_t best = fast_best_arc(e, vmin, vmax);
     const uint8x16_t is_corner = vcgtq_u8(best, t);
     vst1q_u8(out + x, vandq_u8(vsubq_u8(best, vdupq_n_u8(1)), is_corner));
   };

@@ -45,7 +45,14 @@ inline void fast9_row_sse(const std::uint8_t* c, std::ptrdiff_t stride, int n, i
       b[k] = _mm_subs_epu8(r, v);
       d[k] = _mm_subs_epu8(v, r);
     }
-    const __m128i best = vmax(fast_best_arc(b, vmin, vmax), fast_best_arc(d, vmin, vmax));
+    // One arc reduction instead of two (see fast_avx2.hpp): with the opposite-pair minima pb, pd,
+    // the dark score is 0 where pd = 0 and the bright score is 0 where pd > 0.
+    __m128i pd = vmax(d[0], d[8]);
+    for (int k = 1; k < 8; ++k) pd = vmin(pd, vmax(d[k], d[k + 8]));
+    const __m128i use_b = _mm_cmpeq_epi8(pd, _mm_setzero_si128());
+    __m128i e[16];
+    for (int k = 0; k < 16; ++k) e[k] = _mm_blendv_epi8(d[k], b[k], use_b);
+    const __m128i best = fast_best_arc(e, vmin, vmax);
     const __m128i is_corner = _mm_xor_si128(
         _mm_cmpeq_epi8(_mm_subs_epu8(best, t), _mm_setzero_si128()), _mm_set1_epi8(-1));
     _mm_storeu_si128(reinterpret_cast<__m128i*>(out + x),
