@@ -1,9 +1,12 @@
-// Stereo VO benchmarks: the full per-frame stereo pipeline at 752x480 (enhance + ORB x2 +
-// keypoint rectification + row stereo match + track) on the 20 real EuRoC V1_01 pairs shipped in
-// tests/data, with a per-stage breakdown (counters, ms per frame), and its baselines in the same
-// binary: OpenCV's cv::ORB detectAndCompute on both images plus a brute-force cv::BFMatcher
-// (Hamming, cross-check) between them, the OpenCV way to get the same stereo features without
-// rows; and, per stage, the row matcher against a naive all-pairs matcher.
+// Stereo VO benchmarks: the full per-frame stereo pipeline at 752x480 (enhance + ORB x2 + stereo
+// match + track) on the 20 real EuRoC V1_01 pairs shipped in tests/data, with a per-stage
+// breakdown (counters, ms per frame), in both front-end methods: `subpixel` (the default: the
+// distorted EuRoC images are remapped into the rectified geometry, then ORB and the sub-pixel
+// matcher of vo/stereo_match.hpp) and `rows` (keypoint rectification + descriptor-only row
+// matching). Baselines in the same binary: OpenCV's cv::ORB detectAndCompute on both images plus
+// a brute-force cv::BFMatcher (Hamming, cross-check) between them, the OpenCV way to get the same
+// stereo features without rows; the sub-pixel pipeline against the rows pipeline; and, per
+// stage, the row matcher against a naive all-pairs matcher.
 //
 // Single core: cv::setNumThreads(1). The `ratio_*` benchmarks alternate candidate and baseline
 // inside one benchmark on thread CPU time (so other load on a shared machine biases neither) and
@@ -84,6 +87,11 @@ double thread_ms() {
 /// The quadnav pipeline, kept across iterations (the sequence loops; timestamps keep rising).
 template <class Enhancement>
 struct pipeline {
+  static vo::frontend_params params_of(vo::stereo_method m) {
+    vo::frontend_params p;
+    p.method = m;
+    return p;
+  }
   vo::stereo_frontend<Enhancement> fe;
   std::unique_ptr<vo::stereo_tracker> tr;
   std::size_t k = 0;
@@ -92,8 +100,9 @@ struct pipeline {
   vo::track_times tt{};
   std::size_t tracked = 0, frames = 0;
 
-  pipeline() : fe(data().calib, data().rect) {
-    (void)fe.prepare(data().rect.width, data().rect.height);
+  explicit pipeline(vo::stereo_method m = vo::stereo_method::subpixel)
+      : fe(data().calib, data().rect, params_of(m)) {
+    (void)fe.prepare(data().calib.cam0.width, data().calib.cam0.height);
     tr = std::make_unique<vo::stereo_tracker>(fe.camera());
   }
   void step() {
@@ -108,6 +117,7 @@ struct pipeline {
     ft.extract_left += f.extract_left;
     ft.extract_right += f.extract_right;
     ft.enhance += f.enhance;
+    ft.remap += f.remap;
     ft.rectify += f.rectify;
     ft.stereo += f.stereo;
     tt.total += r->times.total;
@@ -122,6 +132,7 @@ struct pipeline {
     s.counters["extract_left_ms"] = ft.extract_left / n;
     s.counters["extract_right_ms"] = ft.extract_right / n;
     s.counters["enhance_ms"] = ft.enhance / n;
+    s.counters["remap_ms"] = ft.remap / n;
     s.counters["rectify_ms"] = ft.rectify / n;
     s.counters["stereo_ms"] = ft.stereo / n;
     s.counters["track_ms"] = tt.total / n;
@@ -175,6 +186,40 @@ void pipeline_truncated_agc(benchmark::State& s) {
   p.report(s);
 }
 
+void pipeline_rows_truncated_agc(benchmark::State& s) {
+  cv::setNumThreads(1);
+  if (!data().ok) {
+    s.SkipWithError("tests/data/euroc/V1_01_easy_mini not found");
+    return;
+  }
+  pipeline<image::truncated_agc> p(vo::stereo_method::rows);
+  for (auto _ : s) p.step();
+  p.report(s);
+}
+
+/// The sub-pixel pipeline (image remap + ORB + sub-pixel matcher + track) against the rows
+/// pipeline (ORB + keypoint rectification + row matcher + track), alternating on thread CPU.
+void ratio_subpixel_vs_rows(benchmark::State& s) {
+  cv::setNumThreads(1);
+  if (!data().ok) {
+    s.SkipWithError("tests/data/euroc/V1_01_easy_mini not found");
+    return;
+  }
+  pipeline<image::truncated_agc> a(vo::stereo_method::subpixel), b(vo::stereo_method::rows);
+  double ta = 0, tb = 0;
+  for (auto _ : s) {
+    const double t0 = thread_ms();
+    a.step();
+    const double t1 = thread_ms();
+    b.step();
+    tb += thread_ms() - t1;
+    ta += t1 - t0;
+  }
+  s.counters["subpixel_ms"] = ta / static_cast<double>(s.iterations());
+  s.counters["rows_ms"] = tb / static_cast<double>(s.iterations());
+  s.counters["ratio"] = ta / tb;
+}
+
 void baseline_opencv_orb_bf(benchmark::State& s) {
   cv::setNumThreads(1);
   if (!data().ok) {
@@ -218,8 +263,10 @@ void ratio_stereo_rows_vs_all_pairs(benchmark::State& s) {
   // Features of the first pair from the front end.
   static std::vector<vo::stereo_feature> left, right;
   if (left.empty()) {
-    vo::stereo_frontend<> fe(data().calib, data().rect);
-    (void)fe.prepare(data().rect.width, data().rect.height);
+    vo::frontend_params fp;
+    fp.method = vo::stereo_method::rows;
+    vo::stereo_frontend<> fe(data().calib, data().rect, fp);
+    (void)fe.prepare(data().calib.cam0.width, data().calib.cam0.height);
     auto f = fe.process(cview(data().pairs[0].left), cview(data().pairs[0].right));
     if (f) left.assign(f->begin(), f->end());
     auto g = fe.process(cview(data().pairs[0].right), cview(data().pairs[0].right));
@@ -262,6 +309,8 @@ void ratio_stereo_rows_vs_all_pairs(benchmark::State& s) {
 
 BENCHMARK(pipeline_none)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(pipeline_truncated_agc)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(pipeline_rows_truncated_agc)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(ratio_subpixel_vs_rows)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(baseline_opencv_orb_bf)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(ratio_pipeline_vs_opencv)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(ratio_stereo_rows_vs_all_pairs)->Unit(benchmark::kMicrosecond);

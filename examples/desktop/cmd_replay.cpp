@@ -39,6 +39,9 @@ const char* const k_usage =
     "                  module defaults inflated 6x/2x (as `quadnav fuse`)\n"
     "  --init-window S seconds of IMU for the filter's static initialisation (default 0.25:\n"
     "                  the rendered patrol starts walking at once)\n"
+    "  --table1        treat FOLDER as a rendered night patrol and print the image-based\n"
+    "                  Table 1 (VO alone and VO + IMU, with and without AGC) as Markdown\n"
+    "                  (the same function `quadnav experiment --images` calls); --out unused\n"
     "  --json          print one JSON object instead of the table\n"
     "  --help          this text\n\n"
     "Exit status: 0 on success, 2 on bad arguments or unreadable input, 3 if no frame tracked.\n";
@@ -67,7 +70,7 @@ void print_ate_row(const char* name, const quadnav_cli::ate_summary& s) {
 
 int run_replay(int argc, char** argv) {
   quadnav_cli::args a(argc, argv, {"out", "enhance", "agc", "stereo", "max-frames", "features", "imu-scale", "init-window"},
-                      {"json", "no-fuse"});
+                      {"json", "no-fuse", "table1"});
   quadnav_cli::replay_options o;
   o.max_frames = a.get_int("max-frames", 0, 0, 100000000);
   o.features = static_cast<int>(a.get_int("features", 1000, 50, 10000));
@@ -88,6 +91,19 @@ int run_replay(int argc, char** argv) {
   o.fuse = !a.flag("no-fuse");
   const bool json = a.flag("json");
   const std::string out_dir = a.get("out");
+  if (a.flag("table1")) {
+    quadnav_cli::image_experiment_options eo;
+    eo.folder = o.folder;
+    eo.features = o.features;
+    std::string err;
+    const std::string md = quadnav_cli::run_image_experiment(eo, err);
+    if (md.empty()) {
+      std::fprintf(stderr, "error: %s\n", err.c_str());
+      return 2;
+    }
+    std::fputs(md.c_str(), stdout);
+    return 0;
+  }
 
   quadnav_cli::replay_result r;
   std::string err;

@@ -21,6 +21,7 @@
 #include <sys/stat.h>
 #include <vector>
 
+#include "cli.hpp"
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/camera/rectify.hpp"
 #include "quadnav/image/agc.hpp"
@@ -362,6 +363,111 @@ inline bool run_replay_pipeline(const replay_options& opt, replay_result& res, s
     return images_detail::replay_with<quadnav::image::no_enhancement>(opt, res, err);
   err = "unknown enhancement '" + opt.enhance + "' (none or truncated)";
   return false;
+}
+
+/// Settings of the image-based Table 1.
+struct image_experiment_options {
+  /// An EuRoC-format night folder to use as it is; empty: render one into `work_dir` (or reuse
+  /// the one already there, if its render_frames.csv exists).
+  std::string folder;
+  std::string work_dir = "/tmp/quadnav_image_experiment";
+  double seconds = 30.0;          ///< rendered length (30 s: one lap of the 3 x 3 m square)
+  std::string size = "752x480";   ///< rendered image size
+  std::string light = "";         ///< --light levels for the render; empty: --night
+  long seed = 1;
+  int threads = 1;                ///< render threads (1 or 2)
+  int features = 1000;
+};
+
+namespace images_detail {
+
+inline std::string cm(double m) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.2f", 100.0 * m);
+  return b;
+}
+
+inline std::string table_row(const std::string& name, const ate_summary& a, double share) {
+  char pct[32];
+  std::snprintf(pct, sizeof pct, "%.1f %%", 100.0 * share);
+  if (!a.valid) return "| " + name + " | - | - | - | - | " + pct + " |\n";
+  return "| " + name + " | " + cm(a.max) + " | " + cm(a.mean) + " | " + cm(a.rmse) + " | " +
+         cm(a.std) + " | " + pct + " |\n";
+}
+
+}  // namespace images_detail
+
+/// The image-based variant of the paper's Table 1: on the rendered night patrol, VO alone and
+/// VO + IMU fusion (fusion/offline.hpp), each without and with the truncated AGC; returns a
+/// Markdown section (a table of max, mean, RMSE and std of the ATE in cm, SE(3) alignment, body
+/// frame, and the tracked share). Renders through the registered `render` command when no
+/// folder is given. Returns "" and sets `err` on failure. Allocates; minutes of CPU at 752x480.
+inline std::string run_image_experiment(const image_experiment_options& o, std::string& err) {
+  std::string folder = o.folder;
+  if (folder.empty()) {
+    folder = o.work_dir + "/night";
+    if (!images_detail::file_exists(folder + "/render_frames.csv")) {
+      ::mkdir(o.work_dir.c_str(), 0755);
+      auto& reg = registry();
+      auto it = reg.find("render");
+      if (it == reg.end()) {
+        err = "the render command is not built in";
+        return "";
+      }
+      std::vector<std::string> words = {"render", "--out", folder, "--seconds",
+                                        std::to_string(o.seconds), "--seed", std::to_string(o.seed),
+                                        "--size", o.size, "--threads", std::to_string(o.threads)};
+      if (o.light.empty()) {
+        words.push_back("--night");
+      } else {
+        words.push_back("--light");
+        words.push_back(o.light);
+      }
+      std::vector<char*> argv;
+      for (auto& w : words) argv.push_back(&w[0]);
+      argv.push_back(nullptr);
+      if (it->second.run(static_cast<int>(words.size()), argv.data()) != 0) {
+        err = "rendering the night patrol failed";
+        return "";
+      }
+    }
+  }
+  struct variant {
+    const char* enhance;
+    replay_result r;
+  } runs[2] = {{"none", {}}, {"truncated", {}}};
+  for (auto& v : runs) {
+    replay_options ro;
+    ro.folder = folder;
+    ro.enhance = v.enhance;
+    ro.features = o.features;
+    if (!run_replay_pipeline(ro, v.r, err)) return "";
+    if (v.r.ground_truth.empty()) {
+      err = folder + " has no ground truth (groundtruth_tum.txt or the EuRoC state csv)";
+      return "";
+    }
+  }
+  std::string md;
+  md += "## Table 1 from pixels: the rendered night patrol\n\n";
+  md += "Folder `" + folder + "` (" + std::to_string(runs[0].r.width) + "x" +
+        std::to_string(runs[0].r.height) + ", " + std::to_string(runs[0].r.frames) +
+        " stereo frames, ground-truth path " + images_detail::cm(runs[1].r.vo_ate.path_length > 0 ? runs[1].r.vo_ate.path_length : runs[0].r.vo_ate.path_length) +
+        " cm). Pipeline: ORB x2 -> sub-pixel stereo -> stereo VO (quadnav vo/) -> error-state EKF "
+        "with the IMU (fusion/offline.hpp). ATE of the body trajectory against the ground truth "
+        "after SE(3) alignment, in cm; VO rows over the tracked frames only, fused rows at every "
+        "frame time; the tracked share is the VO's.\n\n";
+  md += "| estimate | max | mean | RMSE | std | tracked |\n|---|---|---|---|---|---|\n";
+  md += images_detail::table_row("VO alone, no AGC", runs[0].r.vo_ate, runs[0].r.tracked_share());
+  md += images_detail::table_row("VO + IMU, no AGC", runs[0].r.fused_ate, runs[0].r.tracked_share());
+  md += images_detail::table_row("VO alone, truncated AGC", runs[1].r.vo_ate, runs[1].r.tracked_share());
+  md += images_detail::table_row("VO + IMU, truncated AGC", runs[1].r.fused_ate, runs[1].r.tracked_share());
+  md += "\nFusion: no AGC " + runs[0].r.fusion_state + ", AGC " + runs[1].r.fusion_state +
+        ". Lost frames: no AGC " + std::to_string(runs[0].r.lost) + ", AGC " +
+        std::to_string(runs[1].r.lost) + "; re-initialisations " +
+        std::to_string(runs[0].r.reinitialized) + " / " + std::to_string(runs[1].r.reinitialized) +
+        ". The path tracker is not driven from these estimates here (quadnav track does that on "
+        "the simulated pose stream).\n";
+  return md;
 }
 
 }  // namespace quadnav_cli
