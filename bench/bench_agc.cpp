@@ -10,6 +10,8 @@
 // read the CPU column of the other benchmarks.
 #include <benchmark/benchmark.h>
 
+#include "bench_support.hpp"
+
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -220,33 +222,7 @@ void baseline_memcpy(benchmark::State& st) {
   set_bytes(st, in);
 }
 
-// ---- paired ratios (candidate / baseline, interleaved in one benchmark) ------------------------
-
-/// This thread's CPU time in seconds: robust to other processes on a shared machine.
-double thread_cpu_seconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
-
-template <class Cand, class Base>
-void paired(benchmark::State& st, Cand cand, Base base) {
-  double tc = 0.0, tb = 0.0;
-  for (auto _ : st) {
-    const double t0 = thread_cpu_seconds();
-    cand();
-    benchmark::ClobberMemory();
-    const double t1 = thread_cpu_seconds();
-    base();
-    benchmark::ClobberMemory();
-    const double t2 = thread_cpu_seconds();
-    tc += t1 - t0;
-    tb += t2 - t1;
-  }
-  st.counters["ratio"] = tb > 0.0 ? tc / tb : 0.0;
-  st.counters["cand_us"] = 1e6 * tc / static_cast<double>(st.iterations());
-  st.counters["base_us"] = 1e6 * tb / static_cast<double>(st.iterations());
-}
+// ---- paired ratios (candidate / baseline, interleaved in one benchmark: bench_support.hpp) ------
 
 /// Full truncated AGC (best backend, row_step = range(2)) / (plain histogram + cv::LUT).
 void ratio_full_agc_vs_plain_hist_cv_lut(benchmark::State& st) {
@@ -256,7 +232,7 @@ void ratio_full_agc_vs_plain_hist_cv_lut(benchmark::State& st) {
   p.row_step = static_cast<int>(st.range(2));
   qi::truncated_agc agc(p);
   qi::histogram256 h{};
-  paired(
+  quadnav_bench::paired(
       st, [&] { benchmark::DoNotOptimize(agc.apply(cview(in), view(out)).ok()); },
       [&] { baseline_agc(in, out2, lut_mat, h); });
 }
@@ -267,7 +243,7 @@ void ratio_apply_vs_cv_lut(benchmark::State& st) {
   cv::Mat out(in.size(), CV_8UC1), out2(in.size(), CV_8UC1), lut_mat(1, 256, CV_8UC1);
   const qi::lut8 t = some_lut();
   std::memcpy(lut_mat.data, t.v, 256);
-  paired(
+  quadnav_bench::paired(
       st, [&] { benchmark::DoNotOptimize(qi::apply_lut(cview(in), view(out), t).ok()); },
       [&] { cv::LUT(in, lut_mat, out2); });
 }

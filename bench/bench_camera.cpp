@@ -12,6 +12,8 @@
 // but does no refinement, and against cv::BFMatcher (all pairs, cross-checked).
 #include <benchmark/benchmark.h>
 
+#include "bench_support.hpp"
+
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -147,37 +149,12 @@ void bm_remap_opencv(benchmark::State& st) {
   st.SetItemsProcessed(static_cast<std::int64_t>(st.iterations()) * out.cols * out.rows);
 }
 
-/// This thread's CPU time in seconds (robust to other processes sharing the 2 cores).
-double thread_seconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
-
-/// Alternates candidate and baseline runs and reports candidate/baseline thread CPU time.
-template <class Cand, class Base>
-void paired(benchmark::State& st, Cand cand, Base base) {
-  double tc = 0.0, tb = 0.0;
-  for (auto _ : st) {
-    const double t0 = thread_seconds();
-    cand();
-    const double t1 = thread_seconds();
-    base();
-    const double t2 = thread_seconds();
-    tc += t1 - t0;
-    tb += t2 - t1;
-    benchmark::ClobberMemory();
-  }
-  st.counters["ratio"] = tc / tb;
-  st.counters["candidate_us"] = 1e6 * tc / static_cast<double>(st.iterations());
-  st.counters["baseline_us"] = 1e6 * tb / static_cast<double>(st.iterations());
-}
 
 template <class B>
 void bm_ratio_remap_vs_naive(benchmark::State& st) {
   const fixture& f = get();
   cv::Mat a = f.out.clone(), b = f.out.clone();
-  paired(st, [&] { (void)qi::remap<B>(f.table, cview(f.frame), view(a)); },
+  quadnav_bench::paired(st, [&] { (void)qi::remap<B>(f.table, cview(f.frame), view(a)); },
          [&] { naive_remap(f.frame, f.mx, f.my, b); });
   st.SetLabel(B::name);
 }
@@ -186,7 +163,7 @@ template <class B>
 void bm_ratio_remap_vs_opencv(benchmark::State& st) {
   const fixture& f = get();
   cv::Mat a = f.out.clone(), b = f.out.clone();
-  paired(st, [&] { (void)qi::remap<B>(f.table, cview(f.frame), view(a)); },
+  quadnav_bench::paired(st, [&] { (void)qi::remap<B>(f.table, cview(f.frame), view(a)); },
          [&] { cv_remap(f, b); });
   st.SetLabel(B::name);
 }
@@ -334,7 +311,7 @@ void bm_ratio_stereo_vs_naive(benchmark::State& st) {
   stereo_fixture& f = get_stereo();
   quadnav::vo::stereo_matcher m(f.kl.size());
   std::vector<quadnav::vo::stereo_match> out(f.kl.size());
-  paired(st, [&] { run_matcher(f, m, out); }, [&] { benchmark::DoNotOptimize(naive_stereo(f)); });
+  quadnav_bench::paired(st, [&] { run_matcher(f, m, out); }, [&] { benchmark::DoNotOptimize(naive_stereo(f)); });
 }
 
 void bm_ratio_stereo_vs_bfmatcher(benchmark::State& st) {
@@ -343,7 +320,7 @@ void bm_ratio_stereo_vs_bfmatcher(benchmark::State& st) {
   std::vector<quadnav::vo::stereo_match> out(f.kl.size());
   cv::BFMatcher bf(cv::NORM_HAMMING, true);
   std::vector<cv::DMatch> dm;
-  paired(st, [&] { run_matcher(f, m, out); }, [&] { bf.match(f.cv_dl, f.cv_dr, dm); });
+  quadnav_bench::paired(st, [&] { run_matcher(f, m, out); }, [&] { bf.match(f.cv_dl, f.cv_dr, dm); });
 }
 
 }  // namespace

@@ -1,7 +1,6 @@
 // quadnav enhance: adaptive gamma correction of one image file (PNG or PGM in, PNG or PGM out).
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -110,10 +109,9 @@ int run_enhance(int argc, char** argv) {
   cv::Mat gray;
   if (raw.channels() == 1) {
     gray = raw;
-  } else if (raw.channels() == 3) {
-    cv::cvtColor(raw, gray, cv::COLOR_BGR2GRAY);
-  } else if (raw.channels() == 4) {
-    cv::cvtColor(raw, gray, cv::COLOR_BGRA2GRAY);
+  } else if (raw.channels() == 3 || raw.channels() == 4) {
+    // imgcodecs converts to luma itself (ITU-R BT.601 weights, as cv::cvtColor's BGR2GRAY).
+    gray = cv::imread(in_path, cv::IMREAD_GRAYSCALE);
   } else {
     std::fprintf(stderr, "error: '%s' has %d channels; expected 1, 3 or 4\n", in_path.c_str(),
                  raw.channels());
