@@ -12,6 +12,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "quadnav/features/opencv.hpp"
 #include "quadnav/features/stereo.hpp"
@@ -22,7 +23,7 @@ using namespace quadnav;
 namespace {
 
 struct scores {
-  double repeatability = 0, precision = 0;
+  double repeatability = 0, precision = 0, coverage = 0;
   int matches = 0;
 };
 
@@ -95,6 +96,56 @@ scores evaluate(const std::vector<cv::KeyPoint>& k1, const cv::Mat& d1,
   return s;
 }
 
+// Spread: the share of 32x32-pixel cells of the first image that hold at least one keypoint.
+double coverage(const std::vector<cv::KeyPoint>& k, cv::Size s) {
+  const int gx = (s.width + 31) / 32, gy = (s.height + 31) / 32;
+  std::vector<char> occ(static_cast<std::size_t>(gx * gy), 0);
+  for (const auto& p : k) {
+    const int cx = std::min(gx - 1, static_cast<int>(p.pt.x) / 32);
+    const int cy = std::min(gy - 1, static_cast<int>(p.pt.y) / 32);
+    occ[static_cast<std::size_t>(cy * gx + cx)] = 1;
+  }
+  int c = 0;
+  for (char o : occ) c += o;
+  return static_cast<double>(c) / (gx * gy);
+}
+
+// A held-out pair: an opencv-doc photo and its copy under a homography applied here (12 deg
+// rotation, 0.85 scale, mild perspective, Gaussian noise of sigma 3 grey levels).
+void synthetic_pair(const cv::Mat& a, cv::Mat& b, cv::Mat& h) {
+  const double w = a.cols, hh = a.rows;
+  const cv::Point2f src[4] = {{0, 0}, {static_cast<float>(w), 0}, {static_cast<float>(w), static_cast<float>(hh)},
+                              {0, static_cast<float>(hh)}};
+  cv::Point2f dst[4];
+  const double ang = 12.0 * CV_PI / 180.0, sc = 0.85;
+  for (int i = 0; i < 4; ++i) {
+    const double x = (static_cast<double>(src[i].x) - w / 2.0) * sc;
+    const double y = (static_cast<double>(src[i].y) - hh / 2.0) * sc;
+    const double persp = 1.0 + (i == 1 || i == 2 ? 0.08 : -0.04);
+    dst[i] = cv::Point2f(static_cast<float>(w / 2.0 + persp * (x * std::cos(ang) - y * std::sin(ang))),
+                         static_cast<float>(hh / 2.0 + persp * (x * std::sin(ang) + y * std::cos(ang))));
+  }
+  h = cv::getPerspectiveTransform(src, dst);
+  cv::warpPerspective(a, b, h, a.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  cv::Mat noise(b.size(), CV_16S), b16;
+  cv::RNG rng(7);
+  rng.fill(noise, cv::RNG::NORMAL, 0, 3);
+  b.convertTo(b16, CV_16S);
+  b16 += noise;
+  b16.convertTo(b, CV_8U);
+}
+
+template <class Extract>
+scores run_pair(const cv::Mat& a, const cv::Mat& b, const cv::Mat& h, Extract&& extract) {
+  std::vector<cv::KeyPoint> k1, k2;
+  cv::Mat d1, d2;
+  extract(a, k1, d1);
+  extract(b, k2, d2);
+  scores s = evaluate(k1, d1, k2, d2, h, a.size(), b.size());
+  s.coverage = coverage(k1, a.size());
+  return s;
+}
+
 template <class Extract>
 scores run_graf(Extract&& extract) {
   const cv::Mat a = cv::imread(quadnav_test::opencv_doc_data("graf1.png"), cv::IMREAD_GRAYSCALE);
@@ -102,11 +153,7 @@ scores run_graf(Extract&& extract) {
   cv::FileStorage fs(quadnav_test::opencv_doc_data("H1to3p.xml"), cv::FileStorage::READ);
   cv::Mat h;
   fs.getFirstTopLevelNode() >> h;
-  std::vector<cv::KeyPoint> k1, k2;
-  cv::Mat d1, d2;
-  extract(a, k1, d1);
-  extract(b, k2, d2);
-  return evaluate(k1, d1, k2, d2, h, a.size(), b.size());
+  return run_pair(a, b, h, extract);
 }
 
 }  // namespace
@@ -114,7 +161,7 @@ scores run_graf(Extract&& extract) {
 double rep_ours[2] = {-1, -1}, rep_cv[2] = {-1, -1}, prec_2000[2] = {-1, -1};
 
 TEST_SUITE("features.quality") {
-  TEST_CASE("graf1 -> graf3: precision at least cv::ORB's (n = 1000), both above ORB-SLAM's rule") {
+  TEST_CASE("graf1 -> graf3: precision at least cv::ORB's (n = 1000), more spread, above the quadtree-only rules") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
     for (int n : {1000, 2000}) {
@@ -128,25 +175,30 @@ TEST_SUITE("features.quality") {
       });
       features::orb_params p;
       p.nfeatures = n;
-      features::orb_extractor<> ours(p);
+      features::orb_extractor<> ours(p);  // default: spread 0.4
+      p.spread = 1.0f;                    // the quadtree alone, oversampled twice (session 1)
+      features::orb_extractor<> tree2(p);
       p.oversample = 1.0f;  // ORB-SLAM2's rule: every quadtree node's strongest FAST corner
       features::orb_extractor<> slam(p);
       std::vector<features::orb_keypoint> kb;
       std::vector<features::orb_descriptor> db;
-      const scores q = run_graf([&](const cv::Mat& im, auto& k, auto& d) {
-        REQUIRE(features::extract_cv(ours, im, cv::Mat(), k, d, kb, db).ok());
-      });
-      const scores s = run_graf([&](const cv::Mat& im, auto& k, auto& d) {
-        REQUIRE(features::extract_cv(slam, im, cv::Mat(), k, d, kb, db).ok());
-      });
-      MESSAGE("n=" << n << " repeatability / precision / ratio-test matches:"
-              << "\n  quadnav (oversample 2)  " << q.repeatability << " / " << q.precision << " / " << q.matches
-              << "\n  ORB-SLAM rule (1)       " << s.repeatability << " / " << s.precision << " / " << s.matches
-              << "\n  cv::ORB FAST_SCORE      " << cf.repeatability << " / " << cf.precision << " / " << cf.matches
-              << "\n  cv::ORB HARRIS_SCORE    " << ch.repeatability << " / " << ch.precision << " / " << ch.matches);
+      auto with = [&](auto& ex) {
+        return run_graf([&](const cv::Mat& im, auto& k, auto& d) {
+          REQUIRE(features::extract_cv(ex, im, cv::Mat(), k, d, kb, db).ok());
+        });
+      };
+      const scores q = with(ours), t = with(tree2), s = with(slam);
+      MESSAGE("n=" << n << " repeatability / precision / ratio-test matches / coverage:"
+              << "\n  quadnav (spread 0.4)         " << q.repeatability << " / " << q.precision << " / " << q.matches << " / " << q.coverage
+              << "\n  quadtree, oversample 2       " << t.repeatability << " / " << t.precision << " / " << t.matches << " / " << t.coverage
+              << "\n  ORB-SLAM rule                " << s.repeatability << " / " << s.precision << " / " << s.matches << " / " << s.coverage
+              << "\n  cv::ORB FAST_SCORE           " << cf.repeatability << " / " << cf.precision << " / " << cf.matches << " / " << cf.coverage
+              << "\n  cv::ORB HARRIS_SCORE         " << ch.repeatability << " / " << ch.precision << " / " << ch.matches << " / " << ch.coverage);
       if (n == 1000) CHECK(q.precision >= cf.precision);  // the SLAM setting (n = 2000: below)
       CHECK(q.precision > s.precision);
-      CHECK(q.repeatability > s.repeatability);  // the oversampled quadtree beats ORB-SLAM's rule
+      CHECK(q.repeatability > t.repeatability);  // better than the quadtree-only rules
+      CHECK(q.repeatability > s.repeatability);
+      CHECK(q.coverage > cf.coverage);            // and more spread than cv::ORB
       rep_ours[n == 1000 ? 0 : 1] = q.repeatability;
       rep_cv[n == 1000 ? 0 : 1] = cf.repeatability;
       if (n == 2000) {
@@ -156,14 +208,67 @@ TEST_SUITE("features.quality") {
     }
   }
 
-  // NOT MET (reported to the lead): the spread that SLAM needs still costs repeatability against
-  // cv::ORB's pure best-score selection. Kept as an expected failure so that the gap stays visible.
+  // NOT MET (reported to the lead): the spread costs repeatability against cv::ORB's pure
+  // best-score selection (spread 0.25 reaches it on graf at n = 1000, with less spread). Kept as
+  // an expected failure so that the gap stays visible.
   TEST_CASE("graf1 -> graf3: repeatability (and precision at n = 2000) at least cv::ORB's" *
             doctest::may_fail()) {
     REQUIRE(rep_ours[0] >= 0.0);
     CHECK(prec_2000[0] >= prec_2000[1]);
     CHECK(rep_ours[0] >= rep_cv[0]);
     CHECK(rep_ours[1] >= rep_cv[1]);
+  }
+
+  TEST_CASE("held-out pairs (photos under a homography applied here): the default beats the quadtree rules") {
+    QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("building.jpg"));
+    double rq = 0, rt = 0, rs = 0, rc = 0, cq = 0, ct = 0, cc = 0, pq = 0, pc = 0;
+    int pairs = 0;
+    for (const char* name : {"building.jpg", "home.jpg", "board.jpg", "baboon.jpg"}) {
+      const cv::Mat a = cv::imread(quadnav_test::opencv_doc_data(name), cv::IMREAD_GRAYSCALE);
+      REQUIRE(!a.empty());
+      cv::Mat b, h;
+      synthetic_pair(a, b, h);
+      auto cv_fast = cv::ORB::create(1000, 1.2f, 8, 19, 0, 2, cv::ORB::FAST_SCORE, 31, 20);
+      features::orb_params p;
+      features::orb_extractor<> ours(p);
+      p.spread = 1.0f;
+      features::orb_extractor<> tree2(p);
+      p.oversample = 1.0f;
+      features::orb_extractor<> slam(p);
+      std::vector<features::orb_keypoint> kb;
+      std::vector<features::orb_descriptor> db;
+      auto with = [&](auto& ex) {
+        return run_pair(a, b, h, [&](const cv::Mat& im, auto& k, auto& d) {
+          REQUIRE(features::extract_cv(ex, im, cv::Mat(), k, d, kb, db).ok());
+        });
+      };
+      const scores q = with(ours), t = with(tree2), s = with(slam);
+      const scores c = run_pair(a, b, h, [&](const cv::Mat& im, auto& k, auto& d) {
+        cv_fast->detectAndCompute(im, cv::noArray(), k, d);
+      });
+      MESSAGE(std::string(name) << " repeatability / precision / coverage: quadnav " << q.repeatability << " / "
+              << q.precision << " / " << q.coverage << ", quadtree x2 " << t.repeatability << " / "
+              << t.precision << " / " << t.coverage << ", ORB-SLAM rule " << s.repeatability << " / "
+              << s.precision << " / " << s.coverage << ", cv::ORB " << c.repeatability << " / "
+              << c.precision << " / " << c.coverage);
+      rq += q.repeatability;
+      rt += t.repeatability;
+      rs += s.repeatability;
+      rc += c.repeatability;
+      cq += q.coverage;
+      ct += t.coverage;
+      cc += c.coverage;
+      pq += q.precision;
+      pc += c.precision;
+      ++pairs;
+    }
+    MESSAGE("mean repeatability: quadnav " << rq / pairs << ", quadtree x2 " << rt / pairs
+            << ", ORB-SLAM rule " << rs / pairs << ", cv::ORB " << rc / pairs
+            << "; mean coverage: " << cq / pairs << ", " << ct / pairs << ", cv::ORB " << cc / pairs
+            << "; mean precision: " << pq / pairs << ", cv::ORB " << pc / pairs);
+    CHECK(rq > rt);  // more repeatable than both quadtree rules ...
+    CHECK(rq > rs);
+    CHECK(cq > cc);  // ... with more spread than cv::ORB
   }
 
   TEST_CASE("EuRoC stereo: left-right matches mostly along rows") {

@@ -66,6 +66,12 @@ struct orb_params {
   /// keypoints are then kept (1 = ORB-SLAM: every node's keypoint). Values above 1 trade a little
   /// spread for repeatability (docs/features.md).
   float oversample = 2.0f;
+  /// The share of each level's budget placed by the quadtree (one keypoint per node, ORB-SLAM's
+  /// spreading rule, over `spread * budget` nodes); the rest of the budget goes to the strongest
+  /// of the level's remaining corners. 1 = the quadtree alone (then `oversample` applies; with
+  /// oversample 1 this is ORB-SLAM's exact rule). docs/features.md measures the trade-off
+  /// between spread and repeatability that sets the default.
+  float spread = 0.4f;
 };
 
 /// A keypoint in level-0 pixels, with ORB-SLAM's fields.
@@ -151,6 +157,8 @@ class orb_extractor {
     blur_mask_.assign(static_cast<std::size_t>(height) *
                           static_cast<std::size_t>(((width + 15) / 16 + 63) / 64), 0);
     candidates_.assign(area / 4 + static_cast<std::size_t>(width) + 16, detail::candidate{});
+    taken_.assign(candidates_.size(), 0);
+    rest_.assign(candidates_.size(), 0);
     const std::size_t cells = static_cast<std::size_t>(width / detail::orb_cell + 2) *
                               static_cast<std::size_t>(height / detail::orb_cell + 2);
     cell_strong_.assign(cells, 0);
@@ -283,6 +291,8 @@ class orb_extractor {
       return status(errc::invalid_argument, "nfeatures must be in [1, 100000]");
     if (!(p.oversample >= 1.0f && p.oversample <= 8.0f))
       return status(errc::invalid_argument, "oversample must be in [1, 8]");
+    if (!(p.spread > 0.0f && p.spread <= 1.0f))
+      return status(errc::invalid_argument, "spread must be in (0, 1]");
     if (p.nlevels < 1 || p.nlevels > 16) return status(errc::invalid_argument, "nlevels must be in [1, 16]");
     if (!(p.scale_factor > 1.0f && p.scale_factor <= 1.75f))
       return status(errc::invalid_argument, "scale_factor must be in (1, 1.75]");
@@ -378,17 +388,41 @@ class orb_extractor {
         candidates_[m++] = c;
     }
     const int minb = detail::orb_edge - 3;
+    const detail::candidate* cs = candidates_.data();
+    auto stronger = [cs](int a, int b) {  // ties by position, so the order does not matter
+      if (cs[a].rank != cs[b].rank) return cs[a].rank > cs[b].rank;
+      if (cs[a].y != cs[b].y) return cs[a].y < cs[b].y;
+      return cs[a].x < cs[b].x;
+    };
+    if (params_.spread < 1.0f) {
+      // The quadtree spreads spread * budget keypoints (one per node); the strongest of the
+      // other corners fill the budget.
+      const int budget = budget_[l];
+      const int nodes = std::max(1, static_cast<int>(std::lround(static_cast<float>(budget) * params_.spread)));
+      int kept = tree_.distribute(candidates_.data(), static_cast<int>(m), minb, w - minb, minb,
+                                  h - minb, nodes, keep_.data());
+      if (kept > budget) {
+        std::nth_element(keep_.begin(), keep_.begin() + budget, keep_.begin() + kept, stronger);
+        kept = budget;
+      }
+      for (int k = 0; k < kept; ++k) taken_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])] = 1;
+      std::size_t nrest = 0;
+      for (std::size_t i = 0; i < m; ++i)
+        if (taken_[i] == 0) rest_[nrest++] = static_cast<int>(i);
+      for (int k = 0; k < kept; ++k) taken_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])] = 0;
+      const int take = static_cast<int>(std::min(static_cast<std::size_t>(budget - kept), nrest));
+      std::nth_element(rest_.begin(), rest_.begin() + take, rest_.begin() + static_cast<std::ptrdiff_t>(nrest), stronger);
+      std::copy(rest_.begin(), rest_.begin() + take, keep_.begin() + kept);
+      kept += take;
+      std::sort(keep_.begin(), keep_.begin() + kept);  // scan order
+      return kept;
+    }
     const int target = static_cast<int>(std::lround(static_cast<float>(budget_[l]) * params_.oversample));
     int kept = tree_.distribute(candidates_.data(), static_cast<int>(m), minb, w - minb, minb,
                                 h - minb, std::max(target, budget_[l]), keep_.data());
     if (target > budget_[l] && kept > budget_[l]) {
       // The strongest node keypoints; ties by position, so the order does not matter.
-      const detail::candidate* c = candidates_.data();
-      std::nth_element(keep_.begin(), keep_.begin() + budget_[l], keep_.begin() + kept, [c](int a, int b) {
-        if (c[a].rank != c[b].rank) return c[a].rank > c[b].rank;
-        if (c[a].y != c[b].y) return c[a].y < c[b].y;
-        return c[a].x < c[b].x;
-      });
+      std::nth_element(keep_.begin(), keep_.begin() + budget_[l], keep_.begin() + kept, stronger);
       kept = budget_[l];
       std::sort(keep_.begin(), keep_.begin() + kept);  // back to scan order
     }
@@ -476,7 +510,8 @@ class orb_extractor {
   std::vector<std::uint8_t> cell_strong_;
   std::vector<std::uint16_t> cell_col_;
   detail::quadtree tree_;
-  std::vector<int> keep_;
+  std::vector<int> keep_, rest_;
+  std::vector<std::uint8_t> taken_;
   std::vector<xy> level_xy_;
   orb_stage_times times_{};
 };
