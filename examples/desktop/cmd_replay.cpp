@@ -14,7 +14,8 @@ namespace {
 
 const char* const k_usage =
     "usage: quadnav replay FOLDER --out DIR [--agc none|truncated] [--stereo subpixel|rows]\n"
-    "                      [--max-frames N] [--features N] [--no-fuse] [--json]\n\n"
+    "                      [--max-frames N] [--features N] [--no-fuse] [--imu-scale K]\n"
+    "                      [--init-window S] [--table1] [--json]\n\n"
     "Runs the stereo visual odometry on an EuRoC-format folder (FOLDER/mav0/cam0, cam1 with\n"
     "data.csv, data/*.png and sensor.yaml; any resolution, pinhole-radtan or equidistant, zero\n"
     "distortion allowed): enhance -> ORB on both images -> stereo matching -> tracking.\n"

@@ -40,7 +40,11 @@ const char* k_usage =
     "  --camera-rate HZ       visual pose rate (default 20)\n"
     "  --dark A:B[,C:D...]    explicit dark stretches in seconds (no visual poses)\n"
     "  --perfect-vision       switch every visual error term off\n"
-    "  --plot                 also write trajectory.svg and camera_height.svg into DIR\n";
+    "  --plot                 also write trajectory.svg and camera_height.svg into DIR\n"
+    "  --images               render the patrol as an EuRoC-format stereo folder instead (the\n"
+    "                         same as `quadnav render`; the other options are then render's:\n"
+    "                         --out --seconds --seed --night --light --size ...; see\n"
+    "                         `quadnav render --help`)\n";
 
 bool make_dir(const std::string& d) {
   struct stat st {};
@@ -70,8 +74,27 @@ bool read_route_file(const std::string& path, std::vector<Eigen::Vector2d>& pts,
   return true;
 }
 
+/// `simulate --images ...`: hands the remaining options to the registered render command.
+int forward_to_render(int argc, char** argv) {
+  auto& reg = quadnav_cli::registry();
+  const auto it = reg.find("render");
+  if (it == reg.end()) {
+    std::fprintf(stderr, "error: --images needs the render command, which is not built in\n");
+    return 2;
+  }
+  std::vector<char*> rest;
+  static char name[] = "render";
+  rest.push_back(name);
+  for (int i = 1; i < argc; ++i)
+    if (std::string(argv[i]) != "--images") rest.push_back(argv[i]);
+  rest.push_back(nullptr);
+  return it->second.run(static_cast<int>(rest.size()) - 1, rest.data());
+}
+
 int run_simulate(int argc, char** argv) {
   using namespace quadnav;
+  for (int i = 1; i < argc; ++i)
+    if (std::string(argv[i]) == "--images") return forward_to_render(argc, argv);
   quadnav_cli::args a(argc, argv,
                       {"route", "seconds", "seed", "speed", "imu-rate", "camera-rate", "dark", "out"},
                       {"open", "perfect-vision", "plot"});

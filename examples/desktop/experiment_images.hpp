@@ -387,6 +387,12 @@ inline std::string cm(double m) {
   return b;
 }
 
+inline std::string metres(double m) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.2f", m);
+  return b;
+}
+
 inline std::string table_row(const std::string& name, const ate_summary& a, double share) {
   char pct[32];
   std::snprintf(pct, sizeof pct, "%.1f %%", 100.0 * share);
@@ -451,8 +457,8 @@ inline std::string run_image_experiment(const image_experiment_options& o, std::
   md += "## Table 1 from pixels: the rendered night patrol\n\n";
   md += "Folder `" + folder + "` (" + std::to_string(runs[0].r.width) + "x" +
         std::to_string(runs[0].r.height) + ", " + std::to_string(runs[0].r.frames) +
-        " stereo frames, ground-truth path " + images_detail::cm(runs[1].r.vo_ate.path_length > 0 ? runs[1].r.vo_ate.path_length : runs[0].r.vo_ate.path_length) +
-        " cm). Pipeline: ORB x2 -> sub-pixel stereo -> stereo VO (quadnav vo/) -> error-state EKF "
+        " stereo frames, ground-truth path " + images_detail::metres(std::max(runs[0].r.vo_ate.path_length, runs[1].r.vo_ate.path_length)) +
+        " m). Pipeline: ORB x2 -> sub-pixel stereo -> stereo VO (quadnav vo/) -> error-state EKF "
         "with the IMU (fusion/offline.hpp). ATE of the body trajectory against the ground truth "
         "after SE(3) alignment, in cm; VO rows over the tracked frames only, fused rows at every "
         "frame time; the tracked share is the VO's.\n\n";
