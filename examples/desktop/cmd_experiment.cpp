@@ -17,6 +17,7 @@
 
 #include "cli.hpp"
 #include "quadnav/fusion/eskf.hpp"
+#include "quadnav/fusion/offline.hpp"
 #include "quadnav/imu/euroc_reader.hpp"
 #include "quadnav/metrics/trajectory_error.hpp"
 #include "quadnav/plot/svg.hpp"
@@ -46,6 +47,8 @@ const char* k_usage =
     "  --seconds S       length of each simulated run (default 120)\n"
     "  --euroc DIR       the EuRoC data folder (default ../shared/data/euroc beside the project;\n"
     "                    'none' skips part (b))\n"
+    "  --cuts DIR        the shipped 30-s EuRoC cuts, used for (b) when the whole sequences are\n"
+    "                    absent (default tests/data/fusion)\n"
     "  --out DIR         figures and experiment.md (default experiment_out)\n";
 
 bool make_dir(const std::string& d) {
@@ -242,7 +245,7 @@ bool truth_at(const trajectory& gt, double t, std::size_t& hint, stamped_pose& o
   while (hint + 1 < g.size() && g[hint + 1].t < t) ++hint;
   if (hint + 1 >= g.size() || g[hint].t > t) return false;
   const double dt = g[hint + 1].t - g[hint].t;
-  if (!(dt > 0.0) || dt > 0.05) return false;  // a gap in the ground truth
+  if (!(dt > 0.0) || dt > 0.06) return false;  // a gap in the ground truth (20-Hz cuts: 0.05 s)
   const double u = (t - g[hint].t) / dt;
   out.t = t;
   out.p = (1.0 - u) * g[hint].p + u * g[hint + 1].p;
@@ -287,8 +290,8 @@ bool euroc_input(const std::string& name, const std::string& imu_path, const std
     in.frame_truth.push_back(g);
     in.visual.push_back(m);
   }
-  // EuRoC's Kalibr densities (ADIS16448), as fusion's defaults use them
-  in.filter_noise = fusion::eskf_params<double>{}.imu;
+  // EuRoC's Kalibr densities (ADIS16448) inflated as measured (fusion::euroc_effective_noise)
+  in.filter_noise = fusion::euroc_effective_noise();
   in.starts_at_rest = false;
   return true;
 }
@@ -350,11 +353,12 @@ void figure5(const std::string& path, const char* title, const run_result& r, co
 }
 
 int run_experiment(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv, {"seeds", "seconds", "euroc", "out"}, {});
+  quadnav_cli::args a(argc, argv, {"seeds", "seconds", "euroc", "cuts", "out"}, {});
   const long seeds = a.get_int("seeds", 20, 1, 1000);
   const double seconds = a.get_double("seconds", 120.0, 10.0, 3600.0);
   if (const int rc = quadnav_cli::handle_help_and_errors(a, k_usage); rc >= 0) return rc;
   const std::string out_dir = a.get("out", "experiment_out");
+  const std::string cuts = a.get("cuts", "tests/data/fusion");
   std::string euroc = a.get("euroc", "");
   if (euroc.empty()) {
     // beside the project: <exe>/../../../shared/data/euroc is fragile; use the working tree's
@@ -475,43 +479,54 @@ int run_experiment(int argc, char** argv) {
   // (b) EuRoC
   summary eve, evr, efu;
   std::string euroc_rows;
-  if (euroc != "none" && !euroc.empty()) {
-    struct seq {
-      const char* name;
-      const char* imu;
-      const char* gt;
-      bool tum;
-    };
-    const seq seqs[] = {{"V1_02_medium (40 s chunk)", "V1_02_medium_chunk/imu0.csv", "V1_02_medium_chunk/groundtruth.csv", false},
-                        {"MH_01_easy", "MH_01_easy/imu0.csv", "MH_01_easy/groundtruth_tum.txt", true}};
-    md += "## (b) Real EuRoC IMU, modelled visual poses (seed 1)\n\n";
+  struct seq {
+    std::string name, imu, gt;
+    bool tum;
+  };
+  std::vector<seq> seqs;
+  std::string source;
+  if (euroc != "none" && !euroc.empty() && file_exists(euroc + "/V1_02_medium_chunk/imu0.csv") &&
+      file_exists(euroc + "/MH_01_easy/imu0.csv")) {
+    seqs = {{"V1_02_medium (40 s chunk)", euroc + "/V1_02_medium_chunk/imu0.csv", euroc + "/V1_02_medium_chunk/groundtruth.csv", false},
+            {"MH_01_easy", euroc + "/MH_01_easy/imu0.csv", euroc + "/MH_01_easy/groundtruth_tum.txt", true}};
+    source = "the whole sequences in " + euroc;
+  } else if (euroc != "none" && file_exists(cuts + "/v102_imu0_first30s.csv")) {
+    // A clean clone: the 30-s cuts shipped with the tests (ground truth at 20 Hz).
+    seqs = {{"V1_02_medium (cut, first 30 s)", cuts + "/v102_imu0_first30s.csv", cuts + "/v102_groundtruth_first30s_20hz.csv", false},
+            {"MH_01_easy (cut, 41-71 s)", cuts + "/mh01_imu0_41s_71s.csv", cuts + "/mh01_groundtruth_41s_71s_20hz.txt", true}};
+    source = "the shipped 30-s cuts in " + cuts + " (the whole sequences were not found)";
+  }
+  if (!seqs.empty()) {
+    std::printf("  (b) EuRoC from %s\n", source.c_str());
+    md += "## (b) Real EuRoC IMU, modelled visual poses (seed 1)\n\nData: " + source +
+          ". Filter IMU densities: EuRoC Kalibr x12 white, x4 walks (fusion::euroc_effective_noise).\n\n";
     md += "| sequence, method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE [deg] |\n|---|---|---|---|---|---|---|\n";
     for (const auto& s : seqs) {
       run_input in;
       std::string err;
-      if (!euroc_input(s.name, euroc + "/" + s.imu, euroc + "/" + s.gt, s.tum, 1, in, err)) {
-        std::printf("  EuRoC %s skipped: %s\n", s.name, err.c_str());
-        md += std::string("| ") + s.name + ": skipped (" + err + ") | | | | | | |\n";
+      if (!euroc_input(s.name, s.imu, s.gt, s.tum, 1, in, err)) {
+        std::printf("  EuRoC %s skipped: %s\n", s.name.c_str(), err.c_str());
+        md += "| " + s.name + ": skipped (" + err + ") | | | | | | |\n";
         continue;
       }
       const run_result r = run_methods(in, sig_p, sig_r);
       const method_result* ms[3] = {&r.vision_exposure, &r.vision_realtime, &r.fusion};
       const char* names[3] = {"vision (exposure)", "vision (real time)", "fusion"};
       for (int i = 0; i < 3; ++i) {
-        std::snprintf(buf, sizeof buf, "| %s, %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |\n", s.name, names[i],
+        std::snprintf(buf, sizeof buf, "| %s, %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |\n", s.name.c_str(), names[i],
                       100 * ms[i]->trans.max, 100 * ms[i]->trans.mean, 100 * ms[i]->trans.rmse,
                       100 * ms[i]->trans.std, 1000 * ms[i]->jitter, ms[i]->rot.rmse);
         md += buf;
       }
       std::printf("  EuRoC %s: RMSE vision %.2f cm (exposure) %.2f cm (real time), fusion %.2f cm; jitter "
                   "%.2f / %.2f / %.2f mm\n",
-                  s.name, 100 * r.vision_exposure.trans.rmse, 100 * r.vision_realtime.trans.rmse,
+                  s.name.c_str(), 100 * r.vision_exposure.trans.rmse, 100 * r.vision_realtime.trans.rmse,
                   100 * r.fusion.trans.rmse, 1000 * r.vision_exposure.jitter,
                   1000 * r.vision_realtime.jitter, 1000 * r.fusion.jitter);
     }
     md += "\n";
   } else {
-    md += "## (b) Real EuRoC IMU\n\nskipped (no EuRoC folder)\n\n";
+    md += "## (b) Real EuRoC IMU\n\nskipped (no EuRoC folder and no shipped cuts)\n\n";
   }
 
   // figures (seed 1)

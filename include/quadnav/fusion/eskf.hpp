@@ -134,6 +134,11 @@ struct eskf_params {
   /// the VO's relocalisation steps (2 cm / 10 mrad per axis), well below a map reset.
   S reanchor_min_jump_position = S(0.25);   ///< [m]
   S reanchor_min_jump_rotation = S(0.10);   ///< [rad]
+  /// After coasting (no accepted pose for a while) the position limit grows by
+  /// a c^2 / 2 with c the coasting time: the unmodelled acceleration error of dead reckoning.
+  /// On EuRoC even dead reckoning from the TRUE state and biases drifts 6-20 cm in 2 s
+  /// (docs/fusion.md); 0.25 m/s^2 allows 0.75 m after a 2-s dropout.
+  S reanchor_coast_accel = S(0.25);         ///< [m/s^2]
 };
 
 /// Counters kept by the filter (part of its state, so a replay recounts consistently).
@@ -212,6 +217,7 @@ struct eskf_state {
   rigid<S> world_T_map{};
   bool anchored = false;
   bool reset_requested = false;
+  std::int64_t last_accepted_ns = 0;  ///< time of the last accepted (or anchoring) pose
   S adaptive_var_p = S(0), adaptive_var_r = S(0);
   int rejections_in_row = 0;
   rigid<S> last_candidate{};  ///< the anchor the last rejected pose implied
@@ -252,7 +258,7 @@ class eskf {
         !(p.max_imu_gap > S(0)) || !(p.gravity > S(0)) || !(p.vibration_accel_psd >= S(0)) ||
         std::abs(p.imu_T_cam.q.norm() - S(1)) > S(1e-3) || !p.imu_T_cam.p.allFinite() ||
         p.reanchor_after < 1 || !(p.adaptive_min_sigma > S(0)) ||
-        !(p.adaptive_max_sigma >= p.adaptive_min_sigma))
+        !(p.adaptive_max_sigma >= p.adaptive_min_sigma) || !(p.reanchor_coast_accel >= S(0)))
       return status(errc::invalid_argument, "eskf: invalid parameters");
     params_ = p;
     params_.imu_T_cam.q.normalize();
@@ -276,6 +282,7 @@ class eskf {
       return status(errc::not_positive_definite, "eskf::initialize: P0 not positive definite");
     filter_state s;
     s.t_ns = first.t_ns;
+    s.last_accepted_ns = first.t_ns;
     s.x = x0;
     s.x.q.normalize();
     s.P = Ps;
@@ -616,6 +623,7 @@ class eskf {
       s.anchored = true;
       s.reset_requested = false;
       s.rejections_in_row = 0;
+      s.last_accepted_ns = s.t_ns;
       if (re) ++s.stats.reanchors;
       outcome = re ? pose_outcome::reanchored : pose_outcome::anchored;
       return status::success();
@@ -673,7 +681,9 @@ class eskf {
         return status(errc::rejected_by_gate, "eskf: pose outside the gate");
       }
       const S jump_p = r.template head<3>().norm(), jump_r = r.template tail<3>().norm();
-      if (jump_p > params_.reanchor_min_jump_position || jump_r > params_.reanchor_min_jump_rotation) {
+      const S coast = static_cast<S>(static_cast<double>(s.t_ns - s.last_accepted_ns) * 1e-9);
+      const S limit_p = params_.reanchor_min_jump_position + S(0.5) * params_.reanchor_coast_accel * coast * coast;
+      if (jump_p > limit_p || jump_r > params_.reanchor_min_jump_rotation) {
         // A large, self-consistent jump: a new map. Keep the state, take the new anchor.
         s.world_T_map = candidate;
         s.rejections_in_row = 0;
@@ -734,6 +744,7 @@ class eskf {
     s.P = Pn;
     if (stats.recoveries != s.stats.recoveries) s.last_candidate = candidate;
     s.rejections_in_row = 0;
+    s.last_accepted_ns = s.t_ns;
     ++stats.poses_accepted;
     s.stats = stats;
     outcome = pose_outcome::accepted;

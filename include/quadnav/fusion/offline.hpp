@@ -63,6 +63,14 @@ struct offline_summary {
   double gyro_density = 0.0;
 };
 
+/// The IMU densities quadnav uses for the EuRoC ADIS16448 on a flying MAV: its Kalibr
+/// densities with the white noise x12 and the bias walks x4, chosen by measurement on training
+/// seeds (docs/fusion.md: lower inflation smooths more without dropouts but coasts worse
+/// through 2-s dropouts; higher only adds jitter).
+inline imu::noise_densities<double> euroc_effective_noise() noexcept {
+  return imu::noise_densities<double>{}.scaled(12.0, 4.0);
+}
+
 /// Runs the filter over the whole recording. `params.imu` holds the (already inflated)
 /// densities; with `measure_noise` each white density becomes max(params, measured in the still
 /// window). Fails with `empty_input` (too little IMU data) or a filter status on
