@@ -7,17 +7,20 @@
 /// builds levels 1..L-1 (each `scale` times smaller); on each level FAST-9 scores are computed on
 /// [19, w-19) x [19, h-19) (ORB-SLAM's 19-pixel edge minus its 3-pixel FAST border, plus that
 /// border), corners are the 3x3 strict local maxima with score >= `ini_threshold`, or
-/// >= `min_threshold` in the ~30-pixel cells with no corner at `ini_threshold`; the quadtree
-/// keeps about the level's budget (`n (1 - 1/s) / (1 - 1/s^L)` times `1/s^l`, ORB-SLAM's
-/// geometric series), one keypoint per node; the angle is the intensity centroid over the
-/// circular 31-pixel patch; the level is blurred (7x7, sigma 2) and rBRIEF computed on it.
+/// >= `min_threshold` in the ~30-pixel cells with no corner at `ini_threshold`; of the level's
+/// budget (`n (1 - 1/s) / (1 - 1/s^L)` times `1/s^l`, ORB-SLAM's geometric series) the quadtree
+/// places the share `orb_params::spread`, one keypoint per node, and the strongest remaining
+/// corners fill the rest; the angle is the intensity centroid over the circular 31-pixel patch;
+/// the windows that rBRIEF reads are blurred (7x7, sigma 2) and rBRIEF computed on them. Each
+/// pyramid level is built right before it is processed.
 /// Keypoints are reported in level-0 pixels (level coordinates times `scale^l`) with octave,
 /// size `31 scale^l`, angle in degrees and the FAST score as response, as ORB-SLAM reports them.
 ///
 /// Deliberate differences from ORB-SLAM2's ORBextractor (docs/features.md measures them):
 /// non-maximum suppression runs over the whole level rather than inside each cell (no duplicate
 /// corners on cell seams); the quadtree breaks ties deterministically; the node's keypoint is
-/// chosen by `orb_params::retain` (ORB-SLAM's largest FAST score, or quadnav's default); the
+/// chosen by `orb_params::retain` (ORB-SLAM's largest FAST score by default); only part of the
+/// budget is spread by the quadtree (`spread = 1, oversample = 1` restores ORB-SLAM's rule); the
 /// pyramid and blur are quadnav's fixed-point kernels (within 1-2 grey levels of OpenCV's).
 #pragma once
 
@@ -54,7 +57,8 @@ enum class retain_rule : std::uint8_t {
 };
 
 /// Extractor parameters; the defaults are ORB-SLAM's (EuRoC settings file: 1000 features) except
-/// `oversample` = 2 (quadnav's choice; set 1 for ORB-SLAM's exact distribution rule).
+/// `spread` = 0.4 (quadnav's choice; set `spread = 1, oversample = 1` for ORB-SLAM's exact
+/// distribution rule).
 struct orb_params {
   int nfeatures = 1000;
   float scale_factor = 1.2f;
