@@ -415,8 +415,24 @@ class orb_extractor {
         if (taken_[i] == 0) rest_[nrest++] = static_cast<int>(i);
       for (int k = 0; k < kept; ++k) taken_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])] = 0;
       const int take = static_cast<int>(std::min(static_cast<std::size_t>(budget - kept), nrest));
-      std::nth_element(rest_.begin(), rest_.begin() + take, rest_.begin() + static_cast<std::ptrdiff_t>(nrest), stronger);
-      std::copy(rest_.begin(), rest_.begin() + take, keep_.begin() + kept);
+      if (params_.retain == retain_rule::orbslam) {
+        // Ranks are FAST scores (< 256): a histogram gives the cut score; every corner above it
+        // is taken, and those at it in scan order, which is the comparator's position order
+        // (the candidates are in row-major order). The same set as nth_element, in two passes.
+        int hist[256] = {};
+        for (std::size_t i = 0; i < nrest; ++i) ++hist[cs[rest_[i]].rank & 255];
+        int cut = 255, above = 0;
+        for (; cut > 0 && above + hist[cut] < take; --cut) above += hist[cut];
+        int at_cut = take - above, out = kept;
+        for (std::size_t i = 0; i < nrest && out < kept + take; ++i) {
+          const int r = cs[rest_[i]].rank;
+          if (r > cut || (r == cut && at_cut-- > 0)) keep_[static_cast<std::size_t>(out++)] = rest_[i];
+        }
+      } else {
+        std::nth_element(rest_.begin(), rest_.begin() + take,
+                         rest_.begin() + static_cast<std::ptrdiff_t>(nrest), stronger);
+        std::copy(rest_.begin(), rest_.begin() + take, keep_.begin() + kept);
+      }
       kept += take;
       std::sort(keep_.begin(), keep_.begin() + kept);  // scan order
       return kept;
