@@ -32,6 +32,12 @@ namespace {
 
 constexpr int k_width = 376, k_height = 240;
 
+/// How the rendered rig looks.
+struct rig_options {
+  int width = k_width, height = k_height;
+  bool distort = false;  ///< the real EuRoC cam0 radial-tangential coefficients on both cameras
+};
+
 /// A rendered stereo sequence: frames at 20 Hz from t = 0.05 s and the body ground truth.
 struct sequence {
   std::vector<double> t;
@@ -55,13 +61,21 @@ const render::scene& hall() {
 }
 
 /// Renders `seconds` of the patrol at light level `light` (1 = day) with seed `seed`.
-sequence render_patrol(double seconds, double light, std::uint64_t seed) {
+sequence render_patrol(double seconds, double light, std::uint64_t seed, const rig_options& ro = {}) {
   sequence out;
   sim::patrol_config pc;
   pc.duration = seconds + 1.0;
   auto motion = sim::patrol_motion::make(pc);
   REQUIRE(motion.has_value());
-  out.rig = render::go1_stereo_rig(k_width, k_height, 0.11, pc.body_p_camera);
+  out.rig = render::go1_stereo_rig(ro.width, ro.height, 0.11, pc.body_p_camera);
+  if (ro.distort) {
+    for (camera::camera_calibration* c : {&out.rig.cam0, &out.rig.cam1}) {
+      c->model.params[4] = -0.28340811;
+      c->model.params[5] = 0.07395907;
+      c->model.params[6] = 0.00019359;
+      c->model.params[7] = 1.76187114e-05;
+    }
+  }
   render::exposure_params ex;
   ex.subframes = 2;
   auto cams = render::stereo_camera::make(hall(), out.rig, ex, seed);
@@ -77,7 +91,7 @@ sequence render_patrol(double seconds, double light, std::uint64_t seed) {
   const int frames = static_cast<int>(seconds * 20.0);
   for (int k = 1; k <= frames; ++k) {
     const double t = 0.05 * k;
-    gray8_image l(k_width, k_height), r(k_width, k_height);
+    gray8_image l(ro.width, ro.height), r(ro.width, ro.height);
     REQUIRE(cams->capture(world_T_body, t, light, static_cast<std::uint64_t>(k), 0, l.view()).ok());
     REQUIRE(cams->capture(world_T_body, t, light, static_cast<std::uint64_t>(k), 1, r.view()).ok());
     out.t.push_back(t);
@@ -94,6 +108,7 @@ sequence render_patrol(double seconds, double light, std::uint64_t seed) {
 }
 
 struct vo_run {
+  bool row_aligned = false, remapped = false;
   std::size_t frames = 0, tracked = 0;
   double ate_rmse = 0, ate_max = 0, path = 0;
   long long allocations = 0;  ///< after the first 5 frames
@@ -108,10 +123,11 @@ vo_run run_vo(const sequence& seq, vo::stereo_method method) {
   vo::frontend_params fp;
   fp.method = method;
   vo::stereo_frontend<Enhancement> fe(seq.rig, *rect, fp);
-  if (method == vo::stereo_method::subpixel) CHECK(fe.row_aligned());  // the rendered rig is
-  REQUIRE(fe.prepare(k_width, k_height).ok());
+  REQUIRE(fe.prepare(seq.rig.cam0.width, seq.rig.cam0.height).ok());
   vo::stereo_tracker tr(fe.camera());
   REQUIRE(tr.init_status().ok());
+  r.row_aligned = fe.row_aligned();
+  r.remapped = fe.remaps_images();
   const Eigen::Isometry3d cam_T_body =
       (seq.rig.cam0.body_T_cam * Eigen::Isometry3d(rect->rect0_R_cam0.transpose())).inverse();
   metrics::trajectory est;
@@ -154,6 +170,8 @@ TEST_SUITE("vo/rendered") {
                              << sub.path << " m");
     MESSAGE("day rows:     " << rows.tracked << "/" << rows.frames << " tracked, ATE rmse "
                              << rows.ate_rmse << " m, max " << rows.ate_max << " m");
+    CHECK(sub.row_aligned);  // the renderer's undistorted parallel pair: raw images, no remap
+    CHECK_FALSE(sub.remapped);
     CHECK(sub.path > 0.8);  // the walk, not a standing robot
     CHECK(sub.tracked == sub.frames);
     CHECK(sub.ate_rmse < 0.02 * sub.path);
@@ -174,5 +192,30 @@ TEST_SUITE("vo/rendered") {
     CHECK(agc.ate_rmse < 0.02 * agc.path);
     if (raw.tracked >= 10) CHECK(agc.ate_rmse < raw.ate_rmse);
     CHECK(agc.allocations == 0);
+  }
+
+  TEST_CASE("other rigs: non-square pixels (320 x 240, fx 195, fy 229) and a distorted pair (remapped)") {
+    rig_options square;
+    square.width = 320;
+    square.height = 240;
+    const sequence a = render_patrol(3.0, 1.0, 4, square);
+    const vo_run ra = run_vo<image::truncated_agc>(a, vo::stereo_method::subpixel);
+    MESSAGE("320x240: " << ra.tracked << "/" << ra.frames << " tracked, ATE rmse " << ra.ate_rmse
+                        << " m of " << ra.path << " m");
+    CHECK(ra.row_aligned);
+    CHECK(ra.tracked_share() >= 0.95);
+    CHECK(ra.ate_rmse < 0.02 * ra.path);
+
+    rig_options distorted;
+    distorted.distort = true;
+    const sequence b = render_patrol(3.0, 1.0, 5, distorted);
+    const vo_run rb = run_vo<image::truncated_agc>(b, vo::stereo_method::subpixel);
+    MESSAGE("distorted 376x240: " << rb.tracked << "/" << rb.frames << " tracked, ATE rmse "
+                                  << rb.ate_rmse << " m of " << rb.path << " m");
+    CHECK_FALSE(rb.row_aligned);
+    CHECK(rb.remapped);
+    CHECK(rb.tracked_share() >= 0.95);
+    CHECK(rb.ate_rmse < 0.02 * rb.path);
+    CHECK(rb.allocations == 0);
   }
 }
