@@ -49,7 +49,9 @@ const char* k_usage =
     "                    'none' skips part (b))\n"
     "  --cuts DIR        the shipped 30-s EuRoC cuts, used for (b) when the whole sequences are\n"
     "                    absent (default tests/data/fusion)\n"
-    "  --out DIR         figures and experiment.md (default experiment_out)\n";
+    "  --out DIR         figures and experiment.md (default experiment_out)\n"
+    "  --visual-drift on|off  'off' removes the visual model's slow drift and relocalisation\n"
+    "                    steps (an ablation: what the IMU cannot observe; default on)\n";
 
 bool make_dir(const std::string& d) {
   struct stat st {};
@@ -255,7 +257,8 @@ bool truth_at(const trajectory& gt, double t, std::size_t& hint, stamped_pose& o
 
 /// (b): a real EuRoC IMU stream with camera frames every `stride` IMU samples.
 bool euroc_input(const std::string& name, const std::string& imu_path, const std::string& gt_path,
-                 bool gt_is_tum, std::uint64_t seed, run_input& in, std::string& err) {
+                 bool gt_is_tum, std::uint64_t seed, const sim::visual_pose_params& vis, run_input& in,
+                 std::string& err) {
   in.name = name;
   std::vector<imu::imu_sample<double>> imu;
   const status s = imu::read_euroc_imu_csv(imu_path.c_str(), imu);
@@ -279,7 +282,7 @@ bool euroc_input(const std::string& name, const std::string& imu_path, const std
   }
   const double rate = static_cast<double>(in.imu.size() - 1) / (in.imu.back().t() - in.imu.front().t());
   const auto stride = static_cast<std::size_t>(std::max(1.0, std::round(rate / 20.0)));
-  sim::visual_pose_model model(sim::visual_pose_params{}, seed);
+  sim::visual_pose_model model(vis, seed);
   std::size_t hint = 0;
   for (std::size_t k = 0; k < in.imu.size(); k += stride) {
     stamped_pose g;
@@ -353,12 +356,18 @@ void figure5(const std::string& path, const char* title, const run_result& r, co
 }
 
 int run_experiment(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv, {"seeds", "seconds", "euroc", "cuts", "out"}, {});
+  quadnav_cli::args a(argc, argv, {"seeds", "seconds", "euroc", "cuts", "out", "visual-drift"}, {});
   const long seeds = a.get_int("seeds", 20, 1, 1000);
   const double seconds = a.get_double("seconds", 120.0, 10.0, 3600.0);
   if (const int rc = quadnav_cli::handle_help_and_errors(a, k_usage); rc >= 0) return rc;
   const std::string out_dir = a.get("out", "experiment_out");
   const std::string cuts = a.get("cuts", "tests/data/fusion");
+  const std::string drift_opt = a.get("visual-drift", "on");
+  if (drift_opt != "on" && drift_opt != "off") {
+    std::fprintf(stderr, "error: --visual-drift takes on or off\n");
+    return 2;
+  }
+  const bool drift = drift_opt == "on";
   std::string euroc = a.get("euroc", "");
   if (euroc.empty()) {
     // beside the project: <exe>/../../../shared/data/euroc is fragile; use the working tree's
@@ -374,7 +383,14 @@ int run_experiment(int argc, char** argv) {
   }
   // Filter settings: the visual noise is the model's white + vibration part (the drift is not
   // white and not the filter's to model): sqrt(3^2 + 2^2 / 2) mm and sqrt(2.5^2 + 2^2 / 2) mrad.
-  const sim::visual_pose_params vp{};
+  sim::visual_pose_params vp{};
+  if (!drift) {
+    // Ablation: the visual error without its slow parts (drift and relocalisation steps), to
+    // show how much of the remaining error the IMU cannot observe.
+    vp.drift_position_density = vp.drift_yaw_density = vp.drift_tilt_density = 0.0;
+    vp.relocalisation_rate = 0.0;
+    vp.relocalisation_position = vp.relocalisation_yaw = 0.0;
+  }
   const double sig_p = std::sqrt(vp.position_noise * vp.position_noise + 0.5 * vp.vibration_position * vp.vibration_position);
   const double sig_r = std::sqrt(vp.rotation_noise * vp.rotation_noise + 0.5 * vp.vibration_rotation * vp.vibration_rotation);
 
@@ -388,6 +404,7 @@ int run_experiment(int argc, char** argv) {
                 "mean ± sd over the runs; jitter: see `quadnav experiment --help`.\n\n",
                 seeds, seeds, seconds, 1000 * sig_p, 1000 * sig_r);
   md += buf;
+  if (!drift) md += "**Ablation (`--visual-drift off`): the visual model's drift and relocalisation steps are OFF.**\n\n";
   const char* header =
       "| method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE [deg] |\n"
       "|---|---|---|---|---|---|---|\n";
@@ -399,6 +416,7 @@ int run_experiment(int argc, char** argv) {
   std::printf("quadnav experiment: %ld simulated runs of %.0f s\n", seeds, seconds);
   for (long seed = 1; seed <= seeds; ++seed) {
     sim::patrol_config c;
+    c.visual = vp;
     c.duration = seconds;
     auto d = sim::simulate_patrol(c, static_cast<std::uint64_t>(seed));
     if (!d) {
@@ -504,7 +522,7 @@ int run_experiment(int argc, char** argv) {
     for (const auto& s : seqs) {
       run_input in;
       std::string err;
-      if (!euroc_input(s.name, s.imu, s.gt, s.tum, 1, in, err)) {
+      if (!euroc_input(s.name, s.imu, s.gt, s.tum, 1, vp, in, err)) {
         std::printf("  EuRoC %s skipped: %s\n", s.name.c_str(), err.c_str());
         md += "| " + s.name + ": skipped (" + err + ") | | | | | | |\n";
         continue;
