@@ -571,14 +571,17 @@ class eskf {
   }
 
   // Block-wise F P F^T + Q: F differs from I only in the blocks (p,v), (p,th), (p,ba), (v,th),
-  // (v,ba), (th,th), (th,bg); see `transition`.
+  // (v,ba), (th,th), (th,bg) (see `transition`), and its bias rows are the identity. With
+  // P = [[A, B], [B^T, D]] (navigation 9, biases 6) and F = [[Fn, Fb], [0, I]]:
+  // M = [Fn Fb] P (9 x 15), P+ = [[M [Fn Fb]^T, M_b], [M_b^T, D]] + Q with M_b = M's bias
+  // columns, so the bias block is untouched and only the top 9 rows are computed.
   void propagate_cov(const step_terms& t, S dt, cov_t& P, structured_covariance) const noexcept {
     const mat3& W = t.W;
     const mat3& R = t.Rmid;
     const mat3& C = t.C;
     const S h = S(0.5) * dt * dt;
-    cov_t M;
-    // Rows: M = F P.
+    Eigen::Matrix<S, 9, N> M;
+    // Rows: M = (F P) rows 0..8.
     Eigen::Matrix<S, 3, N> T;
     T.noalias() = W * P.template middleRows<3>(6);
     T.noalias() += R * P.template middleRows<3>(9);
@@ -586,18 +589,19 @@ class eskf {
     M.template middleRows<3>(3) = P.template middleRows<3>(3) - dt * T;
     M.template middleRows<3>(6).noalias() = C * P.template middleRows<3>(6);
     M.template middleRows<3>(6) -= dt * P.template middleRows<3>(12);
-    M.template middleRows<6>(9) = P.template middleRows<6>(9);
-    // Columns: P = M F^T.
-    Eigen::Matrix<S, N, 3> U;
+    // Columns 0..8 of M F^T; columns 9..14 of it are M's own.
+    Eigen::Matrix<S, 9, 3> U;
     U.noalias() = M.template middleCols<3>(6) * W.transpose();
     U.noalias() += M.template middleCols<3>(9) * R.transpose();
-    P.template middleCols<3>(0) = M.template middleCols<3>(0) + dt * M.template middleCols<3>(3) - h * U;
-    P.template middleCols<3>(3) = M.template middleCols<3>(3) - dt * U;
-    P.template middleCols<3>(6).noalias() = M.template middleCols<3>(6) * C.transpose();
-    P.template middleCols<3>(6) -= dt * M.template middleCols<3>(12);
-    P.template middleCols<6>(9) = M.template middleCols<6>(9);
+    P.template block<9, 3>(0, 0) = M.template middleCols<3>(0) + dt * M.template middleCols<3>(3) - h * U;
+    P.template block<9, 3>(0, 3) = M.template middleCols<3>(3) - dt * U;
+    P.template block<9, 3>(0, 6).noalias() = M.template middleCols<3>(6) * C.transpose();
+    P.template block<9, 3>(0, 6) -= dt * M.template middleCols<3>(12);
+    P.template block<9, 6>(0, 9) = M.template middleCols<6>(9);
+    P.template block<6, 9>(9, 0) = P.template block<9, 6>(0, 9).transpose();
     add_noise(P, dt);
-    P = S(0.5) * (P + P.transpose()).eval();
+    P.template topLeftCorner<9, 9>() =
+        S(0.5) * (P.template topLeftCorner<9, 9>() + P.template topLeftCorner<9, 9>().transpose()).eval();
   }
 
   void propagate_cov(const step_terms& t, S dt, cov_t& P, dense_covariance) const noexcept {
@@ -716,12 +720,15 @@ class eskf {
       Pn.noalias() += KR * K.transpose();
       Pn = S(0.5) * (Pn + Pn.transpose()).eval();
     } else {
-      // The same Joseph form at O(n^2 m): A P = P - K (P H^T)^T, (A P) A^T = A P - (A P H^T) K^T.
-      cov_t AP = *P;
-      AP.noalias() -= K * PHt.transpose();
-      Eigen::Matrix<S, N, 6> AP_Ht;
-      compute_PHt(AP, Hpt, Htt, AP_Ht, H, Policy{});
-      filter::detail::joseph_finish<S, N, 6>(AP, AP_Ht, K, Rm, Pn);
+      // The same Joseph form expanded at O(n^2 m): with S = H P H^T + R,
+      // (I - K H) P (I - K H)^T + K R K^T = P - K (P H^T)^T - (P H^T) K^T + K S K^T
+      //                                 = P + K G^T + G K^T,  G = K S / 2 - P H^T,
+      // exactly, for any gain K (not only the optimal one); one 15 x 6 x 15 product.
+      Eigen::Matrix<S, N, 6> G = -PHt;
+      G.noalias() += (S(0.5) * K) * Sm;
+      cov_t KGt;
+      KGt.noalias() = K * G.transpose();
+      Pn = *P + KGt + KGt.transpose();
     }
     if (!dx.allFinite() || !Pn.allFinite())
       return status(errc::not_finite, "eskf: correction not finite");
