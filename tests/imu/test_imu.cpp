@@ -128,7 +128,10 @@ TEST_SUITE("imu/euroc_reader") {
     const char* c = " 1403636763.853 ";
     REQUIRE(imu::detail::parse_exact_ns(c, c + std::strlen(c), t));
     CHECK(t == 1403636764LL);  // a decimal number of ns, rounded to nearest
-    for (const char* bad : {"", "abc", "-5", "0", "1e", "1.2.3", "9.9e+30", "12x"})
+    const char* zero = "0";  // a simulated sequence starts at t = 0
+    REQUIRE(imu::detail::parse_exact_ns(zero, zero + 1, t));
+    CHECK(t == 0);
+    for (const char* bad : {"", "abc", "-5", "-0.5", "1e", "1.2.3", "9.9e+30", "12x"})
       CHECK_FALSE(imu::detail::parse_exact_ns(bad, bad + std::strlen(bad), t));
   }
 

@@ -34,7 +34,8 @@ struct csv_issue {
 namespace detail {
 
 /// Parses a decimal number (optionally with '.' and an e/E exponent) into integer nanoseconds
-/// exactly. Returns false on malformed text, a negative or zero value, or overflow.
+/// exactly. Returns false on malformed text, a negative value, or overflow (0 is a valid time:
+/// simulated sequences start there).
 inline bool parse_exact_ns(const char* s, const char* end, std::int64_t& out) noexcept {
   while (s < end && (*s == ' ' || *s == '\t')) ++s;
   while (end > s && (end[-1] == ' ' || end[-1] == '\t' || end[-1] == '\r' || end[-1] == '\n')) --end;
@@ -91,7 +92,7 @@ inline bool parse_exact_ns(const char* s, const char* end, std::int64_t& out) no
     mant *= 10u;
     --shift;
   }
-  if (mant == 0 || mant > static_cast<std::uint64_t>(INT64_MAX)) return false;
+  if (mant > static_cast<std::uint64_t>(INT64_MAX)) return false;
   out = static_cast<std::int64_t>(mant);
   return true;
 }
@@ -129,7 +130,7 @@ inline const char* parse_euroc_imu_line(const char* line, imu_sample<double>& sa
   }
   if (nf != 7) return "fewer than 7 fields";
   std::int64_t t = 0;
-  if (!detail::parse_exact_ns(fields[0], ends[0], t)) return "timestamp is not a positive number of ns";
+  if (!detail::parse_exact_ns(fields[0], ends[0], t)) return "timestamp is not a non-negative number of ns";
   double v[6];
   for (int i = 0; i < 6; ++i)
     if (!detail::parse_double_field(fields[i + 1], ends[i + 1], v[i]))
