@@ -17,6 +17,7 @@
 
 #include "cli.hpp"
 #include "quadnav/fusion/eskf.hpp"
+#include "experiment_images.hpp"
 #include "quadnav/fusion/offline.hpp"
 #include "quadnav/imu/euroc_reader.hpp"
 #include "quadnav/metrics/trajectory_error.hpp"
@@ -51,7 +52,15 @@ const char* k_usage =
     "                    absent (default tests/data/fusion)\n"
     "  --out DIR         figures and experiment.md (default experiment_out)\n"
     "  --visual-drift on|off  'off' removes the visual model's slow drift and relocalisation\n"
-    "                    steps (an ablation: what the IMU cannot observe; default on)\n";
+    "                    steps (an ablation: what the IMU cannot observe; default on)\n"
+    "  --images          add (c), the image-based Table 1: the simulated night patrol RENDERED\n"
+    "                    (docs/render.md), then VO alone and VO + IMU fusion, with and without\n"
+    "                    AGC (experiment_images.hpp); rendering 752x480 takes minutes\n"
+    "  --images-folder DIR  use this EuRoC-format night folder instead of rendering one into\n"
+    "                    OUT/images (an existing render there is reused)\n"
+    "  --images-size WxH    rendered size (default 752x480)\n"
+    "  --images-seconds S   rendered length (default 30: one lap)\n"
+    "  --images-light L1,L2,..  render light levels (default: render's --night levels)\n";
 
 bool make_dir(const std::string& d) {
   struct stat st {};
@@ -356,9 +365,19 @@ void figure5(const std::string& path, const char* title, const run_result& r, co
 }
 
 int run_experiment(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv, {"seeds", "seconds", "euroc", "cuts", "out", "visual-drift"}, {});
+  quadnav_cli::args a(argc, argv,
+                      {"seeds", "seconds", "euroc", "cuts", "out", "visual-drift", "images-folder",
+                       "images-size", "images-seconds", "images-light"},
+                      {"images"});
   const long seeds = a.get_int("seeds", 20, 1, 1000);
   const double seconds = a.get_double("seconds", 120.0, 10.0, 3600.0);
+  const bool images = a.flag("images");
+  quadnav_cli::image_experiment_options io;
+  io.folder = a.get("images-folder", "");
+  io.size = a.get("images-size", io.size);
+  io.seconds = a.get_double("images-seconds", io.seconds, 2.0, 3600.0);
+  io.light = a.get("images-light", "");
+  io.threads = 2;
   if (const int rc = quadnav_cli::handle_help_and_errors(a, k_usage); rc >= 0) return rc;
   const std::string out_dir = a.get("out", "experiment_out");
   const std::string cuts = a.get("cuts", "tests/data/fusion");
@@ -567,6 +586,20 @@ int run_experiment(int argc, char** argv) {
     h.subtitle("ground truth of the simulated Go1, gait measured on the real Go1 log");
     h.line(first_height_t, first_height, "camera z");
     static_cast<void>(h.save(out_dir + "/fig3_camera_height.svg"));
+  }
+  if (images) {
+    io.work_dir = out_dir + "/images";  // a render of these settings, never a stale one elsewhere
+    std::printf("quadnav experiment: (c) image-based run (%s)\n",
+                io.folder.empty() ? "rendering the night patrol" : io.folder.c_str());
+    std::fflush(stdout);
+    std::string err;
+    const std::string section = quadnav_cli::run_image_experiment(io, err);
+    if (section.empty()) {
+      std::fprintf(stderr, "error: the image-based experiment failed: %s\n", err.c_str());
+      return 1;
+    }
+    md += section;
+    md += "\n";
   }
   md += "## Figures\n\n- `fig5_vision.svg`, `fig5_fusion.svg`: trajectories over the ground truth coloured by error (seed 1)\n"
         "- `error_over_time.svg`: the position error of each method over time (seed 1)\n"
