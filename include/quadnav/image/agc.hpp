@@ -193,6 +193,59 @@ class agc_engine {
   agc_report report_{};
 };
 
+/// The parameter checks the policies share (each returns success or invalid_argument).
+inline status check_gate_mean(double v) noexcept {
+  return finite_in(v, 0.0, 256.0) ? status::success()
+                                  : status(errc::invalid_argument, "gate_mean must be in [0, 256]");
+}
+inline status check_contrast_threshold(double v) noexcept {
+  return finite_in(v, 0.0, 1.0)
+             ? status::success()
+             : status(errc::invalid_argument, "contrast_threshold must be in [0, 1]");
+}
+inline status check_alpha(double v) noexcept {
+  return finite_in(v, 1e-6, 16.0)
+             ? status::success()
+             : status(errc::invalid_argument, "the weighting exponent must be in (0, 16]");
+}
+inline status check_tau(double v) noexcept {
+  return finite_in(v, 0.0, 1.0) ? status::success()
+                                : status(errc::invalid_argument, "tau must be in [0, 1]");
+}
+inline status check_row_step(int v) noexcept {
+  return v >= 1 && v <= 64 ? status::success()
+                           : status(errc::invalid_argument, "row_step must be in [1, 64]");
+}
+
+/// What every AGC policy class shares: its parameters (validated on set_params and on every
+/// apply) and the first step of apply (validate, then measure the frame).
+template <class Params, class Backend>
+class agc_policy : public agc_engine<Backend> {
+ public:
+  using params_type = Params;
+
+  agc_policy() noexcept = default;
+  /// Invalid parameters are kept and make every apply() fail with invalid_argument.
+  explicit agc_policy(const Params& p) noexcept : p_(p) {}
+
+  /// Replaces the parameters; invalid ones are refused (the old ones stay).
+  status set_params(const Params& p) noexcept {
+    QUADNAV_TRY(p.validate());
+    p_ = p;
+    return status::success();
+  }
+  const Params& params() const noexcept { return p_; }
+
+ protected:
+  /// Validates the parameters and the views, and measures the frame into `r`.
+  status begin(const_gray8_view in, gray8_view out, agc_report& r) noexcept {
+    QUADNAV_TRY(p_.validate());
+    return this->measure(in, out, p_.row_step, p_.contrast_threshold, r);
+  }
+
+  Params p_{};
+};
+
 }  // namespace detail
 
 // ---- the paper's truncated AGC -----------------------------------------------------------------
@@ -218,53 +271,37 @@ struct truncated_agc_params {
 
   /// Success when every field is finite and in range.
   status validate() const noexcept {
-    if (!detail::finite_in(gate_mean, 0.0, 256.0))
-      return status(errc::invalid_argument, "gate_mean must be in [0, 256]");
-    if (!detail::finite_in(contrast_threshold, 0.0, 1.0))
-      return status(errc::invalid_argument, "contrast_threshold must be in [0, 1]");
-    if (!detail::finite_in(alpha_high, 1e-6, 16.0) || !detail::finite_in(alpha_low, 1e-6, 16.0))
-      return status(errc::invalid_argument, "the weighting exponent must be in (0, 16]");
-    if (!detail::finite_in(tau, 0.0, 1.0))
-      return status(errc::invalid_argument, "tau must be in [0, 1]");
-    if (row_step < 1 || row_step > 64)
-      return status(errc::invalid_argument, "row_step must be in [1, 64]");
-    return status::success();
+    QUADNAV_TRY(detail::check_gate_mean(gate_mean));
+    QUADNAV_TRY(detail::check_contrast_threshold(contrast_threshold));
+    QUADNAV_TRY(detail::check_alpha(alpha_high));
+    QUADNAV_TRY(detail::check_alpha(alpha_low));
+    QUADNAV_TRY(detail::check_tau(tau));
+    return detail::check_row_step(row_step);
   }
 };
 
 /// The paper's truncated adaptive gamma correction (eqs. 1-9) as an enhancement policy.
 /// @tparam Backend SIMD backend of the histogram and the LUT apply.
 template <class Backend = simd::best_backend>
-class basic_truncated_agc : public detail::agc_engine<Backend> {
+class basic_truncated_agc : public detail::agc_policy<truncated_agc_params, Backend> {
+  using base = detail::agc_policy<truncated_agc_params, Backend>;
+  using base::p_;
+
  public:
-  using params_type = truncated_agc_params;
+  using typename base::params_type;
   static constexpr const char* name = "truncated";
 
-  basic_truncated_agc() noexcept = default;
-  /// Invalid parameters are kept and make every apply() fail with invalid_argument.
-  explicit basic_truncated_agc(const params_type& p) noexcept : p_(p) {}
-
-  /// Replaces the parameters; invalid ones are refused (the old ones stay).
-  status set_params(const params_type& p) noexcept {
-    QUADNAV_TRY(p.validate());
-    p_ = p;
-    return status::success();
-  }
-  const params_type& params() const noexcept { return p_; }
+  using base::base;  // (), (params): invalid parameters make every apply() fail
 
   /// Enhances `in` into `out` (same size; in place allowed). No allocation.
   status apply(const_gray8_view in, gray8_view out) noexcept {
-    QUADNAV_TRY(p_.validate());
     agc_report r;
-    QUADNAV_TRY(this->measure(in, out, p_.row_step, p_.contrast_threshold, r));
+    QUADNAV_TRY(this->begin(in, out, r));
     r.brightness = r.mean < p_.gate_mean ? brightness_class::dim : brightness_class::normal;
     if (r.brightness != brightness_class::dim) return this->pass(in, out, r);
     const double alpha = r.contrast == contrast_class::low ? p_.alpha_low : p_.alpha_high;
     return this->enhance(in, out, alpha, p_.tau, false, r);
   }
-
- private:
-  params_type p_{};
 };
 
 // ---- AGCWD (Huang et al. 2013) -----------------------------------------------------------------
@@ -280,46 +317,33 @@ struct agcwd_params {
   int row_step = 1;
 
   status validate() const noexcept {
-    if (!detail::finite_in(gate_mean, 0.0, 256.0))
-      return status(errc::invalid_argument, "gate_mean must be in [0, 256]");
-    if (!detail::finite_in(contrast_threshold, 0.0, 1.0))
-      return status(errc::invalid_argument, "contrast_threshold must be in [0, 1]");
-    if (!detail::finite_in(alpha, 1e-6, 16.0))
-      return status(errc::invalid_argument, "the weighting exponent must be in (0, 16]");
-    if (row_step < 1 || row_step > 64)
-      return status(errc::invalid_argument, "row_step must be in [1, 64]");
-    return status::success();
+    QUADNAV_TRY(detail::check_gate_mean(gate_mean));
+    QUADNAV_TRY(detail::check_contrast_threshold(contrast_threshold));
+    QUADNAV_TRY(detail::check_alpha(alpha));
+    return detail::check_row_step(row_step);
   }
 };
 
 /// AGCWD: gamma(a) = 1 - C_wd(a) without truncation.
 template <class Backend = simd::best_backend>
-class basic_agcwd : public detail::agc_engine<Backend> {
+class basic_agcwd : public detail::agc_policy<agcwd_params, Backend> {
+  using base = detail::agc_policy<agcwd_params, Backend>;
+  using base::p_;
+
  public:
-  using params_type = agcwd_params;
+  using typename base::params_type;
   static constexpr const char* name = "agcwd";
 
-  basic_agcwd() noexcept = default;
-  explicit basic_agcwd(const params_type& p) noexcept : p_(p) {}
-  status set_params(const params_type& p) noexcept {
-    QUADNAV_TRY(p.validate());
-    p_ = p;
-    return status::success();
-  }
-  const params_type& params() const noexcept { return p_; }
+  using base::base;  // (), (params): invalid parameters make every apply() fail
 
   /// Enhances `in` into `out` (same size; in place allowed). No allocation.
   status apply(const_gray8_view in, gray8_view out) noexcept {
-    QUADNAV_TRY(p_.validate());
     agc_report r;
-    QUADNAV_TRY(this->measure(in, out, p_.row_step, p_.contrast_threshold, r));
+    QUADNAV_TRY(this->begin(in, out, r));
     r.brightness = r.mean < p_.gate_mean ? brightness_class::dim : brightness_class::normal;
     if (r.brightness != brightness_class::dim) return this->pass(in, out, r);
     return this->enhance(in, out, p_.alpha, 0.0, false, r);
   }
-
- private:
-  params_type p_{};
 };
 
 // ---- IAGCWD (Cao et al. 2018) ------------------------------------------------------------------
@@ -343,40 +367,30 @@ struct iagcwd_params {
     if (!detail::finite_in(dim_threshold, 0.0, 1.0) ||
         !detail::finite_in(bright_threshold, 0.0, 4.0))
       return status(errc::invalid_argument, "IAGCWD brightness thresholds out of range");
-    if (!detail::finite_in(alpha_dimmed, 1e-6, 16.0) ||
-        !detail::finite_in(alpha_bright, 1e-6, 16.0))
-      return status(errc::invalid_argument, "the weighting exponent must be in (0, 16]");
-    if (!detail::finite_in(tau_dimmed, 0.0, 1.0))
-      return status(errc::invalid_argument, "tau must be in [0, 1]");
-    if (!detail::finite_in(contrast_threshold, 0.0, 1.0))
-      return status(errc::invalid_argument, "contrast_threshold must be in [0, 1]");
-    if (row_step < 1 || row_step > 64)
-      return status(errc::invalid_argument, "row_step must be in [1, 64]");
-    return status::success();
+    QUADNAV_TRY(detail::check_alpha(alpha_dimmed));
+    QUADNAV_TRY(detail::check_alpha(alpha_bright));
+    QUADNAV_TRY(detail::check_tau(tau_dimmed));
+    QUADNAV_TRY(detail::check_contrast_threshold(contrast_threshold));
+    return detail::check_row_step(row_step);
   }
 };
 
 /// IAGCWD: truncated AGCWD for dimmed images, AGCWD of the negative for bright ones.
 template <class Backend = simd::best_backend>
-class basic_iagcwd : public detail::agc_engine<Backend> {
+class basic_iagcwd : public detail::agc_policy<iagcwd_params, Backend> {
+  using base = detail::agc_policy<iagcwd_params, Backend>;
+  using base::p_;
+
  public:
-  using params_type = iagcwd_params;
+  using typename base::params_type;
   static constexpr const char* name = "iagcwd";
 
-  basic_iagcwd() noexcept = default;
-  explicit basic_iagcwd(const params_type& p) noexcept : p_(p) {}
-  status set_params(const params_type& p) noexcept {
-    QUADNAV_TRY(p.validate());
-    p_ = p;
-    return status::success();
-  }
-  const params_type& params() const noexcept { return p_; }
+  using base::base;  // (), (params): invalid parameters make every apply() fail
 
   /// Enhances `in` into `out` (same size; in place allowed). No allocation.
   status apply(const_gray8_view in, gray8_view out) noexcept {
-    QUADNAV_TRY(p_.validate());
     agc_report r;
-    QUADNAV_TRY(this->measure(in, out, p_.row_step, p_.contrast_threshold, r));
+    QUADNAV_TRY(this->begin(in, out, r));
     const double t = (r.mean - p_.mean_ref) / p_.mean_ref;
     if (t < -p_.dim_threshold) {
       r.brightness = brightness_class::dim;
@@ -389,9 +403,6 @@ class basic_iagcwd : public detail::agc_engine<Backend> {
     r.brightness = brightness_class::normal;
     return this->pass(in, out, r);
   }
-
- private:
-  params_type p_{};
 };
 
 /// The policies with the best compiled backend: the names the feature module uses.
