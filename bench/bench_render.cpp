@@ -13,6 +13,8 @@
 // ratio = candidate / baseline (below 1 = the candidate is faster).
 #include <benchmark/benchmark.h>
 
+#include "bench_support.hpp"
+
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -32,31 +34,6 @@
 namespace {
 
 using quadnav::render::scene;
-
-double thread_cpu_seconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
-
-template <class Cand, class Base>
-void paired(benchmark::State& st, Cand cand, Base base) {
-  double tc = 0.0, tb = 0.0;
-  for (auto _ : st) {
-    const double t0 = thread_cpu_seconds();
-    cand();
-    benchmark::ClobberMemory();
-    const double t1 = thread_cpu_seconds();
-    base();
-    benchmark::ClobberMemory();
-    const double t2 = thread_cpu_seconds();
-    tc += t1 - t0;
-    tb += t2 - t1;
-  }
-  st.counters["ratio"] = tb > 0.0 ? tc / tb : 0.0;
-  st.counters["cand_ms"] = 1e3 * tc / static_cast<double>(st.iterations());
-  st.counters["base_ms"] = 1e3 * tb / static_cast<double>(st.iterations());
-}
 
 struct fixture {
   scene sc;
@@ -226,7 +203,7 @@ void ratio_render_vs_naive(benchmark::State& st) {
   quadnav::gray8_image img(rig.cam0.width, rig.cam0.height);
   cv::Mat base(rig.cam0.height, rig.cam0.width, CV_8UC1);
   const Eigen::Isometry3d T = body_pose(9.3) * rig.cam0.body_T_cam;
-  paired(
+  quadnav_bench::paired(
       st, [&] { static_cast<void>(r->render(quadnav::span<const Eigen::Isometry3d>(&T, 1), img.view())); },
       [&] { naive_render(shared().sc, rig.cam0.model, T, base); });
 }
@@ -240,7 +217,7 @@ void ratio_render_vs_cv_warp(benchmark::State& st) {
   quadnav::gray8_image img(rig.cam0.width, rig.cam0.height);
   cv::Mat base(rig.cam0.height, rig.cam0.width, CV_8UC1);
   const Eigen::Isometry3d T = body_pose(9.3) * rig.cam0.body_T_cam;
-  paired(
+  quadnav_bench::paired(
       st, [&] { static_cast<void>(r->render(quadnav::span<const Eigen::Isometry3d>(&T, 1), img.view())); },
       [&] { cv_warp_render(shared(), rig.cam0.model, T, base); });
 }
