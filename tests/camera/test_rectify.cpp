@@ -249,4 +249,35 @@ TEST_SUITE("camera/rectify") {
     CHECK(rectify_point(*r, s.cam0, 0, Eigen::Vector2d(100, 100), q).ok());
     CHECK(allocs.count() == 0);
   }
+  TEST_CASE("refined_row_offset measures a known sub-pixel row shift and refuses what it cannot") {
+    // A smooth texture and a copy sampled 0.4 px lower: right(x, y) = f(x, y + 0.4), so a left
+    // point at row y matches the right image at row y - 0.4 and the offset is +0.4 px.
+    const int w = 96, h = 64;
+    auto f = [](double x, double y) {
+      return 128.0 + 60.0 * std::sin(0.31 * x + 0.2 * y) + 50.0 * std::cos(0.27 * y - 0.1 * x);
+    };
+    gray8_image L(w, h), R(w, h);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        L(x, y) = static_cast<std::uint8_t>(std::lround(f(x, y)));
+        R(x, y) = static_cast<std::uint8_t>(std::lround(f(x, y + 0.4)));
+      }
+    for (const int x : {20, 40, 60})
+      for (const int y : {20, 30, 40}) {
+        CAPTURE(x);
+        CAPTURE(y);
+        const auto off = camera::refined_row_offset(L.view(), R.view(), x, y, x, y);
+        REQUIRE(off.has_value());
+        CHECK(*off == doctest::Approx(0.4).epsilon(0.25));
+      }
+    CHECK(camera::refined_row_offset(L.view(), R.view(), 2, 30, 40, 30).error() == errc::bad_size);
+    CHECK(camera::refined_row_offset(L.view(), R.view(), 40, 30, 40, h - 3).error() == errc::bad_size);
+    CHECK(camera::refined_row_offset(L.view(), R.view(), std::nan(""), 30, 40, 30).error() ==
+          errc::not_finite);
+    gray8_image flat(w, h);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) flat(x, y) = 100;
+    CHECK(camera::refined_row_offset(flat.view(), flat.view(), 40, 30, 40, 30).error() ==
+          errc::not_converged);
+  }
 }

@@ -32,45 +32,6 @@ struct row_stats {
   std::size_t matches = 0;
 };
 
-// Sub-pixel row offset of a match: the 9x9 patch around the (rounded) left point is compared by
-// SSD with right patches at integer shifts within +-2 px of the (rounded) right point; a
-// parabola through the best score and its vertical neighbours gives the sub-pixel row.
-// ORB's level-0 keypoints sit on integer pixels, so the raw keypoint rows alone could not show
-// an offset below 1 px. Returns false near borders or when the minimum is on the window's edge.
-bool refined_row_offset(const cv::Mat& L, const cv::Mat& R, cv::Point2f a, cv::Point2f b,
-                        double& dy) {
-  const int h = 4, s = 2;
-  const int ax = static_cast<int>(std::lround(a.x)), ay = static_cast<int>(std::lround(a.y));
-  const int bx = static_cast<int>(std::lround(b.x)), by = static_cast<int>(std::lround(b.y));
-  if (ax < h || ay < h || ax + h >= L.cols || ay + h >= L.rows) return false;
-  if (bx < h + s || by < h + s + 1 || bx + h + s >= R.cols || by + h + s + 1 >= R.rows) return false;
-  double ssd[2 * s + 3][2 * s + 1];
-  for (int oy = -s - 1; oy <= s + 1; ++oy) {
-    for (int ox = -s; ox <= s; ++ox) {
-      double acc = 0.0;
-      for (int y = -h; y <= h; ++y)
-        for (int x = -h; x <= h; ++x) {
-          const double d = static_cast<double>(L.at<std::uint8_t>(ay + y, ax + x)) -
-                           static_cast<double>(R.at<std::uint8_t>(by + oy + y, bx + ox + x));
-          acc += d * d;
-        }
-      ssd[oy + s + 1][ox + s] = acc;
-    }
-  }
-  int best_y = 0, best_x = 0;
-  for (int oy = -s; oy <= s; ++oy)
-    for (int ox = -s; ox <= s; ++ox)
-      if (ssd[oy + s + 1][ox + s] < ssd[best_y + s + 1][best_x + s]) best_y = oy, best_x = ox;
-  if (std::abs(best_y) == s || std::abs(best_x) == s) return false;
-  const double m = ssd[best_y + s][best_x + s], c = ssd[best_y + s + 1][best_x + s],
-               p = ssd[best_y + s + 2][best_x + s];
-  const double den = m - 2 * c + p;
-  if (!(den > 0)) return false;
-  const double sub = best_y + 0.5 * (m - p) / den;
-  dy = static_cast<double>(ay) - (static_cast<double>(by) + sub);
-  return true;
-}
-
 // ORB + brute-force Hamming with cross check; matches with distance <= 40 and |dy| < 30 px
 // (a loose gate against gross mismatches) are refined to sub-pixel rows.
 row_stats match_rows(const std::vector<std::pair<cv::Mat, cv::Mat>>& pairs, bool rectified) {
@@ -91,8 +52,12 @@ row_stats match_rows(const std::vector<std::pair<cv::Mat, cv::Mat>>& pairs, bool
       const double disp = static_cast<double>(a.x - b.x);
       if (x.distance > 40.0f || std::abs(static_cast<double>(a.y - b.y)) > 30.0) continue;
       if (rectified && (disp < -1.0 || disp > 150.0)) continue;
-      double d = 0.0;
-      if (refined_row_offset(l, r, a, b, d)) dy.push_back(std::abs(d));
+      if (const auto off = quadnav::camera::refined_row_offset(
+              quadnav::const_gray8_view(l.data, l.cols, l.rows, static_cast<std::ptrdiff_t>(l.step)),
+              quadnav::const_gray8_view(r.data, r.cols, r.rows, static_cast<std::ptrdiff_t>(r.step)),
+              static_cast<double>(a.x), static_cast<double>(a.y), static_cast<double>(b.x),
+              static_cast<double>(b.y)))
+        dy.push_back(std::abs(*off));
     }
   }
   row_stats st;

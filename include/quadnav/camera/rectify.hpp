@@ -26,6 +26,7 @@
 #include "quadnav/camera/camera.hpp"
 #include "quadnav/core/status.hpp"
 #include "quadnav/image/remap.hpp"
+#include "quadnav/image/view.hpp"
 
 namespace quadnav::camera {
 
@@ -275,6 +276,48 @@ inline expected<image::remap_table> make_rectify_table(const stereo_rectificatio
         y = uv.y();
         return true;
       });
+}
+
+/// How far a stereo match is from a common row, for checking a rectification: the 9x9 patch
+/// around the (rounded) left point is compared by SSD with right patches at integer shifts
+/// within +-2 px of the (rounded) right point, and a parabola through the best score and its
+/// vertical neighbours gives the sub-pixel row. (ORB's level-0 keypoints sit on integer pixels,
+/// so their rows alone cannot show an offset below 1 px.) Returns left row minus right row in
+/// pixels; `bad_size` when a patch or the search window leaves an image, `not_converged` when the
+/// minimum lies on the window's edge or the parabola is flat. No allocation.
+inline expected<double> refined_row_offset(const_gray8_view left, const_gray8_view right, double lx,
+                                           double ly, double rx, double ry) noexcept {
+  constexpr int h = 4, s = 2;
+  if (!std::isfinite(lx) || !std::isfinite(ly) || !std::isfinite(rx) || !std::isfinite(ry))
+    return status(errc::not_finite, "refined_row_offset: a point is not finite");
+  const auto round = [](double v) { return static_cast<int>(std::lround(v)); };
+  const int ax = round(lx), ay = round(ly), bx = round(rx), by = round(ry);
+  if (ax < h || ay < h || ax + h >= left.width() || ay + h >= left.height() || bx < h + s ||
+      by < h + s + 1 || bx + h + s >= right.width() || by + h + s + 1 >= right.height())
+    return status(errc::bad_size, "refined_row_offset: the patch leaves the image");
+  double ssd[2 * s + 3][2 * s + 1];
+  for (int oy = -s - 1; oy <= s + 1; ++oy)
+    for (int ox = -s; ox <= s; ++ox) {
+      double acc = 0.0;
+      for (int y = -h; y <= h; ++y)
+        for (int x = -h; x <= h; ++x) {
+          const double d = static_cast<double>(left(ax + x, ay + y)) -
+                           static_cast<double>(right(bx + ox + x, by + oy + y));
+          acc += d * d;
+        }
+      ssd[oy + s + 1][ox + s] = acc;
+    }
+  int best_y = 0, best_x = 0;
+  for (int oy = -s; oy <= s; ++oy)
+    for (int ox = -s; ox <= s; ++ox)
+      if (ssd[oy + s + 1][ox + s] < ssd[best_y + s + 1][best_x + s]) best_y = oy, best_x = ox;
+  if (std::abs(best_y) == s || std::abs(best_x) == s)
+    return status(errc::not_converged, "refined_row_offset: the minimum is on the window's edge");
+  const double m = ssd[best_y + s][best_x + s], c = ssd[best_y + s + 1][best_x + s],
+               p = ssd[best_y + s + 2][best_x + s];
+  const double den = m - 2 * c + p;
+  if (!(den > 0)) return status(errc::not_converged, "refined_row_offset: a flat minimum");
+  return static_cast<double>(ay) - (static_cast<double>(by) + best_y + 0.5 * (m - p) / den);
 }
 
 }  // namespace quadnav::camera
