@@ -8,6 +8,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "quadnav/features/backend.hpp"
 #include "quadnav/features/detail/maxima.hpp"
 #include "quadnav/features/fast.hpp"
 #include "quadnav/simd/backend.hpp"
@@ -84,7 +85,13 @@ TEST_SUITE("features.fast") {
   }
 
   TEST_CASE_TEMPLATE_DEFINE("FAST-9 backends equal scalar on awkward sizes", B, fast_backends) {
-    for (const auto& s : quadnav_test::awkward_sizes()) {
+    // The shared awkward sizes plus rows of 64-lane boundaries: 63, 64, 65, 127, 128, 129, 194
+    // scored pixels (width - 6).
+    std::vector<quadnav_test::size2> sizes = quadnav_test::awkward_sizes();
+    for (const quadnav_test::size2 s : {quadnav_test::size2{69, 8}, {70, 8}, {71, 9}, {133, 8}, {134, 7},
+                                        {135, 10}, {200, 9}})
+      sizes.push_back(s);
+    for (const auto& s : sizes) {
       if (s.w < 7 || s.h < 7) continue;
       for (int threshold : {1, 7, 20, 60}) {
         quadnav_test::guarded_image img(s.w, s.h);
@@ -99,11 +106,12 @@ TEST_SUITE("features.fast") {
     }
   }
 
-  TEST_CASE_TEMPLATE_APPLY(fast_backends, simd::all_backends);
+  TEST_CASE_TEMPLATE_APPLY(fast_backends, features::all_backends);
 
   TEST_CASE_TEMPLATE_DEFINE("3x3 maxima scan: backends find exactly the brute-force maxima", B, maxima_backends) {
     const quadnav_test::size2 sizes[] = {{9, 9},   {17, 12}, {33, 10}, {40, 9},   {65, 11},
-                                         {70, 12}, {129, 9}, {200, 14}, {329, 31}};
+                                         {66, 9},  {67, 10}, {70, 12}, {129, 9}, {131, 9},
+                                         {200, 14}, {329, 31}};
     for (const auto& s : sizes) {
       quadnav_test::guarded_image img(s.w, s.h), sc(s.w, s.h);
       fill_blocky(img, static_cast<std::uint32_t>(s.w * 3 + s.h));
@@ -132,7 +140,7 @@ TEST_SUITE("features.fast") {
       }
     }
   }
-  TEST_CASE_TEMPLATE_APPLY(maxima_backends, simd::all_backends);
+  TEST_CASE_TEMPLATE_APPLY(maxima_backends, features::all_backends);
 
   TEST_CASE("corners and scores equal cv::FAST (TYPE_9_16)") {
     for (int threshold : {7, 20}) {

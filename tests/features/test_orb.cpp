@@ -183,8 +183,11 @@ TEST_SUITE("features.orb") {
   }
 
   TEST_CASE_TEMPLATE_DEFINE("the whole extractor: every backend gives the scalar output", B, orb_backends) {
-    // Pyramid, FAST, 3x3 maxima, blur, moments and rBRIEF all run on backend B here.
-    using ext = features::orb_extractor<image::no_enhancement, image::bilinear_kernel<B>, features::simd_fast<B>>;
+    // FAST and the 3x3 maxima run on backend B here; the pyramid, blur, moments and rBRIEF on
+    // B as well, or on AVX2 for B = AVX-512 (features::kernel_backend_t).
+    using ext = features::orb_extractor<image::no_enhancement,
+                                        image::bilinear_kernel<features::kernel_backend_t<B>>,
+                                        features::simd_fast<B>>;
     using ref_ext = features::orb_extractor<image::no_enhancement, image::bilinear_kernel<simd::scalar_t>,
                                             features::simd_fast<simd::scalar_t>>;
     for (int i = 0; i < 2; ++i) {
@@ -206,7 +209,7 @@ TEST_SUITE("features.orb") {
       CHECK(std::memcmp(d1.data(), d2.data(), *n1 * sizeof(orb_descriptor)) == 0);
     }
   }
-  TEST_CASE_TEMPLATE_APPLY(orb_backends, simd::all_backends);
+  TEST_CASE_TEMPLATE_APPLY(orb_backends, features::all_backends);
 
   TEST_CASE("descriptors from the windowed blur equal rBRIEF on the fully blurred level") {
     // The extractor blurs only the 37x37 windows that rBRIEF reads; the reference blurs every

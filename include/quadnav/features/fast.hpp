@@ -17,7 +17,9 @@
 #include <opencv2/features2d.hpp>
 
 #include "quadnav/core/status.hpp"
+#include "quadnav/features/backend.hpp"
 #include "quadnav/features/detail/fast_avx2.hpp"
+#include "quadnav/features/detail/fast_avx512.hpp"
 #include "quadnav/features/detail/fast_neon.hpp"
 #include "quadnav/features/detail/fast_scalar.hpp"
 #include "quadnav/features/detail/fast_sse.hpp"
@@ -29,10 +31,15 @@ namespace quadnav::features {
 /// Scores of the `n` pixels starting at `center` (one row): `out[i]` is the FAST-9 score when it
 /// is >= `threshold` (1..254), else 0. Reads 3 rows above and below and 3 pixels either side of
 /// [center, center + n), nothing else. Never allocates.
-template <class Backend = simd::best_backend>
+template <class Backend = features::best_backend>
 inline void fast9_score_row(const std::uint8_t* center, std::ptrdiff_t stride, int n,
                             int threshold, std::uint8_t* out) noexcept {
   static_assert(simd::is_available_v<Backend>, "backend not compiled in");
+#if QUADNAV_HAS_AVX512 && QUADNAV_HAS_AVX2 && QUADNAV_HAS_SSE
+  if constexpr (std::is_same_v<Backend, simd::avx512_t>) {
+    return detail::fast9_row_avx512(center, stride, n, threshold, out);
+  }
+#endif
 #if QUADNAV_HAS_AVX2 && QUADNAV_HAS_SSE
   if constexpr (std::is_same_v<Backend, simd::avx2_t>) {
     return detail::fast9_row_avx2(center, stride, n, threshold, out);
@@ -53,7 +60,7 @@ inline void fast9_score_row(const std::uint8_t* center, std::ptrdiff_t stride, i
 
 /// Scores of every pixel of `image` with a full circle ([3, w-3) x [3, h-3)); the 3-pixel frame
 /// of `scores` is set to 0. `scores` has the size of `image`; threshold in [1, 254].
-template <class Backend = simd::best_backend>
+template <class Backend = features::best_backend>
 inline status fast9_score_map(const_gray8_view image, int threshold, gray8_view scores) noexcept {
   QUADNAV_TRY(image.validate(7, 7));
   QUADNAV_TRY(const_gray8_view(scores).validate());
@@ -83,9 +90,10 @@ inline status fast9_score_map(const_gray8_view image, int threshold, gray8_view 
 /// `status score(const_gray8_view level, int x0, int y0, int x1, int y1, int threshold,
 /// gray8_view scores)`, which writes the score (or 0) of every pixel of [x0, x1) x [y0, y1) into
 /// the same pixels of `scores`; the level has at least 3 pixels around that rectangle.
-template <class Backend = simd::best_backend>
+template <class Backend = features::best_backend>
 struct simd_fast {
   static constexpr const char* name = "simd_fast";
+  using backend = Backend;  ///< also the backend of the extractor's 3x3-maxima scan
   status score(const_gray8_view level, int x0, int y0, int x1, int y1, int threshold,
                gray8_view scores) noexcept {
     for (int y = y0; y < y1; ++y)

@@ -37,6 +37,7 @@
 
 #include "quadnav/core/span.hpp"
 #include "quadnav/core/status.hpp"
+#include "quadnav/features/backend.hpp"
 #include "quadnav/features/detail/maxima.hpp"
 #include "quadnav/features/detail/orientation.hpp"
 #include "quadnav/features/detail/quadtree.hpp"
@@ -98,6 +99,18 @@ struct orb_stage_times {
 };
 
 namespace detail {
+template <class D, class Fallback, class = void>
+struct detector_backend {
+  using type = Fallback;
+};
+template <class D, class Fallback>
+struct detector_backend<D, Fallback, std::void_t<typename D::backend>> {
+  using type = typename D::backend;
+};
+/// `D::backend` when the detector policy names one, else `Fallback`.
+template <class D, class Fallback>
+using detector_backend_t = typename detector_backend<D, Fallback>::type;
+
 inline constexpr int orb_edge = 19;      ///< ORB-SLAM's EDGE_THRESHOLD
 inline constexpr int orb_patch = 31;     ///< PATCH_SIZE
 inline constexpr int orb_half_patch = 15;
@@ -112,14 +125,18 @@ inline constexpr int rbrief_radius = 18; ///< |rounded rotated pattern coordinat
 /// of that size never allocates afterwards (with the allocation-free policies: `opencv_fast`
 /// allocates inside OpenCV). Not thread-safe; use one extractor per thread (stereo.hpp).
 template <class Enhancement = image::no_enhancement,
-          class PyramidKernel = image::bilinear_kernel<simd::best_backend>,
-          class Detector = simd_fast<simd::best_backend>>
+          class PyramidKernel = image::bilinear_kernel<kernel_backend_t<features::best_backend>>,
+          class Detector = simd_fast<features::best_backend>>
 class orb_extractor {
   static_assert(image::is_enhancement_policy_v<Enhancement>, "Enhancement is not a policy");
 
  public:
   using enhancement_type = Enhancement;
+  /// The backend of the blur, patch moments and rBRIEF (the pyramid kernel's).
   using backend = typename PyramidKernel::backend;
+  /// The backend of the 3x3-maxima scan: the detector's (`simd_fast<avx512_t>` scans with
+  /// AVX-512), or `backend` for detectors without one.
+  using scan_backend = detail::detector_backend_t<Detector, backend>;
 
   explicit orb_extractor(const orb_params& p = {}, Enhancement e = {})
       : params_(p), enhance_(e), weights_(make_umax(umax_)) {}
@@ -355,7 +372,7 @@ class orb_extractor {
     auto scan = [&](const std::uint8_t* up, const std::uint8_t* row, const std::uint8_t* dn, int y) {
       std::uint8_t* strong_row =
           cell_strong_.data() + std::min((y - y0) / hcell, nrows - 1) * ncols;
-      detail::scan_maxima_row<backend>(up, row, dn, x0, x1, [&](int x) {
+      detail::scan_maxima_row<scan_backend>(up, row, dn, x0, x1, [&](int x) {
         if (n >= cap) return;
         const int sv = row[x];
         detail::candidate& c = candidates_[n++];

@@ -24,8 +24,8 @@ struct stereo_orb_outputs {
 
 /// Two extractors with the same policies and parameters; see orb_extractor for the policies.
 template <class Enhancement = image::no_enhancement,
-          class PyramidKernel = image::bilinear_kernel<simd::best_backend>,
-          class Detector = simd_fast<simd::best_backend>>
+          class PyramidKernel = image::bilinear_kernel<kernel_backend_t<features::best_backend>>,
+          class Detector = simd_fast<features::best_backend>>
 class stereo_orb_extractor {
  public:
   using extractor_type = orb_extractor<Enhancement, PyramidKernel, Detector>;

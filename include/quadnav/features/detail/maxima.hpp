@@ -1,7 +1,8 @@
 /// @file
 /// Strict 3x3 local maxima of a FAST score map row (non-maximum suppression, as `cv::FAST` does
 /// it): pixel x of `row` is a maximum when its score is non-zero and larger than each of its 8
-/// neighbours. Scalar, SSE4.1, AVX2 and NEON scans find exactly the same pixels, in increasing x.
+/// neighbours. Scalar, SSE4.1, AVX2, AVX-512 and NEON scans find exactly the same pixels, in
+/// increasing x.
 #pragma once
 
 #include <cstdint>
@@ -11,7 +12,7 @@
 
 #include "quadnav/simd/backend.hpp"
 
-#if QUADNAV_HAS_SSE || QUADNAV_HAS_AVX2
+#if QUADNAV_HAS_SSE || QUADNAV_HAS_AVX2 || QUADNAV_HAS_AVX512
 #include <immintrin.h>
 #endif
 #if QUADNAV_HAS_NEON
@@ -35,6 +36,31 @@ template <class Backend, class Emit>
 inline void scan_maxima_row(const std::uint8_t* up, const std::uint8_t* row,
                             const std::uint8_t* dn, int x0, int x1, Emit&& emit) noexcept {
   int x = x0;
+#if QUADNAV_HAS_AVX512 && QUADNAV_HAS_AVX2
+  if constexpr (std::is_same_v<Backend, simd::avx512_t>) {
+    // 64 pixels per step; the comparison mask is the bit set directly.
+    auto bits_at = [&](int b) -> std::uint64_t {
+      auto ld = [b](const std::uint8_t* q) { return _mm512_loadu_si512(static_cast<const void*>(q + b)); };
+      const __m512i sv = ld(row);
+      __m512i m = _mm512_max_epu8(ld(row - 1), ld(row + 1));
+      m = _mm512_max_epu8(m, _mm512_max_epu8(ld(up - 1), ld(up)));
+      m = _mm512_max_epu8(m, _mm512_max_epu8(ld(up + 1), ld(dn - 1)));
+      m = _mm512_max_epu8(m, _mm512_max_epu8(ld(dn), ld(dn + 1)));
+      return static_cast<std::uint64_t>(_mm512_cmpgt_epu8_mask(sv, m));  // sv > m implies sv != 0
+    };
+    auto drain = [&](int base, std::uint64_t bits) {
+      while (bits != 0) {
+        emit(base + __builtin_ctzll(bits));
+        bits &= bits - 1;
+      }
+    };
+    if (x1 - x0 < 64) return scan_maxima_row<simd::avx2_t>(up, row, dn, x0, x1, emit);
+    for (; x + 64 <= x1; x += 64) drain(x, bits_at(x));
+    // The last vector ends at x1; its first 64 - (x1 - x) pixels were already scanned.
+    if (x < x1) drain(x, bits_at(x1 - 64) >> (64 - (x1 - x)));
+    return;
+  }
+#endif
 #if QUADNAV_HAS_AVX2
   if constexpr (std::is_same_v<Backend, simd::avx2_t>) {
     auto bits_at = [&](int b) -> std::uint32_t {
