@@ -31,13 +31,16 @@
 /// Visual update: the camera pose map_T_cam becomes world_T_cam = world_T_map map_T_cam; the
 /// residual is r = [p_meas - (p + R p_ic), Log((R R_ic)^T R_meas)] with H non-zero only in the
 /// dp and dtheta columns (structured too). R (measurement noise) is configurable, or adaptive
-/// (a Sage-Husa style innovation-based estimate, Mehra 1972). Every update is gated at a
-/// chi-square(6) quantile.
+/// (a Sage-Husa style innovation-based estimate, Mehra 1972), or given per pose as its 6x6
+/// covariance in the map frame (`push_pose(t, q, p, covariance)`, order [position, local
+/// rotation]). Every update is gated at a chi-square(6) quantile of its own S.
 ///
 /// Time: a bounded history (fixed capacity `History` events, no heap) of IMU samples and poses
 /// with the filter state after each; a pose older than the newest event is inserted at its own
 /// timestamp, the state is restored from just before it, and everything after it is replayed,
-/// so a late pose gives exactly the result of the same pose delivered in order.
+/// so a late pose gives exactly the result of the same pose delivered in order. `state_at(t)`
+/// reads the history: the estimate at a past time t given every event up to t (after a late
+/// pose's replay, every pose exposed by t), i.e. the output at equal latency with the VO.
 ///
 /// Errors: every input is validated (NaN, time going back, duplicated samples, gaps over
 /// `max_imu_gap`, poses older than the history) and rejected with a status that leaves the
@@ -373,6 +376,46 @@ class eskf {
   /// No allocation.
   status push_pose(std::int64_t t_ns, const quat& map_q_cam, const vec3& map_p_cam,
                    pose_outcome* outcome = nullptr) noexcept {
+    return push_pose_impl(t_ns, map_q_cam, map_p_cam, nullptr, outcome);
+  }
+
+  /// The same with the pose's own 6x6 measurement covariance, used as R for this update (and
+  /// its gate) instead of `pose_position_sigma` / `pose_rotation_sigma` (or the adaptive
+  /// estimate). Order and frames, those of the filter's measurement model:
+  ///   rows/cols 0-2: the camera POSITION map_p_cam in the VO's map frame [m^2];
+  ///   rows/cols 3-5: the camera ROTATION error as a local (camera-frame) angle, i.e.
+  ///                  map_R_cam_measured = map_R_cam_true Exp(n), n ~ N(0, C_rr) [rad^2];
+  ///   the off-diagonal blocks are their cross-covariance.
+  /// The position rows are rotated into the world frame by the anchor's rotation when the
+  /// update runs (R = B C B^T, B = diag(world_R_map, I)); the rotation rows need nothing.
+  /// With C = diag(sp^2, sp^2, sp^2, sr^2, sr^2, sr^2) this is the old overload (to rounding).
+  /// Fails, leaving the filter unchanged, like the old overload, and with `not_finite` (C has
+  /// a NaN or inf), `invalid_argument` (C not symmetric to 1e-6 of its largest entry) or
+  /// `not_positive_definite` (C is not). The covariance is stored with the event, so a late
+  /// pose and its replay use it too. No allocation.
+  status push_pose(std::int64_t t_ns, const quat& map_q_cam, const vec3& map_p_cam,
+                   const mat6& covariance, pose_outcome* outcome = nullptr) noexcept {
+    if (!covariance.allFinite())
+      return status(errc::not_finite, "eskf::push_pose: covariance not finite");
+    const S scale = covariance.cwiseAbs().maxCoeff();
+    if (!((covariance - covariance.transpose()).cwiseAbs().maxCoeff() <= S(1e-6) * scale))
+      return status(errc::invalid_argument, "eskf::push_pose: covariance not symmetric");
+    const mat6 C = S(0.5) * (covariance + covariance.transpose());
+    Eigen::LDLT<mat6> ldlt(C);
+    if (!(scale > S(0)) || !filter::detail::ldlt_positive_definite<S, 6>(ldlt))
+      return status(errc::not_positive_definite, "eskf::push_pose: covariance not positive definite");
+    return push_pose_impl(t_ns, map_q_cam, map_p_cam, &C, outcome);
+  }
+
+  /// Convenience: the covariance overload with the camera pose as a `rigid`.
+  status push_pose(std::int64_t t_ns, const rigid<S>& map_T_cam, const mat6& covariance,
+                   pose_outcome* outcome = nullptr) noexcept {
+    return push_pose(t_ns, map_T_cam.q, map_T_cam.p, covariance, outcome);
+  }
+
+ private:
+  status push_pose_impl(std::int64_t t_ns, const quat& map_q_cam, const vec3& map_p_cam,
+                        const mat6* cov, pose_outcome* outcome) noexcept {
     if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
     if (!map_q_cam.coeffs().allFinite() || !map_p_cam.allFinite())
       return status(errc::not_finite, "eskf::push_pose: pose not finite");
@@ -389,7 +432,7 @@ class eskf {
     if (pos == count_) {
       // The newest event: built straight in the spare slot, nothing to replay.
       event& e = at(count_);
-      set_pose_event(e, t_ns, map_q_cam, map_p_cam);
+      set_pose_event(e, t_ns, map_q_cam, map_p_cam, cov);
       const status st = advance(at(pos - 1).post, e.post, e);
       if (st != errc::ok && st != errc::rejected_by_gate) return st;  // nothing stored
       const pose_outcome oc = e.outcome;
@@ -401,7 +444,7 @@ class eskf {
     // own time and replay the newer events in place.
     for (std::size_t i = count_; i > pos; --i) at(i) = at(i - 1);
     event& e = at(pos);
-    set_pose_event(e, t_ns, map_q_cam, map_p_cam);
+    set_pose_event(e, t_ns, map_q_cam, map_p_cam, cov);
     const status st = advance(at(pos - 1).post, e.post, e);
     if (st != errc::ok && st != errc::rejected_by_gate) {
       for (std::size_t i = pos; i < count_; ++i) at(i) = at(i + 1);
@@ -423,10 +466,57 @@ class eskf {
     return st;
   }
 
+ public:
   /// Convenience: the same with the camera pose as a `rigid`.
   status push_pose(std::int64_t t_ns, const rigid<S>& map_T_cam, pose_outcome* outcome = nullptr) noexcept {
     return push_pose(t_ns, map_T_cam.q, map_T_cam.p, outcome);
   }
+
+  /// The filter's estimate at a past time `t_ns` still in the history: the state after every
+  /// event (IMU sample or pose) with time <= t_ns, propagated to t_ns on the held input, exactly
+  /// as the filter itself would have been at t_ns (an IMU sample at t_ns gives its own state).
+  /// After a late pose's replay this includes every pose with exposure time <= t_ns delivered so
+  /// far: the estimate at equal latency ("smoothed to t_ns by what has arrived"), while
+  /// `current()` is the causal one. Read-only, no allocation (one state copy on the stack).
+  /// Fails, leaving `out` unchanged, with `not_initialized`, `too_old` (before the oldest event),
+  /// `time_gap` (after the newest event: no IMU there yet) or `not_finite`.
+  status state_at(std::int64_t t_ns, filter_state& out) const noexcept {
+    if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
+    if (t_ns < at(0).t_ns) return status(errc::too_old, "eskf::state_at: older than the history");
+    if (t_ns > last().t_ns) return status(errc::time_gap, "eskf::state_at: after the newest event");
+    // The last event with time <= t_ns (binary search over the logical indices).
+    std::size_t lo = 0, hi = count_;  // invariant: at(lo).t_ns <= t_ns, answer in [lo, hi)
+    while (hi - lo > 1) {
+      const std::size_t mid = lo + (hi - lo) / 2;
+      if (at(mid).t_ns <= t_ns)
+        lo = mid;
+      else
+        hi = mid;
+    }
+    const filter_state& base = at(lo).post;
+    if (base.t_ns == t_ns) {
+      out = base;
+      return status::success();
+    }
+    filter_state tmp;
+    const status st = predict(base, tmp, t_ns);
+    if (!st.ok()) return st;
+    out = tmp;
+    return status::success();
+  }
+
+  /// world_T_imu at a past time, see `state_at`.
+  status pose_at(std::int64_t t_ns, rigid<S>& world_T_imu) const noexcept {
+    filter_state tmp;
+    const status st = state_at(t_ns, tmp);
+    if (!st.ok()) return st;
+    world_T_imu.q = tmp.x.q;
+    world_T_imu.p = tmp.x.p;
+    return status::success();
+  }
+
+  /// Time of the oldest event in the history (the earliest time `state_at` answers) [ns].
+  std::int64_t history_begin_ns() const noexcept { return initialized_ ? at(0).t_ns : 0; }
 
   /// The error-state Jacobian F and the process noise Q of one propagation step from `s` over
   /// `dt` (for tests and the dense policy).
@@ -450,6 +540,8 @@ class eskf {
     std::int64_t t_ns = 0;
     vec3 gyro = vec3::Zero(), accel = vec3::Zero();
     rigid<S> pose{};
+    bool has_cov = false;          ///< the pose came with its own covariance (map frame)
+    mat6 pose_cov = mat6::Zero();  ///< see the covariance overload of push_pose
     filter_state post{};
   };
 
@@ -471,12 +563,15 @@ class eskf {
       ++count_;
   }
 
-  static void set_pose_event(event& e, std::int64_t t_ns, const quat& q, const vec3& p) noexcept {
+  static void set_pose_event(event& e, std::int64_t t_ns, const quat& q, const vec3& p,
+                             const mat6* cov) noexcept {
     e.kind = event_kind::pose;
     e.outcome = pose_outcome::accepted;
     e.t_ns = t_ns;
     e.pose.q = q.normalized();
     e.pose.p = p;
+    e.has_cov = cov != nullptr;
+    if (cov != nullptr) e.pose_cov = *cov;
   }
 
   status append_imu(const sample_t& s) noexcept {
@@ -501,19 +596,30 @@ class eskf {
   __attribute__((noinline))
 #endif
   status advance(const filter_state& in, filter_state& out, event& ev) const noexcept {
-    out = in;
-    const S dt = static_cast<S>(static_cast<double>(ev.t_ns - in.t_ns) * 1e-9);
-    if (dt > S(0)) propagate(out, dt);
-    out.t_ns = ev.t_ns;
-    if (!out.x.p.allFinite() || !out.x.v.allFinite() || !out.P.allFinite())
-      return status(errc::not_finite, "eskf: propagation not finite");
+    const status sp = predict(in, out, ev.t_ns);
+    if (!sp.ok()) return sp;
     if (ev.kind == event_kind::imu) {
       out.held_gyro = ev.gyro;
       out.held_accel = ev.accel;
       ++out.stats.imu_samples;
       return status::success();
     }
-    return update_pose(out, ev.pose, ev.outcome);
+    return update_pose(out, ev.pose, ev.has_cov ? &ev.pose_cov : nullptr, ev.outcome);
+  }
+
+  /// `out` = `in` propagated to `t_ns` (>= in.t_ns) on the held input. Out of line, shared by
+  /// `advance` and `state_at`, so both run the same machine code (bit-identical results).
+#if defined(__GNUC__)
+  __attribute__((noinline))
+#endif
+  status predict(const filter_state& in, filter_state& out, std::int64_t t_ns) const noexcept {
+    out = in;
+    const S dt = static_cast<S>(static_cast<double>(t_ns - in.t_ns) * 1e-9);
+    if (dt > S(0)) propagate(out, dt);
+    out.t_ns = t_ns;
+    if (!out.x.p.allFinite() || !out.x.v.allFinite() || !out.P.allFinite())
+      return status(errc::not_finite, "eskf: propagation not finite");
+    return status::success();
   }
 
   void add_noise(cov_t& P, S dt) const noexcept {
@@ -614,7 +720,8 @@ class eskf {
   }
 
   /// The visual update on `s` (already at the pose's time).
-  status update_pose(filter_state& s, const rigid<S>& map_T_cam, pose_outcome& outcome) const noexcept {
+  status update_pose(filter_state& s, const rigid<S>& map_T_cam, const mat6* map_cov,
+                     pose_outcome& outcome) const noexcept {
     const rigid<S>& ic = params_.imu_T_cam;
     rigid<S> world_T_imu;
     world_T_imu.q = s.x.q;
@@ -641,9 +748,20 @@ class eskf {
     const mat3 Hpt = -R * hat<S>(ic.p);  // d p_cam / d dtheta
     const mat3 Htt = Ric.transpose();    // d theta_cam / d dtheta
     mat6 Rm = mat6::Zero();
-    const S vp = params_.adaptive_noise ? s.adaptive_var_p : params_.pose_position_sigma * params_.pose_position_sigma;
-    const S vr = params_.adaptive_noise ? s.adaptive_var_r : params_.pose_rotation_sigma * params_.pose_rotation_sigma;
-    Rm.diagonal() << vp, vp, vp, vr, vr, vr;
+    S vp, vr;
+    if (map_cov != nullptr) {
+      // The pose's own covariance: position rows from the map into the world frame.
+      mat6 B = mat6::Identity();
+      B.template topLeftCorner<3, 3>() = s.world_T_map.q.toRotationMatrix();
+      Rm.noalias() = B * (*map_cov) * B.transpose();
+      Rm = S(0.5) * (Rm + Rm.transpose()).eval();
+      vp = Rm.template topLeftCorner<3, 3>().trace() / S(3);
+      vr = Rm.template bottomRightCorner<3, 3>().trace() / S(3);
+    } else {
+      vp = params_.adaptive_noise ? s.adaptive_var_p : params_.pose_position_sigma * params_.pose_position_sigma;
+      vr = params_.adaptive_noise ? s.adaptive_var_r : params_.pose_rotation_sigma * params_.pose_rotation_sigma;
+      Rm.diagonal() << vp, vp, vp, vr, vr, vr;
+    }
 
     // Transactional: nothing in `s` changes unless the pose is accepted, gated out (only the
     // bookkeeping below) or re-anchors.
