@@ -5,6 +5,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <cstdint>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -19,7 +20,22 @@ namespace qn_euroc {
 
 using quadnav::fusion::rigid;
 
+/// RMSE raw (in the VO's frame), ATE (after an SE(3) alignment to the ground truth) and jitter
+/// (RMS of the error's second difference over consecutive frames) of one estimate.
+struct figures {
+  double rmse = 0, ate = 0, jitter = 0;
+};
+
 struct scores {
+  // The three comparisons (session 3), each "estimate vs reference" at the visual frames:
+  //   causal:   the filter's real-time output at t_k vs the visual pose exposed at t_k (which
+  //             exists only t_k + latency later; the figures below, kept as they were);
+  //   equal:    the filter's estimate at t_k given every pose exposed by t_k (eskf::state_at,
+  //             read when the pose of t_k arrives) vs the same visual pose: equal information;
+  //   realtime: the causal output vs the last visual pose that has ARRIVED by t_k (what a
+  //             controller holds), at every frame time, dark ones included.
+  figures visual_exposure, fused_causal, fused_equal;  // valid frames
+  figures visual_realtime, fused_realtime;             // every frame time
   double rmse_visual = 0, rmse_fused = 0, jitter_visual = 0, jitter_fused = 0;
   double rmse_fused_all = 0;  // including the dropout stretches (fused only)
   // After an SE(3) (Umeyama) alignment of each estimate to the ground truth, as evo / rpg and
@@ -30,7 +46,41 @@ struct scores {
   double rmse_ratio() const { return rmse_fused / rmse_visual; }
   double jitter_ratio() const { return jitter_fused / jitter_visual; }
   double ate_ratio() const { return ate_fused / ate_visual; }
+  double equal_rmse_ratio() const { return fused_equal.rmse / visual_exposure.rmse; }
+  double equal_ate_ratio() const { return fused_equal.ate / visual_exposure.ate; }
+  double equal_jitter_ratio() const { return fused_equal.jitter / visual_exposure.jitter; }
+  double realtime_rmse_ratio() const { return fused_realtime.rmse / visual_realtime.rmse; }
+  double realtime_ate_ratio() const { return fused_realtime.ate / visual_realtime.ate; }
+  double realtime_jitter_ratio() const { return fused_realtime.jitter / visual_realtime.jitter; }
 };
+
+/// RMSE raw, ATE and jitter of estimates `est` against `truth` at times `t` (jitter over
+/// frames whose neighbours are at most 0.12 s apart in all: consecutive 20-Hz frames).
+inline figures figures_of(const std::vector<double>& t, const std::vector<Eigen::Vector3d>& est,
+                          const std::vector<Eigen::Vector3d>& truth) {
+  figures f;
+  if (est.size() < 3) return f;
+  double s2 = 0, j2 = 0;
+  std::size_t nj = 0;
+  for (std::size_t i = 0; i < est.size(); ++i) {
+    s2 += (est[i] - truth[i]).squaredNorm();
+    if (i >= 2 && t[i] - t[i - 2] < 0.12) {
+      j2 += ((est[i] - truth[i]) - 2 * (est[i - 1] - truth[i - 1]) + (est[i - 2] - truth[i - 2])).squaredNorm();
+      ++nj;
+    }
+  }
+  f.rmse = std::sqrt(s2 / static_cast<double>(est.size()));
+  f.jitter = nj > 0 ? std::sqrt(j2 / static_cast<double>(nj)) : std::nan("");
+  const auto a = quadnav::metrics::align(est, truth, {}, {}, quadnav::metrics::alignment_method::se3);
+  if (a.has_value()) {
+    double a2 = 0;
+    for (std::size_t i = 0; i < est.size(); ++i) a2 += (a->apply(est[i]) - truth[i]).squaredNorm();
+    f.ate = std::sqrt(a2 / static_cast<double>(est.size()));
+  } else {
+    f.ate = std::nan("");
+  }
+  return f;
+}
 
 inline rigid<double> imu_T_cam0() {
   Eigen::Matrix3d R;
@@ -107,8 +157,11 @@ inline scores run(const std::vector<quadnav::imu::imu_sample<double>>& imu,
   auto meas = quadnav::sim::simulate_visual_poses(cam, vis, seed, 20.0, &phases);
   if (!meas.has_value()) return sc;
   std::vector<quadnav::fusion::timed_pose> poses;
-  for (const auto& m : *meas) {
+  std::vector<std::size_t> pose_of_frame(meas->size(), SIZE_MAX);
+  for (std::size_t i = 0; i < meas->size(); ++i) {
+    const auto& m = (*meas)[i];
     if (!m.valid) continue;
+    pose_of_frame[i] = poses.size();
     quadnav::fusion::timed_pose z;
     z.t_meas = m.t_meas;
     z.t_arrival = m.t_arrival;
@@ -116,20 +169,23 @@ inline scores run(const std::vector<quadnav::imu::imu_sample<double>>& imu,
     z.p = m.p;
     poses.push_back(z);
   }
-  std::vector<quadnav::fusion::fused_sample> fused;
-  if (!quadnav::fusion::run_offline(imu, poses, params, opt, fused, sc.summary).ok()) return sc;
+  std::vector<quadnav::fusion::fused_sample> fused, equal;
+  if (!quadnav::fusion::run_offline(imu, poses, params, opt, fused, sc.summary, &equal).ok()) return sc;
   sc.imu = imu.size();
   sc.fused = fused.size();
   // Score at the visual timestamps.
   const double t_begin = cam.poses.front().t + settle;
   const double t_end = imu.back().t();
   const rigid<double> ci = ic.inverse();
-  std::vector<double> tv;
-  std::vector<Eigen::Vector3d> ev, ef, pv, pf, pt;
+  std::vector<double> tv, ta;
+  std::vector<Eigen::Vector3d> ev, ef, pv, pf, pt, pe, pr, pc, pta;
   double sum_all = 0;
   std::size_t n_all = 0;
   std::size_t gi = 0;
-  for (const auto& m : *meas) {
+  std::size_t arrived = 0;  // poses (in arrival order = frame order) arrived by the frame time
+  bool equal_complete = true;
+  for (std::size_t i = 0; i < meas->size(); ++i) {
+    const auto& m = (*meas)[i];
     if (m.t_meas < t_begin || m.t_meas > t_end) continue;
     while (gi < gt.poses.size() && gt.poses[gi].t < m.t_meas - 1e-6) ++gi;
     if (gi >= gt.poses.size()) break;
@@ -137,11 +193,28 @@ inline scores run(const std::vector<quadnav::imu::imu_sample<double>>& imu,
     const Eigen::Vector3d e_f = interp(fused, m.t_meas) - p_true;
     sum_all += e_f.squaredNorm();
     ++n_all;
+    // Real-time vision: the newest pose that has arrived by t_meas (arrivals do not overtake).
+    while (arrived < poses.size() && poses[arrived].t_arrival <= m.t_meas) ++arrived;
+    if (arrived > 0) {
+      rigid<double> z;
+      z.q = poses[arrived - 1].q;
+      z.p = poses[arrived - 1].p;
+      ta.push_back(m.t_meas);
+      pr.push_back((z * ci).p);
+      pc.push_back(e_f + p_true);
+      pta.push_back(p_true);
+    }
     if (!m.valid) continue;
+    const auto& eq = equal[pose_of_frame[i]];
+    if (eq.t_ns < 0) {
+      equal_complete = false;
+      continue;
+    }
     rigid<double> z;
     z.q = m.q;
     z.p = m.p;
     const Eigen::Vector3d p_vis = (z * ci).p;
+    pe.push_back(eq.p);
     tv.push_back(m.t_meas);
     pv.push_back(p_vis);
     pf.push_back(e_f + p_true);
@@ -176,6 +249,11 @@ inline scores run(const std::vector<quadnav::imu::imu_sample<double>>& imu,
   };
   sc.ate_visual = ate(pv);
   sc.ate_fused = ate(pf);
+  sc.visual_exposure = figures_of(tv, pv, pt);
+  sc.fused_causal = figures_of(tv, pf, pt);
+  sc.fused_equal = equal_complete ? figures_of(tv, pe, pt) : figures{};
+  sc.visual_realtime = figures_of(ta, pr, pta);
+  sc.fused_realtime = figures_of(ta, pc, pta);
   return sc;
 }
 

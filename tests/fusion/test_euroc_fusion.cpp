@@ -1,8 +1,11 @@
 // Real data: the real EuRoC IMU streams (MH_01_easy, V1_02_medium) with visual poses made from
-// their ground truth by the sim's visual error model. Issue 4's targets (averaged over runs,
-// position RMSE <= 0.7x and jitter <= 0.2x the visual poses', no run above 0.85x / 0.3x) are
-// reported, with the RMSE both raw (in the VO's frame) and after an SE(3) alignment (ATE); the
-// assertions are the ceilings that hold with margin (docs/fusion.md says why the targets do
+// their ground truth by the sim's visual error model. Three comparisons are printed for every
+// run: the causal fused output vs the visual pose at its exposure time (session 2), the fused
+// estimate at EQUAL latency vs the same visual pose (eskf::state_at; the fair one), and the
+// causal output vs real-time vision (the last pose that has arrived: what a controller holds);
+// each as RMSE raw (in the VO's frame), ATE (after an SE(3) alignment) and jitter. Issue 4's
+// targets (averaged, RMSE <= 0.7x and jitter <= 0.2x; per run 0.85x / 0.3x) are reported; the
+// assertions are ceilings that hold with margin (docs/fusion.md says why the RMSE target does
 // not: the real IMU's dead-reckoning error), plus one fused sample per IMU timestamp and no
 // re-anchoring on these runs (there is no map change in them). Shipped 30-s cuts always run;
 // the whole sequences from ../shared/data run when present. The seeds here (101-106, 211-216,
@@ -48,14 +51,21 @@ sequence crop(const sequence& in, double t0, double t1) {
 }
 
 struct bounds {
-  double run_rmse, run_jitter;  // per-run ceilings on fused/visual
+  double run_rmse, run_jitter;      // per-run ceilings on causal fused / visual at exposure
+  double equal_rmse, equal_jitter;  // per-run ceilings at equal latency (the fair comparison)
+  double mean_equal_rmse, mean_equal_jitter;  // ceilings on the means over the seeds
+};
+
+struct mean_ratios {
+  double causal_rmse = 0, causal_ate = 0, causal_jitter = 0;
+  double equal_rmse = 0, equal_ate = 0, equal_jitter = 0;
+  double rt_rmse = 0, rt_ate = 0, rt_jitter = 0;
 };
 
 /// Runs the seeds; `dropouts` selects the visual model with the random and the forced 2-s
-/// dropouts (else they are switched off). Returns the mean ratios.
-std::pair<double, double> check_runs(const sequence& seq, const char* name,
-                                     std::initializer_list<std::uint64_t> seeds, bool dropouts,
-                                     bounds b) {
+/// dropouts (else they are switched off). Prints and checks the three comparisons.
+mean_ratios check_runs(const sequence& seq, const char* name,
+                       std::initializer_list<std::uint64_t> seeds, bool dropouts, bounds b) {
   // The noise inflation of docs/fusion.md: white x12, walks x4 (EuRoC Kalibr densities).
   const auto params = qn_euroc::filter_params(12.0, 4.0, 0.006, 0.006);  // = euroc_effective_noise()
   const double t_mid = 0.5 * (seq.imu.front().t() + seq.imu.back().t());
@@ -64,19 +74,25 @@ std::pair<double, double> check_runs(const sequence& seq, const char* name,
     vis.dropout_rate = 0;
     vis.dark_intervals.clear();
   }
-  double sum_r = 0, sum_j = 0, sum_a = 0;
+  mean_ratios m;
   int n = 0;
   const std::string label = std::string(name) + (dropouts ? " (dropouts)" : " (no dropouts)");
   for (std::uint64_t seed : seeds) {
     const auto sc = qn_euroc::run(seq.imu, seq.gt, vis, seed, params);
     REQUIRE(sc.frames > 100);
-    MESSAGE(label << " seed " << seed << ": RMSE visual "
+    MESSAGE(label << " seed " << seed << ": [causal vs exposure] RMSE visual "
                  << sc.rmse_visual * 1000 << " mm, fused " << sc.rmse_fused * 1000 << " mm (x"
-                 << sc.rmse_ratio() << "); ATE (SE(3)-aligned) visual " << sc.ate_visual * 1000
+                 << sc.rmse_ratio() << "); ATE visual " << sc.ate_visual * 1000
                  << " mm, fused " << sc.ate_fused * 1000 << " mm (x" << sc.ate_ratio()
                  << "); jitter visual " << sc.jitter_visual * 1000
                  << " mm, fused " << sc.jitter_fused * 1000 << " mm (x" << sc.jitter_ratio()
-                 << "); fused incl. dropouts " << sc.rmse_fused_all * 1000 << " mm; accepted "
+                 << ") | [equal latency vs exposure] RMSE " << sc.fused_equal.rmse * 1000 << " mm (x"
+                 << sc.equal_rmse_ratio() << "), ATE " << sc.fused_equal.ate * 1000 << " mm (x"
+                 << sc.equal_ate_ratio() << "), jitter " << sc.fused_equal.jitter * 1000 << " mm (x"
+                 << sc.equal_jitter_ratio() << ") | [causal vs real-time vision] RMSE "
+                 << sc.fused_realtime.rmse * 1000 << " / " << sc.visual_realtime.rmse * 1000 << " mm (x"
+                 << sc.realtime_rmse_ratio() << "), ATE x" << sc.realtime_ate_ratio() << ", jitter x"
+                 << sc.realtime_jitter_ratio() << " | accepted "
                  << sc.summary.poses_accepted << ", rejected " << sc.summary.poses_rejected
                  << ", re-anchors " << sc.summary.reanchors << ", recoveries " << sc.summary.recoveries
                  << ", dropouts " << sc.summary.dropouts
@@ -86,25 +102,46 @@ std::pair<double, double> check_runs(const sequence& seq, const char* name,
     CHECK(sc.summary.reanchors == 0);  // no map change here: coasted errors are recovered from
     CHECK(sc.rmse_ratio() <= b.run_rmse);
     CHECK(sc.jitter_ratio() <= b.run_jitter);
-    sum_r += sc.rmse_ratio();
-    sum_j += sc.jitter_ratio();
-    sum_a += sc.ate_ratio();
+    CHECK(sc.equal_rmse_ratio() <= b.equal_rmse);
+    CHECK(sc.equal_jitter_ratio() <= b.equal_jitter);
+    // What a controller holds: the fused output beats the last arrived visual pose.
+    CHECK(sc.realtime_rmse_ratio() < 1.0);
+    CHECK(sc.realtime_jitter_ratio() < 1.0);
+    m.causal_rmse += sc.rmse_ratio();
+    m.causal_ate += sc.ate_ratio();
+    m.causal_jitter += sc.jitter_ratio();
+    m.equal_rmse += sc.equal_rmse_ratio();
+    m.equal_ate += sc.equal_ate_ratio();
+    m.equal_jitter += sc.equal_jitter_ratio();
+    m.rt_rmse += sc.realtime_rmse_ratio();
+    m.rt_ate += sc.realtime_ate_ratio();
+    m.rt_jitter += sc.realtime_jitter_ratio();
     ++n;
   }
-  MESSAGE(label << ": mean RMSE ratio " << sum_r / n << " raw, " << sum_a / n
-               << " after SE(3) alignment (issue target 0.7), mean jitter ratio " << sum_j / n
-               << " (target 0.2)");
-  return {sum_r / n, sum_j / n};
+  for (double* x : {&m.causal_rmse, &m.causal_ate, &m.causal_jitter, &m.equal_rmse, &m.equal_ate,
+                    &m.equal_jitter, &m.rt_rmse, &m.rt_ate, &m.rt_jitter})
+    *x /= n;
+  MESSAGE(label << ": mean ratios (issue target RMSE 0.7, jitter 0.2) - causal vs exposure: RMSE "
+               << m.causal_rmse << " raw, " << m.causal_ate << " ATE, jitter " << m.causal_jitter
+               << " | equal latency vs exposure: RMSE " << m.equal_rmse << " raw, " << m.equal_ate
+               << " ATE, jitter " << m.equal_jitter << " | causal vs real-time vision: RMSE "
+               << m.rt_rmse << " raw, " << m.rt_ate << " ATE, jitter " << m.rt_jitter);
+  CHECK(m.equal_rmse <= b.mean_equal_rmse);
+  CHECK(m.equal_jitter <= b.mean_equal_jitter);
+  return m;
 }
 
-// What these runs establish (docs/fusion.md has the numbers, training seeds 201-203): without
-// dropouts the fused jitter is 0.27x the visual one and the RMSE 0.96-0.99x (the visual drift
-// and the 2-Hz pose-side vibration are slower than what the real IMU can bridge); with 2-s
-// dropouts the real EuRoC IMU coasts to 10-30 cm (dead reckoning from the TRUE state and
-// biases already drifts 6-20 cm in 2 s on V1_02), and the causal output scored in the first
-// frames after vision returns dominates RMSE and jitter. The ceilings below hold with margin.
-const bounds k_no_dropouts{1.15, 0.4};
-const bounds k_dropouts{2.5, 3.0};
+// What these runs establish (docs/fusion.md has the numbers): the causal output scored against
+// the visual pose at its exposure time (the session-2 comparison) is unfair to fusion after a
+// dropout: at t_k the filter has seen only the poses exposed up to t_k - latency, while the
+// visual pose of t_k exists only at t_k + latency; the first frames after vision returns carry
+// the whole coasted error (10-30 cm on this IMU). At EQUAL latency (eskf::state_at: the estimate
+// at t_k given every pose exposed by t_k, read when that pose arrives) the held-out runs of
+// session 3 gave mean RMSE ratios 0.85-0.96 raw (ATE 0.68-0.87) and jitter 0.07-0.21, per run
+// up to 1.04 and 0.45 (a return from a dropout); against real-time vision 0.13-0.43 and
+// 0.08-0.15. The ceilings below hold those with margin; the causal ones are session 2's.
+const bounds k_no_dropouts{1.15, 0.4, 1.1, 0.35, 1.0, 0.25};
+const bounds k_dropouts{2.5, 3.0, 1.2, 0.7, 1.05, 0.35};
 
 }  // namespace
 

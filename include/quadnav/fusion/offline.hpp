@@ -75,11 +75,24 @@ inline imu::noise_densities<double> euroc_effective_noise() noexcept {
 /// densities; with `measure_noise` each white density becomes max(params, measured in the still
 /// window). Fails with `empty_input` (too little IMU data) or a filter status on
 /// initialisation; bad samples and poses later on are counted, not fatal.
+///
+/// `out` is the causal output: at each IMU timestamp, what the filter knew then. With
+/// `at_exposure` non-null it also receives one sample per input pose (same index as `poses`):
+/// the estimate at that pose's exposure time t_meas given every pose with exposure <= t_meas,
+/// read with `eskf::state_at` right after the pose was delivered (at its arrival; the
+/// estimate at equal latency with the VO, whose own pose of t_meas also exists only then).
+/// A pose the filter refused (bad input, too old) gets t_ns = -1 and a NaN position.
 inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
                           const std::vector<timed_pose>& poses, eskf_params<double> params,
                           const offline_options& opt, std::vector<fused_sample>& out,
-                          offline_summary& summary) {
+                          offline_summary& summary, std::vector<fused_sample>* at_exposure = nullptr) {
   summary = offline_summary{};
+  if (at_exposure != nullptr) {
+    fused_sample none;
+    none.t_ns = -1;
+    none.p.setConstant(std::nan(""));
+    at_exposure->assign(poses.size(), none);
+  }
   if (imu.size() < 50) return status(errc::empty_input, "run_offline: fewer than 50 IMU samples");
   // 1. The initial window.
   std::size_t n_init = 0;
@@ -159,7 +172,8 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   double last_pose_t = -1.0;
   auto deliver_until = [&](double t_now) {
     while (next < order.size() && poses[order[next]].t_arrival <= t_now) {
-      const timed_pose& z = poses[order[next++]];
+      const std::size_t index = order[next++];
+      const timed_pose& z = poses[index];
       ++summary.poses;
       if (last_pose_t >= 0.0 && z.t_meas - last_pose_t > opt.dropout_threshold) ++summary.dropouts;
       last_pose_t = std::max(last_pose_t, z.t_meas);
@@ -169,8 +183,20 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
         have_anchor = true;
         first_anchor = f->world_T_map();
       }
-      if (s == errc::rejected_by_gate) continue;
-      if (!s.ok()) ++summary.poses_refused;
+      if (!s.ok() && s != errc::rejected_by_gate) {
+        ++summary.poses_refused;
+        continue;
+      }
+      if (at_exposure != nullptr) {
+        eskf_state<double> x;
+        if (f->state_at(t_ns, x).ok()) {
+          fused_sample& o = (*at_exposure)[index];
+          o.t_ns = t_ns;
+          o.p = x.x.p;
+          o.q = x.x.q;
+          o.position_sigma = std::sqrt(x.P.topLeftCorner<3, 3>().trace() / 3.0);
+        }
+      }
     }
   };
   for (std::size_t k = 1; k < imu.size(); ++k) {
@@ -194,14 +220,18 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   summary.recoveries = st_final.recoveries;
   // 3. Into the first anchor's map frame: map_T_imu = (world_T_map)^-1 world_T_imu.
   const rigid<double> map_T_world = first_anchor.inverse();
-  for (auto& o : out) {
+  auto to_map = [&](fused_sample& o) {
     rigid<double> w;
     w.q = o.q;
     w.p = o.p;
     const rigid<double> m = map_T_world * w;
     o.p = m.p;
     o.q = m.q;
-  }
+  };
+  for (auto& o : out) to_map(o);
+  if (at_exposure != nullptr)
+    for (auto& o : *at_exposure)
+      if (o.t_ns >= 0) to_map(o);
   summary.imu_samples = out.size();
   return status::success();
 }
