@@ -58,26 +58,28 @@ inline pose2d planar_pose(const Eigen::Vector3d& p, const Eigen::Quaterniond& q)
 }
 
 /// Visual measurements waiting for their arrival time: a fixed ring, in arrival order.
-template <std::size_t Capacity = 32>
+/// `Item` is the measurement type (sim::visual_pose_measurement, or control/image_loop.hpp's
+/// image_measurement, which carries the VO's covariance as well).
+template <std::size_t Capacity = 32, class Item = sim::visual_pose_measurement>
 class arrival_queue {
  public:
   bool empty() const noexcept { return size_ == 0; }
   std::size_t size() const noexcept { return size_; }
   /// Appends (arrivals are non-decreasing); false when full.
-  bool push(const sim::visual_pose_measurement& m) noexcept {
+  bool push(const Item& m) noexcept {
     if (size_ == Capacity) return false;
     items_[(head_ + size_) % Capacity] = m;
     ++size_;
     return true;
   }
-  const sim::visual_pose_measurement& front() const noexcept { return items_[head_]; }
+  const Item& front() const noexcept { return items_[head_]; }
   void pop() noexcept {
     head_ = (head_ + 1) % Capacity;
     --size_;
   }
 
  private:
-  sim::visual_pose_measurement items_[Capacity];
+  Item items_[Capacity];
   std::size_t head_ = 0;
   std::size_t size_ = 0;
 };

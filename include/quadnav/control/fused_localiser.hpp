@@ -26,7 +26,10 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <type_traits>
+#include <utility>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -58,6 +61,16 @@ struct eskf_localiser_params {
   double still_seconds = 0.5;  ///< s, at most k_window samples are kept
 };
 
+/// True when Filter has push_pose(t_ns, q, p, 6x6 covariance) (fusion::eskf's per-pose R).
+template <class Filter, class = void>
+struct detail_has_cov_push : std::false_type {};
+template <class Filter>
+struct detail_has_cov_push<
+    Filter, std::void_t<decltype(std::declval<Filter&>().push_pose(
+                std::int64_t{}, std::declval<const Eigen::Quaterniond&>(),
+                std::declval<const Eigen::Vector3d&>(),
+                std::declval<const Eigen::Matrix<double, 6, 6>&>()))>> : std::true_type {};
+
 /// The fused localiser (see the file comment). @tparam History the filter's event history
 /// (IMU samples + poses); it must span the visual latency: 256 events = 0.6 s at 400 Hz.
 template <std::size_t History = 256>
@@ -77,6 +90,8 @@ class eskf_localiser {
     std::size_t imu_bridged = 0;     ///< gaps bridged explicitly
     std::size_t poses_refused = 0;   ///< poses refused with an error (gated-out ones are not)
     std::size_t poses_before_start = 0;  ///< poses exposed before the filter started
+    std::size_t poses_with_covariance = 0;  ///< poses the filter took with their own R
+    std::size_t covariances_refused = 0;    ///< per-pose covariances the filter refused
     bool still_start = false;        ///< the gyro bias came from a still window
     status last_refusal{};           ///< why the last sample or pose was refused
   };
@@ -107,7 +122,38 @@ class eskf_localiser {
   }
 
   /// Feeds one arrived visual pose (valid == false is ignored).
-  void on_visual(const sim::visual_pose_measurement& m) noexcept {
+  void on_visual(const sim::visual_pose_measurement& m) noexcept { deliver(m, nullptr); }
+
+  /// Feeds one arrived visual pose with its own 6x6 covariance `cov` (rows 0-2 the position in
+  /// the map = route frame [m^2], rows 3-5 a local, body-frame rotation error [rad^2]: the
+  /// order and frames of fusion::eskf's covariance overload of push_pose). The filter uses it
+  /// as R for this update when it has that overload (`has_pose_covariance`); otherwise, and
+  /// for the filter's start, the configured pose sigmas are used. A covariance the filter
+  /// refuses (not finite, not positive definite) is counted and the pose is pushed with the
+  /// configured sigmas instead. No allocation.
+  void on_visual(const sim::visual_pose_measurement& m,
+                 const Eigen::Matrix<double, 6, 6>& cov) noexcept {
+    deliver(m, &cov);
+  }
+
+  /// True when the filter takes a per-pose covariance (fusion::eskf's overload exists).
+  static constexpr bool has_pose_covariance = detail_has_cov_push<filter_type>::value;
+
+  /// The newest full estimate world_T_body (map = route frame, the IMU's time), e.g. as the
+  /// VO's motion prediction. False before the filter starts.
+  bool predict(Eigen::Isometry3d& world_T_body) const noexcept {
+    if (!filter_.initialized()) return false;
+    const auto& x = filter_.state();
+    const fusion::rigid<double> map_T_world = filter_.world_T_map().inverse();
+    world_T_body = Eigen::Isometry3d::Identity();
+    world_T_body.linear() = (map_T_world.q * x.q).normalized().toRotationMatrix();
+    world_T_body.translation() = map_T_world.q * x.p + map_T_world.p;
+    return true;
+  }
+
+ private:
+  void deliver(const sim::visual_pose_measurement& m,
+               const Eigen::Matrix<double, 6, 6>* cov) noexcept {
     if (!m.valid) return;
     if (!m.p.allFinite() || !m.q.coeffs().allFinite() || !std::isfinite(m.t_meas)) {
       refuse_pose(status(errc::not_finite, "eskf_localiser: the visual pose is not finite"));
@@ -122,10 +168,17 @@ class eskf_localiser {
       ++counters_.poses_before_start;
       return;
     }
-    const status st = filter_.push_pose(t_ns, m.q.normalized(), m.p);
+    status st;
+    if (cov != nullptr && push_with_cov(t_ns, m, *cov, st)) {
+      ++counters_.poses_with_covariance;
+    } else {
+      st = filter_.push_pose(t_ns, m.q.normalized(), m.p);
+    }
     // A gated-out pose is the filter's decision (counted in filter().stats()), not a refusal.
     if (!st.ok() && st != errc::rejected_by_gate) refuse_pose(st);
   }
+
+ public:
 
   /// The newest estimate as the planar pose of the IMU in the map (route) frame.
   bool estimate(double /*t*/, pose2d& out) const noexcept {
@@ -177,6 +230,36 @@ class eskf_localiser {
       return;
     }
     start_ns_ = window_[window_size_ - 1].t_ns;
+  }
+
+  /// Pushes with the per-pose covariance when the filter has the overload; false (nothing
+  /// pushed) when it has not, or when it refused the covariance itself.
+  template <class F = filter_type>
+  bool push_with_cov(std::int64_t t_ns, const sim::visual_pose_measurement& m,
+                     const Eigen::Matrix<double, 6, 6>& cov, status& st) noexcept {
+    if constexpr (detail_has_cov_push<F>::value) {
+      // The filter's own checks, done first so that a bad covariance falls back to the
+      // configured sigmas instead of losing the pose.
+      const Eigen::Matrix<double, 6, 6> C = 0.5 * (cov + cov.transpose());
+      const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(C);
+      const bool good = cov.allFinite() &&
+                        (cov - cov.transpose()).cwiseAbs().maxCoeff() <=
+                            1e-7 * cov.cwiseAbs().maxCoeff() &&
+                        ldlt.info() == Eigen::Success && ldlt.isPositive() &&
+                        (ldlt.vectorD().array() > 0.0).all();
+      if (!good) {
+        ++counters_.covariances_refused;
+        return false;
+      }
+      st = filter_.push_pose(t_ns, m.q.normalized(), m.p, C);
+      return true;
+    } else {
+      static_cast<void>(t_ns);
+      static_cast<void>(m);
+      static_cast<void>(cov);
+      static_cast<void>(st);
+      return false;
+    }
   }
 
   void refuse_pose(const status& st) noexcept {
