@@ -369,19 +369,26 @@ class orb_extractor {
     const int ini = params_.ini_threshold;
     std::size_t n = 0;
     const std::size_t cap = candidates_.size();
+    // Per candidate: locals rather than members (the byte stores to the cell flags may alias
+    // anything, which would force reloads), and the strong-cell flag set without a branch.
+    detail::candidate* const cand = candidates_.data();
+    const std::uint16_t* const cell_col = cell_col_.data();
+    const bool plain = params_.retain == retain_rule::orbslam;
     auto scan = [&](const std::uint8_t* up, const std::uint8_t* row, const std::uint8_t* dn, int y) {
-      std::uint8_t* strong_row =
+      std::uint8_t* const strong_row =
           cell_strong_.data() + std::min((y - y0) / hcell, nrows - 1) * ncols;
+      std::size_t k = n;
       detail::scan_maxima_row<scan_backend>(up, row, dn, x0, x1, [&](int x) {
-        if (n >= cap) return;
+        if (k >= cap) return;
         const int sv = row[x];
-        detail::candidate& c = candidates_[n++];
+        detail::candidate& c = cand[k++];
         c.x = x;
         c.y = y;
         c.score = sv;
-        c.rank = rank_of(lv, x, y, sv);
-        if (sv >= ini) strong_row[cell_col_[static_cast<std::size_t>(x)]] = 1;
+        c.rank = plain ? sv : rank_of(lv, x, y, sv);
+        strong_row[cell_col[x]] |= static_cast<std::uint8_t>(sv >= ini);
       });
+      n = k;
     };
     {
       const gray8_view sc = scores_.sub(0, 0, w, h);

@@ -1,8 +1,10 @@
 /// @file
 /// AVX-512 (BW) FAST-9 score row (64 pixels per step); equal to detail/fast_scalar.hpp bit for
-/// bit. The same computation as fast_avx2.hpp (two rejection tests, then one arc reduction on the
-/// polarity the opposite-pair minimum selects), with mask registers for the selections: the 32
-/// vector registers hold the 16 bright and 16 dark differences without spilling.
+/// bit. The computation of fast_avx2.hpp (one arc reduction on the polarity that the
+/// opposite-pair minimum selects) with mask registers for the selections, and only the quick
+/// 4-pixel rejection: a whole 64-pixel block rarely fails the opposite-pair test where the quick
+/// test passed, so that test cost more than it saved (EuRoC frame, all levels, threshold 7:
+/// 0.34 against 0.39 ms with it; also faster on a dark LOL frame and on a flat-background photo).
 #pragma once
 
 #include "quadnav/simd/backend.hpp"
@@ -46,27 +48,21 @@ inline void fast9_row_avx512(const std::uint8_t* c, std::ptrdiff_t stride, int n
       st(x, zero);
       return;
     }
-    __m512i b[16], d[16];
-    for (int k = 0; k < 16; ++k) {
-      const __m512i r = ld(p + off[k]);
-      b[k] = _mm512_subs_epu8(r, v);
-      d[k] = _mm512_subs_epu8(v, r);
-    }
-    // Second rejection: every 9-arc holds k or k + 8 for each k.
-    __m512i pb = vmax(b[0], b[8]), pd = vmax(d[0], d[8]);
-    for (int k = 1; k < 8; ++k) {
-      pb = vmin(pb, vmax(b[k], b[k + 8]));
-      pd = vmin(pd, vmax(d[k], d[k + 8]));
-    }
-    const __m512i ok2 = _mm512_or_si512(_mm512_subs_epu8(pb, t), _mm512_subs_epu8(pd, t));
-    if (_mm512_test_epi8_mask(ok2, ok2) == 0) {
-      st(x, zero);
-      return;
+    // The dark opposite-pair minimum (the polarity selector). The differences are recomputed
+    // from (L1-resident) loads below rather than kept, which leaves registers for the arcs.
+    __m512i pd = zero;
+    for (int k = 0; k < 8; ++k) {
+      const __m512i r0 = ld(p + off[k]), r1 = ld(p + off[k + 8]);
+      const __m512i dd = vmax(_mm512_subs_epu8(v, r0), _mm512_subs_epu8(v, r1));
+      pd = k == 0 ? dd : vmin(pd, dd);
     }
     // One arc reduction (see fast_avx2.hpp): the bright differences where pd = 0, else the dark.
     const __mmask64 use_b = _mm512_cmpeq_epi8_mask(pd, zero);
     __m512i e[16];
-    for (int k = 0; k < 16; ++k) e[k] = _mm512_mask_blend_epi8(use_b, d[k], b[k]);
+    for (int k = 0; k < 16; ++k) {
+      const __m512i r = ld(p + off[k]);
+      e[k] = _mm512_mask_subs_epu8(_mm512_subs_epu8(v, r), use_b, r, v);
+    }
     const __m512i best = fast_best_arc(e, vmin, vmax);
     const __mmask64 is_corner = _mm512_cmpgt_epu8_mask(best, t);
     st(x, _mm512_maskz_sub_epi8(is_corner, best, one));
