@@ -27,6 +27,7 @@
 #include <time.h>
 
 #include "quadnav/image/agc.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/image/sensor_model.hpp"
 
 namespace qi = quadnav::image;
@@ -52,13 +53,6 @@ const cv::Mat& night_frame(int w, int h) {
   (void)sensor.render(quadnav::const_gray8_view(clean.data, w, h, static_cast<std::ptrdiff_t>(clean.step)),
                       quadnav::gray8_view(dark.data, w, h, static_cast<std::ptrdiff_t>(dark.step)));
   return cache.emplace(std::make_pair(w, h), dark).first->second;
-}
-
-quadnav::const_gray8_view cview(const cv::Mat& m) {
-  return quadnav::const_gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
-}
-quadnav::gray8_view view(cv::Mat& m) {
-  return quadnav::gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
 }
 
 qi::lut8 some_lut() {
@@ -103,7 +97,7 @@ void full_agc(benchmark::State& st) {
   p.row_step = static_cast<int>(st.range(2));
   qi::basic_truncated_agc<B> agc(p);
   for (auto _ : st) {
-    benchmark::DoNotOptimize(agc.apply(cview(in), view(out)).ok());
+    benchmark::DoNotOptimize(agc.apply(quadnav::view_of(in), quadnav::view_of(out)).ok());
     benchmark::ClobberMemory();
   }
   if (!agc.report().applied) st.SkipWithError("gate closed: frame not dark");
@@ -129,7 +123,7 @@ void histogram_quadnav(benchmark::State& st) {
   qi::histogram256 h{};
   qi::histogram_scratch scratch;
   for (auto _ : st) {
-    benchmark::DoNotOptimize(qi::compute_histogram<B>(cview(in), h, scratch, 1).ok());
+    benchmark::DoNotOptimize(qi::compute_histogram<B>(quadnav::view_of(in), h, scratch, 1).ok());
     benchmark::ClobberMemory();
   }
   set_bytes(st, in);
@@ -149,7 +143,7 @@ void histogram_plain(benchmark::State& st) {
 void lut_build(benchmark::State& st) {
   const cv::Mat& in = night_frame(752, 480);
   qi::histogram256 h{};
-  (void)qi::compute_histogram(cview(in), h);
+  (void)qi::compute_histogram(quadnav::view_of(in), h);
   qi::lut8 t;
   double g0, g1;
   for (auto _ : st) {
@@ -179,7 +173,7 @@ void apply_lut_backend(benchmark::State& st) {
   cv::Mat out(in.size(), CV_8UC1);
   const qi::lut8 t = some_lut();
   for (auto _ : st) {
-    benchmark::DoNotOptimize(qi::apply_lut<B>(cview(in), view(out), t).ok());
+    benchmark::DoNotOptimize(qi::apply_lut<B>(quadnav::view_of(in), quadnav::view_of(out), t).ok());
     benchmark::ClobberMemory();
   }
   set_bytes(st, in);
@@ -233,7 +227,7 @@ void ratio_full_agc_vs_plain_hist_cv_lut(benchmark::State& st) {
   qi::truncated_agc agc(p);
   qi::histogram256 h{};
   quadnav_bench::paired(
-      st, [&] { benchmark::DoNotOptimize(agc.apply(cview(in), view(out)).ok()); },
+      st, [&] { benchmark::DoNotOptimize(agc.apply(quadnav::view_of(in), quadnav::view_of(out)).ok()); },
       [&] { baseline_agc(in, out2, lut_mat, h); });
 }
 
@@ -244,7 +238,7 @@ void ratio_apply_vs_cv_lut(benchmark::State& st) {
   const qi::lut8 t = some_lut();
   std::memcpy(lut_mat.data, t.v, 256);
   quadnav_bench::paired(
-      st, [&] { benchmark::DoNotOptimize(qi::apply_lut(cview(in), view(out), t).ok()); },
+      st, [&] { benchmark::DoNotOptimize(qi::apply_lut(quadnav::view_of(in), quadnav::view_of(out), t).ok()); },
       [&] { cv::LUT(in, lut_mat, out2); });
 }
 

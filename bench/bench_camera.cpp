@@ -28,6 +28,7 @@
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/camera/rectify.hpp"
 #include "quadnav/features/orb.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/image/remap.hpp"
 #include "quadnav/vo/stereo_match.hpp"
 
@@ -80,13 +81,6 @@ const fixture& get() {
   return f;
 }
 
-quadnav::const_gray8_view cview(const cv::Mat& m) {
-  return quadnav::const_gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
-}
-quadnav::gray8_view view(cv::Mat& m) {
-  return quadnav::gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
-}
-
 /// The naive baseline: per pixel, float bilinear interpolation straight from float maps.
 void naive_remap(const cv::Mat& src, const std::vector<float>& mx, const std::vector<float>& my,
                  cv::Mat& dst) {
@@ -121,7 +115,7 @@ void bm_remap(benchmark::State& st) {
   const fixture& f = get();
   cv::Mat out = f.out.clone();
   for (auto _ : st) {
-    auto s = qi::remap<B>(f.table, cview(f.frame), view(out));
+    auto s = qi::remap<B>(f.table, quadnav::view_of(f.frame), quadnav::view_of(out));
     benchmark::DoNotOptimize(s);
     benchmark::ClobberMemory();
   }
@@ -154,7 +148,7 @@ template <class B>
 void bm_ratio_remap_vs_naive(benchmark::State& st) {
   const fixture& f = get();
   cv::Mat a = f.out.clone(), b = f.out.clone();
-  quadnav_bench::paired(st, [&] { (void)qi::remap<B>(f.table, cview(f.frame), view(a)); },
+  quadnav_bench::paired(st, [&] { (void)qi::remap<B>(f.table, quadnav::view_of(f.frame), quadnav::view_of(a)); },
          [&] { naive_remap(f.frame, f.mx, f.my, b); });
   st.SetLabel(B::name);
 }
@@ -163,7 +157,7 @@ template <class B>
 void bm_ratio_remap_vs_opencv(benchmark::State& st) {
   const fixture& f = get();
   cv::Mat a = f.out.clone(), b = f.out.clone();
-  quadnav_bench::paired(st, [&] { (void)qi::remap<B>(f.table, cview(f.frame), view(a)); },
+  quadnav_bench::paired(st, [&] { (void)qi::remap<B>(f.table, quadnav::view_of(f.frame), quadnav::view_of(a)); },
          [&] { cv_remap(f, b); });
   st.SetLabel(B::name);
 }
@@ -246,15 +240,15 @@ stereo_fixture& get_stereo() {
     const cv::Mat r = cv::imread(k_mav0 + "/cam1/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
     x->left = cv::Mat(rect->height, rect->width, CV_8UC1);
     x->right = cv::Mat(rect->height, rect->width, CV_8UC1);
-    (void)qi::remap(*t0, cview(l), view(x->left));
-    (void)qi::remap(*t1, cview(r), view(x->right));
+    (void)qi::remap(*t0, quadnav::view_of(l), quadnav::view_of(x->left));
+    (void)qi::remap(*t1, quadnav::view_of(r), quadnav::view_of(x->right));
     const std::size_t cap = quadnav::features::orb_extractor<>::max_keypoints_for({});
     x->kl.resize(cap);
     x->kr.resize(cap);
     x->dl.resize(cap);
     x->dr.resize(cap);
-    x->nl = x->orb_l.extract(cview(x->left), x->kl, x->dl).value_or(0);
-    x->nr = x->orb_r.extract(cview(x->right), x->kr, x->dr).value_or(0);
+    x->nl = x->orb_l.extract(quadnav::view_of(x->left), x->kl, x->dl).value_or(0);
+    x->nr = x->orb_r.extract(quadnav::view_of(x->right), x->kr, x->dr).value_or(0);
     x->rig = quadnav::vo::stereo_rig{static_cast<float>(rect->f), static_cast<float>(rect->cx),
                                      static_cast<float>(rect->cy),
                                      static_cast<float>(rect->baseline)};

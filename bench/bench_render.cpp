@@ -28,6 +28,7 @@
 #include <string>
 #include <vector>
 
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/render/stereo_camera.hpp"
 #include "quadnav/sim/patrol.hpp"
 
@@ -54,7 +55,7 @@ fixture& shared() {
       if (m.empty()) std::abort();
       fx->photos.push_back(m);
       auto t = quadnav::render::mip_texture::make(
-          quadnav::const_gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step)));
+          quadnav::view_of(m));
       const int idx = fx->sc.add_texture(std::move(t.value()));
       if (i < 7) d.wall_textures.push_back(idx);
       if (i == 7) d.floor_texture = idx;

@@ -28,6 +28,7 @@
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/camera/rectify.hpp"
 #include "quadnav/image/agc.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/vo/frontend.hpp"
 #include "quadnav/vo/tracker.hpp"
 
@@ -74,10 +75,6 @@ const dataset& data() {
   return d;
 }
 
-const_gray8_view cview(const cv::Mat& m) {
-  return const_gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
-}
-
 double thread_ms() {
   timespec ts{};
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
@@ -109,7 +106,7 @@ struct pipeline {
     const auto& p = data().pairs[k % data().pairs.size()];
     ++k;
     t += 0.05;
-    auto feats = fe.process(cview(p.left), cview(p.right));
+    auto feats = fe.process(quadnav::view_of(p.left), quadnav::view_of(p.right));
     if (!feats) return;
     auto r = tr->track(t, *feats);
     if (!r) return;
@@ -267,9 +264,9 @@ void ratio_stereo_rows_vs_all_pairs(benchmark::State& s) {
     fp.method = vo::stereo_method::rows;
     vo::stereo_frontend<> fe(data().calib, data().rect, fp);
     (void)fe.prepare(data().calib.cam0.width, data().calib.cam0.height);
-    auto f = fe.process(cview(data().pairs[0].left), cview(data().pairs[0].right));
+    auto f = fe.process(quadnav::view_of(data().pairs[0].left), quadnav::view_of(data().pairs[0].right));
     if (f) left.assign(f->begin(), f->end());
-    auto g = fe.process(cview(data().pairs[0].right), cview(data().pairs[0].right));
+    auto g = fe.process(quadnav::view_of(data().pairs[0].right), quadnav::view_of(data().pairs[0].right));
     if (g) right.assign(g->begin(), g->end());
   }
   vo::detail::stereo_row_matcher m;

@@ -20,6 +20,7 @@
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/camera/euroc_folder.hpp"
 #include "quadnav/camera/rectify.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/image/remap.hpp"
 #include "quadnav/simd/backend.hpp"
 
@@ -70,8 +71,7 @@ row_report row_offsets(const std::vector<std::pair<cv::Mat, cv::Mat>>& pairs, bo
       if (x.distance > 40.0f || std::abs(static_cast<double>(a.y - b.y)) > 30.0) continue;
       if (rectified && (disp < -1.0 || disp > 0.4 * l.cols)) continue;
       if (const auto off = quadnav::camera::refined_row_offset(
-              quadnav::const_gray8_view(l.data, l.cols, l.rows, static_cast<std::ptrdiff_t>(l.step)),
-              quadnav::const_gray8_view(r.data, r.cols, r.rows, static_cast<std::ptrdiff_t>(r.step)),
+              quadnav::view_of(l), quadnav::view_of(r),
               static_cast<double>(a.x), static_cast<double>(a.y), static_cast<double>(b.x),
               static_cast<double>(b.y)))
         dy.push_back(std::abs(*off));
@@ -151,11 +151,9 @@ int run_rectify(int argc, char** argv) {
     cv::Mat rl(rect->height, rect->width, CV_8UC1), rr(rect->height, rect->width, CV_8UC1);
     const double a0 = thread_seconds();
     const auto s0 = quadnav::image::remap(
-        *tab0, quadnav::const_gray8_view(l.data, l.cols, l.rows, static_cast<std::ptrdiff_t>(l.step)),
-        quadnav::gray8_view(rl.data, rl.cols, rl.rows, static_cast<std::ptrdiff_t>(rl.step)));
+        *tab0, quadnav::view_of(l), quadnav::view_of(rl));
     const auto s1 = quadnav::image::remap(
-        *tab1, quadnav::const_gray8_view(r.data, r.cols, r.rows, static_cast<std::ptrdiff_t>(r.step)),
-        quadnav::gray8_view(rr.data, rr.cols, rr.rows, static_cast<std::ptrdiff_t>(rr.step)));
+        *tab1, quadnav::view_of(r), quadnav::view_of(rr));
     remap_ms.push_back(0.5e3 * (thread_seconds() - a0));
     if (!s0.ok() || !s1.ok()) {
       std::fprintf(stderr, "error: remap: %s\n", (!s0.ok() ? s0 : s1).message());

@@ -17,6 +17,7 @@
 
 #include "cli.hpp"
 #include "quadnav/control/route.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/metrics/trajectory_io.hpp"
 #include "quadnav/render/euroc_writer.hpp"
 #include "quadnav/render/scene.hpp"
@@ -102,7 +103,7 @@ bool load_texture(const std::string& dir, const std::string& name, quadnav::rend
     m = r;
   }
   auto t = quadnav::render::mip_texture::make(
-      quadnav::const_gray8_view(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step)));
+      quadnav::view_of(m));
   if (!t) {
     std::fprintf(stderr, "error: texture %s: %s\n", name.c_str(), t.error().message());
     return false;

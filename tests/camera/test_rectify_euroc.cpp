@@ -17,6 +17,7 @@
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/camera/euroc_folder.hpp"
 #include "quadnav/camera/rectify.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/image/remap.hpp"
 #include "test_support.hpp"
 
@@ -53,8 +54,7 @@ row_stats match_rows(const std::vector<std::pair<cv::Mat, cv::Mat>>& pairs, bool
       if (x.distance > 40.0f || std::abs(static_cast<double>(a.y - b.y)) > 30.0) continue;
       if (rectified && (disp < -1.0 || disp > 150.0)) continue;
       if (const auto off = quadnav::camera::refined_row_offset(
-              quadnav::const_gray8_view(l.data, l.cols, l.rows, static_cast<std::ptrdiff_t>(l.step)),
-              quadnav::const_gray8_view(r.data, r.cols, r.rows, static_cast<std::ptrdiff_t>(r.step)),
+              view_of(l), view_of(r),
               static_cast<double>(a.x), static_cast<double>(a.y), static_cast<double>(b.x),
               static_cast<double>(b.y)))
         dy.push_back(std::abs(*off));
@@ -71,11 +71,7 @@ row_stats match_rows(const std::vector<std::pair<cv::Mat, cv::Mat>>& pairs, bool
 
 cv::Mat remap_image(const image::remap_table& t, const cv::Mat& src) {
   cv::Mat out(t.dst_height(), t.dst_width(), CV_8UC1);
-  const const_gray8_view in(src.ptr<std::uint8_t>(), src.cols, src.rows,
-                            static_cast<std::ptrdiff_t>(src.step));
-  const gray8_view o(out.ptr<std::uint8_t>(), out.cols, out.rows,
-                     static_cast<std::ptrdiff_t>(out.step));
-  REQUIRE(image::remap(t, in, o).ok());
+  REQUIRE(image::remap(t, view_of(src), view_of(out)).ok());
   return out;
 }
 

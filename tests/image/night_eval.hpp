@@ -26,18 +26,10 @@
 #include <vector>
 
 #include "quadnav/image/agc.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/image/sensor_model.hpp"
 
 namespace quadnav_eval {
-
-inline quadnav::const_gray8_view cview(const cv::Mat& m) {
-  return quadnav::const_gray8_view(m.ptr<std::uint8_t>(), m.cols, m.rows,
-                                   static_cast<std::ptrdiff_t>(m.step));
-}
-inline quadnav::gray8_view view(cv::Mat& m) {
-  return quadnav::gray8_view(m.ptr<std::uint8_t>(), m.cols, m.rows,
-                             static_cast<std::ptrdiff_t>(m.step));
-}
 
 /// One policy under evaluation: a label and a function enhancing `in` into a new Mat.
 struct policy_spec {
@@ -49,7 +41,7 @@ template <class Policy>
 policy_spec make_policy(const std::string& label, Policy policy) {
   return {label, [policy](const cv::Mat& in) mutable {
             cv::Mat out(in.size(), CV_8UC1);
-            if (!policy.apply(cview(in), view(out)).ok()) out = in.clone();
+            if (!policy.apply(quadnav::view_of(in), quadnav::view_of(out)).ok()) out = in.clone();
             return out;
           }};
 }
@@ -108,7 +100,7 @@ inline cv::Mat darken(const cv::Mat& clean, double exposure, std::uint32_t seed)
   sp.seed = seed;
   quadnav::image::night_sensor sensor(sp);
   cv::Mat out(clean.size(), CV_8UC1);
-  if (!sensor.render(cview(clean), view(out)).ok()) out = clean.clone();
+  if (!sensor.render(quadnav::view_of(clean), quadnav::view_of(out)).ok()) out = clean.clone();
   return out;
 }
 
@@ -280,7 +272,7 @@ inline subsample_error lut_error_of_subsampling(const cv::Mat& night, int row_st
   p.row_step = row_step;
   qi::truncated_agc sub(p);
   subsample_error e;
-  if (!full.apply(cview(night), view(out)).ok() || !sub.apply(cview(night), view(out)).ok())
+  if (!full.apply(quadnav::view_of(night), quadnav::view_of(out)).ok() || !sub.apply(quadnav::view_of(night), quadnav::view_of(out)).ok())
     return e;
   const auto& h = full.histogram();
   double sum = 0.0;

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "quadnav/image/agc.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/image/sensor_model.hpp"
 #include "test_support.hpp"
 
@@ -78,13 +79,6 @@ cv::Mat load_gray(const std::string& path) {
   cv::Mat m = cv::imread(path, cv::IMREAD_GRAYSCALE);
   return m;
 }
-const_gray8_view view_of(const cv::Mat& m) {
-  return const_gray8_view(m.ptr<std::uint8_t>(), m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
-}
-gray8_view view_of(cv::Mat& m) {
-  return gray8_view(m.ptr<std::uint8_t>(), m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
-}
-
 /// Real test images: the shipped LOL night photos, an EuRoC frame, and a darkened EuRoC frame.
 std::vector<cv::Mat> real_images() {
   std::vector<cv::Mat> out;
@@ -99,7 +93,7 @@ std::vector<cv::Mat> real_images() {
   out.push_back(e);
   cv::Mat dark(e.size(), CV_8UC1);
   night_sensor sensor(night_sensor_params{});
-  REQUIRE(sensor.render(view_of(e), view_of(dark)).ok());
+  REQUIRE(sensor.render(quadnav::view_of(e), quadnav::view_of(dark)).ok());
   out.push_back(dark);
   return out;
 }
@@ -135,7 +129,7 @@ TEST_SUITE("image/agc") {
           p.tau = tau;
           p.alpha_low = p.alpha_high = alpha;
           truncated_agc agc(p);
-          REQUIRE(agc.apply(view_of(g), view_of(out)).ok());
+          REQUIRE(agc.apply(quadnav::view_of(g), quadnav::view_of(out)).ok());
           const reference_lut ref = reference(g, alpha, tau, false);
           CHECK(agc.report().applied);
           CHECK(agc.report().mean == doctest::Approx(static_cast<double>(ref.mean)).epsilon(1e-12));
@@ -153,7 +147,7 @@ TEST_SUITE("image/agc") {
         }
       }
       agcwd w;
-      REQUIRE(w.apply(view_of(g), view_of(out)).ok());
+      REQUIRE(w.apply(quadnav::view_of(g), quadnav::view_of(out)).ok());
       check_lut(w.lut(), reference(g, 0.5, 0.0, false));
       CHECK(w.lut().is_monotonic());
     }
@@ -163,7 +157,7 @@ TEST_SUITE("image/agc") {
     for (const cv::Mat& g : real_images()) {
       cv::Mat out(g.size(), CV_8UC1);
       iagcwd q;
-      REQUIRE(q.apply(view_of(g), view_of(out)).ok());
+      REQUIRE(q.apply(quadnav::view_of(g), quadnav::view_of(out)).ok());
       const double t = (q.report().mean - 112.0) / 112.0;
       if (t < -0.3) {
         CHECK(q.report().brightness == brightness_class::dim);
@@ -184,7 +178,7 @@ TEST_SUITE("image/agc") {
       for (int x = 0; x < 64; ++x) bright.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(150 + (x * y) % 100);
     cv::Mat out(bright.size(), CV_8UC1);
     iagcwd q;
-    REQUIRE(q.apply(view_of(bright), view_of(out)).ok());
+    REQUIRE(q.apply(quadnav::view_of(bright), quadnav::view_of(out)).ok());
     CHECK(q.report().brightness == brightness_class::bright);
     CHECK(q.report().negative);
     check_lut(q.lut(), reference(bright, 0.25, 0.0, true));
@@ -281,14 +275,14 @@ TEST_SUITE("image/agc") {
     REQUIRE(!e.empty());
     cv::Mat dark(e.size(), CV_8UC1), out(e.size(), CV_8UC1);
     night_sensor sensor;
-    REQUIRE(sensor.render(view_of(e), view_of(dark)).ok());
+    REQUIRE(sensor.render(quadnav::view_of(e), quadnav::view_of(dark)).ok());
     truncated_agc full;
-    REQUIRE(full.apply(view_of(dark), view_of(out)).ok());
+    REQUIRE(full.apply(quadnav::view_of(dark), quadnav::view_of(out)).ok());
     for (int step : {2, 4}) {
       truncated_agc_params p;
       p.row_step = step;
       truncated_agc sub(p);
-      REQUIRE(sub.apply(view_of(dark), view_of(out)).ok());
+      REQUIRE(sub.apply(quadnav::view_of(dark), quadnav::view_of(out)).ok());
       CHECK(sub.report().pixels_counted < full.report().pixels_counted);
       int worst = 0;
       for (int a = 0; a < 256; ++a) worst = std::max(worst, std::abs(int{sub.lut().v[a]} - int{full.lut().v[a]}));

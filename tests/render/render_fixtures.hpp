@@ -10,6 +10,7 @@
 
 #include <Eigen/Geometry>
 
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/render/scene.hpp"
 #include "quadnav/render/texture.hpp"
 #include "test_support.hpp"
@@ -26,8 +27,7 @@ inline mip_texture load_photo(const std::string& name) {
   const cv::Mat m =
       cv::imread(quadnav_test::test_data("render/" + name + ".png"), cv::IMREAD_GRAYSCALE);
   REQUIRE_MESSAGE(!m.empty(), "missing fixture render/" << name << ".png");
-  auto t = mip_texture::make(quadnav::const_gray8_view(m.data, m.cols, m.rows,
-                                                       static_cast<std::ptrdiff_t>(m.step)));
+  auto t = mip_texture::make(quadnav::view_of(m));
   REQUIRE(t.has_value());
   return std::move(t.value());
 }

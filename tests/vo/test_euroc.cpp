@@ -18,6 +18,7 @@
 
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/camera/rectify.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/metrics/trajectory_io.hpp"
 #include "quadnav/vo/frontend.hpp"
 #include "quadnav/vo/tracker.hpp"
@@ -51,10 +52,6 @@ std::vector<pair_frame> load_pairs(const std::string& mav0) {
     if (!f.left.empty() && !f.right.empty()) out.push_back(f);
   }
   return out;
-}
-
-const_gray8_view view_of(const cv::Mat& m) {
-  return const_gray8_view(m.ptr<std::uint8_t>(), m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
 }
 
 Eigen::Isometry3d pose_of(const metrics::stamped_pose& s) {
@@ -105,7 +102,7 @@ run_stats run(const std::string& dir, const std::vector<pair_frame>& pairs, int 
   for (std::size_t i = 0; i < pairs.size(); ++i) {
     for (int b = 0; b < (static_cast<int>(i) == blank_at ? blank : 0); ++b) {
       // Black frames between two real ones, on their own timestamps.
-      auto feats = fe.process(view_of(black), view_of(black));
+      auto feats = fe.process(quadnav::view_of(black), quadnav::view_of(black));
       REQUIRE(feats.has_value());
       CHECK(feats->size() == 0);
       auto r = tr.track(pairs[i].t + t_shift, *feats);
@@ -114,7 +111,7 @@ run_stats run(const std::string& dir, const std::vector<pair_frame>& pairs, int 
       t_shift += 0.05;
     }
     quadnav_test::alloc_counter a;
-    auto feats = fe.process(view_of(pairs[i].left), view_of(pairs[i].right));
+    auto feats = fe.process(quadnav::view_of(pairs[i].left), quadnav::view_of(pairs[i].right));
     REQUIRE(feats.has_value());
     auto r = tr.track(pairs[i].t + t_shift, *feats);
     REQUIRE(r.has_value());

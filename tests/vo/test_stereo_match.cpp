@@ -14,6 +14,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "quadnav/features/orb.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/vo/stereo_match.hpp"
 #include "test_support.hpp"
 
@@ -24,10 +25,6 @@ using quadnav::features::orb_keypoint;
 namespace {
 
 std::string euroc_mini() { return quadnav_test::test_data("euroc/V1_01_easy_mini/mav0"); }
-
-const_gray8_view cview(const cv::Mat& m) {
-  return const_gray8_view(m.ptr<std::uint8_t>(), m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
-}
 
 // The image shifted left by `d` pixels (right(x, y) = left(x + d, y)), double bilinear, 0 outside.
 cv::Mat shifted(const cv::Mat& src, double d) {
@@ -59,7 +56,7 @@ struct frame_features {
     return p;
   }
   void extract(const cv::Mat& im) {
-    auto r = orb.extract(cview(im), kp, desc);
+    auto r = orb.extract(quadnav::view_of(im), kp, desc);
     REQUIRE(r.has_value());
     n = *r;
   }

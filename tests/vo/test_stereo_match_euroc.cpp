@@ -17,6 +17,7 @@
 #include "quadnav/camera/euroc_folder.hpp"
 #include "quadnav/camera/rectify.hpp"
 #include "quadnav/features/orb.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/image/remap.hpp"
 #include "quadnav/vo/stereo_match.hpp"
 #include "test_support.hpp"
@@ -28,10 +29,6 @@ using quadnav::features::orb_keypoint;
 namespace {
 
 std::string euroc_mini() { return quadnav_test::test_data("euroc/V1_01_easy_mini/mav0"); }
-
-const_gray8_view cview(const cv::Mat& m) {
-  return const_gray8_view(m.ptr<std::uint8_t>(), m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step));
-}
 
 struct frame_features {
   features::orb_extractor<> orb;
@@ -48,7 +45,7 @@ struct frame_features {
     return p;
   }
   void extract(const cv::Mat& im) {
-    auto r = orb.extract(cview(im), kp, desc);
+    auto r = orb.extract(quadnav::view_of(im), kp, desc);
     REQUIRE(r.has_value());
     n = *r;
   }
@@ -117,8 +114,8 @@ TEST_SUITE("vo/stereo_match_euroc") {
     for (std::size_t k = 0; k < pairs->size(); k += 4) {
       const cv::Mat l = cv::imread((*pairs)[k].left, cv::IMREAD_GRAYSCALE);
       const cv::Mat r = cv::imread((*pairs)[k].right, cv::IMREAD_GRAYSCALE);
-      REQUIRE(image::remap(*t0, cview(l), gray8_view(rl.data, rl.cols, rl.rows, static_cast<std::ptrdiff_t>(rl.step))).ok());
-      REQUIRE(image::remap(*t1, cview(r), gray8_view(rr.data, rr.cols, rr.rows, static_cast<std::ptrdiff_t>(rr.step))).ok());
+      REQUIRE(image::remap(*t0, quadnav::view_of(l), quadnav::view_of(rl)).ok());
+      REQUIRE(image::remap(*t1, quadnav::view_of(r), quadnav::view_of(rr)).ok());
       fl.extract(rl);
       fr.extract(rr);
       quadnav_test::alloc_counter allocs;
