@@ -38,13 +38,18 @@ const char* k_usage =
     "  (a) the simulated Go1 patrol of the 3 x 3 m square, one run per seed;\n"
     "  (b) real EuRoC IMU streams with visual poses modelled from their ground truth.\n"
     "Every method is evaluated at the camera frame times against the ground truth after an SE(3)\n"
-    "alignment. 'vision (exposure)' is the SLAM trajectory as it would be logged: each published\n"
-    "pose at its own exposure time, dark frames left out. 'vision (real time)' and 'fusion' are\n"
-    "what a controller has at each camera tick: the last pose that has ARRIVED (latency, dark\n"
-    "stretches held) and the filter's causal estimate.\n"
+    "alignment (and raw, in the VO's frame). 'vision (exposure)' is the SLAM trajectory as it\n"
+    "would be logged: each published pose at its own exposure time, dark frames left out; it\n"
+    "exists only a latency later. 'fusion (equal latency)' is the filter's estimate at the same\n"
+    "exposure time given every pose exposed by then, read when that pose arrives (eskf::state_at):\n"
+    "the fair comparison with it. 'vision (real time)' and 'fusion (causal)' are what a\n"
+    "controller has at each camera tick: the last pose that has ARRIVED (latency, dark stretches\n"
+    "held) and the filter's causal estimate.\n"
     "\n"
     "options:\n"
     "  --seeds N         simulated runs, seeds 1..N (default 20)\n"
+    "  --first-seed S    start the simulated seeds at S (default 1; e.g. 101 for held-out seeds)\n"
+    "  --euroc-seeds N   visual-error seeds per EuRoC sequence in (b) (default 3)\n"
     "  --seconds S       length of each simulated run (default 120)\n"
     "  --euroc DIR       the EuRoC data folder (default ../shared/data/euroc beside the project;\n"
     "                    'none' skips part (b))\n"
@@ -95,12 +100,14 @@ struct run_input {
   imu::noise_densities<double> filter_noise;
   double gravity = 9.81;
   bool starts_at_rest = true;
+  double dark_wait = 0.08;  ///< s after a dark frame's exposure to read the equal-latency estimate
 };
 
 struct method_result {
   metrics::error_statistics trans;  // m
   metrics::error_statistics rot;    // deg
   double jitter = 0.0;              // m, see jitter_of
+  double rmse_raw = 0.0;            // m, without alignment (in the VO's map frame)
   double coverage = 0.0;            // share of frames with an estimate
   std::vector<double> t, err;       // per evaluated frame (for figures)
   std::vector<Eigen::Vector3d> aligned;
@@ -108,7 +115,7 @@ struct method_result {
 };
 
 struct run_result {
-  method_result vision_exposure, vision_realtime, fusion;
+  method_result vision_exposure, vision_realtime, fusion, fusion_equal;
   std::vector<stamped_pose> truth;
   std::uint32_t rejected = 0, reanchors = 0;
 };
@@ -161,6 +168,8 @@ method_result evaluate(const estimate_track& est, const std::vector<stamped_pose
   }
   r.aligned = a->data.est_p;
   r.jitter = jitter_of(r.t, errs, period);
+  o.alignment = metrics::alignment_method::none;
+  if (auto raw = metrics::compute_ate(e, g, o)) r.rmse_raw = raw->translation.rmse;
   r.ok = true;
   return r;
 }
@@ -218,8 +227,18 @@ run_result run_methods(const run_input& in, double pose_sigma_p, double pose_sig
   std::size_t next_frame = 0;
   // frames before the start get no estimate from either real-time method
   while (next_frame < nf && in.frame_imu_index[next_frame] < k_imu) ++next_frame;
-  estimate_track vr, fu;
+  estimate_track vr, fu, fe;
   const sim::visual_pose_measurement* latest = &first;
+  // Equal latency: the estimate at frame k's exposure time, read once every pose exposed by
+  // then has arrived (frame k's own arrival, or dark_wait after a dark frame).
+  std::size_t next_equal = next_frame;
+  auto equal_ready = [&](std::size_t f) {
+    return in.visual[f].valid ? in.visual[f].t_arrival : frame_t[f] + in.dark_wait;
+  };
+  auto read_equal = [&](std::size_t f) {
+    fusion::rigid<double> w;
+    if (filter->pose_at(in.imu[in.frame_imu_index[f]].t_ns, w).ok()) fe.add(frame_t[f], w.p, w.q);
+  };
   for (std::size_t k = k_imu; k < in.imu.size(); ++k) {
     const double t = in.imu[k].t();
     if (k > k_imu) {
@@ -241,10 +260,13 @@ run_result run_methods(const run_input& in, double pose_sigma_p, double pose_sig
       vr.add(t, latest->p, latest->q);
       ++next_frame;
     }
+    while (next_equal < next_frame && equal_ready(next_equal) <= t) read_equal(next_equal++);
   }
+  while (next_equal < next_frame) read_equal(next_equal++);  // the last frames: what has arrived
   out.vision_exposure = evaluate(ve, in.frame_truth, frame_t, period);
   out.vision_realtime = evaluate(vr, in.frame_truth, frame_t, period);
   out.fusion = evaluate(fu, in.frame_truth, frame_t, period);
+  out.fusion_equal = evaluate(fe, in.frame_truth, frame_t, period);
   out.rejected = filter->stats().poses_rejected;
   out.reanchors = filter->stats().reanchors;
   return out;
@@ -309,10 +331,11 @@ bool euroc_input(const std::string& name, const std::string& imu_path, const std
 }
 
 struct summary {
-  std::vector<double> rmse, mean, max, std, jitter, rot;
+  std::vector<double> rmse, mean, max, std, jitter, rot, raw;
 };
 void add(summary& s, const method_result& m) {
   if (!m.ok) return;
+  s.raw.push_back(m.rmse_raw);
   s.rmse.push_back(m.trans.rmse);
   s.mean.push_back(m.trans.mean);
   s.max.push_back(m.trans.max);
@@ -335,11 +358,11 @@ double sd_of(const std::vector<double>& v) {
 std::string row(const char* name, const summary& s) {
   char buf[400];
   std::snprintf(buf, sizeof buf,
-                "| %-22s | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %5.2f ± %4.2f |",
+                "| %-22s | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %5.2f ± %4.2f | %6.2f ± %5.2f |",
                 name, 100 * mean_of(s.max), 100 * sd_of(s.max), 100 * mean_of(s.mean),
                 100 * sd_of(s.mean), 100 * mean_of(s.rmse), 100 * sd_of(s.rmse), 100 * mean_of(s.std),
                 100 * sd_of(s.std), 1000 * mean_of(s.jitter), 1000 * sd_of(s.jitter),
-                mean_of(s.rot), sd_of(s.rot));
+                mean_of(s.rot), sd_of(s.rot), 100 * mean_of(s.raw), 100 * sd_of(s.raw));
   return buf;
 }
 
@@ -364,12 +387,59 @@ void figure5(const std::string& path, const char* title, const run_result& r, co
   static_cast<void>(f.save(path));
 }
 
+/// Per-run ratios of one comparison "estimate / reference": ATE RMSE, raw RMSE, jitter.
+struct ratio_set {
+  std::vector<double> ate, raw, jitter;
+  void add(const method_result& est, const method_result& ref) {
+    if (!est.ok || !ref.ok) return;
+    ate.push_back(est.trans.rmse / ref.trans.rmse);
+    raw.push_back(est.rmse_raw / ref.rmse_raw);
+    jitter.push_back(est.jitter / ref.jitter);
+  }
+};
+
+/// One claim-check line: mean, worst and the share of runs inside issue 5's 0.7x / 0.2x.
+std::string ratio_line(const char* what, const ratio_set& r) {
+  auto count_le = [](const std::vector<double>& v, double lim) {
+    return static_cast<long>(std::count_if(v.begin(), v.end(), [&](double x) { return x <= lim; }));
+  };
+  auto worst = [](const std::vector<double>& v) {
+    return v.empty() ? std::nan("") : *std::max_element(v.begin(), v.end());
+  };
+  char buf[600];
+  std::snprintf(buf, sizeof buf,
+                "- %s: RMSE (ATE) ratio mean %.3f, worst %.3f, %ld/%zu runs <= 0.7; raw RMSE ratio mean %.3f, "
+                "worst %.3f; jitter ratio mean %.3f, worst %.3f, %ld/%zu runs <= 0.2\n",
+                what, mean_of(r.ate), worst(r.ate), count_le(r.ate, 0.7), r.ate.size(), mean_of(r.raw),
+                worst(r.raw), mean_of(r.jitter), worst(r.jitter), count_le(r.jitter, 0.2), r.jitter.size());
+  return buf;
+}
+
+/// The three comparisons of a set of runs.
+struct comparisons {
+  ratio_set causal_exposure, equal_exposure, causal_realtime;
+  void add(const run_result& r) {
+    causal_exposure.add(r.fusion, r.vision_exposure);
+    equal_exposure.add(r.fusion_equal, r.vision_exposure);
+    causal_realtime.add(r.fusion, r.vision_realtime);
+  }
+  std::string lines() const {
+    return ratio_line("fusion at equal latency vs vision at exposure time (equal information: the fair one)",
+                      equal_exposure) +
+           ratio_line("causal fusion vs vision at exposure time (fusion has 60 ms less information)",
+                      causal_exposure) +
+           ratio_line("causal fusion vs real-time vision (what a controller holds)", causal_realtime);
+  }
+};
+
 int run_experiment(int argc, char** argv) {
   quadnav_cli::args a(argc, argv,
-                      {"seeds", "seconds", "euroc", "cuts", "out", "visual-drift", "images-folder",
+                      {"seeds", "first-seed", "euroc-seeds", "seconds", "euroc", "cuts", "out", "visual-drift", "images-folder",
                        "images-size", "images-seconds", "images-light"},
                       {"images"});
   const long seeds = a.get_int("seeds", 20, 1, 1000);
+  const long first_seed = a.get_int("first-seed", 1, 1, 1000000);
+  const long euroc_seeds = a.get_int("euroc-seeds", 3, 1, 100);
   const double seconds = a.get_double("seconds", 120.0, 10.0, 3600.0);
   const bool images = a.flag("images");
   quadnav_cli::image_experiment_options io;
@@ -416,24 +486,25 @@ int run_experiment(int argc, char** argv) {
   std::string md;
   char buf[600];
   std::snprintf(buf, sizeof buf,
-                "# quadnav experiment\n\nSimulated Go1 patrol of the 3 x 3 m square, %ld seeds (1..%ld), %.0f s each, "
+                "# quadnav experiment\n\nSimulated Go1 patrol of the 3 x 3 m square, %ld seeds (%ld..%ld), %.0f s each, "
                 "0.4 m/s, IMU 400 Hz (Go1 densities), visual poses 20 Hz with the default error model "
                 "(docs/simulator.md). Fusion: fusion::eskf, visual noise %.1f mm / %.1f mrad, IMU densities "
-                "as simulated, gate chi2(6) 0.999. All figures after an SE(3) alignment, at the camera ticks; "
-                "mean ± sd over the runs; jitter: see `quadnav experiment --help`.\n\n",
-                seeds, seeds, seconds, 1000 * sig_p, 1000 * sig_r);
+                "as simulated, gate chi2(6) 0.999. All figures after an SE(3) alignment (the last column: raw, "
+                "without alignment), at the camera ticks; mean ± sd over the runs; jitter and the methods: see "
+                "`quadnav experiment --help`.\n\n",
+                seeds, first_seed, first_seed + seeds - 1, seconds, 1000 * sig_p, 1000 * sig_r);
   md += buf;
   if (!drift) md += "**Ablation (`--visual-drift off`): the visual model's drift and relocalisation steps are OFF.**\n\n";
   const char* header =
-      "| method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE [deg] |\n"
-      "|---|---|---|---|---|---|---|\n";
+      "| method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE [deg] | RMSE raw [cm] |\n"
+      "|---|---|---|---|---|---|---|---|\n";
 
-  summary sve, svr, sfu;
-  std::vector<double> ratio_rmse_rt, ratio_rmse_exp, ratio_jit_rt, ratio_jit_exp;
+  summary sve, svr, sfu, sfe;
+  comparisons cmp_sim;
   run_result first_run;
   std::vector<double> first_height_t, first_height;
   std::printf("quadnav experiment: %ld simulated runs of %.0f s\n", seeds, seconds);
-  for (long seed = 1; seed <= seeds; ++seed) {
+  for (long seed = first_seed; seed < first_seed + seeds; ++seed) {
     sim::patrol_config c;
     c.visual = vp;
     c.duration = seconds;
@@ -453,22 +524,20 @@ int run_experiment(int argc, char** argv) {
     in.visual = d->visual;
     in.filter_noise = c.imu_noise;
     in.gravity = c.gravity;
+    in.dark_wait = vp.latency + 3.0 * vp.latency_jitter;
     const run_result r = run_methods(in, sig_p, sig_r);
     add(sve, r.vision_exposure);
     add(svr, r.vision_realtime);
     add(sfu, r.fusion);
-    if (r.fusion.ok && r.vision_realtime.ok && r.vision_exposure.ok) {
-      ratio_rmse_rt.push_back(r.fusion.trans.rmse / r.vision_realtime.trans.rmse);
-      ratio_rmse_exp.push_back(r.fusion.trans.rmse / r.vision_exposure.trans.rmse);
-      ratio_jit_rt.push_back(r.fusion.jitter / r.vision_realtime.jitter);
-      ratio_jit_exp.push_back(r.fusion.jitter / r.vision_exposure.jitter);
-    }
-    std::printf("  seed %3ld: RMSE vision %.2f cm (exposure) %.2f cm (real time), fusion %.2f cm; jitter "
-                "%.2f / %.2f / %.2f mm; gated %u, re-anchored %u\n",
+    add(sfe, r.fusion_equal);
+    cmp_sim.add(r);
+    std::printf("  seed %3ld: RMSE vision %.2f cm (exposure) %.2f cm (real time), fusion %.2f cm (causal) "
+                "%.2f cm (equal latency); jitter %.2f / %.2f / %.2f / %.2f mm; gated %u, re-anchored %u\n",
                 seed, 100 * r.vision_exposure.trans.rmse, 100 * r.vision_realtime.trans.rmse,
-                100 * r.fusion.trans.rmse, 1000 * r.vision_exposure.jitter,
-                1000 * r.vision_realtime.jitter, 1000 * r.fusion.jitter, r.rejected, r.reanchors);
-    if (seed == 1) {
+                100 * r.fusion.trans.rmse, 100 * r.fusion_equal.trans.rmse, 1000 * r.vision_exposure.jitter,
+                1000 * r.vision_realtime.jitter, 1000 * r.fusion.jitter, 1000 * r.fusion_equal.jitter,
+                r.rejected, r.reanchors);
+    if (seed == first_seed) {
       first_run = r;
       for (const auto& g : d->ground_truth.poses) {
         if (g.t < 10.0 || g.t > 16.0) continue;
@@ -479,32 +548,19 @@ int run_experiment(int argc, char** argv) {
   }
   md += "## (a) Simulated patrol\n\n";
   md += header;
-  md += row("vision (exposure)", sve) + "\n" + row("vision (real time)", svr) + "\n" +
-        row("fusion", sfu) + "\n\n";
-  auto count_le = [](const std::vector<double>& v, double lim) {
-    return static_cast<long>(std::count_if(v.begin(), v.end(), [&](double x) { return x <= lim; }));
-  };
-  auto worst = [](const std::vector<double>& v) { return v.empty() ? std::nan("") : *std::max_element(v.begin(), v.end()); };
-  std::snprintf(buf, sizeof buf,
-                "Claim check (issue 5: fusion RMSE <= 0.7x vision, jitter <= 0.2x, >= 20 seeds):\n\n"
-                "- against vision in real time: RMSE ratio mean %.3f, worst %.3f, %ld/%zu seeds <= 0.7; "
-                "jitter ratio mean %.3f, worst %.3f, %ld/%zu seeds <= 0.2\n"
-                "- against vision at exposure time: RMSE ratio mean %.3f, worst %.3f, %ld/%zu seeds <= 0.7; "
-                "jitter ratio mean %.3f, worst %.3f, %ld/%zu seeds <= 0.2\n\n",
-                mean_of(ratio_rmse_rt), worst(ratio_rmse_rt), count_le(ratio_rmse_rt, 0.7), ratio_rmse_rt.size(),
-                mean_of(ratio_jit_rt), worst(ratio_jit_rt), count_le(ratio_jit_rt, 0.2), ratio_jit_rt.size(),
-                mean_of(ratio_rmse_exp), worst(ratio_rmse_exp), count_le(ratio_rmse_exp, 0.7), ratio_rmse_exp.size(),
-                mean_of(ratio_jit_exp), worst(ratio_jit_exp), count_le(ratio_jit_exp, 0.2), ratio_jit_exp.size());
-  md += buf;
-  md += "## Table 1 side by side (cm)\n\n"
+  md += row("vision (exposure)", sve) + "\n" + row("fusion (equal latency)", sfe) + "\n" +
+        row("vision (real time)", svr) + "\n" + row("fusion (causal)", sfu) + "\n\n";
+  md += "Claim check (issue 5: fusion RMSE <= 0.7x vision, jitter <= 0.2x, >= 20 seeds):\n\n" + cmp_sim.lines() + "\n";  md += "## Table 1 side by side (cm)\n\n"
         "| | max | mean | RMSE | std |\n|---|---|---|---|---|\n"
         "| paper, visual | 2.6431 | 2.4663 | 2.4668 | 1194.7314 (sic) |\n"
         "| paper, fusion | 2.6534 | 2.4725 | 2.4727 | 262.9235 (sic) |\n";
   std::snprintf(buf, sizeof buf,
                 "| quadnav, vision (exposure) | %.4f | %.4f | %.4f | %.4f |\n"
+                "| quadnav, fusion (equal latency) | %.4f | %.4f | %.4f | %.4f |\n"
                 "| quadnav, vision (real time) | %.4f | %.4f | %.4f | %.4f |\n"
-                "| quadnav, fusion | %.4f | %.4f | %.4f | %.4f |\n\n",
+                "| quadnav, fusion (causal) | %.4f | %.4f | %.4f | %.4f |\n\n",
                 100 * mean_of(sve.max), 100 * mean_of(sve.mean), 100 * mean_of(sve.rmse), 100 * mean_of(sve.std),
+                100 * mean_of(sfe.max), 100 * mean_of(sfe.mean), 100 * mean_of(sfe.rmse), 100 * mean_of(sfe.std),
                 100 * mean_of(svr.max), 100 * mean_of(svr.mean), 100 * mean_of(svr.rmse), 100 * mean_of(svr.std),
                 100 * mean_of(sfu.max), 100 * mean_of(sfu.mean), 100 * mean_of(sfu.rmse), 100 * mean_of(sfu.std));
   md += buf;
@@ -514,8 +570,6 @@ int run_experiment(int argc, char** argv) {
         "offset (no alignment) rather than a scattered error.\n\n";
 
   // (b) EuRoC
-  summary eve, evr, efu;
-  std::string euroc_rows;
   struct seq {
     std::string name, imu, gt;
     bool tum;
@@ -534,33 +588,55 @@ int run_experiment(int argc, char** argv) {
     source = "the shipped 30-s cuts in " + cuts + " (the whole sequences were not found)";
   }
   if (!seqs.empty()) {
-    std::printf("  (b) EuRoC from %s\n", source.c_str());
-    md += "## (b) Real EuRoC IMU, modelled visual poses (seed 1)\n\nData: " + source +
-          ". Filter IMU densities: EuRoC Kalibr x12 white, x4 walks (fusion::euroc_effective_noise).\n\n";
-    md += "| sequence, method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE [deg] |\n|---|---|---|---|---|---|---|\n";
-    for (const auto& s : seqs) {
-      run_input in;
+    std::printf("  (b) EuRoC from %s, %ld visual-error seeds each\n", source.c_str(), euroc_seeds);
+    std::snprintf(buf, sizeof buf,
+                  "## (b) Real EuRoC IMU, modelled visual poses (seeds 1..%ld per sequence)\n\nData: ", euroc_seeds);
+    md += buf;
+    md += source + ". Filter IMU densities: EuRoC Kalibr x12 white, x4 walks (fusion::euroc_effective_noise). "
+          "Mean over the seeds.\n\n";
+    md += "| sequence, method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE [deg] | RMSE raw [cm] |\n"
+          "|---|---|---|---|---|---|---|---|\n";
+    std::string ratio_md;
+    comparisons cmp_all;
+    for (const auto& sq : seqs) {
+      summary m[4];
+      comparisons cmp;
       std::string err;
-      if (!euroc_input(s.name, s.imu, s.gt, s.tum, 1, vp, in, err)) {
-        std::printf("  EuRoC %s skipped: %s\n", s.name.c_str(), err.c_str());
-        md += "| " + s.name + ": skipped (" + err + ") | | | | | | |\n";
+      bool any = false;
+      for (long seed = 1; seed <= euroc_seeds; ++seed) {
+        run_input in;
+        if (!euroc_input(sq.name, sq.imu, sq.gt, sq.tum, static_cast<std::uint64_t>(seed), vp, in, err)) break;
+        in.dark_wait = vp.latency + 3.0 * vp.latency_jitter;
+        const run_result r = run_methods(in, sig_p, sig_r);
+        add(m[0], r.vision_exposure);
+        add(m[1], r.fusion_equal);
+        add(m[2], r.vision_realtime);
+        add(m[3], r.fusion);
+        cmp.add(r);
+        cmp_all.add(r);
+        any = true;
+        std::printf("  EuRoC %s seed %ld: RMSE vision %.2f cm (exposure) %.2f cm (real time), fusion %.2f cm "
+                    "(causal) %.2f cm (equal latency); jitter %.2f / %.2f / %.2f / %.2f mm\n",
+                    sq.name.c_str(), seed, 100 * r.vision_exposure.trans.rmse, 100 * r.vision_realtime.trans.rmse,
+                    100 * r.fusion.trans.rmse, 100 * r.fusion_equal.trans.rmse, 1000 * r.vision_exposure.jitter,
+                    1000 * r.vision_realtime.jitter, 1000 * r.fusion.jitter, 1000 * r.fusion_equal.jitter);
+      }
+      if (!any) {
+        std::printf("  EuRoC %s skipped: %s\n", sq.name.c_str(), err.c_str());
+        md += "| " + sq.name + ": skipped (" + err + ") | | | | | | | |\n";
         continue;
       }
-      const run_result r = run_methods(in, sig_p, sig_r);
-      const method_result* ms[3] = {&r.vision_exposure, &r.vision_realtime, &r.fusion};
-      const char* names[3] = {"vision (exposure)", "vision (real time)", "fusion"};
-      for (int i = 0; i < 3; ++i) {
-        std::snprintf(buf, sizeof buf, "| %s, %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |\n", s.name.c_str(), names[i],
-                      100 * ms[i]->trans.max, 100 * ms[i]->trans.mean, 100 * ms[i]->trans.rmse,
-                      100 * ms[i]->trans.std, 1000 * ms[i]->jitter, ms[i]->rot.rmse);
+      const char* names[4] = {"vision (exposure)", "fusion (equal latency)", "vision (real time)", "fusion (causal)"};
+      for (int i = 0; i < 4; ++i) {
+        std::snprintf(buf, sizeof buf, "| %s, %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |\n",
+                      sq.name.c_str(), names[i], 100 * mean_of(m[i].max), 100 * mean_of(m[i].mean),
+                      100 * mean_of(m[i].rmse), 100 * mean_of(m[i].std), 1000 * mean_of(m[i].jitter),
+                      mean_of(m[i].rot), 100 * mean_of(m[i].raw));
         md += buf;
       }
-      std::printf("  EuRoC %s: RMSE vision %.2f cm (exposure) %.2f cm (real time), fusion %.2f cm; jitter "
-                  "%.2f / %.2f / %.2f mm\n",
-                  s.name.c_str(), 100 * r.vision_exposure.trans.rmse, 100 * r.vision_realtime.trans.rmse,
-                  100 * r.fusion.trans.rmse, 1000 * r.vision_exposure.jitter,
-                  1000 * r.vision_realtime.jitter, 1000 * r.fusion.jitter);
+      ratio_md += "\n" + sq.name + ":\n\n" + cmp.lines();
     }
+    md += "\nRatios per run (fusion / vision):\n" + ratio_md + "\nAll EuRoC runs together:\n\n" + cmp_all.lines();
     md += "\n";
   } else {
     md += "## (b) Real EuRoC IMU\n\nskipped (no EuRoC folder and no shipped cuts)\n\n";
@@ -569,7 +645,7 @@ int run_experiment(int argc, char** argv) {
   // figures (seed 1)
   figure5(out_dir + "/fig5_vision.svg", "Vision only (real time), seed 1 (cf. paper fig. 5)", first_run,
           first_run.vision_realtime);
-  figure5(out_dir + "/fig5_fusion.svg", "Fusion, seed 1 (cf. paper fig. 5)", first_run, first_run.fusion);
+  figure5(out_dir + "/fig5_fusion.svg", "Fusion (causal), first seed (cf. paper fig. 5)", first_run, first_run.fusion);
   {
     plot::figure f("Position error over time, seed 1", "t [s]", "error [cm]");
     auto cm = [](const std::vector<double>& v) {
@@ -580,7 +656,8 @@ int run_experiment(int argc, char** argv) {
     f.subtitle("SE(3)-aligned, at the camera ticks");
     f.line(first_run.vision_realtime.t, cm(first_run.vision_realtime.err), "vision (real time)");
     f.line(first_run.vision_exposure.t, cm(first_run.vision_exposure.err), "vision (exposure)", "", 1.0, true);
-    f.line(first_run.fusion.t, cm(first_run.fusion.err), "fusion");
+    f.line(first_run.fusion.t, cm(first_run.fusion.err), "fusion (causal)");
+    f.line(first_run.fusion_equal.t, cm(first_run.fusion_equal.err), "fusion (equal latency)");
     static_cast<void>(f.save(out_dir + "/error_over_time.svg"));
     plot::figure h("Camera height while walking, seed 1 (cf. paper fig. 3)", "t [s]", "camera height [cm]");
     h.subtitle("ground truth of the simulated Go1, gait measured on the real Go1 log");
