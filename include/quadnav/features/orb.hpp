@@ -38,6 +38,7 @@
 #include "quadnav/core/span.hpp"
 #include "quadnav/core/status.hpp"
 #include "quadnav/features/backend.hpp"
+#include "quadnav/features/detail/blur_avx512.hpp"
 #include "quadnav/features/detail/maxima.hpp"
 #include "quadnav/features/detail/orientation.hpp"
 #include "quadnav/features/detail/quadtree.hpp"
@@ -132,10 +133,10 @@ class orb_extractor {
 
  public:
   using enhancement_type = Enhancement;
-  /// The backend of the blur, patch moments and rBRIEF (the pyramid kernel's).
+  /// The backend of the patch moments and rBRIEF (the pyramid kernel's).
   using backend = typename PyramidKernel::backend;
-  /// The backend of the 3x3-maxima scan: the detector's (`simd_fast<avx512_t>` scans with
-  /// AVX-512), or `backend` for detectors without one.
+  /// The backend of the 3x3-maxima scan and the window blur: the detector's
+  /// (`simd_fast<avx512_t>` runs both with AVX-512), or `backend` for detectors without one.
   using scan_backend = detail::detector_backend_t<Detector, backend>;
 
   explicit orb_extractor(const orb_params& p = {}, Enhancement e = {})
@@ -500,24 +501,40 @@ class orb_extractor {
         for (int yy = y0; yy < y1; ++yy) mask[static_cast<std::ptrdiff_t>(yy) * words + wd] |= bits;
       }
     }
+    // First set bit at or after k (>= nblocks if none); end of the run of set bits at k.
+    auto next_set = [nblocks](const std::uint64_t* m, int k) {
+      while (k < nblocks) {
+        const std::uint64_t rest = m[k >> 6] >> (k & 63);
+        if (rest != 0) return k + __builtin_ctzll(rest);
+        k = (k | 63) + 1;
+      }
+      return nblocks;
+    };
+    auto run_end = [nblocks](const std::uint64_t* m, int k) {
+      while (k < nblocks) {
+        const std::uint64_t rest = ~m[k >> 6] >> (k & 63);
+        if (rest != 0) return std::min(nblocks, k + __builtin_ctzll(rest));
+        k = (k | 63) + 1;
+      }
+      return nblocks;
+    };
+    // Gap worth blurring through, in 16-pixel blocks: one vector's width (none for scalar).
+    constexpr int gap = scan_backend::lanes8 / block;
     for (int y = ya; y < yb; ++y) {
       const std::uint64_t* m = mask + static_cast<std::ptrdiff_t>(y) * words;
       int b = 0;
       while (b < nblocks) {
-        // The next run of set bits [b, e).
-        auto bit = [m](int k) { return (m[k >> 6] >> (k & 63)) & 1u; };
-        while (b < nblocks && !bit(b)) {
-          const std::uint64_t rest = m[b >> 6] >> (b & 63);
-          b = rest == 0 ? (b | 63) + 1 : b + __builtin_ctzll(rest);
-        }
+        // The next run of set bits [b, e), joined with the runs after it while the gaps are at
+        // most `gap` blocks (blurring a short gap costs less than one more row_span call).
+        b = next_set(m, b);
         if (b >= nblocks) break;
-        int e = b;
-        while (e < nblocks && bit(e)) {
-          const std::uint64_t rest = ~m[e >> 6] >> (e & 63);
-          e = rest == 0 ? (e | 63) + 1 : e + __builtin_ctzll(rest);
+        int e = run_end(m, b);
+        for (;;) {
+          const int nb = next_set(m, e);
+          if (nb >= nblocks || nb - e > gap) break;
+          e = run_end(m, nb);
         }
-        e = std::min(e, nblocks);
-        blur_.row_span<backend>(lv, bl, y, b * block, std::min(lw, e * block));
+        blur_.row_span<scan_backend>(lv, bl, y, b * block, std::min(lw, e * block));
         b = e;
       }
     }
@@ -541,7 +558,7 @@ class orb_extractor {
   Enhancement enhance_;
   Detector detector_{};
   image::pyramid<PyramidKernel> pyr_;
-  image::gaussian7_blur blur_;
+  detail::window_blur blur_;
   int width_ = 0, height_ = 0;
   int budget_[16] = {};
   std::size_t max_keypoints_ = 0;
