@@ -27,6 +27,9 @@ const char* k_usage =
     "  --t-offset S               added to EST's timestamps (default 0)\n"
     "  --rpe-delta D              also compute the RPE over deltas of D ...\n"
     "  --rpe-unit frames|m|s      ... frames, metres travelled or seconds (default m)\n"
+    "  --rpe-pairs est|gt         metres measured along the aligned estimate (evo, default) or\n"
+    "                             the ground truth (rpg, evo --pairs_from_reference)\n"
+    "  --rpe-all-pairs            every start index (evo --all_pairs; metre pairs within 10%)\n"
     "  --json                     print one JSON object instead of the table\n"
     "  --plot DIR                 write trajectory.svg, ate_over_time.svg (and rpe.svg) into DIR\n";
 
@@ -72,8 +75,8 @@ int run_evaluate(int argc, char** argv) {
   using namespace quadnav::metrics;
   quadnav_cli::args a(argc, argv,
                       {"format", "gt-format", "align", "align-frames", "assoc", "max-dt",
-                       "t-offset", "rpe-delta", "rpe-unit", "plot"},
-                      {"json"});
+                       "t-offset", "rpe-delta", "rpe-unit", "rpe-pairs", "plot"},
+                      {"json", "rpe-all-pairs"});
   if (const int rc = quadnav_cli::handle_help_and_errors(a, k_usage); rc >= 0) return rc;
   if (a.positional().size() != 2) {
     std::fprintf(stderr, "error: evaluate needs EST and GT\n\n%s", k_usage);
@@ -103,6 +106,10 @@ int run_evaluate(int argc, char** argv) {
   else if (us == "m") unit = delta_unit::meters;
   else if (us == "s") unit = delta_unit::seconds;
   else a.fail("--rpe-unit must be frames, m or s");
+  const std::string rp = a.get("rpe-pairs", "est");
+  rpe_pair_source pairs_from = rpe_pair_source::estimate;
+  if (rp == "gt") pairs_from = rpe_pair_source::reference;
+  else if (rp != "est") a.fail("--rpe-pairs must be est or gt");
   if (const int rc = quadnav_cli::handle_help_and_errors(a, k_usage); rc >= 0) return rc;
 
   error_text err;
@@ -129,6 +136,8 @@ int run_evaluate(int argc, char** argv) {
                                                          : alignment_method::none;
     ro.delta = rpe_delta;
     ro.unit = unit;
+    ro.pairs_from = pairs_from;
+    ro.all_pairs = a.flag("rpe-all-pairs");
     rpe = compute_rpe(*est, *gt, ro);
     if (!rpe) {
       std::fprintf(stderr, "error: rpe: %s\n", rpe.error().message());
@@ -144,8 +153,11 @@ int run_evaluate(int argc, char** argv) {
     print_stats_json("rotation_deg", r->rotation_deg, false);
     std::printf("  },\n");
     if (rpe) {
-      std::printf("  \"rpe\": {\n    \"delta\": %.17g, \"unit\": \"%s\", \"pairs\": %zu,\n", rpe_delta,
-                  us.c_str(), rpe->translation.n);
+      std::printf(
+          "  \"rpe\": {\n    \"delta\": %.17g, \"unit\": \"%s\", \"pairs_from\": \"%s\", "
+          "\"all_pairs\": %s, \"pairs\": %zu,\n",
+          rpe_delta, us.c_str(), rp.c_str(), a.flag("rpe-all-pairs") ? "true" : "false",
+          rpe->translation.n);
       print_stats_json("translation", rpe->translation, true);
       print_stats_json("rotation_deg", rpe->rotation_deg, false);
       std::printf("  },\n");

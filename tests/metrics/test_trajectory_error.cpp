@@ -329,19 +329,54 @@ TEST_SUITE("metrics/trajectory_error") {
     r = compute_rpe(est, gt, o);
     REQUIRE(r.has_value());
     CHECK(r->translation.n == 990);
-    // metres: segments where the ground truth travelled >= 1 m
+    // metres: segments where the estimate (evo's default) or the ground truth (pairs_from
+    // reference) travelled >= 1 m; the segment ends at the first pose that reaches it
     o.unit = delta_unit::meters;
     o.delta = 1.0;
     o.all_pairs = false;
+    for (const auto source : {rpe_pair_source::estimate, rpe_pair_source::reference}) {
+      o.pairs_from = source;
+      const trajectory& path = source == rpe_pair_source::estimate ? est : gt;
+      r = compute_rpe(est, gt, o);
+      REQUIRE(r.has_value());
+      for (const auto& [i, j] : r->index_pairs) {
+        double len = 0.0;
+        for (std::size_t k = i + 1; k <= j; ++k) len += (path.poses[k].p - path.poses[k - 1].p).norm();
+        const double last = (path.poses[j].p - path.poses[j - 1].p).norm();
+        CHECK(len >= 1.0 - 1e-12);
+        CHECK(len - last < 1.0);
+      }
+      CHECK(r->translation.n >= 15);
+    }
+    // the two sources differ when the estimate's path is longer than the ground truth's
+    {
+      trajectory fast = gt;
+      for (std::size_t k = 0; k < fast.poses.size(); ++k) fast.poses[k].p *= 1.5;
+      rpe_options oe = o, og = o;
+      oe.pairs_from = rpe_pair_source::estimate;
+      og.pairs_from = rpe_pair_source::reference;
+      auto re = compute_rpe(fast, gt, oe);
+      auto rg = compute_rpe(fast, gt, og);
+      REQUIRE(re.has_value());
+      REQUIRE(rg.has_value());
+      CHECK(re->translation.n > rg->translation.n);
+    }
+    // all pairs in metres: every kept pair is within rel_delta_tol * delta of the delta
+    o.pairs_from = rpe_pair_source::estimate;
+    o.all_pairs = true;
+    o.rel_delta_tol = 0.05;
     r = compute_rpe(est, gt, o);
     REQUIRE(r.has_value());
+    CHECK(r->translation.n > 100);
     for (const auto& [i, j] : r->index_pairs) {
       double len = 0.0;
-      for (std::size_t k = i + 1; k <= j; ++k) len += (gt.poses[k].p - gt.poses[k - 1].p).norm();
-      CHECK(len >= 1.0 - 1e-12);
-      CHECK(len < 1.2);
+      for (std::size_t k = i + 1; k <= j; ++k) len += (est.poses[k].p - est.poses[k - 1].p).norm();
+      CHECK(std::abs(len - 1.0) <= 0.05 + 1e-12);
     }
-    CHECK(r->translation.n > 20);
+    o.rel_delta_tol = -1.0;
+    CHECK(compute_rpe(est, gt, o).error() == errc::invalid_argument);
+    o.rel_delta_tol = 0.1;
+    o.all_pairs = false;
     CHECK(compute_rpe(est, gt, rpe_options{{}, alignment_method::none, 0.0}).error() ==
           errc::invalid_argument);
   }

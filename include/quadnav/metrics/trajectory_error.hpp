@@ -6,8 +6,10 @@
 /// (alignment.hpp), then per pair the translation error |p_gt - p_est'| [m] and the rotation
 /// error angle(R_est' R_gt^T) [deg].
 /// RPE (evo's definition): for index pairs (i, j) chosen by a delta in frames, metres travelled
-/// (on the ground truth) or seconds, E = (G_i^-1 G_j)^-1 (P_i^-1 P_j); the error is |trans(E)| [m]
-/// and angle(E) [deg].
+/// or seconds, E = (G_i^-1 G_j)^-1 (P_i^-1 P_j); the error is |trans(E)| [m] and angle(E) [deg].
+/// As in evo (`metrics.RPE`, `filters.filter_pairs_by_path`), the metres travelled are measured
+/// along the (aligned) ESTIMATE unless `rpe_options::pairs_from` says `reference` (evo's
+/// `pairs_from_reference`, rpg_trajectory_evaluation's rule).
 /// Statistics: rmse = sqrt(sse / n), mean, median (the mean of the two middle values for even
 /// n, as numpy), population std (numpy's default, ddof = 0), min, max, sse = sum of squares.
 ///
@@ -152,13 +154,20 @@ inline expected<ate_result> compute_ate(const trajectory& est, const trajectory&
 /// How the RPE's delta is measured.
 enum class delta_unit : std::uint8_t { frames, meters, seconds };
 
+/// Which trajectory the RPE's metre deltas are measured on: the aligned estimate (evo's default)
+/// or the ground truth (evo's `--pairs_from_reference`, rpg_trajectory_evaluation).
+enum class rpe_pair_source : std::uint8_t { estimate, reference };
+
 struct rpe_options {
   association_options association{};
   alignment_method alignment = alignment_method::none;  ///< applied before (matters for sim3)
   double delta = 1.0;
   delta_unit unit = delta_unit::frames;
   bool all_pairs = false;   ///< every start index (overlapping) instead of consecutive segments
-  double path_tolerance = 0.0;  ///< m; metres mode with all_pairs: accepted |path - delta| (evo's tol)
+  /// metres mode with all_pairs: a pair is kept when |path - delta| <= rel_delta_tol * delta
+  /// (evo's `rel_delta_tol`, default 0.1)
+  double rel_delta_tol = 0.1;
+  rpe_pair_source pairs_from = rpe_pair_source::estimate;  ///< metres: path of which trajectory
 };
 
 struct rpe_result {
@@ -171,12 +180,13 @@ struct rpe_result {
 
 namespace detail {
 
-/// evo's `filter_pairs_by_index`, `filter_pairs_by_path`, plus the same rule on time.
+/// evo's `filter_pairs_by_index`, `filter_pairs_by_path` (on the positions `path_p`: the aligned
+/// estimate or the ground truth, see rpe_pair_source), plus the same rule on time `t`.
 inline std::vector<std::pair<std::size_t, std::size_t>> rpe_pairs(
-    const std::vector<Eigen::Vector3d>& ref_p, const std::vector<double>& t,
+    const std::vector<Eigen::Vector3d>& path_p, const std::vector<double>& t,
     const rpe_options& o) {
   std::vector<std::pair<std::size_t, std::size_t>> pairs;
-  const std::size_t n = ref_p.size();
+  const std::size_t n = path_p.size();
   if (n < 2) return pairs;
   if (o.unit == delta_unit::frames) {
     const auto step = static_cast<std::size_t>(std::max(1.0, std::round(o.delta)));
@@ -190,7 +200,7 @@ inline std::vector<std::pair<std::size_t, std::size_t>> rpe_pairs(
   // accumulated distance along the reference (metres) or time (seconds)
   std::vector<double> acc(n, 0.0);
   for (std::size_t i = 1; i < n; ++i) {
-    acc[i] = o.unit == delta_unit::meters ? acc[i - 1] + (ref_p[i] - ref_p[i - 1]).norm()
+    acc[i] = o.unit == delta_unit::meters ? acc[i - 1] + (path_p[i] - path_p[i - 1]).norm()
                                           : t[i] - t[0];
   }
   if (o.all_pairs) {
@@ -206,7 +216,9 @@ inline std::vector<std::pair<std::size_t, std::size_t>> rpe_pairs(
         }
         if (acc[j] - acc[i] > o.delta && err > best_err) break;  // monotone from here on
       }
-      const double tol = o.unit == delta_unit::meters ? o.path_tolerance : 0.5 * (t[n - 1] - t[0]) / static_cast<double>(n - 1);
+      const double tol = o.unit == delta_unit::meters
+                             ? o.rel_delta_tol * o.delta
+                             : 0.5 * (t[n - 1] - t[0]) / static_cast<double>(n - 1);
       if (best_err > tol) continue;
       pairs.emplace_back(i, best);
     }
@@ -221,9 +233,11 @@ inline std::vector<std::pair<std::size_t, std::size_t>> rpe_pairs(
     for (std::size_t i = 1; i < n; ++i)
       if (t[i] - t[ids.back()] >= o.delta * (1.0 - 1e-9)) ids.push_back(i);
   } else {
+    // evo sums the step lengths themselves (not differences of the running total), and resets
+    // the sum to zero at each chosen index
     double since = 0.0;
     for (std::size_t i = 0; i < n; ++i) {
-      if (i > 0) since += acc[i] - acc[i - 1];
+      if (i > 0) since += (path_p[i] - path_p[i - 1]).norm();
       if (since >= o.delta) {
         ids.push_back(i);
         since = 0.0;
@@ -237,11 +251,15 @@ inline std::vector<std::pair<std::size_t, std::size_t>> rpe_pairs(
 }  // namespace detail
 
 /// Relative pose error (see the file comment). Errors: association or alignment failures,
-/// a delta that is not positive (`invalid_argument`), no pair for this delta (`empty_input`).
+/// a delta or rel_delta_tol that is not positive / finite (`invalid_argument`), no pair for this
+/// delta (`empty_input`).
 inline expected<rpe_result> compute_rpe(const trajectory& est, const trajectory& gt,
                                         const rpe_options& options) {
   if (!(options.delta > 0.0) || !std::isfinite(options.delta)) {
     return status(errc::invalid_argument, "rpe: delta must be positive");
+  }
+  if (!(options.rel_delta_tol >= 0.0) || !std::isfinite(options.rel_delta_tol)) {
+    return status(errc::invalid_argument, "rpe: rel_delta_tol must be >= 0 and finite");
   }
   ate_options ao;
   ao.association = options.association;
@@ -250,7 +268,8 @@ inline expected<rpe_result> compute_rpe(const trajectory& est, const trajectory&
   if (!a) return a.error();
   const matched_trajectories& d = a->data;
   rpe_result r;
-  r.index_pairs = detail::rpe_pairs(d.gt_p, d.t, options);
+  r.index_pairs = detail::rpe_pairs(
+      options.pairs_from == rpe_pair_source::reference ? d.gt_p : d.est_p, d.t, options);
   if (r.index_pairs.empty()) return status(errc::empty_input, "rpe: no pose pair for this delta");
   r.translation_errors.reserve(r.index_pairs.size());
   r.rotation_errors_deg.reserve(r.index_pairs.size());
