@@ -58,6 +58,16 @@ void update_one(F& f) {
   benchmark::DoNotOptimize(st);
 }
 
+template <class F>
+void update_one_cov(F& f) {
+  using S = typename F::vec3::Scalar;
+  using v3 = typename F::vec3;
+  Eigen::Matrix<S, 6, 6> C = Eigen::Matrix<S, 6, 6>::Identity() * S(2.5e-5);
+  C(0, 1) = C(1, 0) = S(5e-6);
+  const auto st = f.push_pose(f.time_ns(), Eigen::Quaternion<S>::Identity(), v3(S(0.01), S(0), S(0)), C);
+  benchmark::DoNotOptimize(st);
+}
+
 /// The covariance step alone (F P F^T + Q), the part the structure speeds up.
 template <class S, class Policy>
 void bm_covariance(benchmark::State& state) {
@@ -88,6 +98,29 @@ void bm_update(benchmark::State& state) {
   for (auto _ : state) update_one(*f);
 }
 
+/// A visual pose update with its own 6x6 covariance (validated, rotated into the world).
+template <class S, class Policy>
+void bm_update_cov(benchmark::State& state) {
+  auto f = make_filter<S, Policy>();
+  std::int64_t t = f->time_ns();
+  for (int i = 0; i < 10; ++i) push_one(*f, t);
+  for (auto _ : state) update_one_cov(*f);
+}
+
+/// The equal-latency query 60 ms in the past (between two IMU samples).
+template <class S>
+void bm_state_at(benchmark::State& state) {
+  auto f = make_filter<S, structured_covariance>();
+  std::int64_t t = f->time_ns();
+  for (int i = 0; i < 40; ++i) push_one(*f, t);
+  typename eskf<S, 64>::filter_state out;
+  for (auto _ : state) {
+    const auto st = f->state_at(t - 60000000 - 1700000, out);
+    benchmark::DoNotOptimize(st);
+    benchmark::DoNotOptimize(out.P.data());
+  }
+}
+
 /// A pose 60 ms late (12 IMU samples replayed), per pose.
 template <class S>
 void bm_late_update(benchmark::State& state) {
@@ -115,7 +148,7 @@ double time_ns(Fn&& fn, int n) {
 /// Structured / dense in the same run, interleaved in blocks to share the machine's state.
 template <class S>
 void bm_ratio(benchmark::State& state) {
-  double sp = 0, dp = 0, su = 0, du = 0, sc = 0, dc = 0;
+  double sp = 0, dp = 0, su = 0, du = 0, sc = 0, dc = 0, sv = 0, dv = 0;
   for (auto _ : state) {
     auto fs = make_filter<S, structured_covariance>();
     auto fd = make_filter<S, dense_covariance>();
@@ -126,6 +159,8 @@ void bm_ratio(benchmark::State& state) {
       dp += time_ns([&] { push_one(*fd, td); }, n);
       su += time_ns([&] { update_one(*fs); }, n / 4);
       du += time_ns([&] { update_one(*fd); }, n / 4);
+      sv += time_ns([&] { update_one_cov(*fs); }, n / 4);
+      dv += time_ns([&] { update_one_cov(*fd); }, n / 4);
       auto s = fs->current();
       auto P1 = s.P, P2 = s.P;
       sc += time_ns([&] { fs->propagate_covariance(s, S(0.005), P1); benchmark::DoNotOptimize(P1.data()); }, n);
@@ -138,6 +173,7 @@ void bm_ratio(benchmark::State& state) {
   state.counters["update_structured_ns"] = su / (3.0 * static_cast<double>(state.iterations()));
   state.counters["update_dense_ns"] = du / (3.0 * static_cast<double>(state.iterations()));
   state.counters["update_ratio"] = su / du;
+  state.counters["update_cov_ratio"] = sv / dv;
   state.counters["covariance_only_ratio"] = sc / dc;
 }
 
@@ -155,6 +191,12 @@ BENCHMARK_TEMPLATE(bm_update, float, structured_covariance);
 BENCHMARK_TEMPLATE(bm_update, float, dense_covariance);
 BENCHMARK_TEMPLATE(bm_update, double, structured_covariance);
 BENCHMARK_TEMPLATE(bm_update, double, dense_covariance);
+BENCHMARK_TEMPLATE(bm_update_cov, float, structured_covariance);
+BENCHMARK_TEMPLATE(bm_update_cov, float, dense_covariance);
+BENCHMARK_TEMPLATE(bm_update_cov, double, structured_covariance);
+BENCHMARK_TEMPLATE(bm_update_cov, double, dense_covariance);
+BENCHMARK_TEMPLATE(bm_state_at, float);
+BENCHMARK_TEMPLATE(bm_state_at, double);
 BENCHMARK_TEMPLATE(bm_late_update, float);
 BENCHMARK_TEMPLATE(bm_late_update, double);
 BENCHMARK_TEMPLATE(bm_ratio, float)->Iterations(3)->Unit(benchmark::kMillisecond);

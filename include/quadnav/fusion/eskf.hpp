@@ -529,7 +529,8 @@ class eskf {
   /// One covariance propagation P <- F P F^T + Q for the state `s` over `dt`, by the policy
   /// (exposed for the structured == dense test and the benchmark).
   void propagate_covariance(const filter_state& s, S dt, cov_t& P) const noexcept {
-    propagate_cov(terms_of(s, dt), dt, P, Policy{});
+    const cov_t P_in = P;
+    propagate_cov(terms_of(s, dt), dt, P_in, P, Policy{});
   }
 
  private:
@@ -613,9 +614,14 @@ class eskf {
   __attribute__((noinline))
 #endif
   status predict(const filter_state& in, filter_state& out, std::int64_t t_ns) const noexcept {
-    out = in;
     const S dt = static_cast<S>(static_cast<double>(t_ns - in.t_ns) * 1e-9);
-    if (dt > S(0)) propagate(out, dt);
+    if (dt > S(0)) {
+      // Everything but P is copied; P is written once, from in.P (saves a 15x15 copy per step).
+      copy_all_but_covariance(in, out);
+      propagate(in, out, dt);
+    } else {
+      out = in;
+    }
     out.t_ns = t_ns;
     if (!out.x.p.allFinite() || !out.x.v.allFinite() || !out.P.allFinite())
       return status(errc::not_finite, "eskf: propagation not finite");
@@ -655,9 +661,27 @@ class eskf {
     return t;
   }
 
-  void propagate(filter_state& s, S dt) const noexcept {
-    const step_terms t = terms_of(s, dt);
-    propagate_cov(t, dt, s.P, Policy{});
+  /// Every member of eskf_state except P (keep in step with eskf_state).
+  static void copy_all_but_covariance(const filter_state& in, filter_state& out) noexcept {
+    out.t_ns = in.t_ns;
+    out.x = in.x;
+    out.held_gyro = in.held_gyro;
+    out.held_accel = in.held_accel;
+    out.world_T_map = in.world_T_map;
+    out.anchored = in.anchored;
+    out.reset_requested = in.reset_requested;
+    out.last_accepted_ns = in.last_accepted_ns;
+    out.adaptive_var_p = in.adaptive_var_p;
+    out.adaptive_var_r = in.adaptive_var_r;
+    out.rejections_in_row = in.rejections_in_row;
+    out.last_candidate = in.last_candidate;
+    out.stats = in.stats;
+  }
+
+  /// `s` (all but P already copied from `in`) propagated over dt; P from in.P into s.P.
+  void propagate(const filter_state& in, filter_state& s, S dt) const noexcept {
+    const step_terms t = terms_of(in, dt);
+    propagate_cov(t, dt, in.P, s.P, Policy{});
     // Nominal state (after the covariance, which linearises at the start of the interval).
     const vec3 acc_w = t.Rmid * t.a + vec3(S(0), S(0), -params_.gravity);
     s.x.p += s.x.v * dt + S(0.5) * dt * dt * acc_w;
@@ -681,7 +705,7 @@ class eskf {
   // P = [[A, B], [B^T, D]] (navigation 9, biases 6) and F = [[Fn, Fb], [0, I]]:
   // M = [Fn Fb] P (9 x 15), P+ = [[M [Fn Fb]^T, M_b], [M_b^T, D]] + Q with M_b = M's bias
   // columns, so the bias block is untouched and only the top 9 rows are computed.
-  void propagate_cov(const step_terms& t, S dt, cov_t& P, structured_covariance) const noexcept {
+  void propagate_cov(const step_terms& t, S dt, const cov_t& P, cov_t& Po, structured_covariance) const noexcept {
     const mat3& W = t.W;
     const mat3& R = t.Rmid;
     const mat3& C = t.C;
@@ -699,24 +723,25 @@ class eskf {
     Eigen::Matrix<S, 9, 3> U;
     U.noalias() = M.template middleCols<3>(6) * W.transpose();
     U.noalias() += M.template middleCols<3>(9) * R.transpose();
-    P.template block<9, 3>(0, 0) = M.template middleCols<3>(0) + dt * M.template middleCols<3>(3) - h * U;
-    P.template block<9, 3>(0, 3) = M.template middleCols<3>(3) - dt * U;
-    P.template block<9, 3>(0, 6).noalias() = M.template middleCols<3>(6) * C.transpose();
-    P.template block<9, 3>(0, 6) -= dt * M.template middleCols<3>(12);
-    P.template block<9, 6>(0, 9) = M.template middleCols<6>(9);
-    P.template block<6, 9>(9, 0) = P.template block<9, 6>(0, 9).transpose();
-    add_noise(P, dt);
-    P.template topLeftCorner<9, 9>() =
-        S(0.5) * (P.template topLeftCorner<9, 9>() + P.template topLeftCorner<9, 9>().transpose()).eval();
+    Po.template block<9, 3>(0, 0) = M.template middleCols<3>(0) + dt * M.template middleCols<3>(3) - h * U;
+    Po.template block<9, 3>(0, 3) = M.template middleCols<3>(3) - dt * U;
+    Po.template block<9, 3>(0, 6).noalias() = M.template middleCols<3>(6) * C.transpose();
+    Po.template block<9, 3>(0, 6) -= dt * M.template middleCols<3>(12);
+    Po.template block<9, 6>(0, 9) = M.template middleCols<6>(9);
+    Po.template block<6, 9>(9, 0) = Po.template block<9, 6>(0, 9).transpose();
+    Po.template block<6, 6>(9, 9) = P.template block<6, 6>(9, 9);
+    add_noise(Po, dt);
+    Po.template topLeftCorner<9, 9>() =
+        S(0.5) * (Po.template topLeftCorner<9, 9>() + Po.template topLeftCorner<9, 9>().transpose()).eval();
   }
 
-  void propagate_cov(const step_terms& t, S dt, cov_t& P, dense_covariance) const noexcept {
+  void propagate_cov(const step_terms& t, S dt, const cov_t& P, cov_t& Po, dense_covariance) const noexcept {
     cov_t F;
     fill_transition(t, dt, F);
     cov_t Pn;
     Pn.noalias() = F * P * F.transpose();
     add_noise(Pn, dt);
-    P = S(0.5) * (Pn + Pn.transpose());
+    Po = S(0.5) * (Pn + Pn.transpose());
   }
 
   /// The visual update on `s` (already at the pose's time).
