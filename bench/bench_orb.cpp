@@ -42,6 +42,14 @@ cv::Ptr<cv::ORB> make_cv_orb(int nfeatures, int score) {
                          score == 0 ? cv::ORB::FAST_SCORE : cv::ORB::HARRIS_SCORE, 31, 20);
 }
 
+// The features backend the default extractor runs (FAST, 3x3 maxima and window blur; the
+// other kernels run features::kernel_backend_t of it): as the label, and its vector width in
+// bytes as a counter (64 = AVX-512, 32 = AVX2, 16 = SSE4.1 / NEON, 1 = scalar).
+void label_backend(benchmark::State& state) {
+  state.SetLabel(std::string("backend=") + features::best_backend_name());
+  state.counters["backend_lanes"] = static_cast<double>(features::best_backend::lanes8);
+}
+
 template <class Extractor>
 void run_quadnav(benchmark::State& state, Extractor& orb, const cv::Mat& im) {
   std::vector<features::orb_keypoint> kps(Extractor::max_keypoints_for(orb.params()));
@@ -73,6 +81,7 @@ void run_quadnav(benchmark::State& state, Extractor& orb, const cv::Mat& im) {
   state.counters["angle_ms"] = sum.angle / it;
   state.counters["blur_ms"] = sum.blur / it;
   state.counters["describe_ms"] = sum.describe / it;
+  label_backend(state);
 }
 
 void BM_quadnav_orb(benchmark::State& state) {
@@ -145,6 +154,7 @@ void BM_ratio_quadnav_over_cv(benchmark::State& state) {
   state.counters["quadnav_ms"] = mq;
   state.counters["cv_orb_ms"] = mc;
   state.counters["ratio"] = mq / mc;
+  label_backend(state);
 }
 
 void BM_stereo_pair_concurrent(benchmark::State& state) {

@@ -404,17 +404,18 @@ class orb_extractor {
       for (int y = y0; y < y1; ++y) scan(sc.row(y - 1), sc.row(y), sc.row(y + 1), y);
     }
     // Keep strong corners, and weak ones only in cells without a strong one.
+    // Branch-free compaction (each candidate is copied, the count advances when it is kept).
     std::size_t m = 0;
     int row_y = -1;
     const std::uint8_t* strong_row = cell_strong_.data();
     for (std::size_t i = 0; i < n; ++i) {
-      const detail::candidate c = candidates_[i];
+      const detail::candidate c = cand[i];
       if (c.y != row_y) {
         row_y = c.y;
         strong_row = cell_strong_.data() + std::min((c.y - y0) / hcell, nrows - 1) * ncols;
       }
-      if (c.score >= ini || strong_row[cell_col_[static_cast<std::size_t>(c.x)]] == 0)
-        candidates_[m++] = c;
+      cand[m] = c;
+      m += static_cast<std::size_t>((c.score >= ini) | (strong_row[cell_col[c.x]] == 0));
     }
     const int minb = detail::orb_edge - 3;
     const detail::candidate* cs = candidates_.data();
