@@ -219,6 +219,35 @@ TEST_SUITE("features.quality") {
     CHECK(rep_ours[1] >= rep_cv[1]);
   }
 
+  // Why the default trails cv::ORB (docs/features.md): not the detection. Ranked by the FAST
+  // score alone (spread -> 0: one quadtree node, the rest by score), quadnav's pyramid, FAST and
+  // non-maximum suppression give cv::ORB's repeatability on graf; the gap at the default is the
+  // price of the spread.
+  TEST_CASE("graf1 -> graf3: selection by score alone repeats like cv::ORB (the gap is the spread)") {
+    QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
+    QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
+    for (int n : {1000, 2000}) {
+      auto cv_fast = cv::ORB::create(n, 1.2f, 8, 19, 0, 2, cv::ORB::FAST_SCORE, 31, 20);
+      const scores cf = run_graf([&](const cv::Mat& im, auto& k, auto& d) {
+        cv_fast->detectAndCompute(im, cv::noArray(), k, d);
+      });
+      features::orb_params p;
+      p.nfeatures = n;
+      p.spread = 0.001f;
+      features::orb_extractor<> by_score(p);
+      std::vector<features::orb_keypoint> kb;
+      std::vector<features::orb_descriptor> db;
+      const scores q = run_graf([&](const cv::Mat& im, auto& k, auto& d) {
+        REQUIRE(features::extract_cv(by_score, im, cv::Mat(), k, d, kb, db).ok());
+      });
+      MESSAGE("n=" << n << " by score alone: repeatability " << q.repeatability << " (cv::ORB "
+              << cf.repeatability << "), precision " << q.precision << " (" << cf.precision
+              << "), coverage " << q.coverage << " (" << cf.coverage << ")");
+      CHECK(std::fabs(q.repeatability - cf.repeatability) <= 0.01);
+      CHECK(std::fabs(q.coverage - cf.coverage) <= 0.02);
+    }
+  }
+
   TEST_CASE("held-out pairs (photos under a homography applied here): the default beats the quadtree rules") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("building.jpg"));
     double rq = 0, rt = 0, rs = 0, rc = 0, cq = 0, ct = 0, cc = 0, pq = 0, pc = 0;
