@@ -12,7 +12,7 @@
 #include "cli.hpp"
 #include "quadnav/features/orb.hpp"
 #include "quadnav/image/agc.hpp"
-#include "quadnav/simd/backend.hpp"
+#include "quadnav/features/backend.hpp"
 
 namespace {
 
@@ -59,12 +59,12 @@ int run_with(const cv::Mat& im, int nfeatures, int repeat, bool json, const std:
     for (std::size_t l = 0; l < per_level.size(); ++l)
       std::printf("%s%d", l ? ", " : "", per_level[l]);
     std::printf("], \"repeat\": %d, \"median_ms\": %.4f, \"backend\": \"%s\"}\n", repeat, median,
-                quadnav::simd::best_backend_name());
+                quadnav::features::best_backend_name());
   } else {
     std::printf("%dx%d, agc %s: %zu keypoints (per level:", im.cols, im.rows, policy, n);
     for (int c : per_level) std::printf(" %d", c);
     std::printf("); median %.3f ms over %d runs (%s)\n", median, repeat,
-                quadnav::simd::best_backend_name());
+                quadnav::features::best_backend_name());
   }
   if (!out.empty()) {
     cv::FileStorage fs(out, cv::FileStorage::WRITE);
