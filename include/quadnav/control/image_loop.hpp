@@ -360,6 +360,11 @@ struct image_loop_tick {
   bool held = false;
 };
 
+/// An observer of image_loop_tick that does nothing.
+struct no_image_tick_observer {
+  void operator()(const image_loop_tick&) noexcept {}
+};
+
 namespace detail {
 
 template <class L, class = void>
@@ -418,7 +423,7 @@ struct recording_sink {
 /// anchored here at the plant's start pose (`set_start`). Stops early at the goal (when
 /// `cfg.stop_at_goal`) or with the plant's or the source's error (the result then holds what
 /// was measured so far). Allocation-free except for the front end's warm-up frames.
-template <class Plant, class Localiser, class Source, class Observer = no_tick_observer>
+template <class Plant, class Localiser, class Source, class Observer = no_image_tick_observer>
 status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_pursuit& tracker,
                       const image_loop_config& cfg, image_loop_result& result,
                       Observer&& observer = Observer{}) noexcept {
