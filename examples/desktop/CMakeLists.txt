@@ -35,6 +35,10 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(track_fused_json 0 "\"cross_track\": {\"rmse\": [0-9.]+, \"max\": [0-9.]+}"
                    track --pose-source fused --seconds 20 --seed 3 --json)
   quadnav_cli_test(track_bad_source 2 "error: --pose-source expects" track --pose-source gps)
+  quadnav_cli_test(track_images_json 0 "\"images\": true.*\"cross_track\": {\"rmse\": [0-9.]+"
+                   track --images --route corner --seconds 1 --size 320x240
+                   --textures ${PROJECT_SOURCE_DIR}/tests/data/render --json)
+  quadnav_cli_test(track_light_needs_images 2 "error: --light needs --images" track --light 0.5)
   set(_sim ${CMAKE_CURRENT_BINARY_DIR}/cli_sim)
   quadnav_cli_test(simulate_short 0 "" simulate --seconds 8 --seed 2 --out ${_sim})
   quadnav_cli_test(fuse_simulated 0 "\"fused_samples\": [1-9][0-9]+"

@@ -1,7 +1,9 @@
 // quadnav track: closed-loop path tracking in simulation. The robot walks a route under the
 // regulated pure-pursuit tracker fed by the vision-only pose or by the fused pose, and the
 // command reports the TRUE cross-track and heading errors (control/closed_loop.hpp).
+#include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -10,6 +12,7 @@
 #include <sys/stat.h>
 
 #include "cli.hpp"
+#include "experiment_images.hpp"
 #include "quadnav/control/closed_loop.hpp"
 #include "quadnav/control/fused_localiser.hpp"
 #include "quadnav/control/loop_models.hpp"
@@ -20,7 +23,11 @@ namespace {
 
 const char* const k_usage =
     "usage: quadnav track [--route square3m] [--pose-source fused|vision|truth] [--seed S]\n"
-    "                     [--seconds T] [--speed V] [--plant go1|planar] [--json] [--plot DIR]\n\n"
+    "                     [--seconds T] [--speed V] [--plant go1|planar] [--json] [--plot DIR]\n"
+    "       quadnav track --images [--route square3m|corner] [--pose-source ...] [--seed S]\n"
+    "                     [--light L,..|--night] [--enhance none|truncated] [--size WxH]\n"
+    "                     [--latency S|--latency-measured] [--no-covariance] [--max-blur PX]\n"
+    "                     [--textures DIR] [--json|--table]\n\n"
     "Walks the simulated robot around the route (the paper's 3 x 3 m square) under the\n"
     "regulated pure-pursuit tracker at 20 Hz, fed by the pose the chosen source estimates:\n"
     "  vision  the stereo-SLAM-like visual pose stream alone (latest arrived pose, held)\n"
@@ -41,7 +48,27 @@ const char* const k_usage =
     "                      the small planar EKF of control/loop_models.hpp (a reference)\n"
     "  --json              print one JSON object\n"
     "  --plot DIR          write DIR/track_<source>_seed<S>.svg (path over the route, and the\n"
-    "                      cross-track error over time)\n";
+    "                      cross-track error over time)\n\n"
+    "Driven from images (--images; control/image_loop.hpp): the Go1 walks the rendered patrol\n"
+    "hall; each 20 Hz tick renders the stereo pair its cameras see from the TRUE pose (gait\n"
+    "vibration, motion blur, the night sensor at low light), quadnav's stereo VO (optional AGC\n"
+    "-> ORB -> sub-pixel stereo -> tracker) measures the pose, and the tracker steers on it:\n"
+    "vision = the VO pose alone, fused = VO + IMU (fusion::eskf), truth = the true pose (the VO\n"
+    "runs alongside). The run ends at the goal (one lap of square3m, or the end of corner).\n"
+    "  --images            drive the tracker from rendered images (about 30 ms CPU per tick at\n"
+    "                      376x240; --plant and --plot do not apply)\n"
+    "  --route corner      with --images also: 3 m, a corner, 1.5 m (a short run)\n"
+    "  --light L0,L1,...   light level per route segment in (0, 1] (default 1: day)\n"
+    "  --night             the render's night levels 0.12,0.05,0.03,0.08\n"
+    "  --enhance E         truncated (the paper's AGC, default) or none\n"
+    "  --size WxH          rendered size (default 376x240)\n"
+    "  --latency S         VO pose delay after the exposure midpoint (default 0.05 s)\n"
+    "  --latency-measured  use half the exposure + the measured VO compute time instead\n"
+    "  --no-covariance     fused: the filter's default R instead of the VO covariance\n"
+    "  --max-blur PX       yaw-rate limit from the exposure: PX pixels of blur (default 2, 0 off)\n"
+    "  --textures DIR      photo textures (default tests/data/render)\n"
+    "  --table             all rows: true pose by day; VO alone and VO + IMU by day and at\n"
+    "                      --light/--night (default --night) without and with AGC (Markdown)\n";
 
 /// A localiser that returns the true planar pose (the plant is read through a pointer).
 template <class Plant>
@@ -143,9 +170,128 @@ bool write_svg(const std::string& path, const quadnav::control::route& r,
   return std::fclose(f) == 0;
 }
 
+bool parse_light_levels(const std::string& s, std::vector<double>& out) {
+  out.clear();
+  std::size_t pos = 0;
+  while (pos <= s.size()) {
+    const std::size_t comma = std::min(s.find(',', pos), s.size());
+    const std::string item = s.substr(pos, comma - pos);
+    char* end = nullptr;
+    const double v = std::strtod(item.c_str(), &end);
+    if (item.empty() || *end != '\0' || !(v > 0.0 && v <= 1.0)) return false;
+    out.push_back(v);
+    pos = comma + 1;
+  }
+  return !out.empty();
+}
+
+int run_track_images(quadnav_cli::args& a) {
+  quadnav_cli::image_track_options o;
+  o.route = a.get("route", "square3m");
+  o.source = a.get("pose-source", "fused");
+  o.seed = a.get_int("seed", 1, 0, 2147483647L);
+  o.seconds = a.get_double("seconds", 120.0, 1.0, 36000.0);
+  o.speed = a.get_double("speed", 0.5, 0.05, 1.0);
+  o.enhance = a.get("enhance", "truncated");
+  o.latency = a.get_double("latency", 0.05, 0.0, 0.5);
+  o.latency_from_compute = a.flag("latency-measured");
+  o.covariance = !a.flag("no-covariance");
+  o.max_blur_px = a.get_double("max-blur", 2.0, 0.0, 100.0);
+  o.textures = a.get("textures", o.textures);
+  if (a.has("size") && (std::sscanf(a.get("size").c_str(), "%dx%d", &o.width, &o.height) != 2 ||
+                        o.width < 64 || o.height < 64 || o.width > 4096 || o.height > 4096))
+    a.fail("--size expects WxH with sides in [64, 4096]");
+  if (a.flag("night")) o.light = {0.12, 0.05, 0.03, 0.08};
+  if (a.has("light") && !parse_light_levels(a.get("light"), o.light))
+    a.fail("--light expects comma-separated levels in (0, 1]");
+  if (o.source != "fused" && o.source != "vision" && o.source != "truth")
+    a.fail("--pose-source expects fused, vision or truth, got '" + o.source + "'");
+  if (o.enhance != "none" && o.enhance != "truncated")
+    a.fail("--enhance expects none or truncated, got '" + o.enhance + "'");
+  if (o.route != "square3m" && o.route != "corner")
+    a.fail("--route with --images expects square3m or corner, got '" + o.route + "'");
+  if (a.has("plot")) a.fail("--plot does not apply with --images");
+  if (a.ok() && !a.positional().empty()) a.fail("unexpected argument '" + a.positional()[0] + "'");
+  const int early = quadnav_cli::handle_help_and_errors(a, k_usage);
+  if (early >= 0) return early;
+  std::string err;
+  if (a.flag("table")) {
+    const std::vector<double> night = o.light.empty() ? std::vector<double>{0.12, 0.05, 0.03, 0.08} : o.light;
+    const std::string md = quadnav_cli::image_tracking_table(o, night, err);
+    if (md.empty()) {
+      std::fprintf(stderr, "error: %s\n", err.c_str());
+      return 1;
+    }
+    std::printf("%s", md.c_str());
+    return 0;
+  }
+  quadnav_cli::image_track_result t;
+  if (!quadnav_cli::run_image_track(o, t, err)) {
+    std::fprintf(stderr, "error: %s\n", err.c_str());
+    return 1;
+  }
+  const auto& r = t.r;
+  const std::string light = quadnav_cli::images_detail::light_text(o.light);
+  if (a.flag("json")) {
+    std::printf(
+        "{\"route\": \"%s\", \"pose_source\": \"%s\", \"images\": true, \"seed\": %ld, "
+        "\"size\": \"%dx%d\", \"light\": \"%s\", \"enhance\": \"%s\", \"latency\": %.4f, "
+        "\"latency_measured\": %s, "
+        "\"cross_track\": {\"rmse\": %.6f, \"max\": %.6f}, "
+        "\"heading_error\": {\"rmse\": %.6f, \"max\": %.6f}, "
+        "\"estimate_error\": {\"rmse\": %.6f, \"max\": %.6f}, "
+        "\"vo_error\": {\"rmse\": %.6f, \"max\": %.6f}, \"completed\": %s, \"goal_reached\": %s, "
+        "\"goal_time\": %.3f, \"true_goal_distance\": %.4f, \"progress\": %.3f, "
+        "\"frames\": %zu, \"tracked\": %zu, \"lost\": %zu, \"not_started\": %zu, "
+        "\"initialized\": %zu, \"relocalized\": %zu, \"reinitialized\": %zu, \"night_frames\": %zu, "
+        "\"held_ticks\": %zu, \"ticks_without_estimate\": %zu, \"vo_ms\": {\"mean\": %.3f, \"max\": %.3f}, "
+        "\"localiser\": \"%s\", \"covariance\": \"%s\", "
+        "\"filter\": {\"accepted\": %zu, \"rejected\": %zu, \"reanchors\": %zu}, \"wall_seconds\": %.2f}\n",
+        o.route.c_str(), o.source.c_str(), o.seed, o.width, o.height, light.c_str(), o.enhance.c_str(),
+        o.latency, o.latency_from_compute ? "true" : "false", r.loop.cross_track.rmse(),
+        r.loop.cross_track.max_abs, r.loop.heading.rmse(), r.loop.heading.max_abs,
+        r.loop.estimate_error.rmse(), r.loop.estimate_error.max_abs, r.vo_error.rmse(),
+        r.vo_error.max_abs, r.completed() ? "true" : "false", r.goal_reached ? "true" : "false",
+        r.goal_reached ? r.goal_time : -1.0, r.true_goal_distance, r.loop.progress, r.frames,
+        r.tracked, r.lost, r.not_started, r.initialized, r.relocalized, r.reinitialized,
+        r.night_frames, r.held_ticks, r.loop.ticks_without_estimate, r.mean_compute_ms(),
+        r.compute_ms_max, t.localiser.c_str(), t.covariance.c_str(), t.filter_accepted,
+        t.filter_rejected, t.filter_reanchors, t.wall_seconds);
+    return 0;
+  }
+  std::printf("route %s (%.1f m), pose source %s from rendered images (%dx%d), seed %ld\n",
+              o.route.c_str(), t.route_length, o.source.c_str(), o.width, o.height, o.seed);
+  std::printf("  light            %s, enhancement %s, latency %.0f ms%s\n", light.c_str(),
+              o.enhance.c_str(), 1e3 * o.latency, o.latency_from_compute ? " (measured)" : " (configured)");
+  std::printf("  localiser        %s; R: %s\n", t.localiser.c_str(), t.covariance.c_str());
+  std::printf("  cross-track      RMSE %.4f m   max %.4f m\n", r.loop.cross_track.rmse(), r.loop.cross_track.max_abs);
+  std::printf("  heading error    RMSE %.4f rad max %.4f rad\n", r.loop.heading.rmse(), r.loop.heading.max_abs);
+  std::printf("  estimate error   RMSE %.4f m   max %.4f m (planar, what the tracker saw)\n",
+              r.loop.estimate_error.rmse(), r.loop.estimate_error.max_abs);
+  std::printf("  VO error         RMSE %.4f m   max %.4f m (3-D, route frame, tracked frames)\n",
+              r.vo_error.rmse(), r.vo_error.max_abs);
+  std::printf("  route            %s (goal %s, truth %.3f m from it), progress %.2f m\n",
+              r.completed() ? "completed" : "NOT completed", r.goal_reached ? "reached" : "not reached",
+              r.true_goal_distance, r.loop.progress);
+  std::printf("  frames           %zu, tracked %zu (%.1f %%), lost %zu, before start %zu, night %zu\n",
+              r.frames, r.tracked, 100.0 * r.tracked_share(), r.lost, r.not_started, r.night_frames);
+  std::printf("  VO events        initialised %zu, relocalised %zu, re-initialised %zu; held ticks %zu\n",
+              r.initialized, r.relocalized, r.reinitialized, r.held_ticks);
+  std::printf("  VO compute       %.2f ms mean, %.2f ms max per frame; run %.1f s wall\n",
+              r.mean_compute_ms(), r.compute_ms_max, t.wall_seconds);
+  return 0;
+}
+
 int run_track(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv, {"route", "pose-source", "seed", "seconds", "speed", "plot", "plant"},
-                      {"json"});
+  quadnav_cli::args a(argc, argv,
+                      {"route", "pose-source", "seed", "seconds", "speed", "plot", "plant", "light",
+                       "enhance", "size", "latency", "max-blur", "textures"},
+                      {"json", "images", "night", "latency-measured", "no-covariance", "table"});
+  if (a.flag("images")) return run_track_images(a);
+  for (const char* o : {"light", "enhance", "size", "latency", "max-blur", "textures"})
+    if (a.has(o)) a.fail(std::string("--") + o + " needs --images");
+  for (const char* o : {"night", "latency-measured", "no-covariance", "table"})
+    if (a.flag(o)) a.fail(std::string("--") + o + " needs --images");
   const long seed = a.get_int("seed", 1, 0, 2147483647L);
   const double seconds = a.get_double("seconds", 120.0, 1.0, 36000.0);
   const double speed = a.get_double("speed", 0.5, 0.05, 1.0);

@@ -4,7 +4,11 @@
 //    folder, then (with imu0) the fusion module's offline error-state EKF, then (with ground
 //    truth in the folder) the ATE of VO and of the fused poses against it;
 //  - run_image_experiment(): renders (or takes) the night patrol and returns a Markdown section
-//    with Table 1-style rows for VO alone and VO + IMU, with and without AGC.
+//    with Table 1-style rows for VO alone and VO + IMU, with and without AGC, followed by the
+//    path tracker driven by each (image_tracking_table);
+//  - run_image_track() / image_tracking_table(): the closed loop of control/image_loop.hpp
+//    (the Go1 rendered in the patrol hall, steered on the VO pose alone or fused with its IMU),
+//    for `quadnav track --images` and part (c) of `quadnav experiment --images`.
 // Tool code: allocates freely (the per-frame library calls inside do not).
 #pragma once
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
@@ -13,6 +17,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -21,8 +26,19 @@
 #include <sys/stat.h>
 #include <vector>
 
+#include <opencv2/imgproc.hpp>
+
+#include <map>
+#include <memory>
+
 #include "cli.hpp"
 #include "quadnav/camera/calibration.hpp"
+#include "quadnav/control/fused_localiser.hpp"
+#include "quadnav/control/image_loop.hpp"
+#include "quadnav/render/scene.hpp"
+#include "quadnav/render/stereo_camera.hpp"
+#include "quadnav/sim/patrol.hpp"
+#include "quadnav/sim/robot.hpp"
 #include "quadnav/camera/rectify.hpp"
 #include "quadnav/image/agc.hpp"
 #include "quadnav/metrics/trajectory_error.hpp"
@@ -377,6 +393,11 @@ struct image_experiment_options {
   long seed = 1;
   int threads = 1;                ///< render threads (1 or 2)
   int features = 1000;
+  /// Also drive the path tracker from the images (image_tracking_table) on route `track_route`
+  /// (empty: the corner route when `seconds` < 30, else one lap of the square) at `track_size`.
+  bool track = true;
+  std::string track_route;
+  std::string track_size = "376x240";
 };
 
 namespace images_detail {
@@ -402,6 +423,285 @@ inline std::string table_row(const std::string& name, const ate_summary& a, doub
 }
 
 }  // namespace images_detail
+
+// ---------------------------------------------------------------------------------------------
+// The path tracker driven from images (control/image_loop.hpp)
+
+#ifndef QUADNAV_RENDER_TEXTURE_DIR
+#define QUADNAV_RENDER_TEXTURE_DIR "tests/data/render"
+#endif
+
+/// Settings of one image-driven tracking run.
+struct image_track_options {
+  std::string route = "square3m";    ///< square3m (one lap) or corner (3 m, a corner, 1.5 m)
+  std::string source = "fused";      ///< truth, vision or fused
+  std::string enhance = "truncated"; ///< none or truncated (the paper's AGC)
+  std::vector<double> light;         ///< light level per route segment; empty: day
+  int width = 376, height = 240;
+  double seconds = 90.0;             ///< longest run (the run ends at the goal)
+  long seed = 1;                     ///< robot IMU, sensor noise and the hall's dressing
+  double speed = 0.5;
+  double latency = 0.05;             ///< s from the exposure midpoint to the pose's arrival
+  bool latency_from_compute = false;
+  bool covariance = true;            ///< hand the VO covariance to the filter as R
+  double max_blur_px = 2.0;          ///< exposure-aware yaw-rate limit (0: off)
+  std::string textures = QUADNAV_RENDER_TEXTURE_DIR;
+};
+
+/// What one run gave.
+struct image_track_result {
+  quadnav::control::image_loop_result r;
+  double route_length = 0.0;
+  std::string localiser;
+  std::string covariance;  ///< how the fused filter's R was set
+  std::size_t filter_accepted = 0, filter_rejected = 0, filter_reanchors = 0;
+  double wall_seconds = 0.0;
+};
+
+namespace images_detail {
+
+inline bool load_texture_png(const std::string& dir, const std::string& name,
+                             quadnav::render::scene& s, int& index, std::string& err) {
+  cv::Mat m = cv::imread(dir + "/" + name + ".png", cv::IMREAD_GRAYSCALE);
+  if (m.empty()) {
+    err = "cannot read texture " + dir + "/" + name + ".png (--textures DIR)";
+    return false;
+  }
+  auto pow2 = [](int v) {
+    int p = 1;
+    while (p * 2 <= v && p < 1024) p *= 2;
+    return p;
+  };
+  if (pow2(m.cols) != m.cols || pow2(m.rows) != m.rows) {
+    cv::Mat r;
+    cv::resize(m, r, cv::Size(pow2(m.cols), pow2(m.rows)), 0, 0, cv::INTER_AREA);
+    m = r;
+  }
+  auto t = quadnav::render::mip_texture::make(view_of(m));
+  if (!t) {
+    err = "texture " + name + ": " + t.error().message();
+    return false;
+  }
+  index = s.add_texture(std::move(t.value()));
+  return true;
+}
+
+/// The patrol hall of `quadnav render` (same photographs, same dressing per seed), built once
+/// per (texture folder, seed) and kept for the process.
+inline const quadnav::render::scene* patrol_hall(const std::string& dir, long seed, std::string& err) {
+  static std::map<std::pair<std::string, long>, std::unique_ptr<quadnav::render::scene>> cache;
+  auto key = std::make_pair(dir, seed);
+  auto it = cache.find(key);
+  if (it != cache.end()) return it->second.get();
+  auto sc = std::make_unique<quadnav::render::scene>();
+  quadnav::render::dressing d;
+  for (const char* name : {"building", "home", "graf1", "box_in_scene", "fruits", "leuvenA", "stuff"}) {
+    int idx = 0;
+    if (!load_texture_png(dir, name, *sc, idx, err)) return nullptr;
+    d.wall_textures.push_back(idx);
+  }
+  if (!load_texture_png(dir, "board", *sc, d.floor_texture, err) ||
+      !load_texture_png(dir, "aero1", *sc, d.ceiling_texture, err))
+    return nullptr;
+  const quadnav::status st = quadnav::render::build_patrol_hall(*sc, d, quadnav::render::hall_params{},
+                                                                static_cast<std::uint64_t>(seed));
+  if (!st.ok()) {
+    err = std::string("scene: ") + st.message();
+    return nullptr;
+  }
+  return (cache[key] = std::move(sc)).get();
+}
+
+template <class Plant>
+struct truth_localiser {
+  const Plant* plant = nullptr;
+  template <class Sample>
+  void on_sample(const Sample&) noexcept {}
+  void on_visual(const quadnav::sim::visual_pose_measurement&) noexcept {}
+  bool estimate(double, quadnav::control::pose2d& out) const noexcept {
+    const auto s = plant->truth();
+    out = quadnav::control::planar_pose(s.p, s.q);
+    return true;
+  }
+};
+
+template <class Enhancement>
+bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
+                image_track_result& out, std::string& err) {
+  using namespace quadnav;
+  expected<control::route> route = status(errc::invalid_argument, "");
+  if (o.route == "corner") {
+    const control::route_point pts[3] = {{0.0, 0.0, o.speed}, {3.0, 0.0, o.speed}, {3.0, 1.5, o.speed}};
+    route = control::route::make(span<const control::route_point>(pts, 3), false);
+  } else if (o.route == "square3m") {
+    route = control::square_route(3.0, o.speed);
+  }
+  if (!route) {
+    err = "unknown route '" + o.route + "' (square3m or corner)";
+    return false;
+  }
+  out.route_length = route->length();
+  control::pure_pursuit pp;
+  control::pure_pursuit_params pparams;
+  pparams.laps = route->closed() ? 1 : 0;
+  if (!pp.set_params(pparams).ok() || !pp.set_route(*route).ok()) {
+    err = "tracker set-up failed";
+    return false;
+  }
+  const camera::stereo_calibration rig =
+      render::go1_stereo_rig(o.width, o.height, 0.11, sim::patrol_config{}.body_p_camera);
+  control::image_source_params sp;
+  sp.exposure.subframes = 2;
+  sp.seed = static_cast<std::uint64_t>(o.seed);
+  auto src = std::make_unique<control::image_pose_source<Enhancement>>(sc, rig, sp);
+  if (!src->init_status().ok()) {
+    err = std::string("image source: ") + src->init_status().message();
+    return false;
+  }
+  sim::robot_params rp;
+  sim::robot bot(rp, static_cast<std::uint64_t>(o.seed));
+  control::image_loop_config cfg;
+  cfg.seconds = o.seconds;
+  cfg.latency = o.latency;
+  cfg.latency_from_compute = o.latency_from_compute;
+  cfg.use_covariance = o.covariance;
+  cfg.max_blur_px = o.max_blur_px;
+  cfg.give_up_after = 5.0;
+  cfg.lights.segment_level = o.light;
+  status st;
+  const auto w0 = std::chrono::steady_clock::now();
+  if (o.source == "fused") {
+    control::eskf_localiser_params lp;
+    lp.filter.imu = rp.imu_noise;
+    lp.filter.gravity = rp.gravity;
+    auto loc = std::make_unique<control::eskf_localiser<>>(lp);
+    st = control::run_image_loop(bot, *loc, *src, pp, cfg, out.r);
+    const auto& fs = loc->filter().stats();
+    out.filter_accepted = fs.poses_accepted;
+    out.filter_rejected = fs.poses_rejected;
+    out.filter_reanchors = fs.reanchors;
+    out.localiser = "eskf_localiser (fusion::eskf, IMU + VO poses)";
+    const std::size_t with = loc->stats().poses_with_covariance;
+    out.covariance = !o.covariance ? "default R (5 mm, 5 mrad; --no-covariance)"
+                     : control::eskf_localiser<>::has_pose_covariance
+                         ? "VO covariance as R (" + std::to_string(with) + " poses)"
+                         : "default R (5 mm, 5 mrad): fusion::eskf has no per-pose covariance";
+  } else if (o.source == "vision") {
+    control::vision_localiser loc;
+    st = control::run_image_loop(bot, loc, *src, pp, cfg, out.r);
+    out.localiser = "vision_localiser (latest VO pose, held)";
+    out.covariance = "-";
+  } else if (o.source == "truth") {
+    truth_localiser<sim::robot> loc{&bot};
+    st = control::run_image_loop(bot, loc, *src, pp, cfg, out.r);
+    out.localiser = "ground truth (VO runs alongside)";
+    out.covariance = "-";
+  } else {
+    err = "unknown pose source '" + o.source + "' (truth, vision or fused)";
+    return false;
+  }
+  out.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
+  if (!st.ok()) {
+    err = std::string("the image loop stopped: ") + st.message();
+    return false;
+  }
+  return true;
+}
+
+inline std::string light_text(const std::vector<double>& l) {
+  if (l.empty()) return "day (1)";
+  std::string s;
+  for (double v : l) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%s%g", s.empty() ? "" : ",", v);
+    s += b;
+  }
+  return s;
+}
+
+}  // namespace images_detail
+
+/// One image-driven tracking run (control/image_loop.hpp). False with `err` on bad settings.
+/// Allocates; CPU: about 30 ms per tick at 376x240 on this machine (rendering dominates).
+inline bool run_image_track(const image_track_options& o, image_track_result& out, std::string& err) {
+  out = image_track_result{};
+  const quadnav::render::scene* sc = images_detail::patrol_hall(o.textures, o.seed, err);
+  if (sc == nullptr) return false;
+  if (o.enhance == "truncated")
+    return images_detail::track_with<quadnav::image::truncated_agc>(o, *sc, out, err);
+  if (o.enhance == "none")
+    return images_detail::track_with<quadnav::image::no_enhancement>(o, *sc, out, err);
+  err = "unknown enhancement '" + o.enhance + "' (none or truncated)";
+  return false;
+}
+
+/// One Markdown table row of a run.
+inline std::string image_track_row(const std::string& source, const std::string& light,
+                                   const std::string& enhance, const image_track_result& t) {
+  const auto& r = t.r;
+  char b[512];
+  std::snprintf(b, sizeof b,
+                "| %s | %s | %s | %.2f | %.2f | %s | %zu / %zu (%.0f %%) | %s | %s | %zu | %.1f |\n",
+                source.c_str(), light.c_str(), enhance.c_str(), 100.0 * r.loop.cross_track.rmse(),
+                100.0 * r.loop.cross_track.max_abs,
+                r.completed() ? "yes" : (r.goal_reached ? "goal seen, truth off" : "no"), r.tracked,
+                r.frames, 100.0 * r.tracked_share(),
+                r.vo_error.count ? images_detail::cm(r.vo_error.rmse()).c_str() : "-",
+                r.loop.estimate_error.count ? images_detail::cm(r.loop.estimate_error.rmse()).c_str() : "-",
+                r.reinitialized, r.goal_reached ? r.goal_time : static_cast<double>(r.loop.ticks) / 20.0);
+  return b;
+}
+
+/// The closed-loop table: the true pose (reference) by day, then VO alone and VO + IMU by day
+/// and at `night` light without and with AGC. Returns Markdown ("" and `err` on failure).
+inline std::string image_tracking_table(const image_track_options& base,
+                                        const std::vector<double>& night, std::string& err) {
+  struct row {
+    const char* source;
+    bool dark;
+    const char* enhance;
+  };
+  const row rows[] = {{"truth", false, "truncated"}, {"vision", false, "truncated"},
+                      {"fused", false, "truncated"}, {"vision", true, "none"},
+                      {"fused", true, "none"},       {"vision", true, "truncated"},
+                      {"fused", true, "truncated"}};
+  std::string md;
+  md += "### The path tracker driven from the images\n\n";
+  char head[2048];
+  std::snprintf(head, sizeof head,
+                "The simulated Go1 (sim::robot) walks route `%s` in the rendered patrol hall "
+                "(%dx%d, seed %ld), steered by the regulated pure-pursuit tracker on the pose "
+                "the quadnav VO measures from the frames its cameras see (control/image_loop.hpp): "
+                "alone (latest pose, held; the robot stands after 0.25 s without one) or fused with "
+                "its IMU by fusion::eskf (coasts up to 1 s). Latency %.0f ms (configured), "
+                "yaw rate limited to %.0f px of blur per exposure. Cross-track error of the TRUE "
+                "pose in cm; VO error: 3-D body position of every tracked pose against the truth "
+                "in the route frame (no alignment: the VO map is anchored at the start pose); "
+                "estimate: planar error of the pose the tracker saw.\n\n",
+                base.route.c_str(), base.width, base.height, base.seed, 1e3 * base.latency,
+                base.max_blur_px);
+  md += head;
+  md += "| pose source | light | enhancement | cross-track RMSE | max | route completed | frames "
+        "tracked | VO error RMSE | estimate RMSE | VO re-inits | time [s] |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|\n";
+  std::string cov;
+  for (const row& w : rows) {
+    image_track_options o = base;
+    o.source = w.source;
+    o.enhance = w.enhance;
+    o.light = w.dark ? night : std::vector<double>{};
+    image_track_result t;
+    if (!run_image_track(o, t, err)) return "";
+    const std::string name = std::string(w.source) == "truth"    ? "true pose"
+                             : std::string(w.source) == "vision" ? "VO alone"
+                                                                 : "VO + IMU";
+    md += image_track_row(name, images_detail::light_text(o.light),
+                          std::string(w.enhance) == "none" ? "none" : "truncated AGC", t);
+    if (std::string(w.source) == "fused" && cov.empty()) cov = t.covariance;
+  }
+  md += "\nFused filter R: " + cov + ".\n";
+  return md;
+}
 
 /// The image-based variant of the paper's Table 1: on the rendered night patrol, VO alone and
 /// VO + IMU fusion (fusion/offline.hpp), each without and with the truncated AGC; returns a
@@ -471,9 +771,34 @@ inline std::string run_image_experiment(const image_experiment_options& o, std::
         ". Lost frames: no AGC " + std::to_string(runs[0].r.lost) + ", AGC " +
         std::to_string(runs[1].r.lost) + "; re-initialisations " +
         std::to_string(runs[0].r.reinitialized) + " / " + std::to_string(runs[1].r.reinitialized) +
-        ". The path tracker is not driven from these estimates here (quadnav track does that on "
-        "the simulated pose stream).\n";
+        ".\n";
+  if (o.track) {
+    image_track_options to;
+    to.route = !o.track_route.empty() ? o.track_route : (o.seconds < 30.0 ? "corner" : "square3m");
+    to.seed = o.seed;
+    if (std::sscanf(o.track_size.c_str(), "%dx%d", &to.width, &to.height) != 2) {
+      err = "bad track size " + o.track_size;
+      return "";
+    }
+    std::vector<double> night = {0.12, 0.05, 0.03, 0.08};  // quadnav render --night
+    if (!o.light.empty()) {
+      night.clear();
+      std::size_t pos = 0;
+      while (pos <= o.light.size()) {
+        const std::size_t comma = std::min(o.light.find(',', pos), o.light.size());
+        night.push_back(std::atof(o.light.substr(pos, comma - pos).c_str()));
+        pos = comma + 1;
+      }
+    }
+    std::fprintf(stdout, "quadnav experiment: (c) the path tracker driven from rendered images (%s, %s)\n",
+                 to.route.c_str(), o.track_size.c_str());
+    std::fflush(stdout);
+    const std::string t = image_tracking_table(to, night, err);
+    if (t.empty()) return "";
+    md += "\n" + t;
+  }
   return md;
 }
+
 
 }  // namespace quadnav_cli
