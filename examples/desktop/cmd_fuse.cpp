@@ -30,12 +30,16 @@ const char* k_usage =
     "  --adaptive            estimate the visual noise from the innovations\n"
     "  --latency S           poses reach the filter S seconds after their timestamp (default 0)\n"
     "  --gate P              chi-square(6) gate probability (default 0.999; 1 disables)\n"
+    "  --out-exposure FILE   also write, per pose, the estimate at the pose's own timestamp given\n"
+    "                        every pose up to it, read when it arrived (equal latency with the\n"
+    "                        VO: compare this, not --out, with the poses at their timestamps);\n"
+    "                        map_T_imu, TUM, one line per pose the filter took\n"
     "  --json                print a JSON summary on stdout\n";
 
 int run_fuse(int argc, char** argv) {
   quadnav_cli::args a(argc, argv,
                       {"imu", "poses", "out", "calib", "imu-calib", "noise-inflation",
-                       "walk-inflation", "pose-sigma-p", "pose-sigma-r", "latency", "gate"},
+                       "walk-inflation", "pose-sigma-p", "pose-sigma-r", "latency", "gate", "out-exposure"},
                       {"json", "adaptive"});
   const double white = a.get_double("noise-inflation", 12.0, 0.1, 1000.0);
   const double walk = a.get_double("walk-inflation", 4.0, 0.1, 1000.0);
@@ -104,9 +108,10 @@ int run_fuse(int argc, char** argv) {
     z.p = p.p;
     poses.push_back(z);
   }
-  std::vector<quadnav::fusion::fused_sample> fused;
+  std::vector<quadnav::fusion::fused_sample> fused, at_exposure;
   quadnav::fusion::offline_summary sum;
-  s = quadnav::fusion::run_offline(imu, poses, params, {}, fused, sum);
+  const bool want_exposure = a.has("out-exposure");
+  s = quadnav::fusion::run_offline(imu, poses, params, {}, fused, sum, want_exposure ? &at_exposure : nullptr);
   if (!s.ok()) {
     std::fprintf(stderr, "error: fusion: %s\n", s.message());
     return 1;
@@ -124,6 +129,24 @@ int run_fuse(int argc, char** argv) {
   if (!s.ok()) {
     std::fprintf(stderr, "error: %s\n", err.c_str());
     return 1;
+  }
+  if (want_exposure) {
+    quadnav::metrics::trajectory ex;
+    for (const auto& f : at_exposure) {
+      if (f.t_ns < 0) continue;  // refused by the filter
+      quadnav::metrics::stamped_pose p;
+      p.t = static_cast<double>(f.t_ns) * 1e-9;
+      p.p = f.p;
+      p.q = f.q;
+      ex.poses.push_back(p);
+    }
+    s = quadnav::metrics::write_tum(a.get("out-exposure"), ex,
+                                    "t tx ty tz qx qy qz qw (quadnav fuse: map_T_imu at each pose's time, equal latency)",
+                                    &err);
+    if (!s.ok()) {
+      std::fprintf(stderr, "error: %s\n", err.c_str());
+      return 1;
+    }
   }
   if (a.flag("json")) {
     std::printf(
