@@ -776,6 +776,7 @@ inline std::string run_image_experiment(const image_experiment_options& o, std::
     image_track_options to;
     to.route = !o.track_route.empty() ? o.track_route : (o.seconds < 30.0 ? "corner" : "square3m");
     to.seed = o.seed;
+    to.seconds = to.route == "corner" ? 40.0 : 90.0;  // the corner takes 14-19 s, a lap about 45 s
     if (std::sscanf(o.track_size.c_str(), "%dx%d", &to.width, &to.height) != 2) {
       err = "bad track size " + o.track_size;
       return "";
