@@ -56,7 +56,7 @@ TEST_SUITE("control/image_loop") {
     CHECK(fused.allocations_after_warmup == 0);
   }
 
-  TEST_CASE("night (light 0.01): with AGC the VO-driven robot completes the route, without it never starts") {
+  TEST_CASE("night (light 0.01): with AGC the VO-driven robot completes the route, without it does not") {
     const outcome agc = walk<image::truncated_agc>(source_kind::vision, 0.01, 2);
     const outcome raw = walk<image::no_enhancement>(source_kind::vision, 0.01, 2, 6.0);
     report("night AGC ", agc);
@@ -67,10 +67,10 @@ TEST_SUITE("control/image_loop") {
     CHECK(agc.res.tracked_share() >= 0.95);
     CHECK(agc.res.completed());
     CHECK(agc.res.loop.cross_track.rmse() < 0.05);
-    // Without enhancement the VO does not initialise at this light: no estimate, the robot
-    // stands at the start (the loop never moves a robot it cannot localise).
+    // Without enhancement the VO tracks little at this light (on this seed it never
+    // initialises, so the robot stands at the start; on others it starts and loses the track,
+    // and the robot stands where it lost it): the route is not completed.
     CHECK(raw.res.tracked_share() < 0.5);
     CHECK_FALSE(raw.res.completed());
-    CHECK(raw.res.loop.progress < 0.5);
   }
 }
