@@ -47,8 +47,8 @@ const char* k_usage =
     "held) and the filter's causal estimate.\n"
     "\n"
     "options:\n"
-    "  --seeds N         simulated runs, seeds 1..N (default 20)\n"
-    "  --first-seed S    start the simulated seeds at S (default 1; e.g. 101 for held-out seeds)\n"
+    "  --seeds N         simulated runs, seeds S..S+N-1 (default 20)\n"
+    "  --first-seed S    the first simulated seed (default 1; 101.. were held out in session 3)\n"
     "  --euroc-seeds N   visual-error seeds per EuRoC sequence in (b) (default 3)\n"
     "  --seconds S       length of each simulated run (default 120)\n"
     "  --euroc DIR       the EuRoC data folder (default ../shared/data/euroc beside the project;\n"
@@ -643,11 +643,11 @@ int run_experiment(int argc, char** argv) {
   }
 
   // figures (seed 1)
-  figure5(out_dir + "/fig5_vision.svg", "Vision only (real time), seed 1 (cf. paper fig. 5)", first_run,
+  figure5(out_dir + "/fig5_vision.svg", "Vision only (real time), first seed (cf. paper fig. 5)", first_run,
           first_run.vision_realtime);
   figure5(out_dir + "/fig5_fusion.svg", "Fusion (causal), first seed (cf. paper fig. 5)", first_run, first_run.fusion);
   {
-    plot::figure f("Position error over time, seed 1", "t [s]", "error [cm]");
+    plot::figure f("Position error over time, first seed", "t [s]", "error [cm]");
     auto cm = [](const std::vector<double>& v) {
       std::vector<double> o;
       for (double x : v) o.push_back(100.0 * x);
@@ -659,7 +659,7 @@ int run_experiment(int argc, char** argv) {
     f.line(first_run.fusion.t, cm(first_run.fusion.err), "fusion (causal)");
     f.line(first_run.fusion_equal.t, cm(first_run.fusion_equal.err), "fusion (equal latency)");
     static_cast<void>(f.save(out_dir + "/error_over_time.svg"));
-    plot::figure h("Camera height while walking, seed 1 (cf. paper fig. 3)", "t [s]", "camera height [cm]");
+    plot::figure h("Camera height while walking, first seed (cf. paper fig. 3)", "t [s]", "camera height [cm]");
     h.subtitle("ground truth of the simulated Go1, gait measured on the real Go1 log");
     h.line(first_height_t, first_height, "camera z");
     static_cast<void>(h.save(out_dir + "/fig3_camera_height.svg"));
@@ -678,9 +678,9 @@ int run_experiment(int argc, char** argv) {
     md += section;
     md += "\n";
   }
-  md += "## Figures\n\n- `fig5_vision.svg`, `fig5_fusion.svg`: trajectories over the ground truth coloured by error (seed 1)\n"
-        "- `error_over_time.svg`: the position error of each method over time (seed 1)\n"
-        "- `fig3_camera_height.svg`: camera height over six seconds of walking (seed 1)\n";
+  md += "## Figures\n\n- `fig5_vision.svg`, `fig5_fusion.svg`: trajectories over the ground truth coloured by error (first seed)\n"
+        "- `error_over_time.svg`: the position error of each method over time (first seed)\n"
+        "- `fig3_camera_height.svg`: camera height over six seconds of walking (first seed)\n";
   const std::string md_path = out_dir + "/experiment.md";
   if (std::FILE* f = std::fopen(md_path.c_str(), "wb")) {
     std::fputs(md.c_str(), f);
