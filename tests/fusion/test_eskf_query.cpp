@@ -91,7 +91,11 @@ TEST_SUITE("fusion/eskf") {
     auto b = start(d, o, 77, anchor);
     const mat6 C = default_cov(o);
     run_in_order(*a, d, d.imu.size(), anchor, nullptr);
-    run_in_order(*b, d, d.imu.size(), anchor, &C);
+    {
+      const quadnav_test::alloc_counter allocs;
+      run_in_order(*b, d, d.imu.size(), anchor, &C);
+      CHECK(allocs.count() == 0);  // the covariance overload allocates nothing either
+    }
     CHECK(a->stats().poses_accepted == b->stats().poses_accepted);
     CHECK(a->stats().poses_accepted > 250);
     CHECK((a->state().p - b->state().p).norm() < 1e-9);
