@@ -110,6 +110,9 @@ TEST_SUITE("fusion/eskf") {
     const std::size_t n2 = d.imu.size() / 2;
     const auto& m = next_pose(d, n2);
     for (std::size_t k = n2; k <= m.imu_index; ++k) REQUIRE(c->push_imu(d.imu[k]).ok());
+    auto no_gate = c->params();
+    no_gate.gate_probability = 1.0;  // this part is about the gain, not the gate
+    REQUIRE(c->set_params(no_gate).ok());
     auto e = std::make_unique<filter_t>(*c);
     rigid<double> z = in_map(m, anchor);
     z.p += Eigen::Vector3d(0.01, 0.01, 0.0);  // 1 cm off along map x and map y
@@ -137,8 +140,11 @@ TEST_SUITE("fusion/eskf") {
     for (std::size_t k = half; k <= m.imu_index; ++k) REQUIRE(f->push_imu(d.imu[k]).ok());
     rigid<double> z = in_map(m, rigid<double>{});
     z.p += Eigen::Vector3d(0.012, 0.0, 0.0);
+    auto h = std::make_unique<filter_t>(*f);  // with the gate, for the gate part below
+    auto no_gate = f->params();
+    no_gate.gate_probability = 1.0;  // the first part is about the gain, not the gate
+    REQUIRE(f->set_params(no_gate).ok());
     auto g = std::make_unique<filter_t>(*f);
-    auto h = std::make_unique<filter_t>(*f);
     const auto p0 = f->state().p;
     pose_outcome oc{};
     REQUIRE(f->push_pose(m.t_ns, z).ok());  // the default R (5 mm)
