@@ -1,7 +1,8 @@
 # The quadnav CLI: main.cpp plus one cmd_<name>.cpp per subcommand (each registers itself).
 # imgcodecs reads and writes the data sets' PNG files. imgproc serves one offline step only:
-# `quadnav render` area-resamples photographs to power-of-two textures (cv::INTER_AREA) before
-# building its mip pyramid. The library headers never use it.
+# the rendered hall's photographs are area-resampled to power-of-two textures (cv::INTER_AREA,
+# hall_textures.hpp, for render, track --images and experiment --images) before their mip
+# pyramid is built. The library headers never use it.
 quadnav_find_opencv(imgcodecs imgproc)
 file(GLOB QUADNAV_CLI_COMMANDS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp)
 add_executable(quadnav_cli main.cpp ${QUADNAV_CLI_COMMANDS})

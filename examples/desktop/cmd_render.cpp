@@ -3,7 +3,6 @@
 // one trajectory (sim::patrol_motion / sim::simulate_patrol).
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include <chrono>
 #include <cinttypes>
@@ -16,6 +15,7 @@
 #include <vector>
 
 #include "cli.hpp"
+#include "hall_textures.hpp"
 #include "quadnav/control/route.hpp"
 #include "quadnav/image/opencv.hpp"
 #include "quadnav/metrics/trajectory_io.hpp"
@@ -81,37 +81,6 @@ bool parse_levels(const std::string& s, std::vector<double>& out) {
   return !out.empty();
 }
 
-const char* const k_wall_photos[] = {"building", "home", "graf1", "box_in_scene",
-                                     "fruits",   "leuvenA", "stuff"};
-
-bool load_texture(const std::string& dir, const std::string& name, quadnav::render::scene& s,
-                  int& index) {
-  cv::Mat m = cv::imread(dir + "/" + name + ".png", cv::IMREAD_GRAYSCALE);
-  if (m.empty()) {
-    std::fprintf(stderr, "error: cannot read texture %s/%s.png\n", dir.c_str(), name.c_str());
-    return false;
-  }
-  // power-of-two sides for the tiling mip pyramid
-  auto pow2 = [](int v) {
-    int p = 1;
-    while (p * 2 <= v && p < 1024) p *= 2;
-    return p;
-  };
-  if (pow2(m.cols) != m.cols || pow2(m.rows) != m.rows) {
-    cv::Mat r;
-    cv::resize(m, r, cv::Size(pow2(m.cols), pow2(m.rows)), 0, 0, cv::INTER_AREA);
-    m = r;
-  }
-  auto t = quadnav::render::mip_texture::make(
-      quadnav::view_of(m));
-  if (!t) {
-    std::fprintf(stderr, "error: texture %s: %s\n", name.c_str(), t.error().message());
-    return false;
-  }
-  index = s.add_texture(std::move(t.value()));
-  return true;
-}
-
 int run_render(int argc, char** argv) {
   using namespace quadnav;
   quadnav_cli::args a(argc, argv,
@@ -163,13 +132,10 @@ int run_render(int argc, char** argv) {
   render::scene sc;
   render::dressing dress;
   const std::string tex_dir = a.get("textures", QUADNAV_RENDER_TEXTURE_DIR);
-  for (const char* name : k_wall_photos) {
-    int idx = 0;
-    if (!load_texture(tex_dir, name, sc, idx)) return 1;
-    dress.wall_textures.push_back(idx);
+  if (std::string err; !quadnav_cli::load_hall_textures(tex_dir, sc, dress, err)) {
+    std::fprintf(stderr, "error: %s\n", err.c_str());
+    return 1;
   }
-  if (!load_texture(tex_dir, "board", sc, dress.floor_texture)) return 1;
-  if (!load_texture(tex_dir, "aero1", sc, dress.ceiling_texture)) return 1;
   if (scene_kind == "hall") {
     const status st = render::build_patrol_hall(sc, dress, render::hall_params{},
                                                 static_cast<std::uint64_t>(seed));

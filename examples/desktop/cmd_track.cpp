@@ -70,20 +70,6 @@ const char* const k_usage =
     "  --table             all rows: true pose by day; VO alone and VO + IMU by day and at\n"
     "                      --light/--night (default --night) without and with AGC (Markdown)\n";
 
-/// A localiser that returns the true planar pose (the plant is read through a pointer).
-template <class Plant>
-struct truth_localiser {
-  const Plant* plant = nullptr;
-  template <class Sample>
-  void on_sample(const Sample&) noexcept {}
-  void on_visual(const quadnav::sim::visual_pose_measurement&) noexcept {}
-  bool estimate(double, quadnav::control::pose2d& out) const noexcept {
-    const auto s = plant->truth();
-    out = quadnav::control::planar_pose(s.p, s.q);
-    return true;
-  }
-};
-
 struct recorder {
   std::vector<quadnav::control::closed_loop_tick>* ticks;
   void operator()(const quadnav::control::closed_loop_tick& t) { ticks->push_back(t); }

@@ -22,16 +22,14 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <map>
+#include <memory>
 #include <string>
 #include <sys/stat.h>
 #include <vector>
 
-#include <opencv2/imgproc.hpp>
-
-#include <map>
-#include <memory>
-
 #include "cli.hpp"
+#include "hall_textures.hpp"
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/control/fused_localiser.hpp"
 #include "quadnav/control/image_loop.hpp"
@@ -41,6 +39,7 @@
 #include "quadnav/sim/robot.hpp"
 #include "quadnav/camera/rectify.hpp"
 #include "quadnav/image/agc.hpp"
+#include "quadnav/image/opencv.hpp"
 #include "quadnav/metrics/trajectory_error.hpp"
 #include "quadnav/metrics/trajectory_io.hpp"
 #include "quadnav/vo/frontend.hpp"
@@ -119,11 +118,6 @@ struct replay_result {
 };
 
 namespace images_detail {
-
-inline quadnav::const_gray8_view view_of(const cv::Mat& m) {
-  return quadnav::const_gray8_view(m.ptr<std::uint8_t>(), m.cols, m.rows,
-                                   static_cast<std::ptrdiff_t>(m.step));
-}
 
 inline bool file_exists(const std::string& p) {
   struct stat st {};
@@ -254,7 +248,7 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
       ++res.skipped;  // a missing or odd-sized pair (the EuRoC micro set lacks 4 cam1 files)
       continue;
     }
-    auto feats = fe.process(view_of(l), view_of(r));
+    auto feats = fe.process(quadnav::view_of(l), quadnav::view_of(r));
     if (!feats) {
       ++res.skipped;
       continue;
@@ -460,32 +454,6 @@ struct image_track_result {
 
 namespace images_detail {
 
-inline bool load_texture_png(const std::string& dir, const std::string& name,
-                             quadnav::render::scene& s, int& index, std::string& err) {
-  cv::Mat m = cv::imread(dir + "/" + name + ".png", cv::IMREAD_GRAYSCALE);
-  if (m.empty()) {
-    err = "cannot read texture " + dir + "/" + name + ".png (--textures DIR)";
-    return false;
-  }
-  auto pow2 = [](int v) {
-    int p = 1;
-    while (p * 2 <= v && p < 1024) p *= 2;
-    return p;
-  };
-  if (pow2(m.cols) != m.cols || pow2(m.rows) != m.rows) {
-    cv::Mat r;
-    cv::resize(m, r, cv::Size(pow2(m.cols), pow2(m.rows)), 0, 0, cv::INTER_AREA);
-    m = r;
-  }
-  auto t = quadnav::render::mip_texture::make(view_of(m));
-  if (!t) {
-    err = "texture " + name + ": " + t.error().message();
-    return false;
-  }
-  index = s.add_texture(std::move(t.value()));
-  return true;
-}
-
 /// The patrol hall of `quadnav render` (same photographs, same dressing per seed), built once
 /// per (texture folder, seed) and kept for the process.
 inline const quadnav::render::scene* patrol_hall(const std::string& dir, long seed, std::string& err) {
@@ -495,14 +463,7 @@ inline const quadnav::render::scene* patrol_hall(const std::string& dir, long se
   if (it != cache.end()) return it->second.get();
   auto sc = std::make_unique<quadnav::render::scene>();
   quadnav::render::dressing d;
-  for (const char* name : {"building", "home", "graf1", "box_in_scene", "fruits", "leuvenA", "stuff"}) {
-    int idx = 0;
-    if (!load_texture_png(dir, name, *sc, idx, err)) return nullptr;
-    d.wall_textures.push_back(idx);
-  }
-  if (!load_texture_png(dir, "board", *sc, d.floor_texture, err) ||
-      !load_texture_png(dir, "aero1", *sc, d.ceiling_texture, err))
-    return nullptr;
+  if (!load_hall_textures(dir, *sc, d, err)) return nullptr;
   const quadnav::status st = quadnav::render::build_patrol_hall(*sc, d, quadnav::render::hall_params{},
                                                                 static_cast<std::uint64_t>(seed));
   if (!st.ok()) {
@@ -511,19 +472,6 @@ inline const quadnav::render::scene* patrol_hall(const std::string& dir, long se
   }
   return (cache[key] = std::move(sc)).get();
 }
-
-template <class Plant>
-struct truth_localiser {
-  const Plant* plant = nullptr;
-  template <class Sample>
-  void on_sample(const Sample&) noexcept {}
-  void on_visual(const quadnav::sim::visual_pose_measurement&) noexcept {}
-  bool estimate(double, quadnav::control::pose2d& out) const noexcept {
-    const auto s = plant->truth();
-    out = quadnav::control::planar_pose(s.p, s.q);
-    return true;
-  }
-};
 
 template <class Enhancement>
 bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
@@ -592,7 +540,7 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
     out.localiser = "vision_localiser (latest VO pose, held)";
     out.covariance = "-";
   } else if (o.source == "truth") {
-    truth_localiser<sim::robot> loc{&bot};
+    control::truth_localiser<sim::robot> loc{&bot};
     st = control::run_image_loop(bot, loc, *src, pp, cfg, out.r);
     out.localiser = "ground truth (VO runs alongside)";
     out.covariance = "-";

@@ -66,19 +66,6 @@ struct outcome {
   long long allocations_after_warmup = -1;
 };
 
-/// A localiser that returns the true planar pose (the tracker's floor).
-struct truth_localiser {
-  const sim::robot* plant = nullptr;
-  template <class Sample>
-  void on_sample(const Sample&) noexcept {}
-  void on_visual(const sim::visual_pose_measurement&) noexcept {}
-  bool estimate(double, control::pose2d& out) const noexcept {
-    const auto s = plant->truth();
-    out = control::planar_pose(s.p, s.q);
-    return true;
-  }
-};
-
 enum class source_kind { truth, vision, fused };
 
 /// Walks `short_route()` with the robot seeded `seed` at uniform light `light`, the VO front
@@ -108,7 +95,7 @@ outcome walk(source_kind kind, double light, std::uint64_t seed, double seconds 
     control::vision_localiser loc;
     o.st = control::run_image_loop(bot, loc, *src, pp, cfg, o.res, observer);
   } else {
-    truth_localiser loc{&bot};
+    control::truth_localiser<sim::robot> loc{&bot};
     o.st = control::run_image_loop(bot, loc, *src, pp, cfg, o.res, observer);
   }
   if (counter) o.allocations_after_warmup = counter->count();

@@ -107,6 +107,23 @@ class vision_localiser {
   bool have_ = false;
 };
 
+/// The reference localiser: the plant's TRUE planar pose (what the tracker does with a perfect
+/// estimate, its own floor). `Plant` has `truth()` returning a state with `p` and `q`; the plant
+/// is read through the pointer, which must outlive the localiser.
+template <class Plant>
+struct truth_localiser {
+  const Plant* plant = nullptr;
+  template <class Sample>
+  void on_sample(const Sample&) noexcept {}
+  void on_visual(const sim::visual_pose_measurement&) noexcept {}
+  bool estimate(double /*t*/, pose2d& out) const noexcept {
+    if (plant == nullptr) return false;
+    const auto s = plant->truth();
+    out = planar_pose(s.p, s.q);
+    return true;
+  }
+};
+
 /// Settings of a closed-loop run.
 struct closed_loop_config {
   double seconds = 60.0;       ///< duration of the walk (s)
