@@ -24,20 +24,6 @@ using namespace quadnav;
 
 constexpr int k_width = 376, k_height = 240;
 
-inline const render::scene& hall() {
-  static const render::scene s = [] {
-    render::scene sc;
-    render::dressing d;
-    for (int i = 0; i < 7; ++i)
-      d.wall_textures.push_back(sc.add_texture(render_test::load_photo(render_test::k_photos[i])));
-    d.floor_texture = sc.add_texture(render_test::load_photo("board"));
-    d.ceiling_texture = sc.add_texture(render_test::load_photo("aero1"));
-    REQUIRE(render::build_patrol_hall(sc, d, render::hall_params{}, 1).ok());
-    return sc;
-  }();
-  return s;
-}
-
 /// The rendered Go1 rig at the test size, mounted where the patrol puts the camera.
 inline camera::stereo_calibration rig() {
   return render::go1_stereo_rig(k_width, k_height, 0.11, sim::patrol_config{}.body_p_camera);
@@ -76,7 +62,8 @@ outcome walk(source_kind kind, double light, std::uint64_t seed, double seconds 
   control::image_source_params sp;
   sp.exposure.subframes = 2;
   sp.seed = seed;
-  auto src = std::make_unique<control::image_pose_source<Enhancement>>(hall(), rig(), sp);
+  auto src = std::make_unique<control::image_pose_source<Enhancement>>(render_test::patrol_hall(),
+                                                                       rig(), sp);
   REQUIRE(src->init_status().ok());
   sim::robot bot(sim::robot_params{}, seed);
   control::pure_pursuit pp;

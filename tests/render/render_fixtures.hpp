@@ -32,6 +32,21 @@ inline mip_texture load_photo(const std::string& name) {
   return std::move(t.value());
 }
 
+/// The patrol hall of `quadnav render` with the shipped photographs (walls, "board" floor,
+/// "aero1" ceiling), dressed with seed 1; built once per test binary.
+inline const quadnav::render::scene& patrol_hall() {
+  static const quadnav::render::scene s = [] {
+    quadnav::render::scene sc;
+    quadnav::render::dressing d;
+    for (int i = 0; i < 7; ++i) d.wall_textures.push_back(sc.add_texture(load_photo(k_photos[i])));
+    d.floor_texture = sc.add_texture(load_photo("board"));
+    d.ceiling_texture = sc.add_texture(load_photo("aero1"));
+    REQUIRE(quadnav::render::build_patrol_hall(sc, d, quadnav::render::hall_params{}, 1).ok());
+    return sc;
+  }();
+  return s;
+}
+
 inline mip_texture flat_texture(std::uint8_t value, int side = 16) {
   quadnav::gray8_image img(side, side);
   for (int y = 0; y < side; ++y)

@@ -46,20 +46,6 @@ struct sequence {
   camera::stereo_calibration rig;
 };
 
-const render::scene& hall() {
-  static const render::scene s = [] {
-    render::scene sc;
-    render::dressing d;
-    for (int i = 0; i < 7; ++i)
-      d.wall_textures.push_back(sc.add_texture(render_test::load_photo(render_test::k_photos[i])));
-    d.floor_texture = sc.add_texture(render_test::load_photo("board"));
-    d.ceiling_texture = sc.add_texture(render_test::load_photo("aero1"));
-    REQUIRE(render::build_patrol_hall(sc, d, render::hall_params{}, 1).ok());
-    return sc;
-  }();
-  return s;
-}
-
 /// Renders `seconds` of the patrol at light level `light` (1 = day) with seed `seed`.
 sequence render_patrol(double seconds, double light, std::uint64_t seed, const rig_options& ro = {}) {
   sequence out;
@@ -78,7 +64,7 @@ sequence render_patrol(double seconds, double light, std::uint64_t seed, const r
   }
   render::exposure_params ex;
   ex.subframes = 2;
-  auto cams = render::stereo_camera::make(hall(), out.rig, ex, seed);
+  auto cams = render::stereo_camera::make(render_test::patrol_hall(), out.rig, ex, seed);
   REQUIRE(cams.has_value());
   const sim::patrol_motion& m = *motion;
   auto world_T_body = [&m](double t) {
