@@ -1,8 +1,11 @@
 // quadnav-test: imgcodecs
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
+#include <random>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -12,6 +15,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "quadnav/features/detail/anms.hpp"
 #include "quadnav/features/orb.hpp"
 #include "test_support.hpp"
 
@@ -32,9 +36,128 @@ cv::Mat euroc_frame(int i, const char* cam = "cam0") {
   return cv::imread(dir + names[i], cv::IMREAD_GRAYSCALE);
 }
 
+// Brown et al.'s ANMS by brute force in double precision: every corner's radius is the distance
+// to the nearest corner j with score_i < robust score_j (infinite when there is none); the `pool`
+// strongest corners (ties to the earlier index) enter, the k largest radii win (ties to the
+// stronger, then the earlier). Returns the chosen indices sorted.
+std::vector<int> anms_reference(const std::vector<features::detail::candidate>& c, int pool, int k,
+                                double robust) {
+  const int n = static_cast<int>(c.size());
+  std::vector<int> by_score(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) by_score[static_cast<std::size_t>(i)] = i;
+  std::stable_sort(by_score.begin(), by_score.end(),
+                   [&](int a, int b) { return c[static_cast<std::size_t>(a)].score > c[static_cast<std::size_t>(b)].score; });
+  const int m = pool > 0 ? std::min(pool, n) : n;
+  by_score.resize(static_cast<std::size_t>(m));
+  std::vector<double> r(static_cast<std::size_t>(m), std::numeric_limits<double>::infinity());
+  for (int a = 0; a < m; ++a)
+    for (int b = 0; b < m; ++b) {
+      const auto& ci = c[static_cast<std::size_t>(by_score[static_cast<std::size_t>(a)])];
+      const auto& cj = c[static_cast<std::size_t>(by_score[static_cast<std::size_t>(b)])];
+      if (!(static_cast<double>(ci.score) < robust * static_cast<double>(cj.score))) continue;
+      r[static_cast<std::size_t>(a)] = std::min(r[static_cast<std::size_t>(a)], std::hypot(static_cast<double>(ci.x - cj.x), static_cast<double>(ci.y - cj.y)));
+    }
+  std::vector<int> pos(static_cast<std::size_t>(m));
+  for (int i = 0; i < m; ++i) pos[static_cast<std::size_t>(i)] = i;
+  std::stable_sort(pos.begin(), pos.end(),
+                   [&](int a, int b) { return r[static_cast<std::size_t>(a)] > r[static_cast<std::size_t>(b)]; });
+  std::vector<int> out;
+  for (int i = 0; i < std::min(k, m); ++i) out.push_back(by_score[static_cast<std::size_t>(pos[static_cast<std::size_t>(i)])]);
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
 }  // namespace
 
 TEST_SUITE("features.orb") {
+  TEST_CASE("ANMS: the grid search chooses the brute-force reference's corners") {
+    std::mt19937 rng(11);
+    for (int trial = 0; trial < 40; ++trial) {
+      const int w = 40 + static_cast<int>(rng() % 700), h = 40 + static_cast<int>(rng() % 500);
+      const int n = 1 + static_cast<int>(rng() % 900);
+      // Few distinct scores on some trials (many ties), clusters on others.
+      const int levels = trial % 3 == 0 ? 4 : 249;  // scores in [7, 255]
+      std::vector<features::detail::candidate> c(static_cast<std::size_t>(n));
+      for (auto& q : c) {
+        q.x = static_cast<int>(rng() % static_cast<unsigned>(trial % 4 == 1 ? std::min(w, 30) : w));
+        q.y = static_cast<int>(rng() % static_cast<unsigned>(h));
+        q.score = 7 + static_cast<int>(rng() % static_cast<unsigned>(levels)) * (levels == 4 ? 20 : 1);
+        q.rank = q.score;
+      }
+      std::vector<int> idx(static_cast<std::size_t>(n));
+      for (int i = 0; i < n; ++i) idx[static_cast<std::size_t>(i)] = i;
+      const float robust = trial % 2 == 0 ? 0.9f : 1.0f;
+      const int k = 1 + static_cast<int>(rng() % static_cast<unsigned>(n));
+      const int pool = trial % 5 == 0 ? k + static_cast<int>(rng() % 50) : 0;
+      features::detail::anms a;
+      a.reserve(static_cast<std::size_t>(n), w, h);
+      std::vector<int> out(static_cast<std::size_t>(n), -1);
+      const int got = a.select(c.data(), idx.data(), n, pool, k, w, h, robust, out.data());
+      out.resize(static_cast<std::size_t>(got));
+      std::sort(out.begin(), out.end());
+      // The reference in double: robust 0.9f against 0.9 could differ only for scores s, t with
+      // s = 0.9 t, which the float test resolves the same way for scores below 256.
+      const std::vector<int> ref = anms_reference(c, pool, k, static_cast<double>(robust));
+      INFO("trial " << trial << " n " << n << " k " << k << " pool " << pool);
+      CHECK(out == ref);
+    }
+  }
+
+  TEST_CASE("ANMS spread rule: per-level budgets, deterministic, no allocation, other rules unchanged") {
+    cv::Mat a = euroc_frame(0), b = euroc_frame(2);
+    features::orb_params p;
+    p.spread_by = features::spread_rule::anms;
+    p.anms_robust = 1.0f;
+    features::orb_extractor<> orb(p);
+    REQUIRE(orb.prepare(a.cols, a.rows).ok());
+    std::vector<orb_keypoint> k1(orb.max_keypoints()), k2(k1.size());
+    std::vector<orb_descriptor> d1(k1.size()), d2(k1.size());
+    auto n1 = orb.extract(view_of(a), k1, d1);
+    REQUIRE(n1.has_value());
+    CHECK(*n1 == 1000);
+    std::vector<int> per_level(8, 0);
+    for (std::size_t i = 0; i < *n1; ++i) ++per_level[static_cast<std::size_t>(k1[i].octave)];
+    for (int l = 0; l < 8; ++l) CHECK(per_level[static_cast<std::size_t>(l)] == orb.level_budget(l));
+    {
+      quadnav_test::alloc_counter allocs;
+      for (int i = 0; i < 3; ++i) CHECK(orb.extract(view_of(i % 2 ? a : b), k2, d2).has_value());
+      CHECK(allocs.count() == 0);
+    }
+    auto n2 = orb.extract(view_of(a), k2, d2);
+    REQUIRE(n2.has_value());
+    REQUIRE(*n1 == *n2);
+    CHECK(std::memcmp(k1.data(), k2.data(), *n1 * sizeof(orb_keypoint)) == 0);
+    CHECK(std::memcmp(d1.data(), d2.data(), *n1 * sizeof(orb_descriptor)) == 0);
+    // The ANMS share differs from the quadtree's, the score-filled rest is the same rule.
+    features::orb_extractor<> tree;
+    std::vector<orb_keypoint> k3(k1.size());
+    auto n3 = tree.extract(view_of(a), k3, {});
+    REQUIRE(n3.has_value());
+    CHECK(*n3 == *n1);
+    CHECK(std::memcmp(k1.data(), k3.data(), *n1 * sizeof(orb_keypoint)) != 0);
+    // ANMS alone (spread 1) also fills each level's budget; every kept corner is a detected one.
+    p.spread = 1.0f;
+    features::orb_extractor<> alone(p);
+    auto n4 = alone.extract(view_of(a), k3, {});
+    REQUIRE(n4.has_value());
+    CHECK(*n4 == 1000);
+  }
+
+  TEST_CASE("ANMS parameters out of range are refused") {
+    gray8_image frame(752, 480);
+    std::vector<orb_keypoint> kps(features::orb_extractor<>::max_keypoints_for(features::orb_params{}));
+    for (int bad = 0; bad < 4; ++bad) {
+      features::orb_params p;
+      p.spread_by = features::spread_rule::anms;
+      if (bad == 0) p.anms_robust = 0.0f;
+      if (bad == 1) p.anms_robust = 1.5f;
+      if (bad == 2) p.anms_pool = 0.5f;
+      if (bad == 3) p.anms_pool = std::numeric_limits<float>::quiet_NaN();
+      features::orb_extractor<> orb(p);
+      CHECK(orb.extract(frame.cview(), kps, {}).error() == errc::invalid_argument);
+    }
+  }
+
   TEST_CASE_TEMPLATE_DEFINE("patch moments: backends equal scalar", B, moment_backends) {
     quadnav_test::guarded_image img(97, 71);
     img.fill_random(11);

@@ -38,6 +38,7 @@
 #include "quadnav/core/span.hpp"
 #include "quadnav/core/status.hpp"
 #include "quadnav/features/backend.hpp"
+#include "quadnav/features/detail/anms.hpp"
 #include "quadnav/features/detail/blur_avx512.hpp"
 #include "quadnav/features/detail/maxima.hpp"
 #include "quadnav/features/detail/orientation.hpp"
@@ -56,6 +57,12 @@ namespace quadnav::features {
 enum class retain_rule : std::uint8_t {
   orbslam,   ///< the largest FAST score (ORB-SLAM2/3)
   contrast,  ///< the largest FAST score, ties broken by the stronger local contrast (see docs)
+};
+
+/// Which rule places the spread share of each level's budget (`orb_params::spread`).
+enum class spread_rule : std::uint8_t {
+  quadtree,  ///< ORB-SLAM's quadtree, one keypoint per node
+  anms,      ///< adaptive non-maximal suppression (Brown, Szeliski, Winder, CVPR 2005)
 };
 
 /// Extractor parameters; the defaults are ORB-SLAM's (EuRoC settings file: 1000 features) except
@@ -78,6 +85,13 @@ struct orb_params {
   /// oversample 1 this is ORB-SLAM's exact rule). docs/features.md measures the trade-off
   /// between spread and repeatability that sets the default.
   float spread = 0.4f;
+  /// The rule that places the `spread` share. `anms`: the corners with the largest ANMS
+  /// suppression radii (distance to the nearest corner whose FAST score times `anms_robust`
+  /// exceeds theirs), among the strongest `anms_pool * budget` corners of the level (0: all);
+  /// with `spread = 1` ANMS places the whole budget (`oversample` is not used).
+  spread_rule spread_by = spread_rule::quadtree;
+  float anms_robust = 0.9f;  ///< Brown et al.'s c_robust, in (0, 1]
+  float anms_pool = 0.0f;    ///< 0, or in [1, 64]: ANMS only among this many budgets of the strongest
 };
 
 /// A keypoint in level-0 pixels, with ORB-SLAM's fields.
@@ -188,7 +202,10 @@ class orb_extractor {
     const float over = std::max(1.0f, params_.oversample);
     tree_.reserve(candidates_.size(),
                   static_cast<std::size_t>(static_cast<float>(max_budget) * over) + 64);
-    keep_.assign(tree_.node_capacity() + 8, 0);
+    keep_.assign(std::max(tree_.node_capacity(), static_cast<std::size_t>(max_budget)) + 8, 0);
+    anms_.reserve(candidates_.size(), width, height);
+    all_.resize(candidates_.size());
+    for (std::size_t i = 0; i < all_.size(); ++i) all_[i] = static_cast<int>(i);
     level_xy_.assign(max_keypoints_ + 8, xy{0, 0});
     return status::success();
   }
@@ -315,6 +332,12 @@ class orb_extractor {
       return status(errc::invalid_argument, "oversample must be in [1, 8]");
     if (!(p.spread > 0.0f && p.spread <= 1.0f))
       return status(errc::invalid_argument, "spread must be in (0, 1]");
+    if (p.spread_by != spread_rule::quadtree && p.spread_by != spread_rule::anms)
+      return status(errc::invalid_argument, "spread_by is not a spread_rule");
+    if (!(p.anms_robust > 0.0f && p.anms_robust <= 1.0f))
+      return status(errc::invalid_argument, "anms_robust must be in (0, 1]");
+    if (!(p.anms_pool == 0.0f || (p.anms_pool >= 1.0f && p.anms_pool <= 64.0f)))
+      return status(errc::invalid_argument, "anms_pool must be 0 or in [1, 64]");
     if (p.nlevels < 1 || p.nlevels > 16) return status(errc::invalid_argument, "nlevels must be in [1, 16]");
     if (!(p.scale_factor > 1.0f && p.scale_factor <= 1.75f))
       return status(errc::invalid_argument, "scale_factor must be in (1, 1.75]");
@@ -424,13 +447,23 @@ class orb_extractor {
       if (cs[a].y != cs[b].y) return cs[a].y < cs[b].y;
       return cs[a].x < cs[b].x;
     };
-    if (params_.spread < 1.0f) {
-      // The quadtree spreads spread * budget keypoints (one per node); the strongest of the
-      // other corners fill the budget.
+    const bool anms = params_.spread_by == spread_rule::anms;
+    if (params_.spread < 1.0f || anms) {
+      // The quadtree (or ANMS) spreads spread * budget keypoints (one per node); the strongest
+      // of the other corners fill the budget.
       const int budget = budget_[l];
       const int nodes = std::max(1, static_cast<int>(std::lround(static_cast<float>(budget) * params_.spread)));
-      int kept = tree_.distribute(candidates_.data(), static_cast<int>(m), minb, w - minb, minb,
-                                  h - minb, nodes, keep_.data());
+      int kept = 0;
+      if (anms) {
+        const int pool = params_.anms_pool > 0.0f
+                             ? std::max(nodes, static_cast<int>(std::lround(static_cast<float>(budget) * params_.anms_pool)))
+                             : 0;
+        kept = anms_.select(candidates_.data(), all_.data(), static_cast<int>(m), pool,
+                            std::min(nodes, budget), w, h, params_.anms_robust, keep_.data());
+      } else {
+        kept = tree_.distribute(candidates_.data(), static_cast<int>(m), minb, w - minb, minb,
+                                h - minb, nodes, keep_.data());
+      }
       if (kept > budget) {
         std::nth_element(keep_.begin(), keep_.begin() + budget, keep_.begin() + kept, stronger);
         kept = budget;
@@ -572,7 +605,8 @@ class orb_extractor {
   std::vector<std::uint8_t> cell_strong_;
   std::vector<std::uint16_t> cell_col_;
   detail::quadtree tree_;
-  std::vector<int> keep_, rest_;
+  detail::anms anms_;
+  std::vector<int> keep_, rest_, all_;
   std::vector<std::uint8_t> taken_;
   std::vector<xy> level_xy_;
   orb_stage_times times_{};
