@@ -157,6 +157,59 @@ void BM_ratio_quadnav_over_cv(benchmark::State& state) {
   label_backend(state);
 }
 
+// The two spread rules and cv::ORB in one loop, alternating, each timed by this thread's CPU
+// clock: the default (quadtree share 0.4) and ANMS (session 4's pre-registered setting: share
+// 0.4, c_robust 1, every corner in the pool; docs/features.md). Ratios of medians.
+void BM_ratio_spread_rules(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const cv::Mat im = frame(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  features::orb_params p;
+  p.nfeatures = static_cast<int>(state.range(2));
+  features::orb_extractor<> tree(p);
+  p.spread_by = features::spread_rule::anms;
+  p.anms_robust = 1.0f;
+  features::orb_extractor<> anms(p);
+  auto cvorb = make_cv_orb(p.nfeatures, 0);
+  std::vector<features::orb_keypoint> kps(features::orb_extractor<>::max_keypoints_for(p));
+  std::vector<features::orb_descriptor> desc(kps.size());
+  std::vector<cv::KeyPoint> ckps;
+  cv::Mat cdesc;
+  std::vector<double> tt, ta, tc;
+  double detect_t = 0, detect_a = 0;
+  for (auto _ : state) {
+    const double a = thread_cpu_ms();
+    auto r1 = tree.extract(view_of(im), kps, desc);
+    benchmark::DoNotOptimize(r1);
+    const double b = thread_cpu_ms();
+    auto r2 = anms.extract(view_of(im), kps, desc);
+    benchmark::DoNotOptimize(r2);
+    const double c = thread_cpu_ms();
+    cvorb->detectAndCompute(im, cv::noArray(), ckps, cdesc);
+    benchmark::DoNotOptimize(cdesc.data);
+    const double d = thread_cpu_ms();
+    tt.push_back(b - a);
+    ta.push_back(c - b);
+    tc.push_back(d - c);
+    detect_t += tree.last_times().detect;
+    detect_a += anms.last_times().detect;
+  }
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  const double mt = median(tt), ma = median(ta), mc = median(tc);
+  const double it = static_cast<double>(state.iterations());
+  state.counters["quadtree_ms"] = mt;
+  state.counters["anms_ms"] = ma;
+  state.counters["cv_orb_ms"] = mc;
+  state.counters["ratio_quadtree"] = mt / mc;
+  state.counters["ratio_anms"] = ma / mc;
+  state.counters["anms_over_quadtree"] = ma / mt;
+  state.counters["detect_quadtree_ms"] = detect_t / it;
+  state.counters["detect_anms_ms"] = detect_a / it;
+  label_backend(state);
+}
+
 void BM_stereo_pair_concurrent(benchmark::State& state) {
   cv::setNumThreads(1);
   const cv::Mat l = frame(752, 480, "cam0"), r = frame(752, 480, "cam1");
@@ -199,6 +252,8 @@ BENCHMARK(BM_cv_orb)->ArgNames({"w", "h", "n", "harris"})->Args({752, 480, 1000,
 BENCHMARK(BM_ratio_quadnav_over_cv)->ArgNames({"w", "h", "n", "harris"})
     ->Args({752, 480, 1000, 0})->Args({752, 480, 1000, 1})->Args({752, 480, 1200, 0})
     ->Args({640, 480, 1000, 0})->Args({640, 480, 1200, 0})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ratio_spread_rules)->ArgNames({"w", "h", "n"})->Args({752, 480, 1000})
+    ->Args({752, 480, 2000})->Args({640, 480, 1000})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_stereo_pair_concurrent)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_stereo_pair_sequential)->Unit(benchmark::kMillisecond)->UseRealTime();
 
