@@ -300,6 +300,74 @@ TEST_SUITE("features.quality") {
     CHECK(cq > cc);  // ... with more spread than cv::ORB
   }
 
+  // Session 4: ANMS as the spreading rule (orb_params::spread_by = anms, Brown et al. CVPR 2005),
+  // with the setting pre-registered on graf + the dev photos (share 0.4, c_robust 1, all corners;
+  // docs/features.md). Selectable, not the default: at n = 2000 it stays below cv::ORB on graf.
+  TEST_CASE("ANMS spread rule: on graf and the photo pairs it repeats better than the quadtree spread at more coverage") {
+    QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
+    QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
+    QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("building.jpg"));
+    std::vector<features::orb_keypoint> kb;
+    std::vector<features::orb_descriptor> db;
+    for (int n : {1000, 2000}) {
+      auto cv_fast = cv::ORB::create(n, 1.2f, 8, 19, 0, 2, cv::ORB::FAST_SCORE, 31, 20);
+      const scores cf = run_graf([&](const cv::Mat& im, auto& k, auto& d) {
+        cv_fast->detectAndCompute(im, cv::noArray(), k, d);
+      });
+      features::orb_params p;
+      p.nfeatures = n;
+      features::orb_extractor<> tree(p);  // the default: quadtree share 0.4
+      p.spread_by = features::spread_rule::anms;
+      p.anms_robust = 1.0f;
+      features::orb_extractor<> anms(p);
+      auto with = [&](auto& ex) {
+        return run_graf([&](const cv::Mat& im, auto& k, auto& d) {
+          REQUIRE(features::extract_cv(ex, im, cv::Mat(), k, d, kb, db).ok());
+        });
+      };
+      const scores t = with(tree), a = with(anms);
+      MESSAGE("n=" << n << " graf repeatability / precision / coverage: ANMS " << a.repeatability << " / "
+              << a.precision << " / " << a.coverage << ", quadtree spread " << t.repeatability << " / "
+              << t.precision << " / " << t.coverage << ", cv::ORB " << cf.repeatability << " / "
+              << cf.precision << " / " << cf.coverage);
+      CHECK(a.repeatability > t.repeatability);
+      CHECK(a.coverage >= t.coverage);
+      CHECK(a.coverage > cf.coverage);
+      if (n == 1000) {  // the SLAM setting: at least cv::ORB's repeatability and precision
+        CHECK(a.repeatability >= cf.repeatability);
+        CHECK(a.precision >= cf.precision);
+      }
+    }
+    double ra = 0, rt = 0, ca = 0, ct = 0;
+    int pairs = 0;
+    for (const char* name : {"building.jpg", "home.jpg", "board.jpg", "baboon.jpg"}) {
+      const cv::Mat im = cv::imread(quadnav_test::opencv_doc_data(name), cv::IMREAD_GRAYSCALE);
+      REQUIRE(!im.empty());
+      cv::Mat b, h;
+      synthetic_pair(im, b, h);
+      features::orb_params p;
+      features::orb_extractor<> tree(p);
+      p.spread_by = features::spread_rule::anms;
+      p.anms_robust = 1.0f;
+      features::orb_extractor<> anms(p);
+      auto with = [&](auto& ex) {
+        return run_pair(im, b, h, [&](const cv::Mat& x, auto& k, auto& d) {
+          REQUIRE(features::extract_cv(ex, x, cv::Mat(), k, d, kb, db).ok());
+        });
+      };
+      const scores t = with(tree), a = with(anms);
+      ra += a.repeatability;
+      rt += t.repeatability;
+      ca += a.coverage;
+      ct += t.coverage;
+      ++pairs;
+    }
+    MESSAGE("photo pairs, mean repeatability / coverage: ANMS " << ra / pairs << " / " << ca / pairs
+            << ", quadtree spread " << rt / pairs << " / " << ct / pairs);
+    CHECK(ra > rt);
+    CHECK(ca > ct);
+  }
+
   TEST_CASE("EuRoC stereo: left-right matches mostly along rows") {
     const std::string dir = quadnav_test::test_data("euroc/V1_01_easy_mini/mav0/");
     const std::string name = "1403715274312143104.png";
