@@ -35,6 +35,11 @@
 /// covariance in the map frame (`push_pose(t, q, p, covariance)`, order [position, local
 /// rotation]). Every update is gated at a chi-square(6) quantile of its own S.
 ///
+/// Zero-motion updates (session 4): `push_zero_velocity` (world velocity = 0, H on the dv
+/// block) and `push_zero_rate` (gyro reading = b_g, H on the dbg block) for a robot known to
+/// stand still; 3-DoF, chi-square(3) gated, events of the same history as poses (a late pose
+/// replays them in order). docs/fusion.md says what the caller supplies.
+///
 /// Time: a bounded history (fixed capacity `History` events, no heap) of IMU samples and poses
 /// with the filter state after each; a pose older than the newest event is inserted at its own
 /// timestamp, the state is restored from just before it, and everything after it is replayed,
@@ -151,6 +156,10 @@ struct eskf_stats {
   std::uint32_t poses_rejected = 0;  ///< gated out (includes those that triggered a re-anchor)
   std::uint32_t reanchors = 0;       ///< anchor re-set after a jump or a map reset
   std::uint32_t recoveries = 0;      ///< covariance widened after consistent small rejections
+  std::uint32_t zero_velocity_accepted = 0;  ///< `push_zero_velocity` updates applied
+  std::uint32_t zero_velocity_rejected = 0;  ///< ... gated out (the robot was moving)
+  std::uint32_t zero_rate_accepted = 0;      ///< `push_zero_rate` updates applied
+  std::uint32_t zero_rate_rejected = 0;      ///< ... gated out (the robot was turning)
 };
 
 /// What happened to one pose.
@@ -268,6 +277,9 @@ class eskf {
     gate_ = p.gate_probability >= S(1)
                 ? std::numeric_limits<S>::infinity()
                 : static_cast<S>(filter::chi_square_quantile(static_cast<double>(p.gate_probability), 6.0));
+    gate3_ = p.gate_probability >= S(1)
+                 ? std::numeric_limits<S>::infinity()
+                 : static_cast<S>(filter::chi_square_quantile(static_cast<double>(p.gate_probability), 3.0));
     return status::success();
   }
   const eskf_params<S>& params() const noexcept { return params_; }
@@ -319,6 +331,9 @@ class eskf {
   static constexpr std::size_t history_capacity() noexcept { return History; }
   /// The gate threshold in use (chi-square(6) quantile).
   S gate_threshold() const noexcept { return gate_; }
+  /// The gate threshold of the 3-DoF zero-velocity / zero-rate updates (chi-square(3) quantile
+  /// of the same `gate_probability`).
+  S zero_update_gate_threshold() const noexcept { return gate3_; }
 
   /// Fixes the anchor world_T_map (a known map alignment) instead of taking it from the first
   /// pose. Not replayed into the past. Fails with `not_initialized` / `not_finite`.
@@ -425,14 +440,23 @@ class eskf {
     if (t_ns > newest &&
         static_cast<double>(t_ns - newest) * 1e-9 > static_cast<double>(params_.max_imu_gap))
       return status(errc::time_gap, "eskf::push_pose: pose too far ahead of the IMU");
+    return insert_event(
+        t_ns, [&](event& e) { set_pose_event(e, t_ns, map_q_cam, map_p_cam, cov); }, outcome,
+        "eskf::push_pose: older than the history");
+  }
+
+  /// Inserts the event that `fill(event&)` writes (time `t_ns`, already validated against the
+  /// newest event) after every event with time <= t_ns, applies it and replays the newer ones.
+  template <class Fill>
+  status insert_event(std::int64_t t_ns, const Fill& fill, pose_outcome* outcome, const char* too_old_msg) noexcept {
     // Insertion point: after every event with time <= t_ns.
     std::size_t pos = count_;
     while (pos > 0 && at(pos - 1).t_ns > t_ns) --pos;
-    if (pos == 0) return status(errc::too_old, "eskf::push_pose: older than the history");
+    if (pos == 0) return status(errc::too_old, too_old_msg);
     if (pos == count_) {
       // The newest event: built straight in the spare slot, nothing to replay.
       event& e = at(count_);
-      set_pose_event(e, t_ns, map_q_cam, map_p_cam, cov);
+      fill(e);
       const status st = advance(at(pos - 1).post, e.post, e);
       if (st != errc::ok && st != errc::rejected_by_gate) return st;  // nothing stored
       const pose_outcome oc = e.outcome;
@@ -444,7 +468,7 @@ class eskf {
     // own time and replay the newer events in place.
     for (std::size_t i = count_; i > pos; --i) at(i) = at(i - 1);
     event& e = at(pos);
-    set_pose_event(e, t_ns, map_q_cam, map_p_cam, cov);
+    fill(e);
     const status st = advance(at(pos - 1).post, e.post, e);
     if (st != errc::ok && st != errc::rejected_by_gate) {
       for (std::size_t i = pos; i < count_; ++i) at(i) = at(i + 1);
@@ -457,7 +481,7 @@ class eskf {
         for (std::size_t k = pos; k < count_; ++k) at(k) = at(k + 1);
         for (std::size_t k = pos; k < count_; ++k)
           static_cast<void>(advance(at(k - 1).post, at(k).post, at(k)));
-        return status(errc::not_finite, "eskf::push_pose: replay failed");
+        return status(errc::not_finite, "eskf: replay after a late event failed");
       }
     }
     const pose_outcome oc = at(pos).outcome;
@@ -467,6 +491,43 @@ class eskf {
   }
 
  public:
+  /// Zero-velocity update ("ZUPT"): the IMU is known to be at rest in the world at `t_ns` (a
+  /// standing quadruped with its feet on the ground, a commanded stand, a vehicle at a stop).
+  /// Measurement: the world-frame velocity, y = world_v_imu + n = 0, n ~ N(0, sigma^2 I3), with
+  /// `sigma_velocity` [m/s per axis] covering what the "rest" really is (body sway on the legs,
+  /// the foot-contact detector's slack). Residual r = 0 - v_hat; the velocity error is additive
+  /// in the world frame (v = v_hat + dv), so H = [0 I3 0 0 0] selects the dv block exactly, with
+  /// no attitude term under this filter's body-local dtheta (a BODY-frame velocity R^T v would
+  /// add [R^T v_hat]x on dtheta). It bounds the velocity, and with it the accelerometer bias and
+  /// roll/pitch (which reach v through gravity); position and yaw stay unobserved (they drift
+  /// only by the integral of the residual velocity error: docs/fusion.md).
+  ///
+  /// The same semantics as a pose: stored in the event history (so a late pose before it
+  /// replays it in order, and a late ZUPT is inserted at its own time), chi-square(3) gated at
+  /// `gate_probability` (`rejected_by_gate` when the robot is in fact moving: the estimate is
+  /// unchanged, only `stats().zero_velocity_rejected` counts), one event of the history.
+  /// Fails, leaving the filter unchanged, with `not_initialized`, `not_finite` (sigma NaN or
+  /// inf), `invalid_argument` (sigma <= 0), `too_old` (older than the history), `time_gap`
+  /// (more than `max_imu_gap` ahead of the newest IMU sample), `not_positive_definite`.
+  /// Typical call: right after `push_imu(sample)` with `sample.t_ns` while the stance holds,
+  /// at 5-20 Hz. No allocation.
+  [[nodiscard]] status push_zero_velocity(std::int64_t t_ns, S sigma_velocity,
+                                          pose_outcome* outcome = nullptr) noexcept {
+    return push_zero(event_kind::zero_velocity, t_ns, sigma_velocity, outcome);
+  }
+
+  /// Zero angular-rate update: the IMU is known not to rotate at `t_ns`, so the gyro reading
+  /// held at that time (the newest sample at or before t_ns) measures the gyro bias:
+  /// y = w_m = b_g + n, n ~ N(0, sigma^2 I3), r = w_m - bg_hat, H = [0 0 0 0 I3] (the dbg
+  /// block). `sigma_rate` [rad/s per axis] must cover the gyro's per-sample white noise
+  /// (gyro_noise_density * sqrt(IMU rate)) plus any sway. It makes the yaw gyro bias observable,
+  /// which a zero-velocity update cannot. Semantics, failures and gate as `push_zero_velocity`
+  /// (counted in `stats().zero_rate_*`). Note: the held sample also drives the propagation, a
+  /// small correlation the filter ignores (one sample against many). No allocation.
+  [[nodiscard]] status push_zero_rate(std::int64_t t_ns, S sigma_rate, pose_outcome* outcome = nullptr) noexcept {
+    return push_zero(event_kind::zero_rate, t_ns, sigma_rate, outcome);
+  }
+
   /// Convenience: the same with the camera pose as a `rigid`.
   status push_pose(std::int64_t t_ns, const rigid<S>& map_T_cam, pose_outcome* outcome = nullptr) noexcept {
     return push_pose(t_ns, map_T_cam.q, map_T_cam.p, outcome);
@@ -534,7 +595,7 @@ class eskf {
   }
 
  private:
-  enum class event_kind : std::uint8_t { imu, pose };
+  enum class event_kind : std::uint8_t { imu, pose, zero_velocity, zero_rate };
   struct event {
     event_kind kind = event_kind::imu;
     pose_outcome outcome = pose_outcome::accepted;
@@ -543,6 +604,7 @@ class eskf {
     rigid<S> pose{};
     bool has_cov = false;          ///< the pose came with its own covariance (map frame)
     mat6 pose_cov = mat6::Zero();  ///< see the covariance overload of push_pose
+    S zero_sigma = S(0);           ///< sigma of a zero-velocity / zero-rate event
     filter_state post{};
   };
 
@@ -605,7 +667,89 @@ class eskf {
       ++out.stats.imu_samples;
       return status::success();
     }
-    return update_pose(out, ev.pose, ev.has_cov ? &ev.pose_cov : nullptr, ev.outcome);
+    if (ev.kind == event_kind::pose)
+      return update_pose(out, ev.pose, ev.has_cov ? &ev.pose_cov : nullptr, ev.outcome);
+    return update_zero(out, ev.kind == event_kind::zero_velocity, ev.zero_sigma, ev.outcome);
+  }
+
+  status push_zero(event_kind kind, std::int64_t t_ns, S sigma, pose_outcome* outcome) noexcept {
+    if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
+    if (!std::isfinite(sigma)) return status(errc::not_finite, "eskf::push_zero_*: sigma not finite");
+    if (!(sigma > S(0))) return status(errc::invalid_argument, "eskf::push_zero_*: sigma not positive");
+    const std::int64_t newest = last().t_ns;
+    if (t_ns > newest &&
+        static_cast<double>(t_ns - newest) * 1e-9 > static_cast<double>(params_.max_imu_gap))
+      return status(errc::time_gap, "eskf::push_zero_*: too far ahead of the IMU");
+    return insert_event(
+        t_ns,
+        [&](event& e) {
+          e.kind = kind;
+          e.outcome = pose_outcome::accepted;
+          e.t_ns = t_ns;
+          e.has_cov = false;
+          e.zero_sigma = sigma;
+        },
+        outcome, "eskf::push_zero_*: older than the history");
+  }
+
+  /// The 3-DoF update y = 0 on the velocity (`velocity`) or y = w_m - b_g = 0 on the gyro
+  /// bias, H = [0 .. I3 .. 0] selecting the error block k (3 or 12); gated at chi-square(3).
+  /// On `s` (already at the event's time); transactional like `update_pose`.
+  status update_zero(filter_state& s, bool velocity, S sigma, pose_outcome& outcome) const noexcept {
+    const int k = velocity ? 3 : 12;
+    const vec3 r = velocity ? vec3(-s.x.v) : vec3(s.held_gyro - s.x.bg);
+    const S var = sigma * sigma;
+    Eigen::Matrix<S, N, 3> PHt;
+    mat3 Sm;
+    Eigen::Matrix<S, 3, N> H;
+    if constexpr (std::is_same_v<Policy, dense_covariance>) {
+      H.setZero();
+      H.template middleCols<3>(k).setIdentity();
+      PHt.noalias() = s.P * H.transpose();
+      Sm.noalias() = H * PHt;
+    } else {
+      PHt = s.P.template middleCols<3>(k);
+      Sm = s.P.template block<3, 3>(k, k);
+    }
+    Sm.diagonal().array() += var;
+    Sm = S(0.5) * (Sm + Sm.transpose()).eval();
+    Eigen::LDLT<mat3> ldlt(Sm);
+    if (!filter::detail::ldlt_positive_definite<S, 3>(ldlt))
+      return status(errc::not_positive_definite, "eskf: zero-update innovation covariance not PD");
+    const S nis = r.dot(ldlt.solve(r));
+    last_nis_ = nis;
+    if (!(nis <= gate3_)) {
+      ++(velocity ? s.stats.zero_velocity_rejected : s.stats.zero_rate_rejected);
+      outcome = pose_outcome::rejected;
+      return status(errc::rejected_by_gate, "eskf: zero-motion update outside the gate");
+    }
+    const Eigen::Matrix<S, N, 3> K = filter::detail::gain<S, N, 3>(PHt, ldlt);
+    const vec15 dx = K * r;
+    cov_t Pn;
+    if constexpr (std::is_same_v<Policy, dense_covariance>) {
+      const cov_t A = cov_t::Identity() - K * H;
+      Pn.noalias() = A * s.P * A.transpose();
+      Pn.noalias() += (var * K) * K.transpose();
+      Pn = S(0.5) * (Pn + Pn.transpose()).eval();
+    } else {
+      // Joseph form expanded as in update_pose: P + K G^T + G K^T, G = K S / 2 - P H^T.
+      Eigen::Matrix<S, N, 3> G = -PHt;
+      G.noalias() += (S(0.5) * K) * Sm;
+      cov_t KGt;
+      KGt.noalias() = K * G.transpose();
+      Pn = s.P + KGt + KGt.transpose();
+    }
+    if (!dx.allFinite() || !Pn.allFinite())
+      return status(errc::not_finite, "eskf: zero-update correction not finite");
+    s.x.p += dx.template segment<3>(0);
+    s.x.v += dx.template segment<3>(3);
+    s.x.q = (s.x.q * so3_exp<S>(vec3(dx.template segment<3>(6)))).normalized();
+    s.x.ba += dx.template segment<3>(9);
+    s.x.bg += dx.template segment<3>(12);
+    s.P = Pn;
+    ++(velocity ? s.stats.zero_velocity_accepted : s.stats.zero_rate_accepted);
+    outcome = pose_outcome::accepted;
+    return status::success();
   }
 
   /// `out` = `in` propagated to `t_ns` (>= in.t_ns) on the held input. Out of line, shared by
@@ -936,6 +1080,7 @@ class eskf {
  private:
   eskf_params<S> params_{};
   S gate_ = S(0);
+  S gate3_ = S(0);
   event ring_[Slots];
   std::size_t head_ = 0, count_ = 0;
   bool initialized_ = false;
