@@ -9,8 +9,9 @@
 /// border), corners are the 3x3 strict local maxima with score >= `ini_threshold`, or
 /// >= `min_threshold` in the ~30-pixel cells with no corner at `ini_threshold`; of the level's
 /// budget (`n (1 - 1/s) / (1 - 1/s^L)` times `1/s^l`, ORB-SLAM's geometric series) the quadtree
-/// places the share `orb_params::spread`, one keypoint per node, and the strongest remaining
-/// corners fill the rest; the angle is the intensity centroid over the circular 31-pixel patch;
+/// places the share `orb_params::spread`, one keypoint per node (or adaptive non-maximal
+/// suppression places it, `orb_params::spread_by`), and the strongest remaining corners fill
+/// the rest; the angle is the intensity centroid over the circular 31-pixel patch;
 /// the windows that rBRIEF reads are blurred (7x7, sigma 2) and rBRIEF computed on them. Each
 /// pyramid level is built right before it is processed.
 /// Keypoints are reported in level-0 pixels (level coordinates times `scale^l`) with octave,
