@@ -27,7 +27,7 @@ const char* const k_usage =
     "       quadnav track --images [--route square3m|corner] [--pose-source ...] [--seed S]\n"
     "                     [--light L,..|--night] [--enhance none|truncated] [--size WxH]\n"
     "                     [--latency S|--latency-measured] [--no-covariance] [--max-blur PX]\n"
-    "                     [--textures DIR] [--json|--table]\n\n"
+    "                     [--no-recovery] [--no-zero-velocity] [--textures DIR] [--json|--table]\n\n"
     "Walks the simulated robot around the route (the paper's 3 x 3 m square) under the\n"
     "regulated pure-pursuit tracker at 20 Hz, fed by the pose the chosen source estimates:\n"
     "  vision  the stereo-SLAM-like visual pose stream alone (latest arrived pose, held)\n"
@@ -66,6 +66,10 @@ const char* const k_usage =
     "  --latency-measured  use half the exposure + the measured VO compute time instead\n"
     "  --no-covariance     fused: the filter's default R instead of the VO covariance\n"
     "  --max-blur PX       yaw-rate limit from the exposure: PX pixels of blur (default 2, 0 off)\n"
+    "  --no-recovery       after a VO loss only stand (default: stand 0.5 s, then back up 0.35 m\n"
+    "                      along the recorded path at 0.15 m/s and turn up to 0.8 rad towards\n"
+    "                      the route, at most 3 times per loss; control/recovery.hpp)\n"
+    "  --no-zero-velocity  fused: no zero-velocity updates while the robot stands\n"
     "  --textures DIR      photo textures (default tests/data/render)\n"
     "  --table             all rows: true pose by day; VO alone and VO + IMU by day and at\n"
     "                      --light/--night (default --night) without and with AGC (Markdown)\n";
@@ -183,6 +187,8 @@ int run_track_images(quadnav_cli::args& a) {
   o.latency_from_compute = a.flag("latency-measured");
   o.covariance = !a.flag("no-covariance");
   o.max_blur_px = a.get_double("max-blur", 2.0, 0.0, 100.0);
+  o.recovery = !a.flag("no-recovery");
+  o.zero_velocity = !a.flag("no-zero-velocity");
   o.textures = a.get("textures", o.textures);
   if (a.has("size") && (std::sscanf(a.get("size").c_str(), "%dx%d", &o.width, &o.height) != 2 ||
                         o.width < 64 || o.height < 64 || o.width > 4096 || o.height > 4096))
@@ -230,7 +236,11 @@ int run_track_images(quadnav_cli::args& a) {
         "\"goal_time\": %.3f, \"true_goal_distance\": %.4f, \"progress\": %.3f, "
         "\"frames\": %zu, \"tracked\": %zu, \"lost\": %zu, \"not_started\": %zu, "
         "\"initialized\": %zu, \"relocalized\": %zu, \"reinitialized\": %zu, \"night_frames\": %zu, "
-        "\"held_ticks\": %zu, \"ticks_without_estimate\": %zu, \"vo_ms\": {\"mean\": %.3f, \"max\": %.3f}, "
+        "\"held_ticks\": %zu, \"stale_ticks\": %zu, \"ticks_without_estimate\": %zu, "
+        "\"recovery\": {\"enabled\": %s, \"corners_rounded\": %zu, \"losses\": %zu, \"recoveries\": %zu, \"recovered\": %zu, "
+        "\"lost_seconds\": %.2f, \"backed_m\": %.3f, \"turned_rad\": %.3f, \"lost_predictions\": %zu}, "
+        "\"zero_velocity\": {\"available\": %s, \"stand_ticks\": %zu, \"updates\": %zu}, "
+        "\"vo_ms\": {\"mean\": %.3f, \"max\": %.3f}, "
         "\"localiser\": \"%s\", \"covariance\": \"%s\", "
         "\"filter\": {\"accepted\": %zu, \"rejected\": %zu, \"reanchors\": %zu}, \"wall_seconds\": %.2f}\n",
         o.route.c_str(), o.source.c_str(), o.seed, o.width, o.height, light.c_str(), o.enhance.c_str(),
@@ -240,7 +250,11 @@ int run_track_images(quadnav_cli::args& a) {
         r.vo_error.max_abs, r.completed() ? "true" : "false", r.goal_reached ? "true" : "false",
         r.goal_reached ? r.goal_time : -1.0, r.true_goal_distance, r.loop.progress, r.frames,
         r.tracked, r.lost, r.not_started, r.initialized, r.relocalized, r.reinitialized,
-        r.night_frames, r.held_ticks, r.loop.ticks_without_estimate, r.mean_compute_ms(),
+        r.night_frames, r.held_ticks, r.stale_ticks, r.loop.ticks_without_estimate,
+        o.recovery ? "true" : "false", r.corners_rounded, r.recovery.losses, r.recovery.recoveries, r.recovery.recovered,
+        r.recovery.lost_seconds, r.recovery.backed_distance, r.recovery.turned_angle,
+        r.lost_predictions, t.zero_velocity_available ? "true" : "false", r.stand_updates,
+        t.zero_velocity_updates, r.mean_compute_ms(),
         r.compute_ms_max, t.localiser.c_str(), t.covariance.c_str(), t.filter_accepted,
         t.filter_rejected, t.filter_reanchors, t.wall_seconds);
     return 0;
@@ -263,6 +277,9 @@ int run_track_images(quadnav_cli::args& a) {
               r.frames, r.tracked, 100.0 * r.tracked_share(), r.lost, r.not_started, r.night_frames);
   std::printf("  VO events        initialised %zu, relocalised %zu, re-initialised %zu; held ticks %zu\n",
               r.initialized, r.relocalized, r.reinitialized, r.held_ticks);
+  std::printf("  recovery         %s: losses %zu, recoveries %zu, recovered %zu, %.1f s lost\n",
+              o.recovery ? "on" : "off", r.recovery.losses, r.recovery.recoveries, r.recovery.recovered,
+              r.recovery.lost_seconds);
   std::printf("  VO compute       %.2f ms mean, %.2f ms max per frame; run %.1f s wall\n",
               r.mean_compute_ms(), r.compute_ms_max, t.wall_seconds);
   return 0;
@@ -272,11 +289,13 @@ int run_track(int argc, char** argv) {
   quadnav_cli::args a(argc, argv,
                       {"route", "pose-source", "seed", "seconds", "speed", "plot", "plant", "light",
                        "enhance", "size", "latency", "max-blur", "textures"},
-                      {"json", "images", "night", "latency-measured", "no-covariance", "table"});
+                      {"json", "images", "night", "latency-measured", "no-covariance", "table",
+                       "no-recovery", "no-zero-velocity"});
   if (a.flag("images")) return run_track_images(a);
   for (const char* o : {"light", "enhance", "size", "latency", "max-blur", "textures"})
     if (a.has(o)) a.fail(std::string("--") + o + " needs --images");
-  for (const char* o : {"night", "latency-measured", "no-covariance", "table"})
+  for (const char* o : {"night", "latency-measured", "no-covariance", "table", "no-recovery",
+                        "no-zero-velocity"})
     if (a.flag(o)) a.fail(std::string("--") + o + " needs --images");
   const long seed = a.get_int("seed", 1, 0, 2147483647L);
   const double seconds = a.get_double("seconds", 120.0, 1.0, 36000.0);

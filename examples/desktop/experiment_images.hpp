@@ -22,6 +22,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -439,6 +440,8 @@ struct image_track_options {
   bool latency_from_compute = false;
   bool covariance = true;            ///< hand the VO covariance to the filter as R
   double max_blur_px = 2.0;          ///< exposure-aware yaw-rate limit (0: off)
+  bool recovery = true;              ///< back up and turn after a VO loss (control/recovery.hpp)
+  bool zero_velocity = true;         ///< fused: zero-velocity updates while standing
   std::string textures = QUADNAV_RENDER_TEXTURE_DIR;
 };
 
@@ -449,6 +452,8 @@ struct image_track_result {
   std::string localiser;
   std::string covariance;  ///< how the fused filter's R was set
   std::size_t filter_accepted = 0, filter_rejected = 0, filter_reanchors = 0;
+  std::size_t zero_velocity_updates = 0;  ///< fused: zero-velocity updates the filter applied
+  bool zero_velocity_available = false;   ///< fused: fusion::eskf has push_zero_velocity
   double wall_seconds = 0.0;
 };
 
@@ -516,6 +521,8 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
   cfg.max_blur_px = o.max_blur_px;
   cfg.give_up_after = 5.0;
   cfg.lights.segment_level = o.light;
+  cfg.recovery.enabled = o.recovery;
+  if (!o.zero_velocity) cfg.zero_velocity_after = std::numeric_limits<double>::infinity();
   status st;
   const auto w0 = std::chrono::steady_clock::now();
   if (o.source == "fused") {
@@ -528,6 +535,8 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
     out.filter_accepted = fs.poses_accepted;
     out.filter_rejected = fs.poses_rejected;
     out.filter_reanchors = fs.reanchors;
+    out.zero_velocity_updates = loc->stats().zero_velocity_updates;
+    out.zero_velocity_available = control::eskf_localiser<>::has_zero_velocity;
     out.localiser = "eskf_localiser (fusion::eskf, IMU + VO poses)";
     const std::size_t with = loc->stats().poses_with_covariance;
     out.covariance = !o.covariance ? "default R (5 mm, 5 mrad; --no-covariance)"

@@ -59,6 +59,10 @@ struct eskf_localiser_params {
   /// The filter starts at the first visual pose once the still window spans this long
   /// (poses before are ignored: the robot keeps standing without an estimate).
   double still_seconds = 0.5;  ///< s, at most k_window samples are kept
+  /// 1-sigma of the zero-velocity pseudo-measurement `on_stand` applies (m/s): a legged robot
+  /// standing on four feet moves its IMU by at most millimetres per second (the body settles
+  /// and sways a little); 2 cm/s leaves room for the last of the stop.
+  double zero_velocity_sigma = 0.02;
 };
 
 /// True when Filter has push_pose(t_ns, q, p, 6x6 covariance) (fusion::eskf's per-pose R).
@@ -70,6 +74,14 @@ struct detail_has_cov_push<
                 std::int64_t{}, std::declval<const Eigen::Quaterniond&>(),
                 std::declval<const Eigen::Vector3d&>(),
                 std::declval<const Eigen::Matrix<double, 6, 6>&>()))>> : std::true_type {};
+
+/// True when Filter has push_zero_velocity(t_ns, sigma) (fusion::eskf's zero-velocity update).
+template <class Filter, class = void>
+struct detail_has_zero_velocity : std::false_type {};
+template <class Filter>
+struct detail_has_zero_velocity<
+    Filter, std::void_t<decltype(std::declval<Filter&>().push_zero_velocity(std::int64_t{}, double{}))>>
+    : std::true_type {};
 
 /// The fused localiser (see the file comment). @tparam History the filter's event history
 /// (IMU samples + poses); it must span the visual latency: 256 events = 0.6 s at 400 Hz.
@@ -92,6 +104,9 @@ class eskf_localiser {
     std::size_t poses_before_start = 0;  ///< poses exposed before the filter started
     std::size_t poses_with_covariance = 0;  ///< poses the filter took with their own R
     std::size_t covariances_refused = 0;    ///< per-pose covariances the filter refused
+    std::size_t zero_velocity_updates = 0;  ///< zero-velocity updates the filter applied
+    std::size_t zero_velocity_gated = 0;    ///< ... it gated out (it saw the robot moving)
+    std::size_t zero_velocity_refused = 0;  ///< ... it refused with an error (last_refusal)
     bool still_start = false;        ///< the gyro bias came from a still window
     status last_refusal{};           ///< why the last sample or pose was refused
   };
@@ -138,6 +153,14 @@ class eskf_localiser {
 
   /// True when the filter takes a per-pose covariance (fusion::eskf's overload exists).
   static constexpr bool has_pose_covariance = detail_has_cov_push<filter_type>::value;
+  /// True when the filter has a zero-velocity update (fusion::eskf::push_zero_velocity).
+  static constexpr bool has_zero_velocity = detail_has_zero_velocity<filter_type>::value;
+
+  /// The controller says the robot stands (it has been commanded to stand long enough for the
+  /// body to stop) at time `t` (s, the newest IMU sample's time or later): applies a
+  /// zero-velocity update of sigma `zero_velocity_sigma` when the filter has one and has
+  /// started; otherwise nothing. Refusals are counted. No allocation.
+  void on_stand(double t) noexcept { stand_update<filter_type>(t); }
 
   /// The newest full estimate world_T_body (map = route frame, the IMU's time), e.g. as the
   /// VO's motion prediction. False before the filter starts.
@@ -259,6 +282,24 @@ class eskf_localiser {
       static_cast<void>(cov);
       static_cast<void>(st);
       return false;
+    }
+  }
+
+  template <class F>
+  void stand_update(double t) noexcept {
+    if constexpr (detail_has_zero_velocity<F>::value) {
+      if (!filter_.initialized() || !std::isfinite(t)) return;
+      const status st = filter_.push_zero_velocity(std::llround(t * 1e9), p_.zero_velocity_sigma);
+      if (st.ok()) {
+        ++counters_.zero_velocity_updates;
+      } else if (st == errc::rejected_by_gate) {
+        ++counters_.zero_velocity_gated;  // the filter judged the robot moving
+      } else {
+        ++counters_.zero_velocity_refused;
+        counters_.last_refusal = st;
+      }
+    } else {
+      static_cast<void>(t);
     }
   }
 

@@ -47,6 +47,7 @@
 #include "quadnav/camera/rectify.hpp"
 #include "quadnav/control/closed_loop.hpp"
 #include "quadnav/control/pure_pursuit.hpp"
+#include "quadnav/control/recovery.hpp"
 #include "quadnav/control/route.hpp"
 #include "quadnav/core/status.hpp"
 #include "quadnav/image/enhance.hpp"
@@ -323,6 +324,25 @@ struct image_loop_config {
   /// End the run when the localiser has had no estimate at all for this long (s) from the
   /// start (a VO that never initialises: the robot only stands). Infinity: never.
   double give_up_after = std::numeric_limits<double>::infinity();
+  /// What the robot does while its pose is stale (control/recovery.hpp): hold, then back up
+  /// along its recorded path and turn towards the route. `recovery.enabled = false`: hold only.
+  recovery_params recovery{};
+  /// While the VO is lost, hand localisers without a prediction (vision-only) the dead-reckoned
+  /// pose as the VO's prediction: the last delivered visual pose moved by the commands since
+  /// (command_odometry). The tracker relocalises around it and re-initialises its new map AT
+  /// it, so the new map is in the route frame; without it the new map starts at the last good
+  /// pose, however far the robot walked or turned blind since.
+  bool predict_when_lost = true;
+  /// A robot that regains its pose within this distance (m, route progress) of a corner it
+  /// would stop and turn at rounds that corner instead (pure pursuit with corner_stop_angle 0
+  /// until it is 0.5 m past it): walking up to the vertex again would put its camera where
+  /// the VO was lost (docs/control.md, the corner loss). 0: never.
+  double round_corner_within = 1.0;
+  /// Zero-velocity updates: once the command has been "stand" for this long (s; the Go1's
+  /// velocity response, 0.15 s critically damped, leaves under 2 % of the speed after 0.75 s),
+  /// localisers with `on_stand(t)` are told each tick that the robot stands (eskf_localiser:
+  /// fusion::eskf::push_zero_velocity). Infinity: never.
+  double zero_velocity_after = 0.75;
 };
 
 /// What an image-driven run measured.
@@ -335,6 +355,11 @@ struct image_loop_result {
   std::size_t initialized = 0, relocalized = 0, reinitialized = 0;  ///< VO events
   std::size_t night_frames = 0;
   std::size_t held_ticks = 0;   ///< ticks standing because the pose was older than max_pose_age
+  std::size_t stale_ticks = 0;  ///< ticks with a stale pose (holding, backing or turning)
+  std::size_t stand_updates = 0;  ///< ticks the localiser was told the robot stands (on_stand)
+  std::size_t lost_predictions = 0;  ///< lost frames given the dead-reckoned prediction
+  std::size_t corners_rounded = 0;   ///< stop corners rounded after a recovery near them
+  recovery_stats recovery;      ///< what the recovery behaviour did
   error_stats vo_error;         ///< 3-D body position error of each tracked VO pose (route frame, m)
   double compute_ms_sum = 0.0, compute_ms_max = 0.0;
   bool goal_reached = false;    ///< the tracker (on its estimate) reached the goal
@@ -357,7 +382,8 @@ struct image_loop_tick {
   closed_loop_tick loop;
   vo::tracking_state vo_state = vo::tracking_state::not_initialized;
   double light = 1.0;
-  bool held = false;
+  bool held = false;  ///< the pose was stale (recovery state other than following)
+  recovery_state recovery = recovery_state::following;
 };
 
 /// An observer of image_loop_tick that does nothing.
@@ -379,6 +405,12 @@ template <class L>
 struct has_cov_visual<L, std::void_t<decltype(std::declval<L&>().on_visual(
                              std::declval<const sim::visual_pose_measurement&>(),
                              std::declval<const Eigen::Matrix<double, 6, 6>&>()))>>
+    : std::true_type {};
+
+template <class L, class = void>
+struct has_on_stand : std::false_type {};
+template <class L>
+struct has_on_stand<L, std::void_t<decltype(std::declval<L&>().on_stand(double{}))>>
     : std::true_type {};
 
 template <class Localiser>
@@ -431,7 +463,8 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
     return status(errc::not_initialized, "run_image_loop: the tracker has no route");
   if (!(cfg.rate_hz > 0.0) || !(cfg.seconds > 0.0) || !std::isfinite(cfg.seconds) ||
       !std::isfinite(cfg.latency) || cfg.latency < 0.0 || !(cfg.max_pose_age > 0.0) ||
-      !(cfg.max_coast_age > 0.0) || !(cfg.max_blur_px >= 0.0) || !std::isfinite(cfg.max_blur_px))
+      !(cfg.max_coast_age > 0.0) || !(cfg.max_blur_px >= 0.0) || !std::isfinite(cfg.max_blur_px) ||
+      !(cfg.zero_velocity_after >= 0.0))
     return status(errc::invalid_argument, "run_image_loop: bad rate, duration, latency or pose age");
   for (double l : cfg.lights.segment_level)
     if (!(l > 0.0 && l <= 1.0))
@@ -459,8 +492,23 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
   double last_pose_arrival = -std::numeric_limits<double>::infinity();
   bool vo_started = false;
   const double max_age = detail::has_predict<Localiser>::value ? cfg.max_coast_age : cfg.max_pose_age;
+  recovery_controller recovery;
+  QUADNAV_TRY(recovery.set_params(cfg.recovery));
+  command_odometry<64> odometry;
+  // The last delivered visual pose in 3-D and planar form (the dead-reckoned prediction keeps
+  // its height, roll and pitch).
+  Eigen::Isometry3d last_visual = Eigen::Isometry3d::Identity();
+  pose2d last_visual_2d{};
+  bool vo_lost = false;
+  double standing_for = 0.0;
   const pure_pursuit_params base = tracker.params();
   double yaw_limit = base.limits.yaw_rate_max;
+  double corner_stop = base.corner_stop_angle;
+  // After a recovery within `round_corner_within` of a stop corner, that corner is rounded
+  // (corner_stop_angle 0) until the progress passes it by 0.5 m.
+  bool rounding = false;
+  double round_until = 0.0;
+  std::size_t recovered_seen = 0;
   for (std::size_t k = 0; k < ticks; ++k) {
     const double t = plant.time();
     const metrics::stamped_pose truth = plant.truth();
@@ -469,19 +517,40 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
     tick.loop.truth = planar_pose(truth.p, truth.q);
     const route_projection pr = r.project(tick.loop.truth);
     tick.light = cfg.lights.level(pr.segment, pr.s - r.segment(pr.segment).s0);
-    if (cfg.max_blur_px > 0.0) {
-      const double t_exp = source.exposure_time(tick.light);
-      const double w = std::fmin(base.limits.yaw_rate_max,
-                                 cfg.max_blur_px / (source.focal_px() * t_exp));
-      if (w != yaw_limit) {
+    {
+      double w = base.limits.yaw_rate_max;
+      if (cfg.max_blur_px > 0.0)
+        w = std::fmin(w, cfg.max_blur_px / (source.focal_px() * source.exposure_time(tick.light)));
+      if (rounding && tracker.report().progress > round_until) rounding = false;
+      const double corner = rounding ? 0.0 : base.corner_stop_angle;
+      if (w != yaw_limit || corner != corner_stop) {
         pure_pursuit_params pp = base;
         pp.limits.yaw_rate_max = w;
-        if (tracker.set_params(pp).ok()) yaw_limit = w;
+        pp.corner_stop_angle = corner;
+        if (tracker.set_params(pp).ok()) {
+          yaw_limit = w;
+          corner_stop = corner;
+        }
       }
     }
     // 1.-2. The frame exposed up to now, and the VO on it.
     Eigen::Isometry3d pred;
-    const bool have_pred = cfg.use_prediction && detail::predict(localiser, pred);
+    bool have_pred = cfg.use_prediction && detail::predict(localiser, pred);
+    if (!have_pred && !detail::has_predict<Localiser>::value && cfg.predict_when_lost && vo_lost) {
+      pose2d dr;
+      if (odometry.pose_at(t, dr)) {
+        // last_visual moved by the planar motion since: rotate about z by the yaw change and
+        // shift by the planar displacement.
+        pred = last_visual;
+        pred.linear() = Eigen::AngleAxisd(wrap_angle(dr.yaw - last_visual_2d.yaw),
+                                          Eigen::Vector3d::UnitZ()) *
+                        last_visual.linear();
+        pred.translation().x() = dr.x;
+        pred.translation().y() = dr.y;
+        have_pred = true;
+        ++result.lost_predictions;
+      }
+    }
     image_measurement m;
     const double latency = cfg.latency;
     QUADNAV_TRY(source.measure(truth_at, t, tick.light, static_cast<std::uint64_t>(k + 1), latency,
@@ -495,6 +564,7 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
     if (m.event == vo::track_event::relocalized) ++result.relocalized;
     if (m.event == vo::track_event::reinitialized) ++result.reinitialized;
     if (m.state != vo::tracking_state::not_initialized) vo_started = true;
+    vo_lost = m.state == vo::tracking_state::lost;
     tick.vo_state = m.state;
     if (m.pose.valid) {
       ++result.tracked;
@@ -509,14 +579,19 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
     }
     // 3. Arrivals up to now.
     while (!queue.empty() && queue.front().pose.t_arrival <= t + 1e-12) {
-      detail::deliver(localiser, queue.front(), cfg.use_covariance);
+      const image_measurement& a = queue.front();
+      detail::deliver(localiser, a, cfg.use_covariance);
+      last_visual.linear() = a.pose.q.normalized().toRotationMatrix();
+      last_visual.translation() = a.pose.p;
+      last_visual_2d = planar_pose(a.pose.p, a.pose.q);
+      odometry.anchor(a.pose.t_meas, last_visual_2d);
       last_pose_arrival = t;
       ++lr.visual_received;
       queue.pop();
     }
     // 4. Estimate and command.
     tick.loop.has_estimate = localiser.estimate(t, tick.loop.estimate);
-    tick.held = tick.loop.has_estimate && t - last_pose_arrival > max_age;
+    const bool stale = tick.loop.has_estimate && t - last_pose_arrival > max_age;
     if (tick.loop.has_estimate) {
       body_command next;
       if (tracker.step(tick.loop.estimate, dt, next).ok()) {
@@ -525,10 +600,26 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
       } else {
         ++lr.tracker_refusals;
       }
-      if (tick.held) {
-        u = body_command{};
-        ++result.held_ticks;
+      // The recovery behaviour's guide: the fused estimate (it coasts on the IMU), else the
+      // dead-reckoned pose.
+      pose2d guide = tick.loop.estimate;
+      bool have_guide = true;
+      if (!detail::has_predict<Localiser>::value) have_guide = odometry.pose_at(t, guide);
+      if (!stale) recovery.record_path(tick.loop.estimate);
+      const tracking_report& rep = tracker.report();
+      u = recovery.step(t, dt, stale, have_guide, guide, rep.carrot_x, rep.carrot_y, u);
+      if (recovery.stats().recovered > recovered_seen) {
+        recovered_seen = recovery.stats().recovered;
+        if (!rounding && rep.to_corner < cfg.round_corner_within) {
+          rounding = true;
+          round_until = rep.progress + rep.to_corner + 0.5;
+          ++result.corners_rounded;
+        }
       }
+      tick.recovery = recovery.state();
+      tick.held = stale;
+      if (stale) ++result.stale_ticks;
+      if (recovery.state() == recovery_state::holding) ++result.held_ticks;
     } else {
       ++lr.ticks_without_estimate;
       u = body_command{};
@@ -555,10 +646,21 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
       result.goal_time = t;
       if (cfg.stop_at_goal) break;
     }
-    // 5. Walk one period.
+    // 5. Walk one period; then a zero-velocity update when the robot has been told to stand.
+    odometry.push_command(t, u);
     QUADNAV_TRY(plant.advance(u, dt, sink));
+    const bool stand = u.vx == 0.0 && u.vy == 0.0 && u.yaw_rate == 0.0;
+    standing_for = stand ? standing_for + dt : 0.0;
+    if constexpr (detail::has_on_stand<Localiser>::value) {
+      if (stand && standing_for >= cfg.zero_velocity_after) {
+        localiser.on_stand(plant.time());
+        ++result.stand_updates;
+      }
+    }
   }
-  if (yaw_limit != base.limits.yaw_rate_max) static_cast<void>(tracker.set_params(base));
+  result.recovery = recovery.stats();
+  if (yaw_limit != base.limits.yaw_rate_max || corner_stop != base.corner_stop_angle)
+    static_cast<void>(tracker.set_params(base));
   lr.progress = std::isnan(first_progress) ? 0.0 : tracker.report().progress - first_progress;
   // The goal: an open route's end, or a closed route's start after its laps.
   const route_sample goal = r.sample(r.closed() ? 0.0 : r.length());

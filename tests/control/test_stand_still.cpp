@@ -1,0 +1,122 @@
+// control/fused_localiser.hpp: zero-velocity updates while the robot stands blind (issue 6).
+// sim::robot walks on perfect visual poses, then stands 30 s with none; the fused estimate
+// coasts on the IMU unless the controller tells the localiser that the robot stands.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <memory>
+
+#include "quadnav/control/closed_loop.hpp"
+#include "quadnav/control/fused_localiser.hpp"
+#include "quadnav/sim/robot.hpp"
+#include "test_support.hpp"
+
+using namespace quadnav;
+using namespace quadnav::control;
+
+namespace {
+
+template <class Loc>
+struct forward {
+  Loc* loc;
+  template <class S>
+  void on_sample(const S& s) noexcept {
+    loc->on_sample(s);
+  }
+};
+
+struct blind_run {
+  double error_at_blind = 0.0;  // planar estimate error when the poses stop (m)
+  double error_end = 0.0;       // ... after standing 30 s blind
+  std::size_t stand_updates = 0;
+  std::size_t applied = 0;
+  long long allocations = 0;
+};
+
+blind_run stand_blind(std::uint64_t seed, bool tell_standing) {
+  constexpr double dt = 0.05;
+  sim::robot_params rp;
+  sim::robot bot(rp, seed);
+  eskf_localiser_params lp;
+  lp.filter.imu = rp.imu_noise;
+  lp.filter.gravity = rp.gravity;
+  auto loc = std::make_unique<eskf_localiser<>>(lp);
+  forward<eskf_localiser<>> sink{loc.get()};
+  blind_run out;
+  auto pose_now = [&]() {
+    const metrics::stamped_pose s = bot.truth();
+    sim::visual_pose_measurement m;
+    m.t_meas = m.t_arrival = s.t;
+    m.p = s.p;
+    m.q = s.q;
+    m.valid = true;
+    return m;
+  };
+  auto error = [&]() {
+    pose2d e{};
+    REQUIRE(loc->estimate(bot.time(), e));
+    const metrics::stamped_pose s = bot.truth();
+    return std::hypot(e.x - s.p.x(), e.y - s.p.y());
+  };
+  // 1 s standing (the still window), then 4 s walking at 0.4 m/s with a pose every tick.
+  const body_command stand{};
+  const body_command walk{0.4, 0.0, 0.1};
+  for (int k = 0; k < 100; ++k) {
+    const bool moving = k >= 20;
+    REQUIRE(bot.advance(moving ? walk : stand, dt, sink).ok());
+    loc->on_visual(pose_now());
+  }
+  out.error_at_blind = error();
+  // Stand 30 s blind; after 0.75 s of the stand command the controller says so each tick.
+  quadnav_test::alloc_counter allocs;
+  for (int k = 0; k < 600; ++k) {
+    REQUIRE(bot.advance(stand, dt, sink).ok());
+    if (tell_standing && k + 1 >= 15) {  // stood 0.75 s
+      loc->on_stand(bot.time());
+      ++out.stand_updates;
+    }
+  }
+  out.allocations = allocs.count();
+  out.error_end = error();
+  out.applied = loc->stats().zero_velocity_updates;
+  return out;
+}
+
+}  // namespace
+
+TEST_SUITE("control_stand_still") {
+  TEST_CASE("standing blind for 30 s: the estimate stays put with zero-velocity updates") {
+    for (std::uint64_t seed : {1u, 2u}) {
+      const blind_run coast = stand_blind(seed, false);
+      const blind_run zupt = stand_blind(seed, true);
+      MESSAGE("seed " << seed << ": error when blind " << coast.error_at_blind << " m; after 30 s "
+                      << coast.error_end << " m coasting, " << zupt.error_end
+                      << " m with on_stand (" << zupt.applied << " updates applied)");
+      CHECK(coast.error_at_blind < 0.03);
+      CHECK(zupt.stand_updates == 586);
+      CHECK(zupt.allocations == 0);
+      // Without the update the accelerometer bias integrates twice: metres in 30 s (10-32 m
+      // measured on these seeds).
+      CHECK(coast.error_end > 1.0);
+      if constexpr (eskf_localiser<>::has_zero_velocity) {
+        CHECK(zupt.applied == zupt.stand_updates);
+        CHECK(zupt.error_end < zupt.error_at_blind + 0.03);
+      } else {
+        // fusion::eskf has no push_zero_velocity yet: on_stand does nothing.
+        CHECK(zupt.applied == 0);
+        CHECK(zupt.error_end == coast.error_end);
+      }
+    }
+  }
+
+  TEST_CASE("on_stand before the filter starts, or at a bad time, changes nothing") {
+    eskf_localiser<> loc;
+    loc.on_stand(1.0);
+    loc.on_stand(std::nan(""));
+    pose2d e{};
+    CHECK_FALSE(loc.estimate(1.0, e));
+    CHECK(loc.stats().zero_velocity_updates == 0);
+    CHECK(loc.stats().zero_velocity_refused == 0);
+  }
+}
