@@ -40,6 +40,7 @@ if(QUADNAV_BUILD_TESTS)
                    track --images --route corner --seconds 1 --size 320x240
                    --textures ${PROJECT_SOURCE_DIR}/tests/data/render --json)
   quadnav_cli_test(track_light_needs_images 2 "error: --light needs --images" track --light 0.5)
+  quadnav_cli_test(experiment_bad_drift 2 "error: --visual-drift takes on, off or a scale" experiment --visual-drift 11)
   set(_sim ${CMAKE_CURRENT_BINARY_DIR}/cli_sim)
   quadnav_cli_test(simulate_short 0 "" simulate --seconds 8 --seed 2 --out ${_sim})
   quadnav_cli_test(fuse_simulated 0 "\"fused_samples\": [1-9][0-9]+"

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <string>
 #include <sys/stat.h>
@@ -56,8 +57,9 @@ const char* k_usage =
     "  --cuts DIR        the shipped 30-s EuRoC cuts, used for (b) when the whole sequences are\n"
     "                    absent (default tests/data/fusion)\n"
     "  --out DIR         figures and experiment.md (default experiment_out)\n"
-    "  --visual-drift on|off  'off' removes the visual model's slow drift and relocalisation\n"
-    "                    steps (an ablation: what the IMU cannot observe; default on)\n"
+    "  --visual-drift on|off|K  'off' removes the visual model's slow drift and relocalisation\n"
+    "                    steps (an ablation: what the IMU cannot observe; default on); a number\n"
+    "                    K in [0, 10] scales them (0 = off, 1 = on; docs/fusion.md sweeps K)\n"
     "  --images          add (c), the image-based Table 1: the simulated night patrol RENDERED\n"
     "                    (docs/render.md), then VO alone and VO + IMU fusion, with and without\n"
     "                    AGC (experiment_images.hpp); rendering 752x480 takes minutes\n"
@@ -452,11 +454,18 @@ int run_experiment(int argc, char** argv) {
   const std::string out_dir = a.get("out", "experiment_out");
   const std::string cuts = a.get("cuts", "tests/data/fusion");
   const std::string drift_opt = a.get("visual-drift", "on");
-  if (drift_opt != "on" && drift_opt != "off") {
-    std::fprintf(stderr, "error: --visual-drift takes on or off\n");
-    return 2;
+  double drift_scale = 1.0;
+  if (drift_opt == "off") {
+    drift_scale = 0.0;
+  } else if (drift_opt != "on") {
+    char* end = nullptr;
+    drift_scale = std::strtod(drift_opt.c_str(), &end);
+    if (end == drift_opt.c_str() || *end != '\0' || !(drift_scale >= 0.0 && drift_scale <= 10.0)) {
+      std::fprintf(stderr, "error: --visual-drift takes on, off or a scale in [0, 10], not '%s'\n", drift_opt.c_str());
+      return 2;
+    }
   }
-  const bool drift = drift_opt == "on";
+  const bool drift = drift_scale > 0.0;
   std::string euroc = a.get("euroc", "");
   if (euroc.empty()) {
     // beside the project: <exe>/../../../shared/data/euroc is fragile; use the working tree's
@@ -479,6 +488,13 @@ int run_experiment(int argc, char** argv) {
     vp.drift_position_density = vp.drift_yaw_density = vp.drift_tilt_density = 0.0;
     vp.relocalisation_rate = 0.0;
     vp.relocalisation_position = vp.relocalisation_yaw = 0.0;
+  } else if (drift_scale != 1.0) {
+    // The sweep: the slow parts scaled (densities and relocalisation step sizes; their rate kept).
+    vp.drift_position_density *= drift_scale;
+    vp.drift_yaw_density *= drift_scale;
+    vp.drift_tilt_density *= drift_scale;
+    vp.relocalisation_position *= drift_scale;
+    vp.relocalisation_yaw *= drift_scale;
   }
   const double sig_p = std::sqrt(vp.position_noise * vp.position_noise + 0.5 * vp.vibration_position * vp.vibration_position);
   const double sig_r = std::sqrt(vp.rotation_noise * vp.rotation_noise + 0.5 * vp.vibration_rotation * vp.vibration_rotation);
@@ -495,6 +511,11 @@ int run_experiment(int argc, char** argv) {
                 seeds, first_seed, first_seed + seeds - 1, seconds, 1000 * sig_p, 1000 * sig_r);
   md += buf;
   if (!drift) md += "**Ablation (`--visual-drift off`): the visual model's drift and relocalisation steps are OFF.**\n\n";
+  if (drift && drift_scale != 1.0) {
+    std::snprintf(buf, sizeof buf, "**Sweep (`--visual-drift %g`): the visual model's drift and relocalisation steps are scaled by %g.**\n\n",
+                  drift_scale, drift_scale);
+    md += buf;
+  }
   const char* header =
       "| method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE [deg] | RMSE raw [cm] |\n"
       "|---|---|---|---|---|---|---|---|\n";
