@@ -4,6 +4,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <random>
 #include <vector>
 
@@ -186,6 +187,90 @@ TEST_SUITE("vo/refine") {
     CHECK(nees > 5.2);
     CHECK(nees < 7.0);
     MESSAGE("mean NEES " << nees << " (loss " << L::value << ")");
+  }
+
+  TEST_CASE("map points with their own error: only the full residual covariance is consistent") {
+    // The map points are triangulated from a noisy stereo "keyframe" (1 px, 0.3 m behind the
+    // frame), so each carries the error triangulation_covariance() describes; the frame observes
+    // them with 1 px noise (points closer than 4 m). Pixel-only H^-1 ignores the map error (NEES above chi^2(6)); the
+    // sandwich covariance of the same solution and the fully weighted solve are consistent.
+    const stereo_camera cam = vo_test::euroc_like_camera();
+    const int runs = 300;
+    const double max_depth = 4.0;  // first order holds here (disparity >= 12 px); beyond, the
+    // 1/d of far points makes both full-covariance NEES means grow (measured 9.0 / 7.3 to 13 m)
+    double nees[3] = {0, 0, 0}, max_pose_diff = 0;
+    const map_point_noise modes[3] = {map_point_noise::ignore, map_point_noise::covariance,
+                                      map_point_noise::weighted};
+    for (int s = 0; s < runs; ++s) {
+      std::mt19937 rng(static_cast<std::uint32_t>(5000 + s));
+      const Eigen::Isometry3d T = vo_test::random_pose(rng, 0.3, 1.0);
+      Eigen::Isometry3d kf_T_cam = Eigen::Isometry3d::Identity();
+      kf_T_cam.translation() = Eigen::Vector3d(0.02, -0.01, 0.3);  // the keyframe 0.3 m behind
+      const Eigen::Isometry3d kf_T_world = kf_T_cam * T;
+      auto all = vo_test::make_correspondences(cam, T, 240, 1.0, 0.0, rng, nullptr);
+      std::vector<correspondence> corrs;
+      for (const correspondence& c : all)
+        if ((T * c.world).z() < max_depth) corrs.push_back(c);
+      std::normal_distribution<double> g(0, 1);
+      for (correspondence& c : corrs) {
+        const Eigen::Vector3d xk = kf_T_world * c.world;
+        double u, v, ur;
+        REQUIRE(project_stereo(cam, xk, u, v, ur));
+        u += g(rng);
+        v += g(rng);
+        ur += g(rng);
+        Eigen::Vector3d xn;
+        if (!triangulate(cam, u, v, ur, xn)) xn = xk;  // (never at these depths)
+        const Eigen::Matrix3d R = kf_T_world.linear().transpose();
+        c.world = kf_T_world.inverse() * xn;
+        c.world_cov = R * triangulation_covariance(cam, u, v, ur, 1.0) * R.transpose();
+      }
+      Eigen::Isometry3d poses[3];
+      for (int m = 0; m < 3; ++m) {
+        std::vector<std::uint8_t> mask(corrs.size(), 1);
+        refine_params rp;
+        rp.loss = robust_loss::none;
+        rp.outlier_rounds = 1;
+        rp.point_noise = modes[m];
+        auto r = refine_pose(cam, T, span<const correspondence>(corrs.data(), corrs.size()),
+                             span<std::uint8_t>(mask.data(), mask.size()), rp);
+        REQUIRE(r.has_value());
+        poses[m] = r->cam_T_world;
+        const Eigen::Matrix<double, 6, 1> e = local_delta(r->cam_T_world, T);
+        nees[m] += e.dot(r->covariance.ldlt().solve(e)) / runs;
+      }
+      max_pose_diff = std::max(max_pose_diff, (poses[0].matrix() - poses[1].matrix()).cwiseAbs().maxCoeff());
+    }
+    MESSAGE("mean NEES: pixel-only " << nees[0] << ", sandwich " << nees[1] << ", weighted " << nees[2]);
+    CHECK(max_pose_diff == 0.0);  // the covariance mode leaves the solution bit-identical
+    CHECK(nees[0] > 9.0);         // overconfident
+    CHECK(nees[1] > 5.2);         // chi^2(6) over 300 runs: [5.4, 6.6] (3 sigma)
+    CHECK(nees[1] < 7.0);
+    CHECK(nees[2] > 5.2);
+    CHECK(nees[2] < 7.0);
+  }
+
+  TEST_CASE("triangulation_covariance equals the stereo matcher's propagation") {
+    const stereo_camera cam = vo_test::euroc_like_camera();
+    // The same Jacobian as stereo_match.hpp's triangulate(), here checked against a central
+    // finite difference of triangulate() itself.
+    for (double d : {2.0, 15.0, 80.0}) {
+      const double u = 500.0, v = 100.0, ur = u - d, sg = 1.7;
+      const Eigen::Matrix3d C = triangulation_covariance(cam, u, v, ur, sg);
+      Eigen::Matrix3d J;
+      const double h = 1e-4;
+      for (int k = 0; k < 3; ++k) {
+        double a[3] = {u, v, ur}, b[3] = {u, v, ur};
+        a[k] += h;
+        b[k] -= h;
+        Eigen::Vector3d xa, xb;
+        REQUIRE(triangulate(cam, a[0], a[1], a[2], xa));
+        REQUIRE(triangulate(cam, b[0], b[1], b[2], xb));
+        J.col(k) = (xa - xb) / (2 * h);
+      }
+      const Eigen::Matrix3d ref = sg * sg * J * J.transpose();
+      CHECK((C - ref).cwiseAbs().maxCoeff() < 1e-6 * ref.cwiseAbs().maxCoeff());
+    }
   }
 
   TEST_CASE("robust losses resist gross outliers that plain least squares does not") {

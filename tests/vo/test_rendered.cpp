@@ -14,6 +14,8 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "quadnav/camera/rectify.hpp"
@@ -98,11 +100,13 @@ struct vo_run {
   std::size_t frames = 0, tracked = 0;
   double ate_rmse = 0, ate_max = 0, path = 0;
   long long allocations = 0;  ///< after the first 5 frames
+  double nees_mean = 0;       ///< mean NEES of the camera pose against the truth (tracked frames)
+  double nees_in_band = 0;    ///< share of frames with NEES under chi^2(6)'s 95 % point 12.59
   double tracked_share() const { return frames ? static_cast<double>(tracked) / static_cast<double>(frames) : 0.0; }
 };
 
 template <class Enhancement>
-vo_run run_vo(const sequence& seq, vo::stereo_method method) {
+vo_run run_vo(const sequence& seq, vo::stereo_method method, const vo::tracker_params& tp = {}) {
   vo_run r;
   auto rect = camera::stereo_rectify(seq.rig);
   REQUIRE(rect.has_value());
@@ -110,12 +114,24 @@ vo_run run_vo(const sequence& seq, vo::stereo_method method) {
   fp.method = method;
   vo::stereo_frontend<Enhancement> fe(seq.rig, *rect, fp);
   REQUIRE(fe.prepare(seq.rig.cam0.width, seq.rig.cam0.height).ok());
-  vo::stereo_tracker tr(fe.camera());
+  vo::stereo_tracker tr(fe.camera(), tp);
   REQUIRE(tr.init_status().ok());
   r.row_aligned = fe.row_aligned();
   r.remapped = fe.remaps_images();
   const Eigen::Isometry3d cam_T_body =
       (seq.rig.cam0.body_T_cam * Eigen::Isometry3d(rect->rect0_R_cam0.transpose())).inverse();
+  // Anchor the map at the true first camera pose, so that the VO pose is comparable with the
+  // truth without an alignment (for the NEES).
+  auto true_world_T_cam = [&](std::size_t i) {
+    const metrics::stamped_pose& g = seq.gt.poses[i];
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = g.q.toRotationMatrix();
+    T.translation() = g.p;
+    return Eigen::Isometry3d(T * cam_T_body.inverse());
+  };
+  tr.set_initial_pose(true_world_T_cam(0));
+  double nees_sum = 0;
+  std::size_t nees_n = 0, nees_in = 0;
   metrics::trajectory est;
   for (std::size_t i = 0; i < seq.t.size(); ++i) {
     quadnav_test::alloc_counter a;
@@ -127,6 +143,14 @@ vo_run run_vo(const sequence& seq, vo::stereo_method method) {
     ++r.frames;
     if (res->state != vo::tracking_state::tracking) continue;
     ++r.tracked;
+    if (res->event != vo::track_event::initialized) {
+      const Eigen::Matrix<double, 6, 1> e =
+          vo::local_delta(res->world_T_cam.inverse(), true_world_T_cam(i).inverse());
+      const double nees = e.dot(res->covariance.ldlt().solve(e));
+      nees_sum += nees;
+      nees_in += nees < 12.59 ? 1u : 0u;
+      ++nees_n;
+    }
     const Eigen::Isometry3d world_T_body = res->world_T_cam * cam_T_body;
     metrics::stamped_pose p;
     p.t = seq.t[i];
@@ -141,6 +165,10 @@ vo_run run_vo(const sequence& seq, vo::stereo_method method) {
     r.ate_max = ate->translation.max;
   }
   r.path = metrics::path_length(seq.gt);
+  if (nees_n > 0) {
+    r.nees_mean = nees_sum / static_cast<double>(nees_n);
+    r.nees_in_band = static_cast<double>(nees_in) / static_cast<double>(nees_n);
+  }
   return r;
 }
 
@@ -163,6 +191,33 @@ TEST_SUITE("vo/rendered") {
     CHECK(sub.ate_rmse < 0.02 * sub.path);
     CHECK(sub.ate_rmse < rows.ate_rmse);
     CHECK(sub.allocations == 0);
+  }
+
+  TEST_CASE("the reported covariance against the rendered truth (NEES, day, 4 s)") {
+    // The same frames tracked with the map points' triangulation error ignored (pixel-only H^-1,
+    // the session-3 covariance), in the sandwich covariance (same poses) and fully weighted.
+    // NEES of the camera pose against the renderer's truth, the map anchored at the true first
+    // pose: the error includes the drift since the start, which no per-frame covariance holds.
+    const sequence seq = render_patrol(4.0, 1.0, 1);
+    vo::tracker_params tp;
+    tp.refine.point_noise = vo::map_point_noise::ignore;
+    const vo_run ign = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel, tp);
+    tp.refine.point_noise = vo::map_point_noise::covariance;
+    const vo_run cov = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel, tp);
+    tp.refine.point_noise = vo::map_point_noise::weighted;
+    const vo_run wgt = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel, tp);
+    for (const auto& [name, v] : {std::pair<const char*, const vo_run*>{"pixel-only", &ign},
+                                  {"sandwich  ", &cov}, {"weighted  ", &wgt}}) {
+      MESSAGE(std::string(name) << ": NEES mean " << v->nees_mean << ", under chi2(6) 95 % point "
+                   << 100.0 * v->nees_in_band << " %, ATE rmse " << v->ate_rmse << " m, "
+                   << v->tracked << "/" << v->frames << " tracked");
+    }
+    CHECK(cov.tracked == ign.tracked);
+    CHECK(cov.ate_rmse == ign.ate_rmse);  // the covariance mode leaves every pose unchanged
+    CHECK(cov.nees_mean < 0.5 * ign.nees_mean);
+    CHECK(cov.nees_in_band > ign.nees_in_band);
+    CHECK(wgt.tracked_share() >= 0.95);
+    CHECK(wgt.ate_rmse < 0.02 * wgt.path);
   }
 
   TEST_CASE("night patrol (4 s, light 0.01): AGC keeps tracking where no enhancement loses it") {

@@ -32,6 +32,12 @@ struct map_point {
   Eigen::Vector3d world = Eigen::Vector3d::Zero();
   std::uint8_t desc[32] = {};
   int octave = 0;
+  /// Covariance of `world` (m^2): the stereo triangulation error of the creating feature
+  /// (types.hpp's triangulation_covariance at its octave's sigma), rotated into the world frame.
+  /// The creating keyframe's own pose error is not in it (docs/vo.md).
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  /// Distance (m) from the creating keyframe's camera centre (for the scale prediction).
+  float distance = 0.0f;
 };
 
 /// A keyframe: its pose and the slot range of its points.
@@ -141,6 +147,9 @@ class local_map {
       if (!triangulate(cam, f.u, f.v, f.ur, x) || x.z() > max_depth) continue;
       map_point& p = out[k.count++];
       p.world = world_T_cam * x;
+      p.distance = static_cast<float>(x.norm());
+      const Eigen::Matrix3d& R = world_T_cam.linear();
+      p.cov = R * triangulation_covariance(cam, f.u, f.v, f.ur, cam.sigma(f.octave)) * R.transpose();
       for (int b = 0; b < 32; ++b) p.desc[b] = f.desc[b];
       p.octave = f.octave;
     }
@@ -151,22 +160,30 @@ class local_map {
  private:
   /// The culling rule of the file comment; the map is full, so a victim exists.
   std::size_t cull_one() noexcept {
-    const std::size_t keep = newest();
-    std::size_t victim = max_kf_;
-    for (std::size_t s = 0; s < max_kf_; ++s) {
-      if (s == keep) continue;
-      if (victim == max_kf_ || kfs_[s].matched_last < kfs_[victim].matched_last ||
-          (kfs_[s].matched_last == kfs_[victim].matched_last && kfs_[s].id < kfs_[victim].id))
-        victim = s;
-    }
-    kfs_[victim] = keyframe{};
-    return victim;
+    const std::size_t v = victim();
+    kfs_[v] = keyframe{};
+    return v;
   }
 
   std::size_t max_kf_, per_kf_;
   std::vector<keyframe> kfs_;
   std::vector<map_point> points_;
   std::uint64_t next_id_ = 1;
+
+ public:
+  /// The slot the culling rule would drop next (used keyframes only, never the newest), or
+  /// max_keyframes() when there is none.
+  std::size_t victim() const noexcept {
+    const std::size_t keep = newest();
+    std::size_t best = max_kf_;
+    for (std::size_t s = 0; s < max_kf_; ++s) {
+      if (s == keep || !kfs_[s].used) continue;
+      if (best == max_kf_ || kfs_[s].matched_last < kfs_[best].matched_last ||
+          (kfs_[s].matched_last == kfs_[best].matched_last && kfs_[s].id < kfs_[best].id))
+        best = s;
+    }
+    return best;
+  }
 };
 
 }  // namespace quadnav::vo

@@ -19,7 +19,20 @@
 /// at the solution over the inliers (the Cramer-Rao bound for Gaussian pixel noise of the given
 /// sigmas), Hartley and Zisserman 2004, eq. 5.9 / A6.2. It is the covariance of the
 /// perturbation delta = (v, w) of types.hpp: the camera-frame translation and rotation error of
-/// world_T_cam. No allocation.
+/// world_T_cam.
+///
+/// Map-point error (`refine_params::point_noise`). The world points are themselves stereo
+/// triangulations with covariance Sigma_X (`correspondence::world_cov`), so the residual's full
+/// covariance is S = sigma^2 I + G Sigma_X G^T with G = d(u, v, u_r)/d x_w = Jp R (a 3x3, or its
+/// 2x2 block for a left-only residual). `covariance` (default) keeps the pixel-weighted solution
+/// of ORB-SLAM and reports the covariance of that estimator under S, the sandwich
+/// H^-1 (sum J^T W S W J) H^-1 with W = I / sigma^2 (e.g. Bar-Shalom, Li and Kirubarajan 2001,
+/// section 3.4 on mismatched weights), over the correspondences the last solve used;
+/// `weighted` weights every residual by S^-1 (and classifies outliers by r^T S^-1 r), so the
+/// covariance is (sum J^T S^-1 J)^-1; `ignore` is the pixel-only H^-1. First order: far points
+/// (disparity of a few pixels) make both full forms conservative/optimistic by up to ~50 %
+/// (tests/vo/test_pose_solver.cpp). The creating keyframe's pose error, shared by all its
+/// points, is not modelled (docs/vo.md). No allocation.
 #pragma once
 
 #include <cmath>
@@ -40,6 +53,17 @@ namespace quadnav::vo {
 /// The robust loss of the refinement.
 enum class robust_loss : std::uint8_t { none, huber, cauchy };
 
+/// How the map points' own triangulation error (`correspondence::world_cov`) enters.
+enum class map_point_noise : std::uint8_t {
+  ignore,      ///< pixel noise only: the solution and H^-1 of ORB-SLAM's pose optimisation
+  covariance,  ///< the same solution; the reported covariance is the sandwich of the full residual covariance
+  weighted,    ///< each residual weighted by the inverse of its full covariance (changes the solution)
+};
+
+constexpr const char* to_string(map_point_noise m) noexcept {
+  return m == map_point_noise::ignore ? "ignore" : m == map_point_noise::covariance ? "covariance" : "weighted";
+}
+
 /// Refinement settings.
 struct refine_params {
   robust_loss loss = robust_loss::huber;
@@ -47,6 +71,7 @@ struct refine_params {
   int outlier_rounds = 4;      ///< re-classification rounds (ORB-SLAM runs 4)
   double min_step = 1e-9;      ///< stop when |delta| falls below this
   std::size_t min_inliers = 6; ///< fewer inliers at the end is a failure
+  map_point_noise point_noise = map_point_noise::covariance;  ///< see map_point_noise
 };
 
 /// The outcome of refine_pose.
@@ -60,6 +85,69 @@ struct refine_result {
 
 namespace detail {
 
+/// The stereo residual r = (u, v, u_r) - observation of one correspondence under T, its
+/// Jacobian J = dr/d delta (3x6, types.hpp's perturbation) and G = dr/d x_w (3x3, the world
+/// point). `rows` is 3 for a stereo observation, 2 for a left-only one (the third rows are then
+/// zero). False when the point is behind the camera.
+inline bool residual(const stereo_camera& cam, const Eigen::Isometry3d& T, const correspondence& c,
+                     Eigen::Vector3d& r, Eigen::Matrix<double, 3, 6>& J, Eigen::Matrix3d& G,
+                     int& rows) noexcept {
+  const Eigen::Vector3d x = T * c.world;
+  double u, v, ur;
+  if (!project_stereo(cam, x, u, v, ur)) return false;
+  const double iz = 1.0 / x.z(), iz2 = iz * iz;
+  Eigen::Matrix3d Jp;  // d(u, v, ur) / dx
+  Jp << cam.f * iz, 0, -cam.f * x.x() * iz2, 0, cam.f * iz, -cam.f * x.y() * iz2, cam.f * iz, 0,
+      -cam.f * (x.x() - cam.baseline) * iz2;
+  Eigen::Matrix<double, 3, 6> Jx;  // dx / d(v, w)
+  Jx.leftCols<3>().setIdentity();
+  Jx.rightCols<3>() << 0, x.z(), -x.y(), -x.z(), 0, x.x(), x.y(), -x.x(), 0;
+  J.noalias() = Jp * Jx;
+  G.noalias() = Jp * T.linear();
+  r = Eigen::Vector3d(u - c.u, v - c.v, ur - c.ur);
+  rows = c.ur >= 0 ? 3 : 2;
+  if (rows == 2) {
+    r.z() = 0;
+    J.row(2).setZero();
+    G.row(2).setZero();
+  }
+  return true;
+}
+
+/// The full covariance of one residual: sigma^2 I (the observation) + G Sigma_X G^T (the map
+/// point), restricted to its rows (a left-only residual gets a unit third diagonal entry so that
+/// the 3x3 stays invertible; its third row of J is zero, so that entry never contributes).
+inline Eigen::Matrix3d residual_covariance(const correspondence& c, const Eigen::Matrix3d& G,
+                                           int rows) noexcept {
+  Eigen::Matrix3d S = G * c.world_cov * G.transpose();
+  S.diagonal().array() += c.sigma * c.sigma;
+  if (rows == 2) {
+    S.row(2).setZero();
+    S.col(2).setZero();
+    S(2, 2) = 1.0;
+  }
+  return S;
+}
+
+/// Accumulates H += w J^T S^-1 J and b += w J^T S^-1 r for one correspondence with its full
+/// residual covariance S (map_point_noise::weighted). False when behind the camera.
+inline bool accumulate_full(const stereo_camera& cam, const Eigen::Isometry3d& T,
+                            const correspondence& c, double weight, Eigen::Matrix<double, 6, 6>& H,
+                            Eigen::Matrix<double, 6, 1>& b) noexcept {
+  Eigen::Vector3d r;
+  Eigen::Matrix<double, 3, 6> J;
+  Eigen::Matrix3d G;
+  int rows = 0;
+  if (!residual(cam, T, c, r, J, G, rows)) return false;
+  const Eigen::Matrix3d S = residual_covariance(c, G, rows);
+  const Eigen::LLT<Eigen::Matrix3d> llt(S);
+  if (llt.info() != Eigen::Success) return false;
+  const Eigen::Matrix<double, 3, 6> SJ = llt.solve(J);
+  H.noalias() += weight * J.transpose() * SJ;
+  b.noalias() += weight * SJ.transpose() * r;
+  return true;
+}
+
 inline double robust_weight(robust_loss loss, double chi2, double k2) noexcept {
   switch (loss) {
     case robust_loss::none: return 1.0;
@@ -70,6 +158,21 @@ inline double robust_weight(robust_loss loss, double chi2, double k2) noexcept {
 }
 
 }  // namespace detail
+
+/// chi^2 of one correspondence: |r|^2 / sigma^2 (reprojection_chi2), or r^T S^-1 r with the full
+/// residual covariance S under map_point_noise::weighted (infinity when behind the camera).
+inline double chi2_of(const stereo_camera& cam, const Eigen::Isometry3d& T, const correspondence& c,
+                      map_point_noise mode) noexcept {
+  if (mode != map_point_noise::weighted) return reprojection_chi2(cam, T, c);
+  Eigen::Vector3d r;
+  Eigen::Matrix<double, 3, 6> J;
+  Eigen::Matrix3d G;
+  int rows = 0;
+  if (!detail::residual(cam, T, c, r, J, G, rows)) return HUGE_VAL;
+  const Eigen::LLT<Eigen::Matrix3d> llt(detail::residual_covariance(c, G, rows));
+  if (llt.info() != Eigen::Success) return HUGE_VAL;
+  return r.dot(llt.solve(r));
+}
 
 /// Refines cam_T_world (the initial guess `init`, e.g. from ransac_pose) over `corrs`.
 /// `inlier_mask` (corrs.size() entries) is input and output: entries 0 on input are ignored in
@@ -105,10 +208,12 @@ inline expected<refine_result> refine_pose(const stereo_camera& cam, const Eigen
         if ((inlier_mask[i] & 2u) == 0) continue;
         const correspondence& c = corrs[i];
         const double k2 = chi2_threshold(c);
-        const double chi2_now = reprojection_chi2(cam, T, c);
+        const double chi2_now = chi2_of(cam, T, c, p.point_noise);
         if (!std::isfinite(chi2_now)) continue;
+        const double w = detail::robust_weight(p.loss, chi2_now, k2);
         double chi2 = 0;
-        if (detail::accumulate(cam, T, c, detail::robust_weight(p.loss, chi2_now, k2), H, b, chi2))
+        if (p.point_noise == map_point_noise::weighted ? detail::accumulate_full(cam, T, c, w, H, b)
+                                                       : detail::accumulate(cam, T, c, w, H, b, chi2))
           ++used;
       }
       ++total_it;
@@ -120,11 +225,13 @@ inline expected<refine_result> refine_pose(const stereo_camera& cam, const Eigen
       T = retract(T, delta);
       if (delta.norm() < p.min_step) break;
     }
-    // Re-classify: correspondences above the threshold leave the next round.
+    // Re-classify: correspondences above the threshold leave the next round. Bit 2 keeps
+    // "used by this round's solve" (the set the covariance of the solution is computed over).
     for (std::size_t i = 0; i < n; ++i) {
       if (round == 0 && (inlier_mask[i] & 1u) == 0) continue;  // never tried: leave it out
-      const bool in = reprojection_chi2(cam, T, corrs[i]) < chi2_threshold(corrs[i]);
-      inlier_mask[i] = static_cast<std::uint8_t>((inlier_mask[i] & 1u) | (in ? 2u : 0u));
+      const bool in = chi2_of(cam, T, corrs[i], p.point_noise) < chi2_threshold(corrs[i]);
+      const bool used = (inlier_mask[i] & 2u) != 0;
+      inlier_mask[i] = static_cast<std::uint8_t>((inlier_mask[i] & 1u) | (in ? 2u : 0u) | (used ? 4u : 0u));
     }
   }
   orthonormalize(T);
@@ -154,6 +261,47 @@ inline expected<refine_result> refine_pose(const stereo_camera& cam, const Eigen
   refine_result out;
   out.cam_T_world = T;
   out.covariance = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+  if (p.point_noise != map_point_noise::ignore) {
+    // The map points' error: the sandwich H^-1 (sum J^T W S W J) H^-1 of the pixel-weighted
+    // estimator (W = I / sigma^2, S the full residual covariance), or the inverse of the fully
+    // weighted normal matrix. Both reduce to H^-1 when every world_cov is zero.
+    // Over the correspondences the last solve used (bit 4), which determined the solution.
+    Eigen::Matrix<double, 6, 6> M = Eigen::Matrix<double, 6, 6>::Zero(), Hs = M;
+    bool ok = true;
+    for (std::size_t i = 0; i < n && ok; ++i) {
+      if ((inlier_mask[i] & 4u) == 0) continue;
+      const correspondence& c = corrs[i];
+      Eigen::Vector3d r;
+      Eigen::Matrix<double, 3, 6> J;
+      Eigen::Matrix3d G;
+      int rows = 0;
+      if (!detail::residual(cam, T, c, r, J, G, rows)) continue;
+      const Eigen::Matrix3d S = detail::residual_covariance(c, G, rows);
+      if (p.point_noise == map_point_noise::weighted) {
+        const Eigen::LLT<Eigen::Matrix3d> llt(S);
+        if (llt.info() != Eigen::Success) {
+          ok = false;
+          break;
+        }
+        M.noalias() += J.transpose() * llt.solve(J);
+      } else {
+        const double iw = 1.0 / (c.sigma * c.sigma);
+        M.noalias() += (iw * iw) * (J.transpose() * S * J);
+        Hs.noalias() += iw * (J.transpose() * J);
+      }
+    }
+    if (ok && p.point_noise == map_point_noise::weighted) {
+      const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> lw(M);
+      if (lw.info() == Eigen::Success && lw.isPositive())
+        out.covariance = lw.solve(Eigen::Matrix<double, 6, 6>::Identity());
+    } else if (ok) {
+      const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ls(Hs);
+      if (ls.info() == Eigen::Success && ls.isPositive()) {
+        const Eigen::Matrix<double, 6, 6> Hi = ls.solve(Eigen::Matrix<double, 6, 6>::Identity());
+        out.covariance = Hi * M * Hi;
+      }
+    }
+  }
   out.covariance = 0.5 * (out.covariance + out.covariance.transpose()).eval();
   out.inliers = inliers;
   out.chi2 = chi2_sum;

@@ -9,15 +9,19 @@
 ///     pose) when one is given.
 ///  2. Guided matching: every map point is projected with the prediction; the frame features
 ///     within `search_radius` scale^octave pixels (a grid of 16-pixel cells), on an octave
-///     within 1 of the point's, vote by Hamming distance (at most `max_hamming`); each feature
+///     within 1 of the point's predicted octave (its creation octave shifted by
+///     log(creation distance / distance now) / log(scale), ORB-SLAM's PredictScale, with
+///     `scale_aware_matching`; else its creation octave), vote by Hamming distance (at most `max_hamming`); each feature
 ///     keeps its closest map point, so duplicates of one landmark in several keyframes cannot
 ///     claim two features. Too few matches: retry with a radius `wide_factor` times larger.
 ///  3. RANSAC over the matches (pose_solver.hpp), then the robust refinement (refine.hpp), which
-///     also gives the 6x6 covariance of the camera pose. Without a RANSAC consensus, the
+///     also gives the 6x6 covariance of the camera pose, including the map points' own
+///     triangulation error (each correspondence carries its map point's covariance). Without a RANSAC consensus, the
 ///     refinement starts from the prediction.
 ///  4. Keyframes (local_map.hpp): a new one when the inliers fall under `keyframe_inlier_ratio`
 ///     of the inliers of the frame that made the newest keyframe, or the camera moved more than `keyframe_distance` /
-///     `keyframe_angle_deg` from it, or (with fewer than `keyframe_min_inliers`) to keep tracking.
+///     `keyframe_angle_deg` from it, or (with fewer than `keyframe_min_inliers`) to keep tracking;
+///     with `keep_richer_keyframes`, a full map does not evict a keyframe richer than the candidate.
 ///  5. Loss: fewer than `min_inliers` inliers. While lost, each frame is matched with the wide
 ///     radius around the last good pose (the motion model is reset to rest); success is a
 ///     relocalisation (the pose stays in the old map's frame). After `reinit_after` frames with
@@ -62,6 +66,18 @@ struct tracker_params {
   double search_radius = 12.0;        ///< guided-matching radius at octave 0 (pixels)
   double wide_factor = 4.0;           ///< radius factor of the retry and of relocalisation
   int max_hamming = 64;               ///< ORB-SLAM's TH_LOW 50 .. TH_HIGH 100
+  /// Guided matching predicts each map point's pyramid octave from its distance now against
+  /// its distance when it was created (ORB-SLAM's MapPoint::PredictScale) and searches the
+  /// octaves next to that prediction, with the radius of the predicted octave. Off (default):
+  /// the octave it was created at. Experimental (docs/vo.md, "The corner loss"): with
+  /// keep_richer_keyframes it completes the corner route on day seed 23 and night seed 1, but
+  /// it also lost held-out day seed 21 and drifts more on the synthetic corridor walk.
+  bool scale_aware_matching = false;
+  /// A full map does not evict a keyframe for a new one with fewer map points than the keyframe
+  /// the culling rule would drop (that keyframe goes when it is stale instead). Off (default):
+  /// a camera facing a bare wall replaces the whole map by keyframes of a dozen points each.
+  /// Experimental, see scale_aware_matching.
+  bool keep_richer_keyframes = false;
   double keyframe_inlier_ratio = 0.5;
   std::size_t keyframe_min_inliers = 80;
   double keyframe_distance = 0.3;     ///< metres from the reference keyframe
@@ -234,7 +250,7 @@ class stereo_tracker {
         if (mask_[i]) ++kf_matches_[corr_point_[i] / map_.max_points_per_keyframe()];
       for (std::size_t s = 0; s < map_.max_keyframes(); ++s) map_.note_match(s, kf_matches_[s], frame_);
       (void)map_.cull_stale(frame_, p_.stale_frames);
-      if (need_keyframe(cam_T_world, best.inliers)) {
+      if (need_keyframe(cam_T_world, best.inliers) && !poorer_than_victim(feats)) {
         auto ins = map_.insert(cam_, cam_T_world, feats, timestamp, frame_,
                                p_.max_depth_baselines * cam_.baseline);
         r.keyframe_inserted = ins.has_value();
@@ -303,6 +319,20 @@ class stereo_tracker {
            p_.keyframe_inlier_ratio * static_cast<double>(ref_inliers_);
   }
 
+  /// True when the map is full and the keyframe that insertion would cull holds more points
+  /// than `feats` would give (keep_richer_keyframes).
+  bool poorer_than_victim(span<const stereo_feature> feats) const noexcept {
+    if (!p_.keep_richer_keyframes || map_.keyframe_count() < map_.max_keyframes()) return false;
+    const std::size_t v = map_.victim();
+    if (v >= map_.max_keyframes()) return false;
+    const double max_depth = p_.max_depth_baselines * cam_.baseline;
+    std::size_t usable = 0;
+    Eigen::Vector3d x;
+    for (const stereo_feature& f : feats)
+      if (triangulate(cam_, f.u, f.v, f.ur, x) && x.z() <= max_depth) ++usable;
+    return std::min(usable, map_.max_points_per_keyframe()) < map_.slot(v).count;
+  }
+
   /// Buckets the features into the grid (counting sort; no allocation).
   void build_grid(span<const stereo_feature> feats) noexcept {
     std::fill(cell_start_.begin(), cell_start_.end(), 0u);
@@ -318,6 +348,16 @@ class stereo_tracker {
     const int cx = std::clamp(static_cast<int>(u) / cell, 0, gw_ - 1);
     const int cy = std::clamp(static_cast<int>(v) / cell, 0, gh_ - 1);
     return cy * gw_ + cx;
+  }
+
+  /// The octave at which a map point created at distance `mp.distance` on octave `mp.octave`
+  /// appears at distance `dist`: octave + log(distance / dist) / log(scale), rounded (a point
+  /// seen twice as close looks twice as large: log(2) / log(1.2) = 3.8 octaves up). Never below 0.
+  int predicted_octave(const map_point& mp, double dist) const noexcept {
+    if (!(mp.distance > 0.0f) || !(dist > 1e-6) || !(cam_.scale_factor > 1.0)) return mp.octave;
+    const double o = static_cast<double>(mp.octave) +
+                     std::log(static_cast<double>(mp.distance) / dist) / std::log(cam_.scale_factor);
+    return std::max(0, static_cast<int>(std::lround(std::clamp(o, -64.0, 64.0))));
   }
 
   /// Guided matching with radius factor `wide`, RANSAC and refinement. True on success.
@@ -339,7 +379,8 @@ class stereo_tracker {
         double u, v, ur;
         if (!project_stereo(cam_, x, u, v, ur)) continue;
         if (u < 0 || v < 0 || u >= cam_.width || v >= cam_.height) continue;
-        const double radius = wide * p_.search_radius * cam_.sigma(mp.octave) / cam_.sigma_px;
+        const int oct = p_.scale_aware_matching ? predicted_octave(mp, x.norm()) : mp.octave;
+        const double radius = wide * p_.search_radius * cam_.sigma(oct) / cam_.sigma_px;
         const int c0 = std::max(0, static_cast<int>((u - radius) / cell));
         const int c1 = std::min(gw_ - 1, static_cast<int>((u + radius) / cell));
         const int r0 = std::max(0, static_cast<int>((v - radius) / cell));
@@ -352,9 +393,9 @@ class stereo_tracker {
             for (std::uint32_t k = cell_start_[c]; k < cell_start_[c + 1]; ++k) {
               const std::uint32_t j = cell_items_[k];
               const stereo_feature& f = feats[j];
-              if (std::abs(f.octave - mp.octave) > 1) continue;
               const double du = static_cast<double>(f.u) - u, dv = static_cast<double>(f.v) - v;
               if (du * du + dv * dv > radius * radius) continue;
+              if (std::abs(f.octave - oct) > 1) continue;
               // A stereo feature must agree on the disparity too (within the radius).
               if (f.has_depth() && std::abs(static_cast<double>(f.u - f.ur) - (u - ur)) > radius) continue;
               const int h = hamming256(mp.desc, f.desc);
@@ -384,6 +425,7 @@ class stereo_tracker {
       c.v = f.v;
       c.ur = f.ur;
       c.sigma = cam_.sigma(f.octave);
+      c.world_cov = mp.cov;
       if (!(f.has_depth() && triangulate(cam_, f.u, f.v, f.ur, c.cam))) {
         c.ur = -1;
         c.cam = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());

@@ -64,6 +64,8 @@ struct correspondence {
   Eigen::Vector3d cam = Eigen::Vector3d::Zero();    ///< the frame's own stereo triangulation (when ur >= 0)
   double u = 0, v = 0, ur = -1;                     ///< observation (pixels)
   double sigma = 1.0;                               ///< its position noise (pixels)
+  /// Covariance of `world` (m^2): the map point's own triangulation error (zero: exact point).
+  Eigen::Matrix3d world_cov = Eigen::Matrix3d::Zero();
 };
 
 /// Hamming distance of two 256-bit descriptors.
@@ -89,6 +91,22 @@ inline bool triangulate(const stereo_camera& cam, double u, double v, double ur,
   const double z = cam.bf() / d;
   out = Eigen::Vector3d((u - cam.cx) * z / cam.f, (v - cam.cy) * z / cam.f, z);
   return true;
+}
+
+/// The covariance (m^2) of the stereo triangulation of (u, v, ur) in the rectified left camera
+/// (`triangulate`), for independent errors of u, v and ur with standard deviation `sigma`
+/// pixels: J sigma^2 J^T with J = d(x, y, z)/d(u, v, ur), the first-order propagation of
+/// vo/stereo_match.hpp's triangulate() (there in float). Requires u - ur > 0.
+inline Eigen::Matrix3d triangulation_covariance(const stereo_camera& cam, double u, double v,
+                                                double ur, double sigma) noexcept {
+  const double d = u - ur, b = cam.baseline, f = cam.f;
+  const double xl = u - cam.cx, yl = v - cam.cy;
+  const double bd = b / d, bdd = b / (d * d);
+  Eigen::Matrix3d J;  // columns: u, v, ur
+  J << bd - xl * bdd, 0, xl * bdd,  //
+      -yl * bdd, bd, yl * bdd,      //
+      -f * bdd, 0, f * bdd;
+  return (sigma * sigma) * (J * J.transpose());
 }
 
 /// The rotation of an angle-axis vector w (Rodrigues), exact for small angles too.
