@@ -14,6 +14,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "quadnav/filter/chi_square.hpp"
@@ -540,6 +541,44 @@ TEST_SUITE("fusion/eskf_zupt") {
     CHECK(allocs.count() == 0);
     CHECK(f->stats().zero_velocity_accepted > 20);
     CHECK(f->stats().poses_accepted > 40);
+  }
+
+  TEST_CASE_TEMPLATE("gain_small (hand-written LDLT substitutions) equals Eigen's LDLT solve", S, float, double) {
+    std::mt19937 rng(17);
+    std::normal_distribution<double> n01(0, 1);
+    const double eps = static_cast<double>(std::numeric_limits<S>::epsilon());
+    for (int trial = 0; trial < 50; ++trial) {
+      Eigen::Matrix<S, 6, 6> A;
+      for (int i = 0; i < 36; ++i) A(i) = static_cast<S>(n01(rng));
+      // Unevenly scaled (pivoting matters): diagonal scales 0.1 .. 10.
+      Eigen::Matrix<S, 6, 1> sc;
+      for (int i = 0; i < 6; ++i) sc(i) = static_cast<S>(std::pow(10.0, -1.0 + static_cast<double>((trial + i) % 3)));
+      const Eigen::Matrix<S, 6, 6> Sm =
+          sc.asDiagonal() * (A * A.transpose() + Eigen::Matrix<S, 6, 6>::Identity()) * sc.asDiagonal();
+      Eigen::Matrix<S, 15, 6> PHt;
+      for (int i = 0; i < 90; ++i) PHt(i) = static_cast<S>(n01(rng));
+      const Eigen::LDLT<Eigen::Matrix<S, 6, 6>> ldlt(Sm);
+      REQUIRE(filter::detail::ldlt_positive_definite<S, 6>(ldlt));
+      const Eigen::Matrix<S, 15, 6> K1 = filter::detail::gain<S, 15, 6>(PHt, ldlt);
+      const Eigen::Matrix<S, 15, 6> K2 = filter::detail::gain_small<S, 15, 6>(PHt, ldlt);
+      // Backward error in long double: |K S - PHt| <= c eps |K| |S| for a stable solve.
+      const Eigen::Matrix<long double, 15, 6> res =
+          K2.template cast<long double>() * Sm.template cast<long double>() - PHt.template cast<long double>();
+      const double ks = static_cast<double>(K1.cwiseAbs().maxCoeff()) * static_cast<double>(Sm.cwiseAbs().maxCoeff());
+      CHECK(static_cast<double>(res.cwiseAbs().maxCoeff()) <= 600.0 * eps * ks);
+      // And against Eigen's own solve with the same factors (the cond(S) factor allowed).
+      const double cond = static_cast<double>(ldlt.vectorD().maxCoeff() / ldlt.vectorD().minCoeff());
+      CHECK(static_cast<double>((K1 - K2).cwiseAbs().maxCoeff()) <=
+            100.0 * eps * cond * static_cast<double>(K1.cwiseAbs().maxCoeff()));
+      const Eigen::Matrix<S, 15, 3> P3 = PHt.template leftCols<3>();
+      const Eigen::Matrix<S, 3, 3> S3 = Sm.template topLeftCorner<3, 3>();
+      const Eigen::LDLT<Eigen::Matrix<S, 3, 3>> l3(S3);
+      const Eigen::Matrix<S, 15, 3> K3 = filter::detail::gain<S, 15, 3>(P3, l3);
+      const Eigen::Matrix<S, 15, 3> K4 = filter::detail::gain_small<S, 15, 3>(P3, l3);
+      const double cond3 = static_cast<double>(l3.vectorD().maxCoeff() / l3.vectorD().minCoeff());
+      CHECK(static_cast<double>((K3 - K4).cwiseAbs().maxCoeff()) <=
+            100.0 * eps * cond3 * static_cast<double>(K3.cwiseAbs().maxCoeff()));
+    }
   }
 
   TEST_CASE("real IMU at rest: EuRoC V1_01_easy's first seconds (../shared/data)") {

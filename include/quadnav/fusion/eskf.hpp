@@ -723,7 +723,7 @@ class eskf {
       outcome = pose_outcome::rejected;
       return status(errc::rejected_by_gate, "eskf: zero-motion update outside the gate");
     }
-    const Eigen::Matrix<S, N, 3> K = filter::detail::gain<S, N, 3>(PHt, ldlt);
+    const Eigen::Matrix<S, N, 3> K = filter::detail::gain_small<S, N, 3>(PHt, ldlt);
     const vec15 dx = K * r;
     cov_t Pn;
     if constexpr (std::is_same_v<Policy, dense_covariance>) {
@@ -734,12 +734,12 @@ class eskf {
     } else {
       // Joseph form expanded as in update_pose: P + K G^T + G K^T, G = K S / 2 - P H^T.
       Eigen::Matrix<S, N, 3> G = -PHt;
-      G.noalias() += (S(0.5) * K) * Sm;
+      G.noalias() += (S(0.5) * K).lazyProduct(Sm);
       cov_t KGt;
-      KGt.noalias() = K * G.transpose();
+      KGt.noalias() = K.lazyProduct(G.transpose());
       Pn = s.P + KGt + KGt.transpose();
     }
-    if (!dx.allFinite() || !Pn.allFinite())
+    if (!finite(dx) || !finite(Pn))
       return status(errc::not_finite, "eskf: zero-update correction not finite");
     s.x.p += dx.template segment<3>(0);
     s.x.v += dx.template segment<3>(3);
@@ -767,9 +767,17 @@ class eskf {
       out = in;
     }
     out.t_ns = t_ns;
-    if (!out.x.p.allFinite() || !out.x.v.allFinite() || !out.P.allFinite())
+    if (!finite(out.x.p) || !finite(out.x.v) || !finite(out.P))
       return status(errc::not_finite, "eskf: propagation not finite");
     return status::success();
+  }
+
+  /// True when every coefficient is finite: x * 0 is 0 for a finite x and NaN otherwise, so the
+  /// sum is 0 exactly when all are finite. A vectorised reduction without branches (Eigen's
+  /// allFinite compiles to a scalar compare-and-branch loop: 17 % of a push_imu, perf).
+  template <class Derived>
+  static bool finite(const Eigen::MatrixBase<Derived>& m) noexcept {
+    return (m.array() * S(0)).sum() == S(0);
   }
 
   void add_noise(cov_t& P, S dt) const noexcept {
@@ -798,7 +806,7 @@ class eskf {
     t.a = s.held_accel - s.x.ba;
     t.w = s.held_gyro - s.x.bg;
     const quat half = so3_exp<S>(vec3(S(0.5) * dt * t.w));
-    t.dq = so3_exp<S>(vec3(dt * t.w));
+    t.dq = half * half;  // Exp(w dt) = Exp(w dt / 2)^2: one sin/cos per step instead of two
     t.Rmid = (s.x.q * half).toRotationMatrix();
     t.W.noalias() = t.Rmid * hat<S>(t.a) * half.toRotationMatrix().transpose();
     t.C = t.dq.toRotationMatrix().transpose();
@@ -863,20 +871,27 @@ class eskf {
     M.template middleRows<3>(3) = P.template middleRows<3>(3) - dt * T;
     M.template middleRows<3>(6).noalias() = C * P.template middleRows<3>(6);
     M.template middleRows<3>(6) -= dt * P.template middleRows<3>(12);
-    // Columns 0..8 of M F^T; columns 9..14 of it are M's own.
-    Eigen::Matrix<S, 9, 3> U;
-    U.noalias() = M.template middleCols<3>(6) * W.transpose();
-    U.noalias() += M.template middleCols<3>(9) * R.transpose();
-    Po.template block<9, 3>(0, 0) = M.template middleCols<3>(0) + dt * M.template middleCols<3>(3) - h * U;
-    Po.template block<9, 3>(0, 3) = M.template middleCols<3>(3) - dt * U;
+    // Columns of M F^T, only the block upper triangle of the 9x9 navigation part (session 4):
+    // (p, p), (p..v, v), (p..th, th); the lower blocks are their transposes (P+ is symmetric),
+    // the diagonal blocks are symmetrised. Columns 9..14 of M F^T are M's own.
+    Eigen::Matrix<S, 6, 3> U;
+    U.noalias() = M.template block<6, 3>(0, 6) * W.transpose();
+    U.noalias() += M.template block<6, 3>(0, 9) * R.transpose();
+    Po.template block<3, 3>(0, 0) = M.template block<3, 3>(0, 0) + dt * M.template block<3, 3>(0, 3) -
+                                    h * U.template topRows<3>();
+    Po.template block<6, 3>(0, 3) = M.template block<6, 3>(0, 3) - dt * U;
     Po.template block<9, 3>(0, 6).noalias() = M.template middleCols<3>(6) * C.transpose();
     Po.template block<9, 3>(0, 6) -= dt * M.template middleCols<3>(12);
+    Po.template block<3, 3>(3, 0) = Po.template block<3, 3>(0, 3).transpose();
+    Po.template block<3, 6>(6, 0) = Po.template block<6, 3>(0, 6).transpose();
+    for (int b = 0; b < 9; b += 3) {
+      const mat3 D = Po.template block<3, 3>(b, b);
+      Po.template block<3, 3>(b, b) = S(0.5) * (D + D.transpose());
+    }
     Po.template block<9, 6>(0, 9) = M.template middleCols<6>(9);
     Po.template block<6, 9>(9, 0) = Po.template block<9, 6>(0, 9).transpose();
     Po.template block<6, 6>(9, 9) = P.template block<6, 6>(9, 9);
     add_noise(Po, dt);
-    Po.template topLeftCorner<9, 9>() =
-        S(0.5) * (Po.template topLeftCorner<9, 9>() + Po.template topLeftCorner<9, 9>().transpose()).eval();
   }
 
   void propagate_cov(const step_terms& t, S dt, const cov_t& P, cov_t& Po, dense_covariance) const noexcept {
@@ -996,7 +1011,7 @@ class eskf {
       P = &P_wide;
       ++stats.recoveries;
     }
-    const Eigen::Matrix<S, N, 6> K = filter::detail::gain<S, N, 6>(PHt, ldlt);
+    const Eigen::Matrix<S, N, 6> K = filter::detail::gain_small<S, N, 6>(PHt, ldlt);
     const vec15 dx = K * r;
     cov_t Pn;
     if constexpr (std::is_same_v<Policy, dense_covariance>) {
@@ -1011,13 +1026,15 @@ class eskf {
       // (I - K H) P (I - K H)^T + K R K^T = P - K (P H^T)^T - (P H^T) K^T + K S K^T
       //                                 = P + K G^T + G K^T,  G = K S / 2 - P H^T,
       // exactly, for any gain K (not only the optimal one); one 15 x 6 x 15 product.
+      // Coefficient-based (unrolled) products: at 15 x 6 x 15 Eigen's default is its blocked
+      // GEMM with packing, whose overhead dominates at this size (perf, session 4).
       Eigen::Matrix<S, N, 6> G = -PHt;
-      G.noalias() += (S(0.5) * K) * Sm;
+      G.noalias() += (S(0.5) * K).lazyProduct(Sm);
       cov_t KGt;
-      KGt.noalias() = K * G.transpose();
+      KGt.noalias() = K.lazyProduct(G.transpose());
       Pn = *P + KGt + KGt.transpose();
     }
-    if (!dx.allFinite() || !Pn.allFinite())
+    if (!finite(dx) || !finite(Pn))
       return status(errc::not_finite, "eskf: correction not finite");
     if (params_.adaptive_noise) {
       // Innovation-based estimate of R (Mehra 1972; Sage-Husa form): E[r r^T] = H P H^T + R.
@@ -1050,14 +1067,14 @@ class eskf {
                           Eigen::Matrix<S, N, 6>& PHt, Eigen::Matrix<S, 6, N>&,
                           structured_covariance) noexcept {
     PHt.template leftCols<3>() = P.template middleCols<3>(0);
-    PHt.template leftCols<3>().noalias() += P.template middleCols<3>(6) * Hpt.transpose();
-    PHt.template rightCols<3>().noalias() = P.template middleCols<3>(6) * Htt.transpose();
+    PHt.template leftCols<3>().noalias() += P.template middleCols<3>(6).lazyProduct(Hpt.transpose());
+    PHt.template rightCols<3>().noalias() = P.template middleCols<3>(6).lazyProduct(Htt.transpose());
   }
   static void compute_S(const Eigen::Matrix<S, N, 6>& PHt, const mat3& Hpt, const mat3& Htt,
                         const Eigen::Matrix<S, 6, N>&, mat6& Sm, structured_covariance) noexcept {
     Sm.template topRows<3>() = PHt.template middleRows<3>(0);
-    Sm.template topRows<3>().noalias() += Hpt * PHt.template middleRows<3>(6);
-    Sm.template bottomRows<3>().noalias() = Htt * PHt.template middleRows<3>(6);
+    Sm.template topRows<3>().noalias() += Hpt.lazyProduct(PHt.template middleRows<3>(6));
+    Sm.template bottomRows<3>().noalias() = Htt.lazyProduct(PHt.template middleRows<3>(6));
   }
   static void compute_PHt(const cov_t& P, const mat3& Hpt, const mat3& Htt,
                           Eigen::Matrix<S, N, 6>& PHt, Eigen::Matrix<S, 6, N>& H,

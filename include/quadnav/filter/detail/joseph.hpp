@@ -36,6 +36,26 @@ inline Eigen::Matrix<Scalar, NX, NZ> gain(const Eigen::Matrix<Scalar, NX, NZ>& P
   return ldlt.solve(PHt.transpose()).transpose();
 }
 
+/// The same gain K = PHt S^-1 by hand-written substitutions on the LDLT factors
+/// (S = P^T L D L^T P, Eigen's convention): for the small fixed sizes of the fusion filter
+/// Eigen's solve with a matrix right-hand side takes its blocked TRSM path, whose overhead
+/// dominates (perf, session 4). Works on X = PHt^T stored row-major, so every row operation is
+/// one contiguous vector of NX. Precondition: `ldlt_positive_definite(ldlt)` (no zero pivot).
+template <class Scalar, int NX, int NZ>
+inline Eigen::Matrix<Scalar, NX, NZ> gain_small(const Eigen::Matrix<Scalar, NX, NZ>& PHt,
+                                                const Eigen::LDLT<Eigen::Matrix<Scalar, NZ, NZ>>& ldlt) noexcept {
+  Eigen::Matrix<Scalar, NZ, NX, Eigen::RowMajor> X = PHt.transpose();
+  X = ldlt.transpositionsP() * X;
+  const auto& A = ldlt.matrixLDLT();  // strictly lower: L (unit diagonal implied); diagonal: D
+  for (int i = 1; i < NZ; ++i)
+    for (int j = 0; j < i; ++j) X.row(i) -= A(i, j) * X.row(j);
+  for (int i = 0; i < NZ; ++i) X.row(i) /= A(i, i);
+  for (int i = NZ - 2; i >= 0; --i)
+    for (int j = i + 1; j < NZ; ++j) X.row(i) -= A(j, i) * X.row(j);
+  X = ldlt.transpositionsP().transpose() * X;
+  return X.transpose();
+}
+
 /// Joseph-form covariance update P+ = (I - K H) P (I - K H)^T + K R K^T, evaluated without
 /// forming I - K H: with A = I - K H, A P = P - K (P H^T)^T and (A P) A^T = A P - (A P H^T) K^T.
 /// `AP_Ht` must be (A P) H^T, supplied by the caller so that structured H can be exploited.
