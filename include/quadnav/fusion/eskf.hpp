@@ -133,6 +133,13 @@ struct eskf_params {
   /// acts on them: it either recovers (widens P by the disagreement and takes the pose) or,
   /// for a large disagreement, re-anchors (new world_T_map).
   int reanchor_after = 3;
+  /// The first gated-out pose after at least this long without an accepted pose (a dropout's
+  /// return; no rejection in between) is a recovery at once, not the first of `reanchor_after`.
+  /// A coasted error on a real IMU can end far outside P (a 2-s dark stretch on EuRoC V1_02:
+  /// 0.56 m against a 1-sigma of 0.08 m, docs/fusion.md), and waiting for agreement leaves
+  /// the estimate that far off for two more frames. One pose alone never re-anchors: a
+  /// re-anchor still needs `reanchor_after` agreeing poses. 0 switches the rule off.
+  S recover_after_coast = S(0.5);  ///< [s]
   S reanchor_position_tolerance = S(0.05);  ///< agreement of the rejected poses' anchors [m]
   S reanchor_rotation_tolerance = S(0.03);  ///< ... [rad]
   /// A consistent disagreement larger than this is a new map (re-anchor); a smaller one is the
@@ -232,6 +239,7 @@ struct eskf_state {
   std::int64_t last_accepted_ns = 0;  ///< time of the last accepted (or anchoring) pose
   S adaptive_var_p = S(0), adaptive_var_r = S(0);
   int rejections_in_row = 0;
+  int accepted_since_anchor = 0;  ///< poses accepted under the current anchor (capped)
   rigid<S> last_candidate{};  ///< the anchor the last rejected pose implied
   eskf_stats stats{};
 };
@@ -269,7 +277,7 @@ class eskf {
     if (!p.imu.valid() || !(p.pose_position_sigma > S(0)) || !(p.pose_rotation_sigma > S(0)) ||
         !(p.max_imu_gap > S(0)) || !(p.gravity > S(0)) || !(p.vibration_accel_psd >= S(0)) ||
         std::abs(p.imu_T_cam.q.norm() - S(1)) > S(1e-3) || !p.imu_T_cam.p.allFinite() ||
-        p.reanchor_after < 1 || !(p.adaptive_min_sigma > S(0)) ||
+        p.reanchor_after < 1 || !(p.recover_after_coast >= S(0)) || !(p.adaptive_min_sigma > S(0)) ||
         !(p.adaptive_max_sigma >= p.adaptive_min_sigma) || !(p.reanchor_coast_accel >= S(0)))
       return status(errc::invalid_argument, "eskf: invalid parameters");
     params_ = p;
@@ -826,6 +834,7 @@ class eskf {
     out.adaptive_var_p = in.adaptive_var_p;
     out.adaptive_var_r = in.adaptive_var_r;
     out.rejections_in_row = in.rejections_in_row;
+    out.accepted_since_anchor = in.accepted_since_anchor;
     out.last_candidate = in.last_candidate;
     out.stats = in.stats;
   }
@@ -918,6 +927,7 @@ class eskf {
       s.anchored = true;
       s.reset_requested = false;
       s.rejections_in_row = 0;
+      s.accepted_since_anchor = 0;
       s.last_accepted_ns = s.t_ns;
       if (re) ++s.stats.reanchors;
       outcome = re ? pose_outcome::reanchored : pose_outcome::anchored;
@@ -977,9 +987,18 @@ class eskf {
           s.rejections_in_row > 0 &&
           (via_prev.p - world_T_cam_hat.p).norm() < params_.reanchor_position_tolerance &&
           so3_log<S>(via_prev.q.conjugate() * world_T_cam_hat.q).norm() < params_.reanchor_rotation_tolerance;
-      const int in_row = consistent ? s.rejections_in_row + 1 : 1;
+      // Until `reanchor_after` poses have confirmed the anchor, the anchoring pose itself is the
+      // suspect: rejections count whether or not they agree (an anchor tilted by an outlier
+      // makes the estimate run away while coasting, so agreement through it is never reached),
+      // and enough of them re-anchor.
+      const bool confirmed = s.accepted_since_anchor >= params_.reanchor_after;
+      const int in_row = (consistent || !confirmed) ? s.rejections_in_row + 1 : 1;
+      // A dropout's return (see eskf_params::recover_after_coast).
+      const S coasted = static_cast<S>(static_cast<double>(s.t_ns - s.last_accepted_ns) * 1e-9);
+      const bool returning = s.rejections_in_row == 0 && params_.recover_after_coast > S(0) &&
+                             coasted >= params_.recover_after_coast;
       ++stats.poses_rejected;
-      if (in_row < params_.reanchor_after) {
+      if (in_row < params_.reanchor_after && !returning) {
         s.rejections_in_row = in_row;
         s.last_candidate = candidate;
         s.stats = stats;
@@ -989,10 +1008,12 @@ class eskf {
       const S jump_p = r.template head<3>().norm(), jump_r = r.template tail<3>().norm();
       const S coast = static_cast<S>(static_cast<double>(s.t_ns - s.last_accepted_ns) * 1e-9);
       const S limit_p = params_.reanchor_min_jump_position + S(0.5) * params_.reanchor_coast_accel * coast * coast;
-      if (jump_p > limit_p || jump_r > params_.reanchor_min_jump_rotation) {
+      if (in_row >= params_.reanchor_after &&
+          (!confirmed || jump_p > limit_p || jump_r > params_.reanchor_min_jump_rotation)) {
         // A large, self-consistent jump: a new map. Keep the state, take the new anchor.
         s.world_T_map = candidate;
         s.rejections_in_row = 0;
+        s.accepted_since_anchor = 0;
         s.last_candidate = candidate;
         ++stats.reanchors;
         s.stats = stats;
@@ -1055,6 +1076,7 @@ class eskf {
     s.P = Pn;
     if (stats.recoveries != s.stats.recoveries) s.last_candidate = candidate;
     s.rejections_in_row = 0;
+    if (s.accepted_since_anchor < params_.reanchor_after) ++s.accepted_since_anchor;
     s.last_accepted_ns = s.t_ns;
     ++stats.poses_accepted;
     s.stats = stats;

@@ -165,8 +165,10 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
     o.position_sigma = std::sqrt(f->covariance().topLeftCorner<3, 3>().trace() / 3.0);
     out.push_back(o);
   };
-  bool have_anchor = false;
-  rigid<double> first_anchor{};
+  bool have_anchor = false, provisional_set = false;
+  rigid<double> first_anchor{}, provisional{};
+  std::uint32_t anchor_reanchors = 0, anchor_accepted = 0;
+  constexpr std::uint32_t confirm = 3;
   record();
   std::size_t next = 0;
   double last_pose_t = -1.0;
@@ -179,9 +181,20 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
       last_pose_t = std::max(last_pose_t, z.t_meas);
       const auto t_ns = static_cast<std::int64_t>(std::llround(z.t_meas * 1e9));
       const status s = f->push_pose(t_ns, z.q, z.p);
+      // The output frame is the first anchor that `confirm` poses accepted under it confirm:
+      // an outlier as the very first pose would otherwise set the frame of the whole run.
       if (!have_anchor && f->anchored()) {
-        have_anchor = true;
-        first_anchor = f->world_T_map();
+        const eskf_stats now = f->stats();
+        if (!provisional_set || now.reanchors != anchor_reanchors) {
+          provisional_set = true;
+          anchor_reanchors = now.reanchors;
+          anchor_accepted = now.poses_accepted;
+          provisional = f->world_T_map();
+        }
+        if (now.poses_accepted - anchor_accepted >= confirm) {
+          have_anchor = true;
+          first_anchor = provisional;
+        }
       }
       if (!s.ok() && s != errc::rejected_by_gate) {
         ++summary.poses_refused;
@@ -218,6 +231,7 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   summary.poses_rejected = st_final.poses_rejected;
   summary.reanchors = st_final.reanchors;
   summary.recoveries = st_final.recoveries;
+  if (!have_anchor && provisional_set) first_anchor = provisional;  // never confirmed: the last one
   // 3. Into the first anchor's map frame: map_T_imu = (world_T_map)^-1 world_T_imu.
   const rigid<double> map_T_world = first_anchor.inverse();
   auto to_map = [&](fused_sample& o) {

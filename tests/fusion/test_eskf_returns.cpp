@@ -1,0 +1,224 @@
+// Robustness at the two moments where one pose decides a lot: the first pose after a dropout
+// (the coasted state may be far outside its covariance on a real IMU) and the very first pose
+// (which sets the anchor, and so the frame of run_offline's whole output).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#endif
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "quadnav/fusion/eskf.hpp"
+#include "quadnav/fusion/offline.hpp"
+#include "quadnav/imu/euroc_reader.hpp"
+#include "quadnav/metrics/trajectory_io.hpp"
+#include "synthetic.hpp"
+#include "test_support.hpp"
+
+using namespace quadnav;
+using namespace quadnav::fusion;
+
+namespace {
+
+using filter_t = eskf<double, 256>;
+
+/// The EuRoC filter settings of docs/fusion.md (Kalibr densities x12 white, x4 walks).
+eskf_params<double> qn_euroc_params() {
+  eskf_params<double> p;
+  p.imu = euroc_effective_noise();
+  p.imu_T_cam = qn_synth::euroc_imu_T_cam();
+  p.pose_position_sigma = 0.006;
+  p.pose_rotation_sigma = 0.006;
+  return p;
+}
+
+std::unique_ptr<filter_t> start_at_truth(const qn_synth::dataset& d, const qn_synth::options& o,
+                                         double recover_after_coast) {
+  auto prm = qn_synth::params_for<double>(o, d.imu_T_cam);
+  prm.recover_after_coast = recover_after_coast;
+  auto f = std::make_unique<filter_t>(prm);
+  nominal_state<double> x0;
+  x0.p = d.truth[0].p;
+  x0.v = d.truth[0].v;
+  x0.q = d.truth[0].q;
+  x0.ba = d.truth[0].ba;
+  x0.bg = d.truth[0].bg;
+  REQUIRE(f->initialize(d.imu[0], x0, qn_synth::initial_cov()).ok());
+  REQUIRE(f->set_anchor(rigid<double>{}).ok());
+  return f;
+}
+
+struct return_result {
+  pose_outcome first = pose_outcome::accepted;  // the outcome of the first pose after the dark
+  bool first_ok = false;
+  double err_after_first = 0;  // position error right after that pose [m]
+  double coast_err = 0;        // position error just before it [m]
+  eskf_stats stats{};
+};
+
+/// 30 s of the synthetic motion with a 2-s dark stretch from 15 s, during which the IMU
+/// carries an unmodelled 0.4 m/s^2 acceleration error (the filter's covariance does not know
+/// it: a real IMU's scale-factor error in a fast turn, say), so the coasted position ends far
+/// outside its covariance. `outlier` moves the first returning pose by that much.
+return_result run_return(double recover_after_coast, const Eigen::Vector3d& outlier) {
+  qn_synth::options o;
+  o.duration = 30;
+  const auto d = qn_synth::make(o, 77);
+  auto f = start_at_truth(d, o, recover_after_coast);
+  const std::int64_t dark_begin = d.imu[0].t_ns + 15000000000LL, dark_end = dark_begin + 2000000000LL;
+  return_result r;
+  std::size_t next = 0;
+  for (std::size_t k = 1; k < d.imu.size(); ++k) {
+    auto s = d.imu[k];
+    if (s.t_ns > dark_begin && s.t_ns <= dark_end) s.accel += Eigen::Vector3d(0.4, 0.0, 0.0);
+    REQUIRE(f->push_imu(s).ok());
+    while (next < d.poses.size() && d.poses[next].imu_index == k) {
+      const auto& m = d.poses[next++];
+      if (m.t_ns >= dark_begin && m.t_ns < dark_end) continue;
+      if (m.t_ns < dark_end) {
+        const status st = f->push_pose(m.t_ns, m.q, m.p);
+        CHECK((st.ok() || st == errc::rejected_by_gate));
+        continue;
+      }
+      // The first pose after the dark stretch: the moment under test.
+      r.coast_err = (f->state().p - d.truth[k].p).norm();
+      const status st = f->push_pose(m.t_ns, m.q, Eigen::Vector3d(m.p + outlier), &r.first);
+      CHECK((st.ok() || st == errc::rejected_by_gate));
+      r.first_ok = st.ok();
+      r.err_after_first = (f->state().p - d.truth[k].p).norm();
+      r.stats = f->stats();
+      return r;
+    }
+  }
+  FAIL("no pose after the dark stretch");
+  r.stats = f->stats();
+  return r;
+}
+
+/// RMSE from 5 s on of run_offline's output on the shipped MH_01 cut (real IMU), with poses
+/// from its ground truth (3 mm / 2 mrad noise), without and with the very first pose moved
+/// by (dp, dtheta).
+void first_pose_outlier(const Eigen::Vector3d& dp, const Eigen::Vector3d& dtheta, double& r_clean,
+                      double& r_dirty, offline_summary& sd) {
+  std::vector<imu::imu_sample<double>> imu_samples;
+  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv").c_str(), imu_samples).ok());
+  const auto gt = metrics::read_tum(quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"));
+  REQUIRE(gt.has_value());
+  const rigid<double> ic = qn_synth::euroc_imu_T_cam();
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::vector<timed_pose> clean;
+  for (const auto& g : gt->poses) {
+    if (g.t < imu_samples.front().t() + 0.05 || g.t > imu_samples.back().t()) continue;
+    rigid<double> w;
+    w.q = g.q;
+    w.p = g.p;
+    const rigid<double> c = w * ic;
+    timed_pose z;
+    z.t_meas = g.t;
+    z.t_arrival = g.t + 0.06;
+    z.q = (c.q * so3_exp<double>(0.002 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)))).normalized();
+    z.p = c.p + 0.003 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+    clean.push_back(z);
+  }
+  REQUIRE(clean.size() > 100);
+  std::vector<timed_pose> dirty = clean;
+  dirty[0].p += dp;
+  dirty[0].q = (dirty[0].q * so3_exp<double>(dtheta)).normalized();
+  const auto params = qn_euroc_params();
+  auto rmse_of = [&](const std::vector<timed_pose>& poses, offline_summary& sm) {
+    std::vector<fused_sample> out;
+    REQUIRE(run_offline(imu_samples, poses, params, offline_options{}, out, sm).ok());
+    REQUIRE(out.size() == imu_samples.size());
+    double s2 = 0;
+    std::size_t n = 0, gi = 0;
+    for (const auto& o : out) {
+      const double t = static_cast<double>(o.t_ns) * 1e-9;
+      if (t < imu_samples.front().t() + 5.0) continue;
+      while (gi + 1 < gt->poses.size() && gt->poses[gi].t < t) ++gi;
+      if (std::abs(gt->poses[gi].t - t) > 0.003) continue;  // ground truth at 20 Hz
+      s2 += (o.p - gt->poses[gi].p).squaredNorm();
+      ++n;
+    }
+    REQUIRE(n > 100);
+    return std::sqrt(s2 / static_cast<double>(n));
+  };
+  offline_summary sc;
+  r_clean = rmse_of(clean, sc);
+  r_dirty = rmse_of(dirty, sd);
+}
+
+}  // namespace
+
+TEST_SUITE("fusion/eskf returns") {
+  TEST_CASE("the first pose after a dropout recovers a coasted error far outside P at once") {
+    const return_result off = run_return(0.0, Eigen::Vector3d::Zero());  // the rule switched off
+    const return_result on = run_return(0.5, Eigen::Vector3d::Zero());   // default
+    MESSAGE("coasted error " << on.coast_err << " m; off: first pose " << std::string(off.first_ok ? "taken" : "gated out")
+                             << ", error after it " << off.err_after_first << " m; on: "
+                             << std::string(on.first_ok ? "taken" : "gated out") << ", error after it " << on.err_after_first
+                             << " m, recoveries " << on.stats.recoveries);
+    REQUIRE(on.coast_err > 0.3);  // the premise: the dark stretch left the state decimetres off
+    // Without the rule the gate refuses it (and the next) before a recovery on the third.
+    CHECK_FALSE(off.first_ok);
+    CHECK(off.err_after_first > 0.3);
+    // With it, the first pose is taken: widened P, the error drops to the pose noise.
+    CHECK(on.first_ok);
+    CHECK(on.stats.recoveries >= 1);
+    CHECK(on.err_after_first < 0.03);
+    CHECK(on.stats.reanchors == 0);
+  }
+
+  TEST_CASE("a lone returning pose never moves the anchor, however far it is") {
+    // A 3-m outlier as the first pose after the dropout: the rule may recover on it (the
+    // filter cannot tell it from a coasted error) but must not re-anchor on one pose.
+    const return_result r = run_return(0.5, Eigen::Vector3d(3.0, -2.0, 0.5));
+    CHECK(r.stats.reanchors == 0);
+  }
+
+  TEST_CASE("the recover-after-coast setting is validated") {
+    qn_synth::options o;
+    auto prm = qn_synth::params_for<double>(o, qn_synth::euroc_imu_T_cam());
+    filter_t f(prm);
+    const auto before = f.params().recover_after_coast;
+    prm.recover_after_coast = -1.0;
+    CHECK(f.set_params(prm) == errc::invalid_argument);
+    prm.recover_after_coast = std::nan("");
+    CHECK(f.set_params(prm) == errc::invalid_argument);
+    CHECK(f.params().recover_after_coast == before);  // unchanged
+    prm.recover_after_coast = 0.0;  // 0 switches the rule off
+    CHECK(f.set_params(prm).ok());
+  }
+
+  TEST_CASE("run_offline: an outlier as the very first pose does not set the output frame") {
+    // The output is expressed in the map frame of the anchor; an anchor taken from a gross
+    // outlier would shift and rotate the whole output (seen on MH_01 with sim::visual_pose_model
+    // seed 610: 20 cm, and the error grew with the distance). The frame is now the first anchor
+    // that later poses confirm. The outlier here: 21 cm and 2 degrees.
+    double r_clean = 0, r_dirty = 0;
+    offline_summary sd;
+    first_pose_outlier(Eigen::Vector3d(0.15, -0.12, 0.08), Eigen::Vector3d(0.03, -0.02, 0.02), r_clean, r_dirty, sd);
+    MESSAGE("RMSE from 5 s on: clean " << r_clean << " m, outlier first pose " << r_dirty << " m (reanchors "
+                                       << sd.reanchors << ", rejected " << sd.poses_rejected << ")");
+    CHECK(r_clean < 0.03);
+    CHECK(r_dirty < r_clean + 0.005);
+  }
+
+  TEST_CASE("run_offline: a first pose off by 7 degrees of tilt (known failure)" * doctest::may_fail()) {
+    // NOT solved (session 4): an anchor tilted by several degrees makes every later pose
+    // disagree with gravity; they are gated out, the estimate runs away while coasting, so
+    // consecutive rejections never agree (the agreement test compares them through the
+    // running-away estimate) and neither recovery nor re-anchoring triggers. The fix is a
+    // divergence reset (re-initialise from the poses after persistent rejection), not done.
+    double r_clean = 0, r_dirty = 0;
+    offline_summary sd;
+    first_pose_outlier(Eigen::Vector3d(0.15, -0.12, 0.08), Eigen::Vector3d(0.09, -0.05, 0.07), r_clean, r_dirty, sd);
+    MESSAGE("RMSE from 5 s on: clean " << r_clean << " m, first pose tilted by 7 degrees " << r_dirty
+                                       << " m (rejected " << sd.poses_rejected << ")");
+    CHECK(r_dirty < r_clean + 0.005);
+  }
+}
