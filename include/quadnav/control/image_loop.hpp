@@ -331,8 +331,11 @@ struct image_loop_config {
   /// pose as the VO's prediction: the last delivered visual pose moved by the commands since
   /// (command_odometry). The tracker relocalises around it and re-initialises its new map AT
   /// it, so the new map is in the route frame; without it the new map starts at the last good
-  /// pose, however far the robot walked or turned blind since.
-  bool predict_when_lost = true;
+  /// pose, however far the robot walked or turned blind since. Off by default: on the slow
+  /// night test (light 0.01, seed 2) it made the VO relocalise wrongly after a brief loss
+  /// (85 % of frames tracked, route not completed, 9.7 cm cross-track RMSE; off: 97 %, completed,
+  /// 0.8 cm), so the benefit seen on other seeds (docs/control.md) is not yet safe to default.
+  bool predict_when_lost = false;
   /// A robot that regains its pose within this distance (m, route progress) of a corner it
   /// would stop and turn at rounds that corner instead (pure pursuit with corner_stop_angle 0
   /// until it is 0.5 m past it): walking up to the vertex again would put its camera where
