@@ -154,23 +154,52 @@ inline status get_model(const reader_ctx& ctx, const yaml_node& map, const char*
                     std::string("camera model '") + n->value + "' is not supported (pinhole only)",
                     "unsupported camera model");
   }
-  QUADNAV_TRY(get_member(ctx, map, dist_model_key, n));
-  const std::string dm = n->is_scalar() ? n->value : std::string();
+  // The distortion model and coefficients may be absent (an already rectified data set):
+  // no distortion. `none` is accepted as a model name too.
+  std::string dm = "none";
+  const yaml_node* dmn = map.find(dist_model_key);
+  const bool explicit_none = dmn != nullptr && dmn->is_scalar() && dmn->value == "none";
+  if (dmn != nullptr) {
+    if (!dmn->is_scalar() && dmn->kind != yaml_node::kind_t::null) {
+      return ctx.fail(errc::parse_error, dmn->line,
+                      std::string("'") + dist_model_key + "' is not a name",
+                      "unsupported distortion model");
+    }
+    if (dmn->is_scalar()) dm = dmn->value;
+  }
   model_kind kind;
-  if (dm == "radial-tangential" || dm == "radtan" || dm == "plumb_bob") {
+  if (dm == "radial-tangential" || dm == "radtan" || dm == "plumb_bob" || dm == "none" ||
+      dm.empty()) {
     kind = model_kind::pinhole_radtan;
   } else if (dm == "equidistant" || dm == "equi" || dm == "fisheye") {
     kind = model_kind::equidistant;
   } else {
-    return ctx.fail(errc::unsupported_format, n->line,
-                    "distortion model '" + dm + "' is not supported (radtan, equidistant)",
+    return ctx.fail(errc::unsupported_format, dmn->line,
+                    "distortion model '" + dm + "' is not supported (radtan, equidistant, none)",
                     "unsupported distortion model");
   }
-  std::vector<double> intr, dist, res;
+  std::vector<double> intr, dist;
   QUADNAV_TRY(get_member(ctx, map, "intrinsics", n));
   QUADNAV_TRY(get_numbers(ctx, *n, "intrinsics", 4, intr));
-  QUADNAV_TRY(get_member(ctx, map, dist_coeffs_key, n));
-  QUADNAV_TRY(get_numbers(ctx, *n, dist_coeffs_key, 4, dist));
+  if (const yaml_node* dn = map.find(dist_coeffs_key)) {
+    QUADNAV_TRY(get_numbers(ctx, *dn, dist_coeffs_key, -1, dist));
+    // radtan's optional k3 (OpenCV's 5-coefficient plumb_bob) only when it is zero
+    if (dist.size() == 5 && kind == model_kind::pinhole_radtan && dist[4] == 0.0) dist.pop_back();
+    if (!dist.empty() && dist.size() != 4) {
+      return ctx.fail(errc::unsupported_format, dn->line,
+                      std::string("'") + dist_coeffs_key + "' needs 4 numbers (or none), has " +
+                          std::to_string(dist.size()) +
+                          (dist.size() == 5 ? " (a non-zero k3 is not supported)" : ""),
+                      "a calibration value has the wrong length");
+    }
+  }
+  if (dist.empty()) dist.assign(4, 0.0);
+  if (explicit_none && (dist[0] != 0.0 || dist[1] != 0.0 || dist[2] != 0.0 || dist[3] != 0.0)) {
+    return ctx.fail(errc::invalid_argument, dmn->line,
+                    "distortion model 'none' with non-zero distortion coefficients",
+                    "distortion coefficients without a model");
+  }
+  std::vector<double> res;
   const yaml_node* rn = nullptr;
   QUADNAV_TRY(get_member(ctx, map, "resolution", rn));
   QUADNAV_TRY(get_numbers(ctx, *rn, "resolution", 2, res));
@@ -192,7 +221,47 @@ inline status get_model(const reader_ctx& ctx, const yaml_node& map, const char*
   return status::success();
 }
 
+/// `T_BS` of a sensor.yaml root: a map with `data` (16 numbers, row-major; `rows`/`cols` 4 when
+/// present) or a sequence of 4 rows of 4.
+inline status get_T_BS(const reader_ctx& ctx, const yaml_node& root, Eigen::Isometry3d& body_T_s) {
+  const yaml_node* tbs = nullptr;
+  QUADNAV_TRY(get_member(ctx, root, "T_BS", tbs));
+  if (tbs->is_map()) {
+    const yaml_node* data = nullptr;
+    QUADNAV_TRY(get_member(ctx, *tbs, "data", data));
+    std::vector<double> v, rc;
+    for (const char* k : {"rows", "cols"}) {
+      const yaml_node* d = tbs->find(k);
+      double x = 0.0;
+      if (d != nullptr && (!to_double(*d, x) || x != 4.0)) {
+        return ctx.fail(errc::parse_error, d->line, std::string("T_BS ") + k + " must be 4",
+                        "T_BS is not 4x4");
+      }
+    }
+    QUADNAV_TRY(get_numbers(ctx, *data, "T_BS.data", 16, v));
+    Eigen::Matrix4d M;
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) M(r, c) = v[static_cast<std::size_t>(4 * r + c)];
+    QUADNAV_TRY(to_isometry(ctx, M, data->line, "T_BS", body_T_s));
+  } else {
+    QUADNAV_TRY(get_transform_rows(ctx, *tbs, "T_BS", body_T_s));
+  }
+  return status::success();
+}
+
 }  // namespace detail
+
+/// Reads `T_BS` (the sensor's pose in the body frame) of any EuRoC `sensor.yaml` (camera, IMU,
+/// Vicon, Leica, ...). Allocates; `diagnostic` as `read_euroc_sensor_yaml`'s.
+inline expected<Eigen::Isometry3d> read_sensor_T_BS(const std::string& path,
+                                                    std::string* diagnostic = nullptr) {
+  const detail::reader_ctx ctx{path, diagnostic};
+  detail::yaml_node root;
+  QUADNAV_TRY(detail::parse_file(ctx, root));
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  QUADNAV_TRY(detail::get_T_BS(ctx, root, T));
+  return T;
+}
 
 /// Reads an EuRoC `sensor.yaml` of a camera. Allocates; `diagnostic` (optional) receives
 /// `"<path>:<line>: <what>"` on failure.
@@ -209,28 +278,7 @@ inline expected<camera_calibration> read_euroc_sensor_yaml(const std::string& pa
   }
   QUADNAV_TRY(detail::get_model(ctx, root, "camera_model", "distortion_model",
                                 "distortion_coefficients", cam));
-  const detail::yaml_node* tbs = nullptr;
-  QUADNAV_TRY(detail::get_member(ctx, root, "T_BS", tbs));
-  if (tbs->is_map()) {
-    const detail::yaml_node* data = nullptr;
-    QUADNAV_TRY(detail::get_member(ctx, *tbs, "data", data));
-    std::vector<double> v, rc;
-    for (const char* k : {"rows", "cols"}) {
-      const detail::yaml_node* d = tbs->find(k);
-      double x = 0.0;
-      if (d != nullptr && (!detail::to_double(*d, x) || x != 4.0)) {
-        return ctx.fail(errc::parse_error, d->line, std::string("T_BS ") + k + " must be 4",
-                        "T_BS is not 4x4");
-      }
-    }
-    QUADNAV_TRY(detail::get_numbers(ctx, *data, "T_BS.data", 16, v));
-    Eigen::Matrix4d M;
-    for (int r = 0; r < 4; ++r)
-      for (int c = 0; c < 4; ++c) M(r, c) = v[static_cast<std::size_t>(4 * r + c)];
-    QUADNAV_TRY(detail::to_isometry(ctx, M, data->line, "T_BS", cam.body_T_cam));
-  } else {
-    QUADNAV_TRY(detail::get_transform_rows(ctx, *tbs, "T_BS", cam.body_T_cam));
-  }
+  QUADNAV_TRY(detail::get_T_BS(ctx, root, cam.body_T_cam));
   if ((n = root.find("rate_hz")) != nullptr) {
     double r = 0.0;
     if (!detail::to_double(*n, r) || !(r > 0.0)) {
