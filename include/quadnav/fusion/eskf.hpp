@@ -700,6 +700,17 @@ class eskf {
         outcome, "eskf::push_zero_*: older than the history");
   }
 
+  /// Folds an error-state correction dx = [dp, dv, dtheta, dba, dbg] into the nominal state:
+  /// additive but for the attitude, R <- R Exp(dtheta) (the local error of the file comment).
+  /// Always inlined (the machine code of the in-place version; see joseph_expanded).
+  static EIGEN_ALWAYS_INLINE void inject(nominal_state<S>& x, const vec15& dx) noexcept {
+    x.p += dx.template segment<3>(0);
+    x.v += dx.template segment<3>(3);
+    x.q = (x.q * so3_exp<S>(vec3(dx.template segment<3>(6)))).normalized();
+    x.ba += dx.template segment<3>(9);
+    x.bg += dx.template segment<3>(12);
+  }
+
   /// The 3-DoF update y = 0 on the velocity (`velocity`) or y = w_m - b_g = 0 on the gyro
   /// bias, H = [0 .. I3 .. 0] selecting the error block k (3 or 12); gated at chi-square(3).
   /// On `s` (already at the event's time); transactional like `update_pose`.
@@ -735,25 +746,13 @@ class eskf {
     const vec15 dx = K * r;
     cov_t Pn;
     if constexpr (std::is_same_v<Policy, dense_covariance>) {
-      const cov_t A = cov_t::Identity() - K * H;
-      Pn.noalias() = A * s.P * A.transpose();
-      Pn.noalias() += (var * K) * K.transpose();
-      Pn = S(0.5) * (Pn + Pn.transpose()).eval();
+      filter::detail::joseph_dense<S, N, 3>(s.P, K, H, var * K, Pn);
     } else {
-      // Joseph form expanded as in update_pose: P + K G^T + G K^T, G = K S / 2 - P H^T.
-      Eigen::Matrix<S, N, 3> G = -PHt;
-      G.noalias() += (S(0.5) * K).lazyProduct(Sm);
-      cov_t KGt;
-      KGt.noalias() = K.lazyProduct(G.transpose());
-      Pn = s.P + KGt + KGt.transpose();
+      filter::detail::joseph_expanded<S, N, 3>(s.P, PHt, K, Sm, Pn);  // Joseph form, expanded
     }
     if (!finite(dx) || !finite(Pn))
       return status(errc::not_finite, "eskf: zero-update correction not finite");
-    s.x.p += dx.template segment<3>(0);
-    s.x.v += dx.template segment<3>(3);
-    s.x.q = (s.x.q * so3_exp<S>(vec3(dx.template segment<3>(6)))).normalized();
-    s.x.ba += dx.template segment<3>(9);
-    s.x.bg += dx.template segment<3>(12);
+    inject(s.x, dx);
     s.P = Pn;
     ++(velocity ? s.stats.zero_velocity_accepted : s.stats.zero_rate_accepted);
     outcome = pose_outcome::accepted;
@@ -1037,23 +1036,10 @@ class eskf {
     cov_t Pn;
     if constexpr (std::is_same_v<Policy, dense_covariance>) {
       // The textbook dense Joseph form (the baseline).
-      const cov_t A = cov_t::Identity() - K * H;
-      const Eigen::Matrix<S, N, 6> KR = K * Rm;
-      Pn.noalias() = A * (*P) * A.transpose();
-      Pn.noalias() += KR * K.transpose();
-      Pn = S(0.5) * (Pn + Pn.transpose()).eval();
+      filter::detail::joseph_dense<S, N, 6>(*P, K, H, Eigen::Matrix<S, N, 6>(K * Rm), Pn);
     } else {
-      // The same Joseph form expanded at O(n^2 m): with S = H P H^T + R,
-      // (I - K H) P (I - K H)^T + K R K^T = P - K (P H^T)^T - (P H^T) K^T + K S K^T
-      //                                 = P + K G^T + G K^T,  G = K S / 2 - P H^T,
-      // exactly, for any gain K (not only the optimal one); one 15 x 6 x 15 product.
-      // Coefficient-based (unrolled) products: at 15 x 6 x 15 Eigen's default is its blocked
-      // GEMM with packing, whose overhead dominates at this size (perf, session 4).
-      Eigen::Matrix<S, N, 6> G = -PHt;
-      G.noalias() += (S(0.5) * K).lazyProduct(Sm);
-      cov_t KGt;
-      KGt.noalias() = K.lazyProduct(G.transpose());
-      Pn = *P + KGt + KGt.transpose();
+      // The same Joseph form expanded at O(n^2 m) (see filter::detail::joseph_expanded).
+      filter::detail::joseph_expanded<S, N, 6>(*P, PHt, K, Sm, Pn);
     }
     if (!finite(dx) || !finite(Pn))
       return status(errc::not_finite, "eskf: correction not finite");
@@ -1068,11 +1054,7 @@ class eskf {
       s.adaptive_var_p = std::min(hi, std::max(lo, (S(1) - a) * s.adaptive_var_p + a * ep));
       s.adaptive_var_r = std::min(hi, std::max(lo, (S(1) - a) * s.adaptive_var_r + a * er));
     }
-    s.x.p += dx.template segment<3>(0);
-    s.x.v += dx.template segment<3>(3);
-    s.x.q = (s.x.q * so3_exp<S>(vec3(dx.template segment<3>(6)))).normalized();
-    s.x.ba += dx.template segment<3>(9);
-    s.x.bg += dx.template segment<3>(12);
+    inject(s.x, dx);
     s.P = Pn;
     if (stats.recoveries != s.stats.recoveries) s.last_candidate = candidate;
     s.rejections_in_row = 0;

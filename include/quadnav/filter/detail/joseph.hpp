@@ -72,4 +72,49 @@ inline void joseph_finish(Eigen::Matrix<Scalar, NX, NX>& AP,
   P = Scalar(0.5) * (AP + AP.transpose());
 }
 
+/// Joseph-form covariance update P+ = (I - K H) P (I - K H)^T + K R K^T in its expanded form,
+/// for a gain K computed from the same P: with S = H P H^T + R,
+///   (I - K H) P (I - K H)^T + K R K^T = P - K (P H^T)^T - (P H^T) K^T + K S K^T
+///                                     = P + K G^T + G K^T,  G = K S / 2 - P H^T,
+/// exactly, for any gain K (not only the optimal one: a gain off by rounding keeps the Joseph
+/// form's guarantee that P+ stays symmetric positive semi-definite up to rounding). The cost is
+/// one NX x NZ x NX product; the textbook form needs three (with H dense, A = I - K H).
+/// `PHt` = P H^T and `S` = H P H^T + R are the caller's own (already exploiting a structured
+/// H), so H itself is never formed. Coefficient-based (unrolled) products: at the fusion
+/// filter's 15 x 6 x 15 Eigen's default is its blocked GEMM with packing, whose overhead
+/// dominates at this size (perf, session 4). `P_out` is symmetric by construction (the sum of
+/// P and a matrix plus its transpose) and must not alias `P`. No allocation.
+/// Used by the pose and zero-motion updates of `fusion::eskf`. Always inlined: GCC contracts
+/// a * b + c into FMAs (-ffp-contract=fast, its default) after inlining, so a helper it may or
+/// may not inline can round differently from the code written out in place; measured in
+/// session 5, a plain `inline` version changed the float ZUPT's P in the last bits.
+template <class Scalar, int NX, int NZ>
+EIGEN_ALWAYS_INLINE void joseph_expanded(const Eigen::Matrix<Scalar, NX, NX>& P,
+                                         const Eigen::Matrix<Scalar, NX, NZ>& PHt,
+                                         const Eigen::Matrix<Scalar, NX, NZ>& K,
+                                         const Eigen::Matrix<Scalar, NZ, NZ>& S,
+                                         Eigen::Matrix<Scalar, NX, NX>& P_out) noexcept {
+  Eigen::Matrix<Scalar, NX, NZ> G = -PHt;
+  G.noalias() += (Scalar(0.5) * K).lazyProduct(S);
+  Eigen::Matrix<Scalar, NX, NX> KGt;
+  KGt.noalias() = K.lazyProduct(G.transpose());
+  P_out = P + KGt + KGt.transpose();
+}
+
+/// The textbook Joseph form P+ = A P A^T + (K R) K^T with A = I - K H, symmetrised: three dense
+/// products, O(n^3). The reference and benchmark baseline of the fusion filter's dense policy
+/// (`joseph_expanded` is the same update at O(n^2 m)). `KR` is K R, a matrix or an expression
+/// (`r * K` for R = r I: Eigen then folds r into its product kernel). `P_out` must not alias
+/// `P`. No allocation.
+template <class Scalar, int NX, int NZ, class KRDerived>
+inline void joseph_dense(const Eigen::Matrix<Scalar, NX, NX>& P, const Eigen::Matrix<Scalar, NX, NZ>& K,
+                         const Eigen::Matrix<Scalar, NZ, NX>& H, const Eigen::MatrixBase<KRDerived>& KR,
+                         Eigen::Matrix<Scalar, NX, NX>& P_out) noexcept {
+  using mat = Eigen::Matrix<Scalar, NX, NX>;
+  const mat A = mat::Identity() - K * H;
+  P_out.noalias() = A * P * A.transpose();
+  P_out.noalias() += KR.derived() * K.transpose();
+  P_out = Scalar(0.5) * (P_out + P_out.transpose()).eval();
+}
+
 }  // namespace quadnav::filter::detail
