@@ -63,8 +63,20 @@ struct tracker_params {
   std::size_t min_init_features = 40; ///< stereo features needed to (re)initialise
   std::size_t min_inliers = 20;       ///< fewer after refinement: tracking is lost
   std::size_t min_matches = 30;       ///< fewer guided matches: retry with the wide radius
-  double search_radius = 12.0;        ///< guided-matching radius at octave 0 (pixels)
+  double search_radius = 12.0;        ///< guided-matching radius at octave 0 (pixels), see search_focal
+  /// With a value > 0 the radius grows with the focal length above this one (pixels):
+  /// search_radius * max(1, f / search_focal) (a prediction error is an angle; its image is f
+  /// times it). 0 (default): pixels as given. Measured in session 5 (docs/vo.md): on a
+  /// 1241x376 rig (f 757) it helped the session-4 tracker (ATE 2.40 -> 1.28 cm) but was worse
+  /// than retry_match_ratio alone (0.73 against 0.54 cm; frame-skipped x2 2.24 against
+  /// 0.61 cm), so it stays off.
+  double search_focal = 0.0;
   double wide_factor = 4.0;           ///< radius factor of the retry and of relocalisation
+  /// The wide search is also retried (and kept when it gives at least as many inliers) when the
+  /// first one matched fewer than this share of the previous frame's inliers: the
+  /// constant-velocity model mispredicts the trot's periodic pitch and roll, the more so the
+  /// lower the frame rate (docs/vo.md, "Session 5"). 0: only below min_matches.
+  double retry_match_ratio = 0.5;
   int max_hamming = 64;               ///< ORB-SLAM's TH_LOW 50 .. TH_HIGH 100
   /// Guided matching predicts each map point's pyramid octave from its distance now against
   /// its distance when it was created (ORB-SLAM's MapPoint::PredictScale) and searches the
@@ -130,6 +142,10 @@ struct track_result {
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();
   std::size_t features = 0, stereo_features = 0, matches = 0, ransac_inliers = 0, inliers = 0;
   std::size_t map_points = 0, keyframes = 0;
+  /// Median image distance (left camera, pixels) between the inliers' map points projected
+  /// with the prediction and with the solved pose: how far off the prediction was (0 when
+  /// not tracking).
+  double prediction_px = 0;
   bool keyframe_inserted = false;
   std::uint32_t map_epoch = 0;
   track_times times{};
@@ -144,9 +160,10 @@ class stereo_tracker {
       : cam_(cam), p_(p), map_(p.max_keyframes, p.max_points_per_keyframe),
         corrs_(map_.max_points()), corr_point_(map_.max_points()), mask_(map_.max_points()),
         feat_best_(p.max_features), feat_dist_(p.max_features),
-        cell_items_(p.max_features), kf_matches_(p.max_keyframes) {
+        cell_items_(p.max_features), kf_matches_(p.max_keyframes), pred_err_(map_.max_points()) {
     init_ = cam_.validate();
     if (init_.ok()) {
+      base_radius_ = p_.search_radius * (p_.search_focal > 0.0 ? std::max(1.0, cam_.f / p_.search_focal) : 1.0);
       gw_ = (cam_.width + cell - 1) / cell;
       gh_ = (cam_.height + cell - 1) / cell;
       cell_start_.assign(static_cast<std::size_t>(gw_ * gh_ + 1), 0u);
@@ -225,7 +242,27 @@ class stereo_tracker {
     refine_result best{};
     if (r.stereo_features >= 3) {
       ok = solve(feats, pred, was_lost ? p_.wide_factor : 1.0, r, best, t1);
-      if (!ok && !was_lost) ok = solve(feats, pred, p_.wide_factor, r, best, t1);
+      if (!ok && !was_lost) {
+        ok = solve(feats, pred, p_.wide_factor, r, best, t1);
+      } else if (ok && !was_lost && p_.retry_match_ratio > 0.0 && p_.wide_factor > 1.0 &&
+                 static_cast<double>(r.matches) <
+                     p_.retry_match_ratio * static_cast<double>(last_inliers_)) {
+        // Too few matches for what the last frame saw: the prediction was probably off by
+        // more than the radius. Keep the wide solution unless it is poorer; then re-solve the
+        // narrow one (RANSAC is seeded: the same result) so that the buffers match it.
+        const refine_result narrow = best;
+        const std::size_t narrow_matches = r.matches, narrow_ransac = r.ransac_inliers;
+        refine_result wide{};
+        const bool ok_wide = solve(feats, pred, p_.wide_factor, r, wide, clock::now());
+        if (ok_wide && wide.inliers >= narrow.inliers) {
+          best = wide;
+        } else {
+          (void)solve(feats, pred, 1.0, r, best, clock::now());
+          best = narrow;
+          r.matches = narrow_matches;
+          r.ransac_inliers = narrow_ransac;
+        }
+      }
     }
 
     const auto t4 = clock::now();
@@ -244,6 +281,8 @@ class stereo_tracker {
       failed_ = 0;
       r.covariance = best.covariance;
       r.inliers = best.inliers;
+      r.prediction_px = prediction_error_px(pred, cam_T_world);
+      last_inliers_ = best.inliers;
       // Bookkeeping of matches per keyframe (for culling) and the keyframe decision.
       std::fill(kf_matches_.begin(), kf_matches_.end(), std::size_t{0});
       for (std::size_t i = 0; i < ncorr_; ++i)
@@ -299,6 +338,7 @@ class stereo_tracker {
                            p_.max_depth_baselines * cam_.baseline);
     if (!ins) return false;
     ref_inliers_ = map_.slot(*ins).count;
+    last_inliers_ = 0;
     last_cam_T_world_ = cam_T_world;
     velocity_ = Eigen::Isometry3d::Identity();
     have_prev_ = false;
@@ -317,6 +357,23 @@ class stereo_tracker {
     if (inliers < p_.keyframe_min_inliers) return true;
     return static_cast<double>(inliers) <
            p_.keyframe_inlier_ratio * static_cast<double>(ref_inliers_);
+  }
+
+  /// Median over the current inliers of |project(pred x) - project(solved x)| (pixels).
+  double prediction_error_px(const Eigen::Isometry3d& pred, const Eigen::Isometry3d& solved) noexcept {
+    std::size_t n = 0;
+    for (std::size_t i = 0; i < ncorr_; ++i) {
+      if (!mask_[i]) continue;
+      const Eigen::Vector3d a = pred * corrs_[i].world, b = solved * corrs_[i].world;
+      if (!(a.z() > 1e-9) || !(b.z() > 1e-9)) continue;
+      const double du = cam_.f * (a.x() / a.z() - b.x() / b.z());
+      const double dv = cam_.f * (a.y() / a.z() - b.y() / b.z());
+      pred_err_[n++] = std::sqrt(du * du + dv * dv);
+    }
+    if (n == 0) return 0.0;
+    const auto mid = pred_err_.begin() + static_cast<std::ptrdiff_t>(n / 2);
+    std::nth_element(pred_err_.begin(), mid, pred_err_.begin() + static_cast<std::ptrdiff_t>(n));
+    return *mid;
   }
 
   /// True when the map is full and the keyframe that insertion would cull holds more points
@@ -380,7 +437,7 @@ class stereo_tracker {
         if (!project_stereo(cam_, x, u, v, ur)) continue;
         if (u < 0 || v < 0 || u >= cam_.width || v >= cam_.height) continue;
         const int oct = p_.scale_aware_matching ? predicted_octave(mp, x.norm()) : mp.octave;
-        const double radius = wide * p_.search_radius * cam_.sigma(oct) / cam_.sigma_px;
+        const double radius = wide * base_radius_ * cam_.sigma(oct) / cam_.sigma_px;
         const int c0 = std::max(0, static_cast<int>((u - radius) / cell));
         const int c1 = std::min(gw_ - 1, static_cast<int>((u + radius) / cell));
         const int r0 = std::max(0, static_cast<int>((v - radius) / cell));
@@ -478,9 +535,12 @@ class stereo_tracker {
   std::vector<std::uint32_t> cell_items_;
   std::vector<std::uint32_t> cell_start_, cell_fill_;
   std::vector<std::size_t> kf_matches_;
+  std::vector<double> pred_err_;
   int gw_ = 0, gh_ = 0;
+  double base_radius_ = 0;  ///< search_radius scaled by the focal length (search_focal)
   std::size_t ncorr_ = 0;
   std::size_t ref_inliers_ = 0;  ///< inliers of the frame that made the newest keyframe
+  std::size_t last_inliers_ = 0;  ///< inliers of the last tracked frame
   tracking_state state_ = tracking_state::not_initialized;
   Eigen::Isometry3d last_cam_T_world_ = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d velocity_ = Eigen::Isometry3d::Identity();
