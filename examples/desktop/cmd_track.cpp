@@ -225,6 +225,10 @@ int run_track_images(quadnav_cli::args& a) {
   const auto& r = t.r;
   const std::string light = quadnav_cli::images_detail::light_text(o.light);
   if (a.flag("json")) {
+    // The fused guide's largest horizontal 1-sigma (m); null when the localiser reports none.
+    char sigma_buf[32] = "null";
+    if (std::isfinite(r.guide_sigma_max)) std::snprintf(sigma_buf, sizeof sigma_buf, "%.4f", r.guide_sigma_max);
+    const std::string sigma_max = sigma_buf;
     std::printf(
         "{\"route\": \"%s\", \"pose_source\": \"%s\", \"images\": true, \"seed\": %ld, "
         "\"size\": \"%dx%d\", \"light\": \"%s\", \"enhance\": \"%s\", \"latency\": %.4f, "
@@ -240,6 +244,7 @@ int run_track_images(quadnav_cli::args& a) {
         "\"recovery\": {\"enabled\": %s, \"corners_rounded\": %zu, \"losses\": %zu, \"recoveries\": %zu, \"recovered\": %zu, "
         "\"lost_seconds\": %.2f, \"backed_m\": %.3f, \"turned_rad\": %.3f, \"lost_predictions\": %zu}, "
         "\"zero_velocity\": {\"available\": %s, \"stand_ticks\": %zu, \"updates\": %zu}, "
+        "\"guide\": {\"sigma_max\": %s, \"untrusted_ticks\": %zu}, "
         "\"vo_ms\": {\"mean\": %.3f, \"max\": %.3f}, "
         "\"localiser\": \"%s\", \"covariance\": \"%s\", "
         "\"filter\": {\"accepted\": %zu, \"rejected\": %zu, \"reanchors\": %zu}, \"wall_seconds\": %.2f}\n",
@@ -254,7 +259,7 @@ int run_track_images(quadnav_cli::args& a) {
         o.recovery ? "true" : "false", r.corners_rounded, r.recovery.losses, r.recovery.recoveries, r.recovery.recovered,
         r.recovery.lost_seconds, r.recovery.backed_distance, r.recovery.turned_angle,
         r.lost_predictions, t.zero_velocity_available ? "true" : "false", r.stand_updates,
-        t.zero_velocity_updates, r.mean_compute_ms(),
+        t.zero_velocity_updates, sigma_max.c_str(), r.untrusted_ticks, r.mean_compute_ms(),
         r.compute_ms_max, t.localiser.c_str(), t.covariance.c_str(), t.filter_accepted,
         t.filter_rejected, t.filter_reanchors, t.wall_seconds);
     return 0;

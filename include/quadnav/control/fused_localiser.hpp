@@ -214,6 +214,25 @@ class eskf_localiser {
     return true;
   }
 
+  /// The 1-sigma horizontal position uncertainty of the estimate (m): the square root of the
+  /// largest eigenvalue of the filter's 2x2 horizontal position covariance, taken in the map
+  /// (route) frame, P_map = R P_pp R^T with R = map_R_world. It grows while the filter coasts
+  /// on the IMU and drops with each accepted visual pose; the image loop's staleness limit
+  /// (image_loop_config::max_guide_sigma) compares it with a bound. False (out untouched)
+  /// before the filter starts or when the covariance is not finite. No allocation.
+  bool horizontal_sigma(double& out) const noexcept {
+    if (!filter_.initialized()) return false;
+    const Eigen::Matrix3d R = filter_.world_T_map().inverse().q.toRotationMatrix();
+    const Eigen::Matrix3d P = R * filter_.covariance().template block<3, 3>(0, 0) * R.transpose();
+    const double a = P(0, 0), c = P(1, 1), b = 0.5 * (P(0, 1) + P(1, 0));
+    // Largest eigenvalue of [[a, b], [b, c]].
+    const double half = 0.5 * (a - c);
+    const double lmax = 0.5 * (a + c) + std::sqrt(half * half + b * b);
+    if (!std::isfinite(lmax)) return false;
+    out = std::sqrt(std::fmax(lmax, 0.0));
+    return true;
+  }
+
   const filter_type& filter() const noexcept { return filter_; }
   const counters& stats() const noexcept { return counters_; }
 

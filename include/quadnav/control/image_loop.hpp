@@ -346,6 +346,18 @@ struct image_loop_config {
   /// localisers with `on_stand(t)` are told each tick that the robot stands (eskf_localiser:
   /// fusion::eskf::push_zero_velocity). Infinity: never.
   double zero_velocity_after = 0.75;
+  /// Staleness limit of the guide pose (m; infinity: off). For localisers that report their
+  /// own position uncertainty (`bool horizontal_sigma(double&) const`: eskf_localiser, the
+  /// largest 1-sigma of the filter's horizontal position covariance), the estimate is trusted
+  /// for motion only while that sigma is at most this bound. Beyond it the robot neither
+  /// follows the route nor backs up or turns on the coasted pose: the tick counts as stale and
+  /// the recovery behaviour gets no guide, so the robot holds (and takes zero-velocity updates
+  /// while it stands) until a visual pose arrives with which the sigma is back under the bound
+  /// (latched: zero-velocity updates alone do not restore trust).
+  /// 0.1 m, when set: three sigma is then 0.3 m, half the 0.6 m clearance between the patrol
+  /// route and the hall's walls (and under the tracker's 0.35 m minimum look-ahead).
+  /// docs/control.md has the measurements behind the default.
+  double max_guide_sigma = std::numeric_limits<double>::infinity();
 };
 
 /// What an image-driven run measured.
@@ -362,6 +374,10 @@ struct image_loop_result {
   std::size_t stand_updates = 0;  ///< ticks the localiser was told the robot stands (on_stand)
   std::size_t lost_predictions = 0;  ///< lost frames given the dead-reckoned prediction
   std::size_t corners_rounded = 0;   ///< stop corners rounded after a recovery near them
+  /// Ticks the guide was not trusted (its horizontal sigma above `max_guide_sigma`).
+  std::size_t untrusted_ticks = 0;
+  /// Largest horizontal 1-sigma the localiser reported (m; NaN: it reports none).
+  double guide_sigma_max = std::numeric_limits<double>::quiet_NaN();
   recovery_stats recovery;      ///< what the recovery behaviour did
   error_stats vo_error;         ///< 3-D body position error of each tracked VO pose (route frame, m)
   double compute_ms_sum = 0.0, compute_ms_max = 0.0;
@@ -416,6 +432,24 @@ template <class L>
 struct has_on_stand<L, std::void_t<decltype(std::declval<L&>().on_stand(double{}))>>
     : std::true_type {};
 
+template <class L, class = void>
+struct has_horizontal_sigma : std::false_type {};
+template <class L>
+struct has_horizontal_sigma<L, std::void_t<decltype(std::declval<const L&>().horizontal_sigma(
+                                   std::declval<double&>()))>> : std::true_type {};
+
+/// The localiser's horizontal 1-sigma (m) when it reports one, else false.
+template <class Localiser>
+bool horizontal_sigma(const Localiser& loc, double& out) noexcept {
+  if constexpr (has_horizontal_sigma<Localiser>::value) {
+    return loc.horizontal_sigma(out);
+  } else {
+    static_cast<void>(loc);
+    static_cast<void>(out);
+    return false;
+  }
+}
+
 template <class Localiser>
 void deliver(Localiser& loc, const image_measurement& m, bool use_cov) noexcept {
   if constexpr (has_cov_visual<Localiser>::value) {
@@ -467,7 +501,7 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
   if (!(cfg.rate_hz > 0.0) || !(cfg.seconds > 0.0) || !std::isfinite(cfg.seconds) ||
       !std::isfinite(cfg.latency) || cfg.latency < 0.0 || !(cfg.max_pose_age > 0.0) ||
       !(cfg.max_coast_age > 0.0) || !(cfg.max_blur_px >= 0.0) || !std::isfinite(cfg.max_blur_px) ||
-      !(cfg.zero_velocity_after >= 0.0))
+      !(cfg.zero_velocity_after >= 0.0) || !(cfg.max_guide_sigma > 0.0))
     return status(errc::invalid_argument, "run_image_loop: bad rate, duration, latency or pose age");
   for (double l : cfg.lights.segment_level)
     if (!(l > 0.0 && l <= 1.0))
@@ -512,6 +546,7 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
   bool rounding = false;
   double round_until = 0.0;
   std::size_t recovered_seen = 0;
+  bool distrusted = false;  // the guide's sigma passed max_guide_sigma (latched)
   for (std::size_t k = 0; k < ticks; ++k) {
     const double t = plant.time();
     const metrics::stamped_pose truth = plant.truth();
@@ -594,7 +629,22 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
     }
     // 4. Estimate and command.
     tick.loop.has_estimate = localiser.estimate(t, tick.loop.estimate);
-    const bool stale = tick.loop.has_estimate && t - last_pose_arrival > max_age;
+    // The staleness limit: a guide whose own uncertainty exceeds the bound is not walked on.
+    // Latched: only a visual pose that brings the sigma back under the bound restores trust
+    // (a zero-velocity update while standing shrinks it a little through the position-velocity
+    // correlation, which must not start the robot walking blind again).
+    double sigma = 0.0;
+    if (tick.loop.has_estimate && detail::horizontal_sigma(localiser, sigma)) {
+      if (!(sigma <= result.guide_sigma_max)) result.guide_sigma_max = sigma;
+      if (!(sigma <= cfg.max_guide_sigma))
+        distrusted = true;
+      else if (distrusted && last_pose_arrival == t)
+        distrusted = false;
+    }
+    const bool trusted = !distrusted;
+    if (!trusted) ++result.untrusted_ticks;
+    const bool stale =
+        tick.loop.has_estimate && (t - last_pose_arrival > max_age || !trusted);
     if (tick.loop.has_estimate) {
       body_command next;
       if (tracker.step(tick.loop.estimate, dt, next).ok()) {
@@ -606,8 +656,8 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
       // The recovery behaviour's guide: the fused estimate (it coasts on the IMU), else the
       // dead-reckoned pose.
       pose2d guide = tick.loop.estimate;
-      bool have_guide = true;
-      if (!detail::has_predict<Localiser>::value) have_guide = odometry.pose_at(t, guide);
+      bool have_guide = trusted;
+      if (!detail::has_predict<Localiser>::value) have_guide = trusted && odometry.pose_at(t, guide);
       if (!stale) recovery.record_path(tick.loop.estimate);
       const tracking_report& rep = tracker.report();
       u = recovery.step(t, dt, stale, have_guide, guide, rep.carrot_x, rep.carrot_y, u);

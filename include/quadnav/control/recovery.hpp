@@ -27,7 +27,9 @@
 /// The guide pose is what the caller trusts over a few seconds without vision: the fused
 /// estimate (IMU-propagated) when the localiser has one, else `command_odometry` (dead
 /// reckoning on the commanded velocity from the last trusted pose). Motion in backing and
-/// turning is measured on it.
+/// turning is measured on it. A guide the caller no longer trusts (image_loop_config::
+/// max_guide_sigma: the fused pose's own horizontal sigma past a bound) is passed as
+/// `have_guide == false`: the robot then only holds.
 ///
 /// Everything is fixed-size: no allocation, nothing throws, deterministic.
 #pragma once
