@@ -52,4 +52,16 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(evaluate_missing_file 1 "error: .*no_such_file" evaluate no_such_file.txt no_such_file2.txt)
   set_tests_properties(cli_fuse_simulated cli_evaluate_simulated PROPERTIES DEPENDS cli_simulate_short)
   set_tests_properties(cli_evaluate_fused PROPERTIES DEPENDS cli_fuse_simulated)
+  # replay on folders it has never seen (session 5, issue 6): a malformed data.csv names its
+  # line and exits 2; a rendered odd-sized rig (751x479) replays end to end
+  quadnav_cli_test(replay_malformed_csv 2 "error: .*cam0/data.csv:3: timestamp '10O0050000'"
+                   replay ${PROJECT_SOURCE_DIR}/tests/data/vo/malformed_csv --out ${CMAKE_CURRENT_BINARY_DIR}/cli_replay_bad)
+  quadnav_cli_test(replay_missing_folder 2 "error: .*no_such_folder"
+                   replay ${CMAKE_CURRENT_BINARY_DIR}/no_such_folder --out ${CMAKE_CURRENT_BINARY_DIR}/cli_replay_bad)
+  set(_odd ${CMAKE_CURRENT_BINARY_DIR}/cli_render_751x479)
+  quadnav_cli_test(render_odd_size 0 "" render --size 751x479 --seconds 2 --seed 36 --subframes 1
+                   --textures ${PROJECT_SOURCE_DIR}/tests/data/render --out ${_odd})
+  quadnav_cli_test(replay_odd_size 0 "\"width\":751,\"height\":479,.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
+                   replay ${_odd} --out ${_odd}/replay --no-fuse --json)
+  set_tests_properties(cli_replay_odd_size PROPERTIES DEPENDS cli_render_odd_size)
 endif()

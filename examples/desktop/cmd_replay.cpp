@@ -26,8 +26,12 @@ const char* const k_usage =
     "cam0's T_BS). With FOLDER/mav0/imu0/data.csv it also runs the error-state EKF\n"
     "(fusion/offline.hpp, default densities inflated as `quadnav fuse` does, T_imu_cam from\n"
     "cam0/sensor.yaml) on the VO poses and writes DIR/fused_tum.txt (map_T_imu per IMU sample).\n"
-    "With FOLDER/groundtruth_tum.txt or mav0/state_groundtruth_estimate0/data.csv it prints the\n"
-    "ATE (SE(3) alignment, body frame) of VO (tracked frames) and of the fused poses (every frame).\n\n"
+    "With ground truth (the first of FOLDER/groundtruth_tum.txt, mav0/state_groundtruth_estimate0,\n"
+    "mocap0, vicon0, leica0 /data.csv; leica0 position only; a tracker's sensor.yaml T_BS places\n"
+    "its marker) it prints the ATE (SE(3) alignment) of VO (tracked frames) and of the fused\n"
+    "poses (every frame). Stereo pairs are matched by timestamp (data.csv: header optional, CRLF,\n"
+    "spaces, ns or seconds); grey, RGB and 16-bit PNGs are read; rows of one camera only or with\n"
+    "an absent image file are left out and counted in the output.\n\n"
     "  --out DIR       output folder (created if missing)\n"
     "  --agc P         truncated (default: the paper's adaptive gamma correction) or none\n"
     "  --enhance P     the same as --agc\n"
@@ -45,7 +49,8 @@ const char* const k_usage =
     "                  (the same function `quadnav experiment --images` calls); --out unused\n"
     "  --json          print one JSON object instead of the table\n"
     "  --help          this text\n\n"
-    "Exit status: 0 on success, 2 on bad arguments or unreadable input, 3 if no frame tracked.\n";
+    "Exit status: 0 on success, 2 on bad arguments or unreadable input (the message names the\n"
+    "file and line), 3 if no frame tracked.\n";
 
 void print_ate_json(const char* name, const quadnav_cli::ate_summary& s) {
   if (!s.valid) {
@@ -132,12 +137,19 @@ int run_replay(int argc, char** argv) {
                 "\"row_aligned\":%s,\"remapped\":%s,\"backend\":\"%s\","
                 "\"width\":%d,\"height\":%d,\"frames\":%zu,\"tracked\":%zu,\"tracked_share\":%.4f,"
                 "\"lost\":%zu,\"skipped\":%zu,\"keyframes_inserted\":%zu,\"relocalized\":%zu,"
-                "\"reinitialized\":%zu,\"mean_inliers\":%.1f,\"fusion\":\"%s\",\"fused_poses\":%zu",
+                "\"reinitialized\":%zu,\"mean_inliers\":%.1f,\"fusion\":\"%s\",\"fused_poses\":%zu,"
+                "\"input\":{\"cam0_rows\":%zu,\"cam1_rows\":%zu,\"pairs\":%zu,\"only_cam0\":%zu,"
+                "\"only_cam1\":%zu,\"missing_files\":%zu,\"duplicates\":%zu,\"unreadable\":%zu,"
+                "\"bad_size\":%zu},\"before_init\":%zu,\"tracked_share_after_init\":%.4f,"
+                "\"gt_position_only\":%s",
                 o.folder.c_str(), vo_path.c_str(), o.enhance.c_str(), method,
                 r.row_aligned ? "true" : "false", r.remapped ? "true" : "false",
                 quadnav::simd::best_backend_name(), r.width, r.height, r.frames, r.tracked,
                 r.tracked_share(), r.lost, r.skipped, r.keyframes, r.relocalized, r.reinitialized,
-                r.mean_inliers, r.fusion_state.c_str(), r.fused.poses.size());
+                r.mean_inliers, r.fusion_state.c_str(), r.fused.poses.size(), r.input.cam0_rows,
+                r.input.cam1_rows, r.input.pairs, r.input.only_cam0, r.input.only_cam1,
+                r.input.missing_files, r.input.duplicates, r.unreadable, r.bad_size,
+                r.before_init, r.tracked_share_after_init(), r.gt_position_only ? "true" : "false");
     print_ate_json("vo_ate", r.vo_ate);
     print_ate_json("fused_ate", r.fused_ate);
     std::printf(",\"stages_ms\":{");
@@ -156,6 +168,17 @@ int run_replay(int argc, char** argv) {
                 "relocalised %zu, re-initialised %zu, mean inliers %.1f\n",
                 r.frames, r.tracked, 100.0 * r.tracked_share(), r.lost, r.skipped, r.keyframes,
                 r.relocalized, r.reinitialized, r.mean_inliers);
+    if (r.before_init > 0)
+      std::printf("%zu frames before the first map (counted as lost); %.1f %% tracked from it on\n",
+                  r.before_init, 100.0 * r.tracked_share_after_init());
+    std::printf("input: cam0/data.csv %zu rows, cam1/data.csv %zu rows, %zu stereo pairs; left out: "
+                "%zu cam0-only, %zu cam1-only, %zu with an absent file%s%s, %zu duplicate stamps, "
+                "%zu undecodable, %zu of another size\n",
+                r.input.cam0_rows, r.input.cam1_rows, r.input.pairs, r.input.only_cam0,
+                r.input.only_cam1, r.input.missing_files,
+                r.input.first_missing.empty() ? "" : " (first: ",
+                r.input.first_missing.empty() ? "" : (r.input.first_missing + ")").c_str(),
+                r.input.duplicates, r.unreadable, r.bad_size);
     std::printf("%-32s %9s %9s %9s %9s\n", "stage (ms per frame)", "mean", "median", "p95", "max");
     for (const auto& s : r.stages)
       std::printf("%-32s %9.3f %9.3f %9.3f %9.3f\n", s.name.c_str(), s.mean(), s.pct(0.5),
@@ -166,7 +189,8 @@ int run_replay(int argc, char** argv) {
       std::printf(", wrote %s/fused_tum.txt (%zu poses)", out_dir.c_str(), r.fused.poses.size());
     std::printf("\n");
     if (!r.ground_truth.empty()) {
-      std::printf("ground truth: %s\n", r.ground_truth.c_str());
+      std::printf("ground truth: %s%s\n", r.ground_truth.c_str(),
+                  r.gt_position_only ? " (position only: the rotation part of the ATE is not used)" : "");
       print_ate_row("VO", r.vo_ate);
       print_ate_row("fused", r.fused_ate);
     }

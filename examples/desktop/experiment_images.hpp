@@ -31,7 +31,9 @@
 
 #include "cli.hpp"
 #include "hall_textures.hpp"
+#include "replay_input.hpp"
 #include "quadnav/camera/calibration.hpp"
+#include "quadnav/camera/euroc_folder.hpp"
 #include "quadnav/control/fused_localiser.hpp"
 #include "quadnav/control/image_loop.hpp"
 #include "quadnav/render/scene.hpp"
@@ -104,6 +106,14 @@ struct replay_result {
   bool row_aligned = false, remapped = false;
   std::size_t frames = 0, tracked = 0, lost = 0, skipped = 0, keyframes = 0, relocalized = 0,
               reinitialized = 0;
+  /// The input's leftovers (replay_input.hpp, camera/euroc_folder.hpp): data.csv rows of one
+  /// camera only or with an absent file (never processed), and listed pairs whose image could
+  /// not be decoded or had another size than sensor.yaml's (counted in `skipped` too).
+  quadnav::camera::euroc_pair_report input{};
+  std::size_t unreadable = 0, bad_size = 0;
+  /// Frames before the first map (black or featureless start; counted in `lost` too).
+  std::size_t before_init = 0;
+  bool gt_position_only = false;  ///< the ground truth has no orientation (leica0)
   double mean_inliers = 0;
   quadnav::metrics::trajectory vo_cam0;  ///< world_T_cam0 per tracked frame
   quadnav::metrics::trajectory vo_body;  ///< world_T_body = world_T_cam0 * cam0_T_body
@@ -115,6 +125,11 @@ struct replay_result {
   ate_summary vo_ate, fused_ate;
   double tracked_share() const {
     return frames ? static_cast<double>(tracked) / static_cast<double>(frames) : 0.0;
+  }
+  /// The tracked share of the frames from the first map on.
+  double tracked_share_after_init() const {
+    return frames > before_init ? static_cast<double>(tracked) / static_cast<double>(frames - before_init)
+                                : 0.0;
   }
 };
 
@@ -183,34 +198,27 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
     err = mav0 + ": " + calib.error().message() + " " + diag;
     return false;
   }
+  if (calib->cam1.width != calib->cam0.width || calib->cam1.height != calib->cam0.height) {
+    err = mav0 + "/cam1/sensor.yaml: resolution " + std::to_string(calib->cam1.width) + "x" +
+          std::to_string(calib->cam1.height) + " differs from cam0's " +
+          std::to_string(calib->cam0.width) + "x" + std::to_string(calib->cam0.height) +
+          " (the stereo front end needs one image size)";
+    return false;
+  }
   auto rect = camera::stereo_rectify(*calib);
   if (!rect) {
     err = std::string("rectification: ") + rect.error().message();
     return false;
   }
-  std::vector<frame_entry> frames;
-  {
-    std::ifstream csv(mav0 + "/cam0/data.csv");
-    if (!csv) {
-      err = "cannot read " + mav0 + "/cam0/data.csv";
-      return false;
-    }
-    std::string line;
-    while (std::getline(csv, line)) {
-      if (line.empty() || line[0] == '#') continue;
-      const auto comma = line.find(',');
-      std::string stamp = line.substr(0, comma);
-      while (!stamp.empty() && (stamp.back() == '\r' || stamp.back() == ' ')) stamp.pop_back();
-      char* end = nullptr;
-      const double ns = std::strtod(stamp.c_str(), &end);
-      if (stamp.empty() || *end != '\0') continue;
-      frames.push_back({stamp, ns * 1e-9});
-    }
-  }
-  if (frames.empty()) {
-    err = "no frames listed in " + mav0 + "/cam0/data.csv";
+  std::string list_diag;
+  auto listed = camera::list_euroc_stereo_pairs(mav0, &res.input, &list_diag);
+  if (!listed) {
+    err = list_diag.empty() ? mav0 + ": " + listed.error().message() : list_diag;
     return false;
   }
+  // A malformed ground truth is an input error too (found before the long run).
+  ground_truth gt_in;
+  if (opt.evaluate && !read_any_ground_truth(opt.folder, gt_in, err)) return false;
   vo::frontend_params fp;
   fp.orb.nfeatures = opt.features;
   fp.method = opt.stereo;
@@ -240,15 +248,32 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
   double inl = 0;
   const Eigen::Matrix3d rect_R_cam0 = rect->rect0_R_cam0;  // world_T_cam0 = world_T_rect * rect_R_cam0
   const Eigen::Isometry3d cam0_T_body = calib->cam0.body_T_cam.inverse();
-  for (const frame_entry& f : frames) {
+  depth_state depth_l, depth_r;
+  cv::Mat l, r;
+  bool first_image = true;
+  for (const camera::euroc_stereo_pair& pair : *listed) {
     if (opt.max_frames > 0 && static_cast<long>(res.frames) >= opt.max_frames) break;
-    const cv::Mat l = cv::imread(mav0 + "/cam0/data/" + f.stamp + ".png", cv::IMREAD_GRAYSCALE);
-    const cv::Mat r = cv::imread(mav0 + "/cam1/data/" + f.stamp + ".png", cv::IMREAD_GRAYSCALE);
-    if (l.empty() || r.empty() || l.cols != raw_w || l.rows != raw_h || r.cols != l.cols ||
-        r.rows != l.rows) {
-      ++res.skipped;  // a missing or odd-sized pair (the EuRoC micro set lacks 4 cam1 files)
+    const frame_entry f{std::to_string(pair.timestamp_ns), static_cast<double>(pair.timestamp_ns) * 1e-9};
+    std::string why;
+    if (!load_gray8(pair.left, l, depth_l, why) || !load_gray8(pair.right, r, depth_r, why)) {
+      ++res.unreadable;
+      ++res.skipped;
+      if (res.unreadable == 1) std::fprintf(stderr, "warning: %s (skipped; further ones counted)\n", why.c_str());
       continue;
     }
+    if (l.cols != raw_w || l.rows != raw_h || r.cols != l.cols || r.rows != l.rows) {
+      if (first_image) {
+        err = (l.cols != raw_w || l.rows != raw_h ? pair.left : pair.right) + ": the image is " +
+              std::to_string(l.cols != raw_w || l.rows != raw_h ? l.cols : r.cols) + "x" +
+              std::to_string(l.cols != raw_w || l.rows != raw_h ? l.rows : r.rows) +
+              ", sensor.yaml's resolution is " + std::to_string(raw_w) + "x" + std::to_string(raw_h);
+        return false;
+      }
+      ++res.bad_size;
+      ++res.skipped;
+      continue;
+    }
+    first_image = false;
     auto feats = fe.process(quadnav::view_of(l), quadnav::view_of(r));
     if (!feats) {
       ++res.skipped;
@@ -271,6 +296,7 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
     res.relocalized += tk->event == vo::track_event::relocalized ? 1u : 0u;
     res.reinitialized += tk->event == vo::track_event::reinitialized ? 1u : 0u;
     if (tk->state != vo::tracking_state::tracking) {
+      if (tk->state == vo::tracking_state::not_initialized) ++res.before_init;
       ++res.lost;
       continue;
     }
@@ -342,19 +368,34 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
 #endif
 
   if (opt.evaluate) {
-    metrics::trajectory gt;
-    if (read_ground_truth(opt.folder, gt, res.ground_truth)) {
-      res.vo_ate = ate_of(res.vo_body, gt);
+    const metrics::trajectory& gt = gt_in.traj;
+    if (!gt_in.file.empty()) {
+      res.ground_truth = gt_in.file;
+      res.gt_position_only = gt_in.position_only;
+      // the estimate of the ground truth's own frame (marker, prism; the body for a state)
+      const auto to_sensor = [&gt_in](metrics::trajectory t) {
+        for (auto& sp : t.poses) {
+          Eigen::Isometry3d w_T_b = Eigen::Isometry3d::Identity();
+          w_T_b.linear() = sp.q.toRotationMatrix();
+          w_T_b.translation() = sp.p;
+          const Eigen::Isometry3d w_T_s = w_T_b * gt_in.body_T_sensor;
+          sp.p = w_T_s.translation();
+          sp.q = Eigen::Quaterniond(w_T_s.linear()).normalized();
+        }
+        return t;
+      };
+      res.vo_ate = ate_of(to_sensor(res.vo_body), gt);
       if (!res.fused.poses.empty()) {
+        const metrics::trajectory fused_s = to_sensor(res.fused);
         // the fused stream is at the IMU rate: evaluate it at every camera frame time (also
         // those VO lost), so that both errors are sampled alike
         metrics::trajectory at_cam;
         std::size_t j = 0;
         for (const double t : res.frame_times) {
-          while (j + 1 < res.fused.poses.size() &&
-                 std::abs(res.fused.poses[j + 1].t - t) <= std::abs(res.fused.poses[j].t - t))
+          while (j + 1 < fused_s.poses.size() &&
+                 std::abs(fused_s.poses[j + 1].t - t) <= std::abs(fused_s.poses[j].t - t))
             ++j;
-          if (std::abs(res.fused.poses[j].t - t) < 0.003) at_cam.poses.push_back(res.fused.poses[j]);
+          if (std::abs(fused_s.poses[j].t - t) < 0.003) at_cam.poses.push_back(fused_s.poses[j]);
         }
         res.fused_ate = ate_of(at_cam, gt);
       }
