@@ -27,7 +27,8 @@ const char* const k_usage =
     "       quadnav track --images [--route square3m|corner] [--pose-source ...] [--seed S]\n"
     "                     [--light L,..|--night] [--enhance none|truncated] [--size WxH]\n"
     "                     [--latency S|--latency-measured] [--no-covariance] [--max-blur PX]\n"
-    "                     [--no-recovery] [--no-zero-velocity] [--textures DIR] [--json|--table]\n\n"
+    "                     [--no-recovery] [--no-zero-velocity] [--guide-sigma M]\n"
+    "                     [--textures DIR] [--json|--table]\n\n"
     "Walks the simulated robot around the route (the paper's 3 x 3 m square) under the\n"
     "regulated pure-pursuit tracker at 20 Hz, fed by the pose the chosen source estimates:\n"
     "  vision  the stereo-SLAM-like visual pose stream alone (latest arrived pose, held)\n"
@@ -70,6 +71,9 @@ const char* const k_usage =
     "                      along the recorded path at 0.15 m/s and turn up to 0.8 rad towards\n"
     "                      the route, at most 3 times per loss; control/recovery.hpp)\n"
     "  --no-zero-velocity  fused: no zero-velocity updates while the robot stands\n"
+    "  --guide-sigma M     fused: stop walking on the fused pose while its 1-sigma horizontal\n"
+    "                      position exceeds M metres (stand with zero-velocity updates until a\n"
+    "                      visual pose brings it back; 0.1 suggested; default off)\n"
     "  --textures DIR      photo textures (default tests/data/render)\n"
     "  --table             all rows: true pose by day; VO alone and VO + IMU by day and at\n"
     "                      --light/--night (default --night) without and with AGC (Markdown)\n";
@@ -189,6 +193,7 @@ int run_track_images(quadnav_cli::args& a) {
   o.max_blur_px = a.get_double("max-blur", 2.0, 0.0, 100.0);
   o.recovery = !a.flag("no-recovery");
   o.zero_velocity = !a.flag("no-zero-velocity");
+  if (a.has("guide-sigma")) o.max_guide_sigma = a.get_double("guide-sigma", 0.1, 0.001, 100.0);
   o.textures = a.get("textures", o.textures);
   if (a.has("size") && (std::sscanf(a.get("size").c_str(), "%dx%d", &o.width, &o.height) != 2 ||
                         o.width < 64 || o.height < 64 || o.width > 4096 || o.height > 4096))
@@ -293,11 +298,11 @@ int run_track_images(quadnav_cli::args& a) {
 int run_track(int argc, char** argv) {
   quadnav_cli::args a(argc, argv,
                       {"route", "pose-source", "seed", "seconds", "speed", "plot", "plant", "light",
-                       "enhance", "size", "latency", "max-blur", "textures"},
+                       "enhance", "size", "latency", "max-blur", "textures", "guide-sigma"},
                       {"json", "images", "night", "latency-measured", "no-covariance", "table",
                        "no-recovery", "no-zero-velocity"});
   if (a.flag("images")) return run_track_images(a);
-  for (const char* o : {"light", "enhance", "size", "latency", "max-blur", "textures"})
+  for (const char* o : {"light", "enhance", "size", "latency", "max-blur", "textures", "guide-sigma"})
     if (a.has(o)) a.fail(std::string("--") + o + " needs --images");
   for (const char* o : {"night", "latency-measured", "no-covariance", "table", "no-recovery",
                         "no-zero-velocity"})

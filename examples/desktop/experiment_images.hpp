@@ -483,6 +483,7 @@ struct image_track_options {
   double max_blur_px = 2.0;          ///< exposure-aware yaw-rate limit (0: off)
   bool recovery = true;              ///< back up and turn after a VO loss (control/recovery.hpp)
   bool zero_velocity = true;         ///< fused: zero-velocity updates while standing
+  double max_guide_sigma = std::numeric_limits<double>::infinity();  ///< fused: stale-guide bound, m
   std::string textures = QUADNAV_RENDER_TEXTURE_DIR;
 };
 
@@ -564,6 +565,7 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
   cfg.lights.segment_level = o.light;
   cfg.recovery.enabled = o.recovery;
   if (!o.zero_velocity) cfg.zero_velocity_after = std::numeric_limits<double>::infinity();
+  cfg.max_guide_sigma = o.max_guide_sigma;
   status st;
   const auto w0 = std::chrono::steady_clock::now();
   if (o.source == "fused") {
