@@ -1,13 +1,13 @@
 // quadnav-test: imgcodecs labels=slow
-// The whole stereo VO pipeline on rendered sequences of the simulated Go1 patrol (generated here
-// from the seeded renderer: the patrol hall dressed with the shipped photographs, 376 x 240, the
-// first seconds of the walk including the start-up and the trot's vibration): by day the VO
-// body trajectory is within 2 % of the path length of the ground truth (ATE, SE(3) alignment),
-// and the sub-pixel stereo front end beats the descriptor-only row matcher; by night (light level
-// 0.01, the night sensor model) the paper's truncated AGC tracks (nearly) every frame within the
-// same ATE bound where the un-enhanced pipeline does not even initialise (measured: 80/80 against
-// 0/80 frames). No heap allocation per frame after the warm-up. About 7 s of CPU natively
-// (labels=slow: not run under qemu).
+// The whole stereo VO pipeline on rendered sequences of the simulated Go1 patrol (rendered by
+// vo/rendered_sequence.hpp from the seeded renderer: the patrol hall dressed with the shipped
+// photographs, 376 x 240, the first seconds of the walk including the start-up and the trot's
+// vibration): by day the VO body trajectory is within 2 % of the path length of the ground
+// truth (ATE, SE(3) alignment), and the sub-pixel stereo front end beats the descriptor-only row
+// matcher; by night (light level 0.01, the night sensor model) the paper's truncated AGC tracks
+// (nearly) every frame within the same ATE bound where the un-enhanced pipeline does not even
+// initialise (measured: 80/80 against 0/80 frames). No heap allocation per frame after the
+// warm-up. About 7 s of CPU natively (labels=slow: not run under qemu).
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #include <doctest/doctest.h>
 
@@ -21,78 +21,25 @@
 #include "quadnav/camera/rectify.hpp"
 #include "quadnav/image/agc.hpp"
 #include "quadnav/metrics/trajectory_error.hpp"
-#include "quadnav/render/stereo_camera.hpp"
-#include "quadnav/sim/patrol.hpp"
 #include "quadnav/vo/frontend.hpp"
 #include "quadnav/vo/tracker.hpp"
-#include "render/render_fixtures.hpp"
 #include "test_support.hpp"
+#include "vo/rendered_sequence.hpp"
 
 using namespace quadnav;
 
 namespace {
 
-constexpr int k_width = 376, k_height = 240;
+using vo_test::rendered_sequence;
 
-/// How the rendered rig looks.
-struct rig_options {
-  int width = k_width, height = k_height;
-  bool distort = false;  ///< the real EuRoC cam0 radial-tangential coefficients on both cameras
-};
-
-/// A rendered stereo sequence: frames at 20 Hz from t = 0.05 s and the body ground truth.
-struct sequence {
-  std::vector<double> t;
-  std::vector<gray8_image> left, right;
-  metrics::trajectory gt;  ///< world_T_body at the frame times
-  camera::stereo_calibration rig;
-};
-
-/// Renders `seconds` of the patrol at light level `light` (1 = day) with seed `seed`.
-sequence render_patrol(double seconds, double light, std::uint64_t seed, const rig_options& ro = {}) {
-  sequence out;
-  sim::patrol_config pc;
-  pc.duration = seconds + 1.0;
-  auto motion = sim::patrol_motion::make(pc);
-  REQUIRE(motion.has_value());
-  out.rig = render::go1_stereo_rig(ro.width, ro.height, 0.11, pc.body_p_camera);
-  if (ro.distort) {
-    for (camera::camera_calibration* c : {&out.rig.cam0, &out.rig.cam1}) {
-      c->model.params[4] = -0.28340811;
-      c->model.params[5] = 0.07395907;
-      c->model.params[6] = 0.00019359;
-      c->model.params[7] = 1.76187114e-05;
-    }
-  }
-  render::exposure_params ex;
-  ex.subframes = 2;
-  auto cams = render::stereo_camera::make(render_test::patrol_hall(), out.rig, ex, seed);
-  REQUIRE(cams.has_value());
-  const sim::patrol_motion& m = *motion;
-  auto world_T_body = [&m](double t) {
-    const sim::body_state s = m.state_at(t);
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = s.q.toRotationMatrix();
-    T.translation() = s.p;
-    return T;
-  };
-  const int frames = static_cast<int>(seconds * 20.0);
-  for (int k = 1; k <= frames; ++k) {
-    const double t = 0.05 * k;
-    gray8_image l(ro.width, ro.height), r(ro.width, ro.height);
-    REQUIRE(cams->capture(world_T_body, t, light, static_cast<std::uint64_t>(k), 0, l.view()).ok());
-    REQUIRE(cams->capture(world_T_body, t, light, static_cast<std::uint64_t>(k), 1, r.view()).ok());
-    out.t.push_back(t);
-    out.left.push_back(std::move(l));
-    out.right.push_back(std::move(r));
-    const Eigen::Isometry3d T = world_T_body(t);
-    metrics::stamped_pose p;
-    p.t = t;
-    p.p = T.translation();
-    p.q = Eigen::Quaterniond(T.linear());
-    out.gt.poses.push_back(p);
-  }
-  return out;
+/// `seconds` of the patrol at light level `light` (1 = day) with seed `seed`, 376 x 240 unless
+/// `o` says otherwise.
+rendered_sequence render_patrol(double seconds, double light, std::uint64_t seed,
+                                vo_test::sequence_options o = {}) {
+  o.seconds = seconds;
+  o.light = light;
+  o.seed = seed;
+  return vo_test::render_patrol(o);
 }
 
 struct vo_run {
@@ -106,7 +53,7 @@ struct vo_run {
 };
 
 template <class Enhancement>
-vo_run run_vo(const sequence& seq, vo::stereo_method method, const vo::tracker_params& tp = {}) {
+vo_run run_vo(const rendered_sequence& seq, vo::stereo_method method, const vo::tracker_params& tp = {}) {
   vo_run r;
   auto rect = camera::stereo_rectify(seq.rig);
   REQUIRE(rect.has_value());
@@ -122,8 +69,16 @@ vo_run run_vo(const sequence& seq, vo::stereo_method method, const vo::tracker_p
       (seq.rig.cam0.body_T_cam * Eigen::Isometry3d(rect->rect0_R_cam0.transpose())).inverse();
   // Anchor the map at the true first camera pose, so that the VO pose is comparable with the
   // truth without an alignment (for the NEES).
+  metrics::trajectory gt;  // world_T_body at the frame times
+  for (std::size_t i = 0; i < seq.t.size(); ++i) {
+    metrics::stamped_pose p;
+    p.t = seq.t[i];
+    p.p = seq.world_T_body[i].translation();
+    p.q = Eigen::Quaterniond(seq.world_T_body[i].linear());
+    gt.poses.push_back(p);
+  }
   auto true_world_T_cam = [&](std::size_t i) {
-    const metrics::stamped_pose& g = seq.gt.poses[i];
+    const metrics::stamped_pose& g = gt.poses[i];
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
     T.linear() = g.q.toRotationMatrix();
     T.translation() = g.p;
@@ -159,12 +114,12 @@ vo_run run_vo(const sequence& seq, vo::stereo_method method, const vo::tracker_p
     est.poses.push_back(p);
   }
   if (est.poses.size() >= 3) {
-    auto ate = metrics::compute_ate(est, seq.gt);
+    auto ate = metrics::compute_ate(est, gt);
     REQUIRE(ate.has_value());
     r.ate_rmse = ate->translation.rmse;
     r.ate_max = ate->translation.max;
   }
-  r.path = metrics::path_length(seq.gt);
+  r.path = metrics::path_length(gt);
   if (nees_n > 0) {
     r.nees_mean = nees_sum / static_cast<double>(nees_n);
     r.nees_in_band = static_cast<double>(nees_in) / static_cast<double>(nees_n);
@@ -176,7 +131,7 @@ vo_run run_vo(const sequence& seq, vo::stereo_method method, const vo::tracker_p
 
 TEST_SUITE("vo/rendered") {
   TEST_CASE("day patrol (4 s, 376 x 240): ATE under 2 % of the path, sub-pixel stereo better than rows") {
-    const sequence seq = render_patrol(4.0, 1.0, 1);
+    const rendered_sequence seq = render_patrol(4.0, 1.0, 1);
     const vo_run sub = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel);
     const vo_run rows = run_vo<image::truncated_agc>(seq, vo::stereo_method::rows);
     MESSAGE("day subpixel: " << sub.tracked << "/" << sub.frames << " tracked, ATE rmse "
@@ -198,7 +153,7 @@ TEST_SUITE("vo/rendered") {
     // the session-3 covariance), in the sandwich covariance (same poses) and fully weighted.
     // NEES of the camera pose against the renderer's truth, the map anchored at the true first
     // pose: the error includes the drift since the start, which no per-frame covariance holds.
-    const sequence seq = render_patrol(4.0, 1.0, 1);
+    const rendered_sequence seq = render_patrol(4.0, 1.0, 1);
     vo::tracker_params tp;
     tp.refine.point_noise = vo::map_point_noise::ignore;
     const vo_run ign = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel, tp);
@@ -221,7 +176,7 @@ TEST_SUITE("vo/rendered") {
   }
 
   TEST_CASE("night patrol (4 s, light 0.01): AGC keeps tracking where no enhancement loses it") {
-    const sequence seq = render_patrol(4.0, 0.01, 3);
+    const rendered_sequence seq = render_patrol(4.0, 0.01, 3);
     const vo_run agc = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel);
     const vo_run raw = run_vo<image::no_enhancement>(seq, vo::stereo_method::subpixel);
     MESSAGE("night AGC:  " << agc.tracked << "/" << agc.frames << " tracked, ATE rmse "
@@ -236,10 +191,10 @@ TEST_SUITE("vo/rendered") {
   }
 
   TEST_CASE("other rigs: non-square pixels (320 x 240, fx 195, fy 229) and a distorted pair (remapped)") {
-    rig_options square;
+    vo_test::sequence_options square;
     square.width = 320;
     square.height = 240;
-    const sequence a = render_patrol(3.0, 1.0, 4, square);
+    const rendered_sequence a = render_patrol(3.0, 1.0, 4, square);
     const vo_run ra = run_vo<image::truncated_agc>(a, vo::stereo_method::subpixel);
     MESSAGE("320x240: " << ra.tracked << "/" << ra.frames << " tracked, ATE rmse " << ra.ate_rmse
                         << " m of " << ra.path << " m");
@@ -247,9 +202,9 @@ TEST_SUITE("vo/rendered") {
     CHECK(ra.tracked_share() >= 0.95);
     CHECK(ra.ate_rmse < 0.02 * ra.path);
 
-    rig_options distorted;
+    vo_test::sequence_options distorted;
     distorted.distort = true;
-    const sequence b = render_patrol(3.0, 1.0, 5, distorted);
+    const rendered_sequence b = render_patrol(3.0, 1.0, 5, distorted);
     const vo_run rb = run_vo<image::truncated_agc>(b, vo::stereo_method::subpixel);
     MESSAGE("distorted 376x240: " << rb.tracked << "/" << rb.frames << " tracked, ATE rmse "
                                   << rb.ate_rmse << " m of " << rb.path << " m");

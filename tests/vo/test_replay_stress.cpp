@@ -1,7 +1,8 @@
 // quadnav-test: imgcodecs labels=slow
 // `quadnav replay`'s pipeline (examples/desktop/experiment_images.hpp, run_replay_pipeline) on
-// data it has never seen (session 5, issue 6), rendered here from the seeded renderer and written
-// as EuRoC-format folders the way other tools write them:
+// data it has never seen (session 5, issue 6), rendered from the seeded renderer
+// (vo/rendered_sequence.hpp, shared with test_rendered) and written here as EuRoC-format folders
+// the way other tools write them:
 //  - a frame-skipped copy (every 3rd frame of 20 Hz: 6.7 Hz, 3x the motion per frame) of a
 //    512x512 rig, the worst case of docs/vo.md's session-5 table (5.6 % of the path with the
 //    session-4 tracker at seed 34): tracked >= 95 % of the frames, ATE < 2 % of the path;
@@ -28,10 +29,8 @@
 #include <vector>
 
 #include "../../examples/desktop/experiment_images.hpp"
-#include "quadnav/render/stereo_camera.hpp"
-#include "quadnav/sim/patrol.hpp"
-#include "render/render_fixtures.hpp"
 #include "test_support.hpp"
+#include "vo/rendered_sequence.hpp"
 
 using namespace quadnav;
 
@@ -55,45 +54,25 @@ void write(const std::string& path, const std::string& text) {
   std::ofstream(path, std::ios::binary) << text;
 }
 
-/// A rendered stereo sequence at 20 Hz and its body ground truth.
-struct sequence {
-  std::vector<std::int64_t> t_ns;
-  std::vector<cv::Mat> left, right;
-  std::vector<Eigen::Isometry3d> world_T_body;
-  camera::stereo_calibration rig;
-};
+using vo_test::rendered_sequence;
 
-sequence render_sequence(double seconds, int width, int height, std::uint64_t seed) {
-  sequence out;
-  sim::patrol_config pc;
-  pc.duration = seconds + 1.0;
-  auto motion = sim::patrol_motion::make(pc);
-  REQUIRE(motion.has_value());
-  out.rig = render::go1_stereo_rig(width, height, 0.11, pc.body_p_camera);
-  render::exposure_params ex;
-  ex.subframes = 2;
-  auto cams = render::stereo_camera::make(render_test::patrol_hall(), out.rig, ex, seed);
-  REQUIRE(cams.has_value());
-  const sim::patrol_motion& m = *motion;
-  auto pose = [&m](double t) {
-    const sim::body_state s = m.state_at(t);
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = s.q.toRotationMatrix();
-    T.translation() = s.p;
-    return T;
-  };
-  const int frames = static_cast<int>(seconds * 20.0);
-  for (int k = 1; k <= frames; ++k) {
-    const double t = 0.05 * k;
-    cv::Mat l(height, width, CV_8UC1), r(height, width, CV_8UC1);
-    REQUIRE(cams->capture(pose, t, 1.0, static_cast<std::uint64_t>(k), 0, view_of(l)).ok());
-    REQUIRE(cams->capture(pose, t, 1.0, static_cast<std::uint64_t>(k), 1, view_of(r)).ok());
-    out.t_ns.push_back(1000000000LL + 50000000LL * k);
-    out.left.push_back(l);
-    out.right.push_back(r);
-    out.world_T_body.push_back(pose(t));
-  }
-  return out;
+/// `seconds` of the patrol by day at `width` x `height` with seed `seed`.
+rendered_sequence render_sequence(double seconds, int width, int height, std::uint64_t seed) {
+  vo_test::sequence_options o;
+  o.seconds = seconds;
+  o.width = width;
+  o.height = height;
+  o.seed = seed;
+  return vo_test::render_patrol(o);
+}
+
+/// The EuRoC timestamp of frame index `i` (t = 0.05 (i + 1) s, from 1 s).
+std::int64_t stamp_ns(std::size_t i) { return 1000000000LL + 50000000LL * static_cast<std::int64_t>(i + 1); }
+
+/// An OpenCV header on `img`'s pixels (no copy).
+cv::Mat mat_of(const gray8_image& img) {
+  return cv::Mat(img.height(), img.width(), CV_8UC1, const_cast<std::uint8_t*>(img.data()),
+                 static_cast<std::size_t>(img.stride()));
 }
 
 std::string tbs_flat(const Eigen::Isometry3d& T) {
@@ -134,7 +113,7 @@ struct folder_options {
 };
 
 /// Writes `seq` as an EuRoC-format folder; returns the folder.
-std::string write_folder(const sequence& seq, const std::string& name, const folder_options& fo) {
+std::string write_folder(const rendered_sequence& seq, const std::string& name, const folder_options& fo) {
   const std::string root = temp_root() + "/" + name, mav0 = root + "/mav0";
   for (const char* c : {"cam0", "cam1"}) mkdirs(mav0 + "/" + c + "/data");
   write(mav0 + "/cam0/sensor.yaml", sensor_yaml(seq.rig.cam0, fo.converted));
@@ -143,8 +122,8 @@ std::string write_folder(const sequence& seq, const std::string& name, const fol
   std::string gt;
   const Eigen::Isometry3d body_T_prism(Eigen::Translation3d(0.02, -0.03, 0.1));
   std::size_t kept = 0;
-  for (std::size_t i = 0; i < seq.t_ns.size(); ++i) {
-    const std::int64_t t = seq.t_ns[i];
+  for (std::size_t i = 0; i < seq.t.size(); ++i) {
+    const std::int64_t t = stamp_ns(i);
     const std::string stamp = std::to_string(t);
     if (fo.converted) {
       const Eigen::Vector3d p = (seq.world_T_body[i] * body_T_prism).translation();
@@ -161,8 +140,8 @@ std::string write_folder(const sequence& seq, const std::string& name, const fol
     }
     if (i % static_cast<std::size_t>(fo.keep_every) != 0) continue;
     ++kept;
-    const bool black = static_cast<double>(t - seq.t_ns.front()) < fo.black_seconds * 1e9;
-    cv::Mat l = seq.left[i], r = seq.right[i];
+    const bool black = static_cast<double>(t - stamp_ns(0)) < fo.black_seconds * 1e9;
+    cv::Mat l = mat_of(seq.left[i]), r = mat_of(seq.right[i]);
     if (black) {
       l = cv::Mat::zeros(l.size(), CV_8UC1);
       r = cv::Mat::zeros(r.size(), CV_8UC1);
@@ -186,7 +165,7 @@ std::string write_folder(const sequence& seq, const std::string& name, const fol
   write(mav0 + "/cam0/data.csv", csv0);
   write(mav0 + "/cam1/data.csv", csv1);
   if (fo.converted) {
-    std::remove((mav0 + "/cam0/data/" + std::to_string(seq.t_ns[20]) + ".png").c_str());
+    std::remove((mav0 + "/cam0/data/" + std::to_string(stamp_ns(20)) + ".png").c_str());
     mkdirs(mav0 + "/leica0");
     write(mav0 + "/leica0/data.csv", "#timestamp [ns],p_x [m],p_y [m],p_z [m]\n" + gt);
     write(mav0 + "/leica0/sensor.yaml", "sensor_type: position\n" + tbs_flat(body_T_prism));
@@ -214,7 +193,7 @@ quadnav_cli::replay_result replay(const std::string& folder) {
 
 TEST_SUITE("vo/replay_stress") {
   TEST_CASE("512x512, every 3rd frame (6.7 Hz, 3x the motion per frame): >= 95 % tracked, ATE < 2 %") {
-    const sequence seq = render_sequence(6.0, 512, 512, 37);
+    const rendered_sequence seq = render_sequence(6.0, 512, 512, 37);
     folder_options fo;
     fo.keep_every = 3;
     const auto r = replay(write_folder(seq, "x3", fo));
@@ -226,7 +205,7 @@ TEST_SUITE("vo/replay_stress") {
   }
 
   TEST_CASE("a folder converted by another tool: 16-bit and RGB PNGs, CRLF, absent rows and files, leica0") {
-    const sequence seq = render_sequence(3.0, 512, 384, 38);
+    const rendered_sequence seq = render_sequence(3.0, 512, 384, 38);
     folder_options fo;
     fo.converted = true;
     const auto r = replay(write_folder(seq, "converted", fo));
@@ -246,7 +225,7 @@ TEST_SUITE("vo/replay_stress") {
   }
 
   TEST_CASE("the first 1.5 s black: the VO initialises on the first lit frame") {
-    const sequence seq = render_sequence(4.0, 376, 240, 39);
+    const rendered_sequence seq = render_sequence(4.0, 376, 240, 39);
     folder_options fo;
     fo.black_seconds = 1.5;
     const auto r = replay(write_folder(seq, "black", fo));
