@@ -6,8 +6,9 @@
 // truth (ATE, SE(3) alignment), and the sub-pixel stereo front end beats the descriptor-only row
 // matcher; by night (light level 0.01, the night sensor model) the paper's truncated AGC tracks
 // (nearly) every frame within the same ATE bound where the un-enhanced pipeline does not even
-// initialise (measured: 80/80 against 0/80 frames). No heap allocation per frame after the
-// warm-up. About 7 s of CPU natively (labels=slow: not run under qemu).
+// initialise (measured: 80/80 against 0/80 frames); at every 3rd frame the tracker's re-search
+// (retry_match_ratio) runs and is counted in track_result. No heap allocation per frame after
+// the warm-up. About 17 s of CPU natively (labels=slow: not run under qemu).
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #include <doctest/doctest.h>
 
@@ -49,11 +50,13 @@ struct vo_run {
   long long allocations = 0;  ///< after the first 5 frames
   double nees_mean = 0;       ///< mean NEES of the camera pose against the truth (tracked frames)
   double nees_in_band = 0;    ///< share of frames with NEES under chi^2(6)'s 95 % point 12.59
+  std::size_t retries = 0, retries_kept = 0;  ///< track_result::ratio_retry / ratio_retry_kept
   double tracked_share() const { return frames ? static_cast<double>(tracked) / static_cast<double>(frames) : 0.0; }
 };
 
 template <class Enhancement>
-vo_run run_vo(const rendered_sequence& seq, vo::stereo_method method, const vo::tracker_params& tp = {}) {
+vo_run run_vo(const rendered_sequence& seq, vo::stereo_method method, const vo::tracker_params& tp = {},
+              std::size_t every = 1) {
   vo_run r;
   auto rect = camera::stereo_rectify(seq.rig);
   REQUIRE(rect.has_value());
@@ -88,14 +91,16 @@ vo_run run_vo(const rendered_sequence& seq, vo::stereo_method method, const vo::
   double nees_sum = 0;
   std::size_t nees_n = 0, nees_in = 0;
   metrics::trajectory est;
-  for (std::size_t i = 0; i < seq.t.size(); ++i) {
+  for (std::size_t i = 0; i < seq.t.size(); i += every) {  // every `every`-th frame
     quadnav_test::alloc_counter a;
     auto feats = fe.process(seq.left[i].cview(), seq.right[i].cview());
     REQUIRE(feats.has_value());
     auto res = tr.track(seq.t[i], *feats);
     REQUIRE(res.has_value());
-    if (i >= 5) r.allocations += a.count();
+    if (r.frames >= 5) r.allocations += a.count();
     ++r.frames;
+    r.retries += res->ratio_retry ? 1u : 0u;
+    r.retries_kept += res->ratio_retry_kept ? 1u : 0u;
     if (res->state != vo::tracking_state::tracking) continue;
     ++r.tracked;
     if (res->event != vo::track_event::initialized) {
@@ -173,6 +178,30 @@ TEST_SUITE("vo/rendered") {
     CHECK(cov.nees_in_band > ign.nees_in_band);
     CHECK(wgt.tracked_share() >= 0.95);
     CHECK(wgt.ate_rmse < 0.02 * wgt.path);
+  }
+
+  TEST_CASE("every 3rd frame (6.7 Hz, day, 4 s): the re-search runs on some frames and says so") {
+    // tracker_params::retry_match_ratio (session 5): at 3x the motion per frame the constant-
+    // velocity prediction misses the trot's pitch reversals; track_result::ratio_retry counts the
+    // frames on which the wide search was retried, ratio_retry_kept those that kept it.
+    const rendered_sequence seq = render_patrol(4.0, 1.0, 1);
+    vo::tracker_params tp;
+    const vo_run on = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel, tp, 3);
+    tp.retry_match_ratio = 0.0;
+    const vo_run off = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel, tp, 3);
+    for (const auto& [name, v] : {std::pair<const char*, const vo_run*>{"retry 0.5", &on}, {"retry 0  ", &off}}) {
+      MESSAGE(std::string(name) << " x3: " << v->tracked << "/" << v->frames << " tracked, re-search on "
+                                << v->retries << " frames (kept " << v->retries_kept << "), ATE rmse "
+                                << v->ate_rmse << " m of " << v->path << " m");
+    }
+    CHECK(on.frames == 27);
+    CHECK(on.retries > 0);
+    CHECK(on.retries_kept <= on.retries);
+    CHECK(off.retries == 0);
+    CHECK(off.retries_kept == 0);
+    CHECK(on.tracked_share() >= 0.95);
+    CHECK(on.ate_rmse < 0.02 * on.path);
+    CHECK(on.allocations == 0);
   }
 
   TEST_CASE("night patrol (4 s, light 0.01): AGC keeps tracking where no enhancement loses it") {

@@ -147,6 +147,10 @@ struct track_result {
   /// not tracking).
   double prediction_px = 0;
   bool keyframe_inserted = false;
+  /// The wide search was retried because the first one matched fewer than retry_match_ratio
+  /// of the previous frame's inliers (not the retry below min_matches), and whether its
+  /// solution was kept (else the narrow one stands).
+  bool ratio_retry = false, ratio_retry_kept = false;
   std::uint32_t map_epoch = 0;
   track_times times{};
 };
@@ -254,8 +258,10 @@ class stereo_tracker {
         const std::size_t narrow_matches = r.matches, narrow_ransac = r.ransac_inliers;
         refine_result wide{};
         const bool ok_wide = solve(feats, pred, p_.wide_factor, r, wide, clock::now());
+        r.ratio_retry = true;
         if (ok_wide && wide.inliers >= narrow.inliers) {
           best = wide;
+          r.ratio_retry_kept = true;
         } else {
           (void)solve(feats, pred, 1.0, r, best, clock::now());
           best = narrow;
