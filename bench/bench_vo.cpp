@@ -18,6 +18,8 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -29,8 +31,14 @@
 #include "quadnav/camera/rectify.hpp"
 #include "quadnav/image/agc.hpp"
 #include "quadnav/image/opencv.hpp"
+#include "quadnav/render/scene.hpp"
+#include "quadnav/render/stereo_camera.hpp"
+#include "quadnav/sim/patrol.hpp"
 #include "quadnav/vo/frontend.hpp"
 #include "quadnav/vo/tracker.hpp"
+
+#include "../examples/desktop/hall_textures.hpp"
+#include "bench_support.hpp"
 
 namespace {
 
@@ -302,6 +310,155 @@ void ratio_stereo_rows_vs_all_pairs(benchmark::State& s) {
   s.counters["ratio"] = tq / tb;
 }
 
+/// A stereo sequence as the tracker sees it: the sub-pixel front end's features (truncated AGC)
+/// of every frame, computed once, so that a benchmark can time the tracker alone.
+struct feature_sequence {
+  std::vector<std::vector<vo::stereo_feature>> frames;
+  vo::stereo_camera cam{};
+  double dt = 0.05;  ///< seconds between frames
+};
+
+template <class Frontend>
+void add_frame(Frontend& fe, feature_sequence& out, const_gray8_view l, const_gray8_view r) {
+  auto feats = fe.process(l, r);
+  out.frames.emplace_back();
+  if (feats) out.frames.back().assign(feats->begin(), feats->end());
+}
+
+/// The 20 shipped EuRoC pairs (the sequence of the pipeline_* benchmarks).
+const feature_sequence& euroc_features() {
+  static const feature_sequence f = [] {
+    feature_sequence out;
+    if (!data().ok) return out;
+    vo::stereo_frontend<image::truncated_agc> fe(data().calib, data().rect, vo::frontend_params{});
+    (void)fe.prepare(data().calib.cam0.width, data().calib.cam0.height);
+    out.cam = fe.camera();
+    for (const auto& p : data().pairs) add_frame(fe, out, view_of(p.left), view_of(p.right));
+    return out;
+  }();
+  return f;
+}
+
+/// What `quadnav render --size 512x512 --seconds 15 --seed 34` renders (the hall dressed with
+/// seed 34, day, 4 sub-frames, 299 frames at 20 Hz), every 3rd frame kept (100 frames at 6.7 Hz):
+/// the 512x512 seed-34 6.7 Hz row of docs/vo.md's session-5 table, where the re-search helped
+/// most (ATE 5.59 -> 0.68 % of the path). Rendered once, about 10 s of CPU.
+const feature_sequence& trot_x3_features() {
+  static const feature_sequence f = [] {
+    feature_sequence out;
+    constexpr int w = 512, h = 512;
+    constexpr std::uint64_t seed = 34;
+    render::scene sc;
+    render::dressing d;
+    std::string err;
+    if (!quadnav_cli::load_hall_textures(std::string(QUADNAV_TEST_DATA_DIR) + "/render", sc, d, err) ||
+        !render::build_patrol_hall(sc, d, render::hall_params{}, seed).ok())
+      return out;
+    sim::patrol_config pc;
+    pc.duration = 15.0;
+    pc.imu_rate = 200.0;
+    pc.camera_rate = 20.0;
+    auto motion = sim::patrol_motion::make(pc);
+    const camera::stereo_calibration rig = render::go1_stereo_rig(w, h, 0.11, pc.body_p_camera);
+    render::exposure_params ex;
+    ex.subframes = 4;
+    auto cams = render::stereo_camera::make(sc, rig, ex, seed);
+    auto rect = camera::stereo_rectify(rig);
+    if (!motion || !cams || !rect) return out;
+    vo::stereo_frontend<image::truncated_agc> fe(rig, *rect, vo::frontend_params{});
+    if (!fe.prepare(w, h).ok()) return out;
+    out.cam = fe.camera();
+    out.dt = 0.15;
+    const sim::patrol_motion& m = *motion;
+    auto world_T_body = [&m](double t) {
+      const sim::body_state b = m.state_at(t);
+      return Eigen::Isometry3d(Eigen::Translation3d(b.p) * b.q);
+    };
+    const long frames = static_cast<long>(std::floor((pc.duration - 0.5 * ex.max_exposure) / 0.05));
+    gray8_image l(w, h), r(w, h);
+    for (long k = 0; k < frames; k += 3) {
+      const double t = static_cast<double>(std::llround(static_cast<double>(k + 1) * 0.05 * 1e9)) * 1e-9;
+      const auto frame = static_cast<std::uint64_t>(k);
+      if (!cams->capture(world_T_body, t, 1.0, frame, 0, l.view()).ok() ||
+          !cams->capture(world_T_body, t, 1.0, frame, 1, r.view()).ok())
+        return feature_sequence{};
+      add_frame(fe, out, l.cview(), r.cview());
+    }
+    return out;
+  }();
+  return f;
+}
+
+/// The tracker's re-search (tracker_params::retry_match_ratio, session 5) on (0.5, the
+/// default) against off (0.0, the session-4 tracker): two trackers fed the same features, frame
+/// by frame, the sequence looped (`reset_each_pass`: both trackers reset() at its first frame,
+/// else the loop jumps back as in the pipeline_* benchmarks). Each track() call alone is timed
+/// on thread CPU, the two trackers' order alternating per frame (which of them runs first on a
+/// frame costs measurably: 3.8 % with paired()'s fixed order when the retry never ran).
+/// Counters (bench_support.hpp's names): `ratio` = on / off, `candidate_us` on, `baseline_us`
+/// off (mean per frame); `retry_share` the share of the frames on which the re-search ran
+/// (track_result::ratio_retry), `retry_kept_share` those on which its wide solution was kept;
+/// `inliers_on` / `inliers_off` mean inliers and `tracked_on` / `tracked_off` the tracked
+/// share of the frames.
+void track_retry_on_vs_off(benchmark::State& s, const feature_sequence& seq, bool reset_each_pass) {
+  if (seq.frames.empty()) {
+    s.SkipWithError("tests/data (euroc/V1_01_easy_mini, render/) not found");
+    return;
+  }
+  struct side {
+    vo::stereo_tracker tr;
+    double cpu = 0, inliers = 0;
+    std::size_t tracked = 0, retries = 0, kept = 0;
+  };
+  vo::tracker_params on_p, off_p;
+  on_p.retry_match_ratio = 0.5;
+  off_p.retry_match_ratio = 0.0;
+  side on{vo::stereo_tracker(seq.cam, on_p)}, off{vo::stereo_tracker(seq.cam, off_p)};
+  const std::size_t n = seq.frames.size();
+  std::size_t k = 0;
+  double t = 0;
+  auto step = [&](side& x) {
+    const auto& f = seq.frames[k % n];
+    if (reset_each_pass && k % n == 0) x.tr.reset();
+    const double t0 = quadnav_bench::thread_cpu_seconds();
+    auto r = x.tr.track(t, span<const vo::stereo_feature>(f.data(), f.size()));
+    benchmark::ClobberMemory();
+    x.cpu += quadnav_bench::thread_cpu_seconds() - t0;
+    if (!r || r->state != vo::tracking_state::tracking) return;
+    ++x.tracked;
+    x.inliers += static_cast<double>(r->inliers);
+    x.retries += r->ratio_retry ? 1u : 0u;
+    x.kept += r->ratio_retry_kept ? 1u : 0u;
+  };
+  for (auto _ : s) {
+    t += seq.dt;
+    if (k % 2 == 0) {
+      step(on);
+      step(off);
+    } else {
+      step(off);
+      step(on);
+    }
+    ++k;
+  }
+  const double frames = k ? static_cast<double>(k) : 1.0;
+  s.counters["ratio"] = off.cpu > 0.0 ? on.cpu / off.cpu : 0.0;
+  s.counters["candidate_us"] = 1e6 * on.cpu / frames;
+  s.counters["baseline_us"] = 1e6 * off.cpu / frames;
+  s.counters["retry_share"] = static_cast<double>(on.retries) / frames;
+  s.counters["retry_kept_share"] = static_cast<double>(on.kept) / frames;
+  s.counters["inliers_on"] = on.tracked ? on.inliers / static_cast<double>(on.tracked) : 0.0;
+  s.counters["inliers_off"] = off.tracked ? off.inliers / static_cast<double>(off.tracked) : 0.0;
+  s.counters["tracked_on"] = static_cast<double>(on.tracked) / frames;
+  s.counters["tracked_off"] = static_cast<double>(off.tracked) / frames;
+}
+
+/// On the 20 EuRoC pairs, looped like pipeline_truncated_agc.
+void ratio_track_retry_euroc(benchmark::State& s) { track_retry_on_vs_off(s, euroc_features(), false); }
+
+/// On the rendered trot, 512x512 at 6.7 Hz, each pass from a new map.
+void ratio_track_retry_trot_x3(benchmark::State& s) { track_retry_on_vs_off(s, trot_x3_features(), true); }
+
 }  // namespace
 
 BENCHMARK(pipeline_none)->Unit(benchmark::kMillisecond)->MinTime(2.0);
@@ -311,4 +468,6 @@ BENCHMARK(ratio_subpixel_vs_rows)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(baseline_opencv_orb_bf)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(ratio_pipeline_vs_opencv)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(ratio_stereo_rows_vs_all_pairs)->Unit(benchmark::kMicrosecond);
+BENCHMARK(ratio_track_retry_euroc)->Unit(benchmark::kMicrosecond)->MinTime(2.0);
+BENCHMARK(ratio_track_retry_trot_x3)->Unit(benchmark::kMicrosecond)->MinTime(2.0);
 BENCHMARK_MAIN();
