@@ -39,6 +39,17 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(track_images_json 0 "\"images\": true.*\"cross_track\": {\"rmse\": [0-9.]+"
                    track --images --route corner --seconds 1 --size 320x240
                    --textures ${PROJECT_SOURCE_DIR}/tests/data/render --json)
+  # the stale-guide bound: on by default (0.1 m, session 6), `--guide-sigma off` turns it off
+  quadnav_cli_test(track_help_guide_sigma 0 "--guide-sigma M\\|off.*default 0\\.1;.*off \\(or inf\\) turns the bound off"
+                   track --help)
+  quadnav_cli_test(track_images_guide_default 0 "\"guide\": {\"bound\": 0\\.1000, \"sigma_max\": "
+                   track --images --route corner --seconds 1 --size 320x240
+                   --textures ${PROJECT_SOURCE_DIR}/tests/data/render --json)
+  quadnav_cli_test(track_images_guide_off 0 "\"guide\": {\"bound\": null, \"sigma_max\": "
+                   track --images --route corner --seconds 1 --size 320x240 --guide-sigma off
+                   --textures ${PROJECT_SOURCE_DIR}/tests/data/render --json)
+  quadnav_cli_test(track_bad_guide_sigma 2 "error: --guide-sigma expects metres in \\[0\\.001, 100\\] or off, got '0'"
+                   track --images --guide-sigma 0)
   quadnav_cli_test(track_light_needs_images 2 "error: --light needs --images" track --light 0.5)
   quadnav_cli_test(experiment_bad_drift 2 "error: --visual-drift takes on, off or a scale" experiment --visual-drift 11)
   set(_sim ${CMAKE_CURRENT_BINARY_DIR}/cli_sim)

@@ -27,7 +27,7 @@ const char* const k_usage =
     "       quadnav track --images [--route square3m|corner] [--pose-source ...] [--seed S]\n"
     "                     [--light L,..|--night] [--enhance none|truncated] [--size WxH]\n"
     "                     [--latency S|--latency-measured] [--no-covariance] [--max-blur PX]\n"
-    "                     [--no-recovery] [--no-zero-velocity] [--guide-sigma M]\n"
+    "                     [--no-recovery] [--no-zero-velocity] [--guide-sigma M|off]\n"
     "                     [--textures DIR] [--json|--table]\n\n"
     "Walks the simulated robot around the route (the paper's 3 x 3 m square) under the\n"
     "regulated pure-pursuit tracker at 20 Hz, fed by the pose the chosen source estimates:\n"
@@ -71,9 +71,10 @@ const char* const k_usage =
     "                      along the recorded path at 0.15 m/s and turn up to 0.8 rad towards\n"
     "                      the route, at most 3 times per loss; control/recovery.hpp)\n"
     "  --no-zero-velocity  fused: no zero-velocity updates while the robot stands\n"
-    "  --guide-sigma M     fused: stop walking on the fused pose while its 1-sigma horizontal\n"
+    "  --guide-sigma M|off fused: stop walking on the fused pose while its 1-sigma horizontal\n"
     "                      position exceeds M metres (stand with zero-velocity updates until a\n"
-    "                      visual pose brings it back; 0.1 suggested; default off)\n"
+    "                      visual pose brings it back); M in [0.001, 100], default 0.1;\n"
+    "                      off (or inf) turns the bound off\n"
     "  --textures DIR      photo textures (default tests/data/render)\n"
     "  --table             all rows: true pose by day; VO alone and VO + IMU by day and at\n"
     "                      --light/--night (default --night) without and with AGC (Markdown)\n";
@@ -193,7 +194,18 @@ int run_track_images(quadnav_cli::args& a) {
   o.max_blur_px = a.get_double("max-blur", 2.0, 0.0, 100.0);
   o.recovery = !a.flag("no-recovery");
   o.zero_velocity = !a.flag("no-zero-velocity");
-  if (a.has("guide-sigma")) o.max_guide_sigma = a.get_double("guide-sigma", 0.1, 0.001, 100.0);
+  if (a.has("guide-sigma")) {
+    // A bound in metres, or off / inf: no bound (the default is image_loop_config's 0.1 m).
+    const std::string g = a.get("guide-sigma");
+    char* end = nullptr;
+    const double v = std::strtod(g.c_str(), &end);
+    if (g == "off" || g == "inf")
+      o.max_guide_sigma = std::numeric_limits<double>::infinity();
+    else if (!g.empty() && *end == '\0' && v >= 0.001 && v <= 100.0)
+      o.max_guide_sigma = v;
+    else
+      a.fail("--guide-sigma expects metres in [0.001, 100] or off, got '" + g + "'");
+  }
   o.textures = a.get("textures", o.textures);
   if (a.has("size") && (std::sscanf(a.get("size").c_str(), "%dx%d", &o.width, &o.height) != 2 ||
                         o.width < 64 || o.height < 64 || o.width > 4096 || o.height > 4096))
@@ -234,6 +246,10 @@ int run_track_images(quadnav_cli::args& a) {
     char sigma_buf[32] = "null";
     if (std::isfinite(r.guide_sigma_max)) std::snprintf(sigma_buf, sizeof sigma_buf, "%.4f", r.guide_sigma_max);
     const std::string sigma_max = sigma_buf;
+    // The bound in effect (m); null when it is off.
+    char bound_buf[32] = "null";
+    if (std::isfinite(o.max_guide_sigma)) std::snprintf(bound_buf, sizeof bound_buf, "%.4f", o.max_guide_sigma);
+    const std::string bound = bound_buf;
     std::printf(
         "{\"route\": \"%s\", \"pose_source\": \"%s\", \"images\": true, \"seed\": %ld, "
         "\"size\": \"%dx%d\", \"light\": \"%s\", \"enhance\": \"%s\", \"latency\": %.4f, "
@@ -249,7 +265,7 @@ int run_track_images(quadnav_cli::args& a) {
         "\"recovery\": {\"enabled\": %s, \"corners_rounded\": %zu, \"losses\": %zu, \"recoveries\": %zu, \"recovered\": %zu, "
         "\"lost_seconds\": %.2f, \"backed_m\": %.3f, \"turned_rad\": %.3f, \"lost_predictions\": %zu}, "
         "\"zero_velocity\": {\"available\": %s, \"stand_ticks\": %zu, \"updates\": %zu}, "
-        "\"guide\": {\"sigma_max\": %s, \"untrusted_ticks\": %zu}, "
+        "\"guide\": {\"bound\": %s, \"sigma_max\": %s, \"untrusted_ticks\": %zu}, "
         "\"vo_ms\": {\"mean\": %.3f, \"max\": %.3f}, "
         "\"localiser\": \"%s\", \"covariance\": \"%s\", "
         "\"filter\": {\"accepted\": %zu, \"rejected\": %zu, \"reanchors\": %zu}, \"wall_seconds\": %.2f}\n",
@@ -264,7 +280,7 @@ int run_track_images(quadnav_cli::args& a) {
         o.recovery ? "true" : "false", r.corners_rounded, r.recovery.losses, r.recovery.recoveries, r.recovery.recovered,
         r.recovery.lost_seconds, r.recovery.backed_distance, r.recovery.turned_angle,
         r.lost_predictions, t.zero_velocity_available ? "true" : "false", r.stand_updates,
-        t.zero_velocity_updates, sigma_max.c_str(), r.untrusted_ticks, r.mean_compute_ms(),
+        t.zero_velocity_updates, bound.c_str(), sigma_max.c_str(), r.untrusted_ticks, r.mean_compute_ms(),
         r.compute_ms_max, t.localiser.c_str(), t.covariance.c_str(), t.filter_accepted,
         t.filter_rejected, t.filter_reanchors, t.wall_seconds);
     return 0;
@@ -290,6 +306,12 @@ int run_track_images(quadnav_cli::args& a) {
   std::printf("  recovery         %s: losses %zu, recoveries %zu, recovered %zu, %.1f s lost\n",
               o.recovery ? "on" : "off", r.recovery.losses, r.recovery.recoveries, r.recovery.recovered,
               r.recovery.lost_seconds);
+  if (std::isfinite(r.guide_sigma_max)) {
+    char bound_text[32] = "off";
+    if (std::isfinite(o.max_guide_sigma)) std::snprintf(bound_text, sizeof bound_text, "%.3f m", o.max_guide_sigma);
+    std::printf("  guide sigma      bound %s, largest %.4f m, untrusted ticks %zu\n", bound_text,
+                r.guide_sigma_max, r.untrusted_ticks);
+  }
   std::printf("  VO compute       %.2f ms mean, %.2f ms max per frame; run %.1f s wall\n",
               r.mean_compute_ms(), r.compute_ms_max, t.wall_seconds);
   return 0;

@@ -483,7 +483,8 @@ struct image_track_options {
   double max_blur_px = 2.0;          ///< exposure-aware yaw-rate limit (0: off)
   bool recovery = true;              ///< back up and turn after a VO loss (control/recovery.hpp)
   bool zero_velocity = true;         ///< fused: zero-velocity updates while standing
-  double max_guide_sigma = std::numeric_limits<double>::infinity();  ///< fused: stale-guide bound, m
+  /// fused: stale-guide bound, m (image_loop_config's default 0.1; infinity: off)
+  double max_guide_sigma = quadnav::control::image_loop_config{}.max_guide_sigma;
   std::string textures = QUADNAV_RENDER_TEXTURE_DIR;
 };
 

@@ -87,10 +87,10 @@ struct guided_run {
   long long allocations = -1;     // after 0.5 s
 };
 
-/// Walks an 8-m straight route with the fused localiser; `limit` is max_guide_sigma. The
-/// walked distance is measured on the truth for the ticks at which the filter's horizontal
-/// sigma exceeded `bound` (whatever the loop's setting).
-guided_run walk(std::uint64_t seed, double limit, double bound, scripted_source src,
+/// Walks an 8-m straight route with the fused localiser; `limit` is max_guide_sigma (none:
+/// image_loop_config's default). The walked distance is measured on the truth for the ticks
+/// at which the filter's horizontal sigma exceeded `bound` (whatever the loop's setting).
+guided_run walk(std::uint64_t seed, std::optional<double> limit, double bound, scripted_source src,
                 double seconds = 20.0) {
   guided_run o;
   sim::robot_params rp;
@@ -100,7 +100,7 @@ guided_run walk(std::uint64_t seed, double limit, double bound, scripted_source 
   REQUIRE(pp.set_route(straight(8.0)).ok());
   image_loop_config cfg;
   cfg.seconds = seconds;
-  cfg.max_guide_sigma = limit;
+  if (limit) cfg.max_guide_sigma = *limit;
   std::optional<quadnav_test::alloc_counter> counter;
   bool have_prev = false;
   pose2d prev{}, settled{};
@@ -159,6 +159,30 @@ TEST_SUITE("control_guide_limit") {
     REQUIRE(loc->horizontal_sigma(s));
     // The filter starts with an isotropic position prior: its horizontal sigma is that prior.
     CHECK(s == doctest::Approx(lp.prior_position).epsilon(1e-9));
+  }
+
+  TEST_CASE("the bound is on by default (0.1 m) and a default run is the 0.1-m run") {
+    // Session 6: the default of image_loop_config is the bound, not infinity.
+    const image_loop_config def;
+    CHECK(def.max_guide_sigma == 0.1);
+    CHECK(std::isfinite(def.max_guide_sigma));
+    // Vision gone for good from 3 s: with the default settings the robot holds exactly as with
+    // an explicit 0.1 m, and not as with the bound off.
+    scripted_source src;
+    const guided_run by_default = walk(1, std::nullopt, 0.1, src);
+    const guided_run explicit_bound = walk(1, 0.1, 0.1, src);
+    const guided_run off = walk(1, std::numeric_limits<double>::infinity(), 0.1, src);
+    REQUIRE(by_default.st.ok());
+    REQUIRE(explicit_bound.st.ok());
+    REQUIRE(off.st.ok());
+    CHECK(by_default.res.untrusted_ticks > 0);
+    CHECK(by_default.res.untrusted_ticks == explicit_bound.res.untrusted_ticks);
+    CHECK(by_default.res.stand_updates == explicit_bound.res.stand_updates);
+    CHECK(by_default.res.loop.cross_track.rmse() == explicit_bound.res.loop.cross_track.rmse());
+    CHECK(by_default.walked_untrusted == explicit_bound.walked_untrusted);
+    CHECK(by_default.walked_untrusted < 0.15);
+    CHECK(off.res.untrusted_ticks == 0);
+    CHECK(off.walked_untrusted > 0.2);
   }
 
   TEST_CASE("bad limits are refused before the run") {

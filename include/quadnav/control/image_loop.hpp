@@ -346,7 +346,7 @@ struct image_loop_config {
   /// localisers with `on_stand(t)` are told each tick that the robot stands (eskf_localiser:
   /// fusion::eskf::push_zero_velocity). Infinity: never.
   double zero_velocity_after = 0.75;
-  /// Staleness limit of the guide pose (m; infinity: off). For localisers that report their
+  /// Staleness limit of the guide pose (m; default 0.1, infinity: off). For localisers that report their
   /// own position uncertainty (`bool horizontal_sigma(double&) const`: eskf_localiser, the
   /// largest 1-sigma of the filter's horizontal position covariance), the estimate is trusted
   /// for motion only while that sigma is at most this bound. Beyond it the robot neither
@@ -354,10 +354,11 @@ struct image_loop_config {
   /// the recovery behaviour gets no guide, so the robot holds (and takes zero-velocity updates
   /// while it stands) until a visual pose arrives with which the sigma is back under the bound
   /// (latched: zero-velocity updates alone do not restore trust).
-  /// 0.1 m, when set: three sigma is then 0.3 m, half the 0.6 m clearance between the patrol
-  /// route and the hall's walls (and under the tracker's 0.35 m minimum look-ahead).
+  /// 0.1 m (the default since session 6): three sigma is then 0.3 m, half the 0.6 m clearance
+  /// between the patrol route and the hall's walls (and under the tracker's 0.35 m minimum
+  /// look-ahead). Localisers without a sigma (vision_localiser) are not affected.
   /// docs/control.md has the measurements behind the default.
-  double max_guide_sigma = std::numeric_limits<double>::infinity();
+  double max_guide_sigma = 0.1;
 };
 
 /// What an image-driven run measured.
