@@ -152,15 +152,15 @@ int run_fuse(int argc, char** argv) {
     std::printf(
         "{\"imu_samples\": %zu, \"imu_lines_skipped\": %zu, \"imu_rejected\": %zu, "
         "\"imu_gaps_bridged\": %zu, \"fused_samples\": %zu, \"poses\": %zu, "
-        "\"updates_accepted\": %zu, \"updates_rejected\": %zu, \"poses_refused\": %zu, "
+        "\"updates_accepted\": %zu, \"updates_rejected\": %zu, \"updates_voting\": %zu, \"poses_refused\": %zu, "
         "\"reanchors\": %zu, \"dropouts\": %zu, \"static_init\": %s, "
         "\"accel_noise_density\": %.6g, \"gyro_noise_density\": %.6g}\n",
         imu.size(), issues.size(), sum.imu_rejected, sum.imu_gaps_bridged, sum.imu_samples,
-        sum.poses, sum.poses_accepted, sum.poses_rejected, sum.poses_refused, sum.reanchors,
+        sum.poses, sum.poses_accepted, sum.poses_rejected, sum.poses_voting, sum.poses_refused, sum.reanchors,
         sum.dropouts, sum.static_init ? "true" : "false", sum.accel_density, sum.gyro_density);
   } else {
-    std::fprintf(stderr, "fused %zu IMU samples with %zu poses (%zu accepted, %zu rejected, %zu re-anchors) -> %s\n",
-                 sum.imu_samples, sum.poses, sum.poses_accepted, sum.poses_rejected, sum.reanchors,
+    std::fprintf(stderr, "fused %zu IMU samples with %zu poses (%zu accepted, %zu rejected, %zu voting on the anchor, %zu re-anchors) -> %s\n",
+                 sum.imu_samples, sum.poses, sum.poses_accepted, sum.poses_rejected, sum.poses_voting, sum.reanchors,
                  a.get("out").c_str());
   }
   return 0;

@@ -208,17 +208,107 @@ TEST_SUITE("fusion/eskf returns") {
     CHECK(r_dirty < r_clean + 0.005);
   }
 
-  TEST_CASE("run_offline: a first pose off by 7 degrees of tilt (known failure)" * doctest::may_fail()) {
-    // NOT solved (session 4): an anchor tilted by several degrees makes every later pose
-    // disagree with gravity; they are gated out, the estimate runs away while coasting, so
-    // consecutive rejections never agree (the agreement test compares them through the
-    // running-away estimate) and neither recovery nor re-anchoring triggers. The fix is a
-    // divergence reset (re-initialise from the poses after persistent rejection), not done.
-    double r_clean = 0, r_dirty = 0;
-    offline_summary sd;
-    first_pose_outlier(Eigen::Vector3d(0.15, -0.12, 0.08), Eigen::Vector3d(0.09, -0.05, 0.07), r_clean, r_dirty, sd);
-    MESSAGE("RMSE from 5 s on: clean " << r_clean << " m, first pose tilted by 7 degrees " << r_dirty
-                                       << " m (rejected " << sd.poses_rejected << ")");
-    CHECK(r_dirty < r_clean + 0.005);
+  TEST_CASE("run_offline: a first pose tilted by 7 or 20 degrees is voted out") {
+    // Before session 6 (eskf_params::anchor_votes) the first pose alone set the anchor: tilted
+    // by several degrees, it made every later pose disagree with gravity; they were gated out,
+    // the estimate ran away while coasting (106 m on this cut), and consecutive rejections never
+    // agreed through the running-away estimate. Now three poses must agree first.
+    for (const double deg : {7.0, 20.0}) {
+      const double a = deg * 3.14159265358979 / 180.0;
+      double r_clean = 0, r_dirty = 0;
+      offline_summary sd;
+      first_pose_outlier(Eigen::Vector3d(0.15, -0.12, 0.08), Eigen::Vector3d(0.8, -0.45, 0.4).normalized() * a, r_clean,
+                         r_dirty, sd);
+      MESSAGE("RMSE from 5 s on: clean " << r_clean << " m, first pose tilted by " << deg << " degrees " << r_dirty
+                                         << " m (voting " << sd.poses_voting << ", rejected " << sd.poses_rejected
+                                         << ", re-anchors " << sd.reanchors << ")");
+      CHECK(r_clean < 0.03);
+      CHECK(r_dirty < r_clean + 0.005);
+      CHECK(sd.poses_voting == 3);  // the outlier, then two agreeing poses; the third anchors
+    }
+  }
+
+  TEST_CASE("the anchor vote: outcomes, the old rule with anchor_votes = 1, set_anchor skips it") {
+    qn_synth::options o;
+    o.duration = 4;
+    const auto d = qn_synth::make(o, 91);
+    const Eigen::Vector3d tilt(0.10, -0.06, 0.04);  // 7 degrees
+    // Runs the first second; returns the outcomes of the first five poses, the first tilted.
+    // `first_anchor`: the anchor right after the first pose.
+    auto run = [&](int votes, bool known_anchor, std::vector<pose_outcome>& outs, rigid<double>& first_anchor) {
+      auto prm = qn_synth::params_for<double>(o, d.imu_T_cam);
+      prm.anchor_votes = votes;
+      auto f = std::make_unique<filter_t>(prm);
+      nominal_state<double> x0;
+      x0.p = d.truth[0].p;
+      x0.v = d.truth[0].v;
+      x0.q = d.truth[0].q;
+      x0.ba = d.truth[0].ba;
+      x0.bg = d.truth[0].bg;
+      REQUIRE(f->initialize(d.imu[0], x0, qn_synth::initial_cov()).ok());
+      if (known_anchor) REQUIRE(f->set_anchor(rigid<double>{}).ok());
+      std::size_t next = 0;
+      for (std::size_t k = 1; k < d.imu.size() && outs.size() < 5; ++k) {
+        REQUIRE(f->push_imu(d.imu[k]).ok());
+        while (next < d.poses.size() && d.poses[next].imu_index == k && outs.size() < 5) {
+          const auto& m = d.poses[next++];
+          const Eigen::Quaterniond q = outs.empty() ? (m.q * so3_exp<double>(tilt)).normalized() : m.q;
+          pose_outcome oc = pose_outcome::accepted;
+          const status st = f->push_pose(m.t_ns, q, m.p, &oc);
+          CHECK((st.ok() || st == errc::rejected_by_gate));
+          if (outs.empty()) first_anchor = f->world_T_map();
+          outs.push_back(oc);
+        }
+      }
+      return f;
+    };
+    std::vector<pose_outcome> voted, old_rule, known;
+    rigid<double> a_voted, a_old, a_known;
+    const auto fv = run(3, false, voted, a_voted);
+    const auto fo = run(1, false, old_rule, a_old);
+    const auto fk = run(3, true, known, a_known);
+    REQUIRE(voted.size() == 5);
+    REQUIRE(old_rule.size() == 5);
+    REQUIRE(known.size() == 5);
+    // The tilted pose opens a vote, the next disagrees and opens a new one, two agree with it.
+    CHECK(voted[0] == pose_outcome::voting);
+    CHECK(voted[1] == pose_outcome::voting);
+    CHECK(voted[2] == pose_outcome::voting);
+    CHECK(voted[3] == pose_outcome::anchored);
+    CHECK(voted[4] == pose_outcome::accepted);
+    CHECK(fv->stats().poses_voting == 3);
+    CHECK(fv->stats().poses_accepted == 1);
+    // The synthetic map frame is the world frame: the voted anchor is (nearly) the identity.
+    CHECK(so3_log<double>(fv->world_T_map().q).norm() < 0.03);
+    CHECK(fv->world_T_map().p.norm() < 0.02);
+    // The old rule anchors on the tilted pose: the anchor carries its 7 degrees (three
+    // rejections under the unconfirmed anchor then re-anchor it, the session-4 rule).
+    CHECK(old_rule[0] == pose_outcome::anchored);
+    CHECK(fo->stats().poses_voting == 0);
+    CHECK(so3_log<double>(a_old.q).norm() > 0.1);
+    // A known anchor: no vote, the tilted pose is judged by the gate and the rest are taken.
+    CHECK(known[0] == pose_outcome::rejected);
+    CHECK(known[1] == pose_outcome::accepted);
+    CHECK(fk->stats().poses_voting == 0);
+    // Validation: at least one vote.
+    auto prm = fv->params();
+    prm.anchor_votes = 0;
+    CHECK(fv->set_params(prm) == errc::invalid_argument);
+    CHECK(fv->params().anchor_votes == 3);
+    // The divergence reset's settings (eskf_params::reset_after; 0 switches it off).
+    prm = fv->params();
+    prm.reset_after = -1.0;
+    CHECK(fv->set_params(prm) == errc::invalid_argument);
+    prm.reset_after = std::nan("");
+    CHECK(fv->set_params(prm) == errc::invalid_argument);
+    prm.reset_after = 1.0;
+    prm.reset_min_poses = 2;
+    CHECK(fv->set_params(prm) == errc::invalid_argument);
+    prm.reset_min_poses = 5;
+    prm.reset_max_accel = 0.0;
+    CHECK(fv->set_params(prm) == errc::invalid_argument);
+    prm.reset_max_accel = 20.0;
+    prm.reset_after = 0.0;
+    CHECK(fv->set_params(prm).ok());
   }
 }

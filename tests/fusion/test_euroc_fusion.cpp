@@ -64,8 +64,11 @@ struct mean_ratios {
 
 /// Runs the seeds; `dropouts` selects the visual model with the random and the forced 2-s
 /// dropouts (else they are switched off). Prints and checks the three comparisons.
+/// `drift` scales the visual model's slow parts (drift densities and relocalisation steps, as
+/// `quadnav experiment --visual-drift K`); 1 is the default model.
 mean_ratios check_runs(const sequence& seq, const char* name,
-                       std::initializer_list<std::uint64_t> seeds, bool dropouts, bounds b) {
+                       std::initializer_list<std::uint64_t> seeds, bool dropouts, bounds b,
+                       double drift = 1.0) {
   // The noise inflation of docs/fusion.md: white x12, walks x4 (EuRoC Kalibr densities).
   const auto params = qn_euroc::filter_params(12.0, 4.0, 0.006, 0.006);  // = euroc_effective_noise()
   const double t_mid = 0.5 * (seq.imu.front().t() + seq.imu.back().t());
@@ -74,9 +77,15 @@ mean_ratios check_runs(const sequence& seq, const char* name,
     vis.dropout_rate = 0;
     vis.dark_intervals.clear();
   }
+  vis.drift_position_density *= drift;
+  vis.drift_yaw_density *= drift;
+  vis.drift_tilt_density *= drift;
+  vis.relocalisation_position *= drift;
+  vis.relocalisation_yaw *= drift;
   mean_ratios m;
   int n = 0;
-  const std::string label = std::string(name) + (dropouts ? " (dropouts)" : " (no dropouts)");
+  const std::string label = std::string(name) + (dropouts ? " (dropouts)" : " (no dropouts)") +
+                            (drift != 1.0 ? " drift x" + std::to_string(drift).substr(0, 4) : std::string());
   for (std::uint64_t seed : seeds) {
     const auto sc = qn_euroc::run(seq.imu, seq.gt, vis, seed, params);
     REQUIRE(sc.frames > 100);
@@ -143,9 +152,71 @@ mean_ratios check_runs(const sequence& seq, const char* name,
 const bounds k_no_dropouts{1.15, 0.4, 1.1, 0.35, 1.0, 0.25};
 const bounds k_dropouts{2.5, 3.0, 1.2, 0.7, 1.05, 0.35};
 
+// Issue 4's targets themselves, at equal latency: per run RMSE <= 0.85x and jitter <= 0.3x,
+// averaged <= 0.7x and <= 0.2x. They are asserted where a filter can meet them: the visual
+// model's slow parts (OU drift, relocalisation steps) at a tenth of the default, i.e. 1.6 mm
+// stationary per axis and 2-mm steps, below the white noise (3 mm) and the gait vibration
+// (5 mm) that the IMU can remove. The fused error cannot go below the drift the IMU does not
+// observe, so the targets fail as the drift grows (docs/fusion.md, session 6: training seeds
+// 201-220 on the four sequences, mean / worst run RMSE ratio 0.40 / 0.69 without drift,
+// 0.42-0.46 / 0.70-0.78 at x0.1, 0.53-0.61 / 0.83-0.92 at x0.25, 0.86-0.91 / 0.98-1.01 at the
+// default). The causal ceilings are those above, except the causal RMSE with dropouts: the
+// first frames after a dropout carry the coasted error of the 60 ms before the returning pose
+// arrives (10-30 cm on this IMU), now divided by a visual RMSE of 8-9 mm (2.5-2.6x on V1_02).
+const bounds k_issue_no_dropouts{1.15, 0.4, 0.85, 0.3, 0.7, 0.2};
+const bounds k_issue_dropouts{4.0, 3.0, 0.85, 0.3, 0.7, 0.2};
+constexpr double k_issue_drift = 0.1;
+
 }  // namespace
 
 TEST_SUITE("fusion/euroc") {
+  TEST_CASE("issue 4's targets on the shipped cuts, visual drift x0.1 (held-out seeds 741-756)") {
+    const auto mh = load(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv"),
+                         quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"), true);
+    check_runs(mh, "MH_01 cut", {741, 742, 743}, false, k_issue_no_dropouts, k_issue_drift);
+    check_runs(mh, "MH_01 cut", {744, 745, 746}, true, k_issue_dropouts, k_issue_drift);
+    const auto v1 = load(quadnav_test::test_data("fusion/v102_imu0_first30s.csv"),
+                         quadnav_test::test_data("fusion/v102_groundtruth_first30s_20hz.csv"), false);
+    check_runs(v1, "V1_02 cut", {751, 752, 753}, false, k_issue_no_dropouts, k_issue_drift);
+    check_runs(v1, "V1_02 cut", {754, 755, 756}, true, k_issue_dropouts, k_issue_drift);
+  }
+  TEST_CASE("issue 4's targets on the whole sequences from ../shared/data, visual drift x0.1 (seeds 761-776)") {
+    const std::string mh_imu = quadnav_test::shared_data("euroc/MH_01_easy/imu0.csv");
+    const std::string v1_imu = quadnav_test::shared_data("euroc/V1_02_medium_chunk/imu0.csv");
+    QUADNAV_REQUIRE_DATA(mh_imu);
+    QUADNAV_REQUIRE_DATA(v1_imu);
+    const auto mh = crop(load(mh_imu, quadnav_test::shared_data("euroc/MH_01_easy/groundtruth_tum.txt"), true), 22.0, 1e9);
+    check_runs(mh, "MH_01", {761, 762, 763}, false, k_issue_no_dropouts, k_issue_drift);
+    check_runs(mh, "MH_01", {764, 765, 766}, true, k_issue_dropouts, k_issue_drift);
+    const auto v1 = load(v1_imu, quadnav_test::shared_data("euroc/V1_02_medium_chunk/groundtruth.csv"), false);
+    check_runs(v1, "V1_02", {771, 772, 773}, false, k_issue_no_dropouts, k_issue_drift);
+    check_runs(v1, "V1_02", {774, 775, 776}, true, k_issue_dropouts, k_issue_drift);
+  }
+  TEST_CASE("divergence reset: the adaptive noise after a dropout no longer runs away (MH_01 cut, seed 206)") {
+    // Found by session 6's sweep (training seed 206, visual drift x0.25, the adaptive R): after
+    // the forced dropout every pose was gated out, three rejections re-anchored on the
+    // run-away estimate, and again (116 re-anchors); the output ended 56 km off.
+    const auto seq = load(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv"),
+                          quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"), true);
+    auto params = qn_euroc::filter_params(12.0, 4.0, 0.006, 0.006);
+    params.adaptive_noise = true;
+    auto vis = qn_euroc::visual_params(0.5 * (seq.imu.front().t() + seq.imu.back().t()));
+    for (double* x : {&vis.drift_position_density, &vis.drift_yaw_density, &vis.drift_tilt_density,
+                      &vis.relocalisation_position, &vis.relocalisation_yaw})
+      *x *= 0.25;
+    const auto on = qn_euroc::run(seq.imu, seq.gt, vis, 206, params);
+    params.reset_after = 0.0;  // the rule off: the old behaviour
+    const auto off = qn_euroc::run(seq.imu, seq.gt, vis, 206, params);
+    MESSAGE("equal-latency RMSE ratio: reset on " << on.equal_rmse_ratio() << " (" << on.summary.divergence_resets
+                                                  << " resets, " << on.summary.reanchors << " re-anchors), off "
+                                                  << off.equal_rmse_ratio() << " (" << off.summary.reanchors
+                                                  << " re-anchors)");
+    CHECK(off.equal_rmse_ratio() > 100.0);  // the premise: it ran away
+    CHECK(off.summary.divergence_resets == 0);
+    CHECK(on.summary.divergence_resets >= 1);
+    CHECK(on.equal_rmse_ratio() < 5.0);
+    CHECK(on.fused == on.imu);
+  }
   TEST_CASE("shipped cut: MH_01_easy 41-71 s") {
     const auto seq = load(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv"),
                           quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"), true);

@@ -154,6 +154,29 @@ struct eskf_params {
   /// On EuRoC even dead reckoning from the TRUE state and biases drifts 6-20 cm in 2 s
   /// (docs/fusion.md); 0.25 m/s^2 allows 0.75 m after a 2-s dropout.
   S reanchor_coast_accel = S(0.25);         ///< [m/s^2]
+  /// Poses whose implied anchors must agree (within the reanchor tolerances, judged at the
+  /// camera like a re-anchor) before the FIRST anchor is taken from poses; the poses of the
+  /// vote are counted (`eskf_stats::poses_voting`) but not applied. The first pose alone
+  /// sets the frame of everything after it: an outlier there (a pose tilted by 7 degrees on
+  /// the real MH_01 IMU, docs/fusion.md) tilts the map against gravity, and the estimate runs
+  /// away before the re-anchor rule can act. 1 is the old rule (the first pose anchors).
+  /// `set_anchor` and a re-anchor after `reset_map` do not vote (a known alignment; the first
+  /// pose of a new VO map is its origin, measured against a running estimate).
+  int anchor_votes = 3;
+  /// Divergence reset. When every pose for this long has been gated out (at least
+  /// `reset_min_poses` of them, after an anchor was once confirmed), the estimate has run away:
+  /// agreement is judged through it, so it never
+  /// comes; three rejections re-anchor on the run-away estimate, and the next three again (seen
+  /// on the real MH_01 IMU with the adaptive noise after a dropout: 116 re-anchors, 56 km off;
+  /// docs/fusion.md). The filter then returns to the last confirmed anchor, re-initialises
+  /// position and attitude from the pose, velocity from the last two poses, keeps the biases,
+  /// and resets P (`eskf_stats::divergence_resets`). Counted from the last ACCEPTED pose, so
+  /// re-anchors in between do not restart it; a dropout's return is not a divergence. The poses must agree
+  /// with each other: the last three positions in the map frame with an acceleration under
+  /// `reset_max_accel` (noise on a running VO, not random garbage). 0 switches it off.
+  S reset_after = S(1.0);       ///< [s]
+  int reset_min_poses = 5;
+  S reset_max_accel = S(20.0);  ///< [m/s^2] (second difference of 20-Hz poses)
 };
 
 /// Counters kept by the filter (part of its state, so a replay recounts consistently).
@@ -162,6 +185,8 @@ struct eskf_stats {
   std::uint32_t poses_accepted = 0;
   std::uint32_t poses_rejected = 0;  ///< gated out (includes those that triggered a re-anchor)
   std::uint32_t reanchors = 0;       ///< anchor re-set after a jump or a map reset
+  std::uint32_t poses_voting = 0;    ///< not applied: spent agreeing on the first anchor
+  std::uint32_t divergence_resets = 0;  ///< re-initialised from the poses (eskf_params::reset_after)
   std::uint32_t recoveries = 0;      ///< covariance widened after consistent small rejections
   std::uint32_t zero_velocity_accepted = 0;  ///< `push_zero_velocity` updates applied
   std::uint32_t zero_velocity_rejected = 0;  ///< ... gated out (the robot was moving)
@@ -170,7 +195,10 @@ struct eskf_stats {
 };
 
 /// What happened to one pose.
-enum class pose_outcome : std::uint8_t { accepted, anchored, rejected, reanchored };
+/// `voting`: before the first anchor, a pose that counted towards it (eskf_params::anchor_votes)
+/// and was not applied.
+/// `reset`: the pose re-initialised a run-away estimate (eskf_params::reset_after).
+enum class pose_outcome : std::uint8_t { accepted, anchored, rejected, reanchored, voting, reset };
 
 /// The result of a static initialisation.
 template <class S>
@@ -241,6 +269,17 @@ struct eskf_state {
   int rejections_in_row = 0;
   int accepted_since_anchor = 0;  ///< poses accepted under the current anchor (capped)
   rigid<S> last_candidate{};  ///< the anchor the last rejected pose implied
+  rigid<S> vote_candidate{};  ///< the anchor the last voting pose implied
+  int votes = 0;              ///< agreeing poses so far in the vote for the first anchor
+  // The divergence watch (eskf_params::reset_after): poses since the last GOOD one (accepted
+  // without a recovery under a confirmed anchor) and its time, the map positions and times of
+  // the last two gated-out poses, and the last confirmed anchor.
+  int poses_since_good = 0;
+  std::int64_t last_good_ns = 0;
+  bool have_confirmed_anchor = false;
+  rigid<S> confirmed_anchor{};  ///< the last anchor that reanchor_after accepted poses confirmed
+  vec3 rejected_map_p[2] = {vec3::Zero(), vec3::Zero()};
+  std::int64_t rejected_ns[2] = {0, 0};
   eskf_stats stats{};
 };
 
@@ -277,7 +316,8 @@ class eskf {
     if (!p.imu.valid() || !(p.pose_position_sigma > S(0)) || !(p.pose_rotation_sigma > S(0)) ||
         !(p.max_imu_gap > S(0)) || !(p.gravity > S(0)) || !(p.vibration_accel_psd >= S(0)) ||
         std::abs(p.imu_T_cam.q.norm() - S(1)) > S(1e-3) || !p.imu_T_cam.p.allFinite() ||
-        p.reanchor_after < 1 || !(p.recover_after_coast >= S(0)) || !(p.adaptive_min_sigma > S(0)) ||
+        p.reanchor_after < 1 || p.anchor_votes < 1 || !(p.reset_after >= S(0)) || p.reset_min_poses < 3 ||
+        !(p.reset_max_accel > S(0)) || !(p.recover_after_coast >= S(0)) || !(p.adaptive_min_sigma > S(0)) ||
         !(p.adaptive_max_sigma >= p.adaptive_min_sigma) || !(p.reanchor_coast_accel >= S(0)))
       return status(errc::invalid_argument, "eskf: invalid parameters");
     params_ = p;
@@ -306,6 +346,7 @@ class eskf {
     filter_state s;
     s.t_ns = first.t_ns;
     s.last_accepted_ns = first.t_ns;
+    s.last_good_ns = first.t_ns;
     s.x = x0;
     s.x.q.normalize();
     s.P = Ps;
@@ -353,6 +394,8 @@ class eskf {
     s.world_T_map = world_T_map;
     s.world_T_map.q.normalize();
     s.anchored = true;
+    s.have_confirmed_anchor = true;  // a known alignment
+    s.confirmed_anchor = s.world_T_map;
     return status::success();
   }
 
@@ -835,6 +878,16 @@ class eskf {
     out.rejections_in_row = in.rejections_in_row;
     out.accepted_since_anchor = in.accepted_since_anchor;
     out.last_candidate = in.last_candidate;
+    out.vote_candidate = in.vote_candidate;
+    out.votes = in.votes;
+    out.poses_since_good = in.poses_since_good;
+    out.last_good_ns = in.last_good_ns;
+    out.have_confirmed_anchor = in.have_confirmed_anchor;
+    out.confirmed_anchor = in.confirmed_anchor;
+    for (int i = 0; i < 2; ++i) {
+      out.rejected_map_p[i] = in.rejected_map_p[i];
+      out.rejected_ns[i] = in.rejected_ns[i];
+    }
     out.stats = in.stats;
   }
 
@@ -911,6 +964,59 @@ class eskf {
     Po = S(0.5) * (Pn + Pn.transpose());
   }
 
+  /// Records a gated-out pose for the divergence watch.
+  static void watch_rejection(filter_state& s, const vec3& map_p) noexcept {
+    ++s.poses_since_good;
+    s.rejected_map_p[0] = s.rejected_map_p[1];
+    s.rejected_ns[0] = s.rejected_ns[1];
+    s.rejected_map_p[1] = map_p;
+    s.rejected_ns[1] = s.t_ns;
+  }
+
+  /// True if the pose at `map_p` (now being gated out) ends a run-away stretch: see
+  /// eskf_params::reset_after.
+  bool diverged(const filter_state& s, const vec3& map_p) const noexcept {
+    if (!(params_.reset_after > S(0)) || s.poses_since_good + 1 < params_.reset_min_poses) return false;
+    if (static_cast<double>(s.t_ns - s.last_good_ns) * 1e-9 < static_cast<double>(params_.reset_after)) return false;
+    const S dt1 = static_cast<S>(static_cast<double>(s.rejected_ns[1] - s.rejected_ns[0]) * 1e-9);
+    const S dt2 = static_cast<S>(static_cast<double>(s.t_ns - s.rejected_ns[1]) * 1e-9);
+    if (!(dt1 > S(0)) || !(dt2 > S(0)) || dt1 > S(0.5) || dt2 > S(0.5)) return false;
+    const vec3 v1 = (s.rejected_map_p[1] - s.rejected_map_p[0]) / dt1;
+    const vec3 v2 = (map_p - s.rejected_map_p[1]) / dt2;
+    return (v2 - v1).norm() / (S(0.5) * (dt1 + dt2)) < params_.reset_max_accel;
+  }
+
+  /// Re-initialises `s` from the pose (position, attitude) and the previous gated-out pose
+  /// (velocity), under the last confirmed anchor; keeps the biases and their covariance.
+  void reset_from_pose(filter_state& s, const rigid<S>& map_T_cam, S vp, S vr) const noexcept {
+    // Re-anchoring on a run-away estimate moves the anchor with it: back to the last confirmed.
+    s.world_T_map = s.confirmed_anchor;
+    s.accepted_since_anchor = params_.reanchor_after;
+    const rigid<S> world_T_imu = s.world_T_map * map_T_cam * params_.imu_T_cam.inverse();
+    const S dt = static_cast<S>(static_cast<double>(s.t_ns - s.rejected_ns[1]) * 1e-9);
+    // The IMU's velocity from the camera positions (the lever arm's rotation rate is ignored:
+    // the velocity's variance below is far larger).
+    const vec3 v = s.world_T_map.q * ((map_T_cam.p - s.rejected_map_p[1]) / dt);
+    s.x.p = world_T_imu.p;
+    s.x.q = world_T_imu.q.normalized();
+    s.x.v = v;
+    const Eigen::Matrix<S, 6, 6> Pb = s.P.template block<6, 6>(9, 9);
+    s.P.setZero();
+    const S var_v = S(2) * vp / (dt * dt) + S(0.01);  // difference of two poses, plus 0.1 m/s
+    for (int i = 0; i < 3; ++i) {
+      s.P(i, i) = S(4) * vp;
+      s.P(3 + i, 3 + i) = var_v;
+      s.P(6 + i, 6 + i) = S(4) * vr;
+    }
+    s.P.template block<6, 6>(9, 9) = Pb;
+    s.adaptive_var_p = params_.pose_position_sigma * params_.pose_position_sigma;
+    s.adaptive_var_r = params_.pose_rotation_sigma * params_.pose_rotation_sigma;
+    s.rejections_in_row = 0;
+    s.poses_since_good = 0;
+    s.last_good_ns = s.t_ns;
+    s.last_accepted_ns = s.t_ns;
+  }
+
   /// The visual update on `s` (already at the pose's time).
   status update_pose(filter_state& s, const rigid<S>& map_T_cam, const mat6* map_cov,
                      pose_outcome& outcome) const noexcept {
@@ -920,6 +1026,21 @@ class eskf {
     world_T_imu.p = s.x.p;
     const rigid<S> world_T_cam_hat = world_T_imu * ic;
     const rigid<S> candidate = world_T_cam_hat * map_T_cam.inverse();  // anchor it implies
+    if (!s.anchored && params_.anchor_votes > 1) {
+      // The vote for the first anchor: agreement judged at the camera, as for a re-anchor.
+      const rigid<S> via_prev = s.vote_candidate * map_T_cam;
+      const bool agrees =
+          s.votes > 0 && (via_prev.p - world_T_cam_hat.p).norm() < params_.reanchor_position_tolerance &&
+          so3_log<S>(via_prev.q.conjugate() * world_T_cam_hat.q).norm() < params_.reanchor_rotation_tolerance;
+      const int votes = agrees ? s.votes + 1 : 1;
+      if (votes < params_.anchor_votes) {
+        s.votes = votes;
+        s.vote_candidate = candidate;
+        ++s.stats.poses_voting;
+        outcome = pose_outcome::voting;
+        return status::success();
+      }
+    }
     if (!s.anchored || s.reset_requested) {
       const bool re = s.anchored;
       s.world_T_map = candidate;
@@ -927,6 +1048,10 @@ class eskf {
       s.reset_requested = false;
       s.rejections_in_row = 0;
       s.accepted_since_anchor = 0;
+      s.votes = 0;
+      s.poses_since_good = 0;
+      s.last_good_ns = s.t_ns;
+      if (re) s.have_confirmed_anchor = false;  // a new map: the old anchor is not its
       s.last_accepted_ns = s.t_ns;
       if (re) ++s.stats.reanchors;
       outcome = re ? pose_outcome::reanchored : pose_outcome::anchored;
@@ -997,6 +1122,15 @@ class eskf {
       const bool returning = s.rejections_in_row == 0 && params_.recover_after_coast > S(0) &&
                              coasted >= params_.recover_after_coast;
       ++stats.poses_rejected;
+      if (!returning && s.have_confirmed_anchor && diverged(s, map_T_cam.p)) {
+        // (before the re-anchor rule: re-anchoring on a run-away estimate is what it breaks)
+        reset_from_pose(s, map_T_cam, vp, vr);
+        ++stats.divergence_resets;
+        s.stats = stats;
+        outcome = pose_outcome::reset;
+        return status::success();
+      }
+      watch_rejection(s, map_T_cam.p);
       if (in_row < params_.reanchor_after && !returning) {
         s.rejections_in_row = in_row;
         s.last_candidate = candidate;
@@ -1058,6 +1192,15 @@ class eskf {
     s.P = Pn;
     if (stats.recoveries != s.stats.recoveries) s.last_candidate = candidate;
     s.rejections_in_row = 0;
+    if (s.accepted_since_anchor >= params_.reanchor_after && stats.recoveries == s.stats.recoveries) {
+      // A good pose: confirmed anchor, no recovery needed.
+      s.have_confirmed_anchor = true;
+      s.confirmed_anchor = s.world_T_map;
+      s.poses_since_good = 0;
+      s.last_good_ns = s.t_ns;
+    } else {
+      ++s.poses_since_good;
+    }
     if (s.accepted_since_anchor < params_.reanchor_after) ++s.accepted_since_anchor;
     s.last_accepted_ns = s.t_ns;
     ++stats.poses_accepted;

@@ -54,6 +54,8 @@ struct offline_summary {
   std::size_t poses = 0;
   std::size_t poses_accepted = 0;
   std::size_t poses_rejected = 0;   ///< gated out
+  std::size_t poses_voting = 0;     ///< spent agreeing on the first anchor (eskf_params::anchor_votes)
+  std::size_t divergence_resets = 0;  ///< run-away estimates re-initialised (eskf_params::reset_after)
   std::size_t poses_refused = 0;    ///< bad input or too old
   std::size_t reanchors = 0;
   std::size_t recoveries = 0;       ///< consistent disagreements taken after widening P
@@ -229,6 +231,8 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   const eskf_stats st_final = f->stats();
   summary.poses_accepted = st_final.poses_accepted;
   summary.poses_rejected = st_final.poses_rejected;
+  summary.poses_voting = st_final.poses_voting;
+  summary.divergence_resets = st_final.divergence_resets;
   summary.reanchors = st_final.reanchors;
   summary.recoveries = st_final.recoveries;
   if (!have_anchor && provisional_set) first_anchor = provisional;  // never confirmed: the last one
