@@ -217,6 +217,25 @@ TEST_SUITE("fusion/euroc") {
     CHECK(on.equal_rmse_ratio() < 5.0);
     CHECK(on.fused == on.imu);
   }
+  TEST_CASE("divergence reset: the whole MH_01_easy from t = 0 (hand-held start, seed 618)") {
+    // No still interval at the start, so no static initialisation: on seed 618 the estimate ran
+    // away (session 5: 67000x the visual RMSE; every pose gated out from then on).
+    const std::string imu_path = quadnav_test::shared_data("euroc/MH_01_easy/imu0.csv");
+    QUADNAV_REQUIRE_DATA(imu_path);
+    const auto seq = load(imu_path, quadnav_test::shared_data("euroc/MH_01_easy/groundtruth_tum.txt"), true);
+    auto params = qn_euroc::filter_params(12.0, 4.0, 0.006, 0.006);
+    const auto vis = qn_euroc::visual_params(0.5 * (seq.imu.front().t() + seq.imu.back().t()));
+    const auto on = qn_euroc::run(seq.imu, seq.gt, vis, 618, params);
+    params.reset_after = 0.0;
+    const auto off = qn_euroc::run(seq.imu, seq.gt, vis, 618, params);
+    MESSAGE("equal-latency RMSE ratio: reset on " << on.equal_rmse_ratio() << " (" << on.summary.divergence_resets
+                                                  << " resets), off " << off.equal_rmse_ratio());
+    CHECK_FALSE(on.summary.static_init);
+    CHECK(off.equal_rmse_ratio() > 100.0);
+    CHECK(on.summary.divergence_resets >= 1);
+    CHECK(on.equal_rmse_ratio() < 1.2);
+    CHECK(on.fused == on.imu);
+  }
   TEST_CASE("shipped cut: MH_01_easy 41-71 s") {
     const auto seq = load(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv"),
                           quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"), true);
