@@ -268,7 +268,7 @@ int run_track_images(quadnav_cli::args& a) {
         "\"guide\": {\"bound\": %s, \"sigma_max\": %s, \"untrusted_ticks\": %zu}, "
         "\"vo_ms\": {\"mean\": %.3f, \"max\": %.3f}, "
         "\"localiser\": \"%s\", \"covariance\": \"%s\", "
-        "\"filter\": {\"accepted\": %zu, \"rejected\": %zu, \"reanchors\": %zu}, \"wall_seconds\": %.2f}\n",
+        "\"filter\": {\"accepted\": %zu, \"rejected\": %zu, \"reanchors\": %zu, \"resets\": %zu}, \"wall_seconds\": %.2f}\n",
         o.route.c_str(), o.source.c_str(), o.seed, o.width, o.height, light.c_str(), o.enhance.c_str(),
         o.latency, o.latency_from_compute ? "true" : "false", r.loop.cross_track.rmse(),
         r.loop.cross_track.max_abs, r.loop.heading.rmse(), r.loop.heading.max_abs,
@@ -282,7 +282,7 @@ int run_track_images(quadnav_cli::args& a) {
         r.lost_predictions, t.zero_velocity_available ? "true" : "false", r.stand_updates,
         t.zero_velocity_updates, bound.c_str(), sigma_max.c_str(), r.untrusted_ticks, r.mean_compute_ms(),
         r.compute_ms_max, t.localiser.c_str(), t.covariance.c_str(), t.filter_accepted,
-        t.filter_rejected, t.filter_reanchors, t.wall_seconds);
+        t.filter_rejected, t.filter_reanchors, t.filter_resets, t.wall_seconds);
     return 0;
   }
   std::printf("route %s (%.1f m), pose source %s from rendered images (%dx%d), seed %ld\n",

@@ -494,7 +494,7 @@ struct image_track_result {
   double route_length = 0.0;
   std::string localiser;
   std::string covariance;  ///< how the fused filter's R was set
-  std::size_t filter_accepted = 0, filter_rejected = 0, filter_reanchors = 0;
+  std::size_t filter_accepted = 0, filter_rejected = 0, filter_reanchors = 0, filter_resets = 0;
   std::size_t zero_velocity_updates = 0;  ///< fused: zero-velocity updates the filter applied
   bool zero_velocity_available = false;   ///< fused: fusion::eskf has push_zero_velocity
   double wall_seconds = 0.0;
@@ -579,6 +579,7 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
     out.filter_accepted = fs.poses_accepted;
     out.filter_rejected = fs.poses_rejected;
     out.filter_reanchors = fs.reanchors;
+    out.filter_resets = fs.divergence_resets;
     out.zero_velocity_updates = loc->stats().zero_velocity_updates;
     out.zero_velocity_available = control::eskf_localiser<>::has_zero_velocity;
     out.localiser = "eskf_localiser (fusion::eskf, IMU + VO poses)";

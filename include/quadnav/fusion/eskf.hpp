@@ -166,14 +166,18 @@ struct eskf_params {
   /// Divergence reset. When every pose for this long has been gated out (at least
   /// `reset_min_poses` of them, after an anchor was once confirmed), the estimate has run away:
   /// agreement is judged through it, so it never
-  /// comes; three rejections re-anchor on the run-away estimate, and the next three again (seen
-  /// on the real MH_01 IMU with the adaptive noise after a dropout: 116 re-anchors, 56 km off;
-  /// docs/fusion.md). The filter then returns to the last confirmed anchor, re-initialises
+  /// comes, and the filter would coast on (seen on the real MH_01 IMU from a hand-held start:
+  /// 72093x the visual error; docs/fusion.md). The filter then returns to the last confirmed anchor, re-initialises
   /// position and attitude from the pose, velocity from the last two poses, keeps the biases,
   /// and resets P (`eskf_stats::divergence_resets`). Counted from the last ACCEPTED pose, so
   /// re-anchors in between do not restart it; a dropout's return is not a divergence. The poses must agree
   /// with each other: the last three positions in the map frame with an acceleration under
   /// `reset_max_accel` (noise on a running VO, not random garbage). 0 switches it off.
+  /// ... and only when the pose is this far from the estimate: a run-away estimate leaves the
+  /// poses by metres and more (km on MH_01), while a filter that is right to refuse a bad VO (a
+  /// night stretch on the rendered patrol, seed 2: decimetres for over a second) must not be
+  /// reset onto it.
+  S reset_min_error = S(1.0);   ///< [m]
   S reset_after = S(1.0);       ///< [s]
   int reset_min_poses = 5;
   S reset_max_accel = S(20.0);  ///< [m/s^2] (second difference of 20-Hz poses)
@@ -317,7 +321,7 @@ class eskf {
         !(p.max_imu_gap > S(0)) || !(p.gravity > S(0)) || !(p.vibration_accel_psd >= S(0)) ||
         std::abs(p.imu_T_cam.q.norm() - S(1)) > S(1e-3) || !p.imu_T_cam.p.allFinite() ||
         p.reanchor_after < 1 || p.anchor_votes < 1 || !(p.reset_after >= S(0)) || p.reset_min_poses < 3 ||
-        !(p.reset_max_accel > S(0)) || !(p.recover_after_coast >= S(0)) || !(p.adaptive_min_sigma > S(0)) ||
+        !(p.reset_max_accel > S(0)) || !(p.reset_min_error >= S(0)) || !(p.recover_after_coast >= S(0)) || !(p.adaptive_min_sigma > S(0)) ||
         !(p.adaptive_max_sigma >= p.adaptive_min_sigma) || !(p.reanchor_coast_accel >= S(0)))
       return status(errc::invalid_argument, "eskf: invalid parameters");
     params_ = p;
@@ -1122,7 +1126,9 @@ class eskf {
       const bool returning = s.rejections_in_row == 0 && params_.recover_after_coast > S(0) &&
                              coasted >= params_.recover_after_coast;
       ++stats.poses_rejected;
-      if (!returning && s.have_confirmed_anchor && diverged(s, map_T_cam.p)) {
+      if (!returning && s.have_confirmed_anchor &&
+          r.template head<3>().norm() > params_.reset_min_error &&
+          diverged(s, map_T_cam.p)) {
         // (before the re-anchor rule: re-anchoring on a run-away estimate is what it breaks)
         reset_from_pose(s, map_T_cam, vp, vr);
         ++stats.divergence_resets;
@@ -1145,6 +1151,13 @@ class eskf {
           (!confirmed || jump_p > limit_p || jump_r > params_.reanchor_min_jump_rotation)) {
         // A large, self-consistent jump: a new map. Keep the state, take the new anchor.
         s.world_T_map = candidate;
+        if (consistent) {
+          // A real change of the VO's frame (the rejections agreed with each other): the old
+          // confirmed anchor is not this map's, and the divergence watch starts again.
+          s.have_confirmed_anchor = false;
+          s.poses_since_good = 0;
+          s.last_good_ns = s.t_ns;
+        }
         s.rejections_in_row = 0;
         s.accepted_since_anchor = 0;
         s.last_candidate = candidate;
