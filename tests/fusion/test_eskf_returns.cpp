@@ -36,10 +36,8 @@ eskf_params<double> qn_euroc_params() {
   return p;
 }
 
-std::unique_ptr<filter_t> start_at_truth(const qn_synth::dataset& d, const qn_synth::options& o,
-                                         double recover_after_coast) {
-  auto prm = qn_synth::params_for<double>(o, d.imu_T_cam);
-  prm.recover_after_coast = recover_after_coast;
+/// A filter with settings `prm` initialised at the true first state of `d` (no anchor yet).
+std::unique_ptr<filter_t> start_at_first_state(const qn_synth::dataset& d, const eskf_params<double>& prm) {
   auto f = std::make_unique<filter_t>(prm);
   nominal_state<double> x0;
   x0.p = d.truth[0].p;
@@ -48,6 +46,14 @@ std::unique_ptr<filter_t> start_at_truth(const qn_synth::dataset& d, const qn_sy
   x0.ba = d.truth[0].ba;
   x0.bg = d.truth[0].bg;
   REQUIRE(f->initialize(d.imu[0], x0, qn_synth::initial_cov()).ok());
+  return f;
+}
+
+std::unique_ptr<filter_t> start_at_truth(const qn_synth::dataset& d, const qn_synth::options& o,
+                                         double recover_after_coast) {
+  auto prm = qn_synth::params_for<double>(o, d.imu_T_cam);
+  prm.recover_after_coast = recover_after_coast;
+  auto f = start_at_first_state(d, prm);
   REQUIRE(f->set_anchor(rigid<double>{}).ok());
   return f;
 }
@@ -238,14 +244,7 @@ TEST_SUITE("fusion/eskf returns") {
     auto run = [&](int votes, bool known_anchor, std::vector<pose_outcome>& outs, rigid<double>& first_anchor) {
       auto prm = qn_synth::params_for<double>(o, d.imu_T_cam);
       prm.anchor_votes = votes;
-      auto f = std::make_unique<filter_t>(prm);
-      nominal_state<double> x0;
-      x0.p = d.truth[0].p;
-      x0.v = d.truth[0].v;
-      x0.q = d.truth[0].q;
-      x0.ba = d.truth[0].ba;
-      x0.bg = d.truth[0].bg;
-      REQUIRE(f->initialize(d.imu[0], x0, qn_synth::initial_cov()).ok());
+      auto f = start_at_first_state(d, prm);
       if (known_anchor) REQUIRE(f->set_anchor(rigid<double>{}).ok());
       std::size_t next = 0;
       for (std::size_t k = 1; k < d.imu.size() && outs.size() < 5; ++k) {
