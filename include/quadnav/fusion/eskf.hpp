@@ -163,20 +163,22 @@ struct eskf_params {
   /// `set_anchor` and a re-anchor after `reset_map` do not vote (a known alignment; the first
   /// pose of a new VO map is its origin, measured against a running estimate).
   int anchor_votes = 3;
-  /// Divergence reset. When every pose for this long has been gated out (at least
-  /// `reset_min_poses` of them, after an anchor was once confirmed), the estimate has run away:
-  /// agreement is judged through it, so it never
-  /// comes, and the filter would coast on (seen on the real MH_01 IMU from a hand-held start:
-  /// 72093x the visual error; docs/fusion.md). The filter then returns to the last confirmed anchor, re-initialises
-  /// position and attitude from the pose, velocity from the last two poses, keeps the biases,
-  /// and resets P (`eskf_stats::divergence_resets`). Counted from the last ACCEPTED pose, so
-  /// re-anchors in between do not restart it; a dropout's return is not a divergence. The poses must agree
-  /// with each other: the last three positions in the map frame with an acceleration under
-  /// `reset_max_accel` (noise on a running VO, not random garbage). 0 switches it off.
-  /// ... and only when the pose is this far from the estimate: a run-away estimate leaves the
-  /// poses by metres and more (km on MH_01), while a filter that is right to refuse a bad VO (a
-  /// night stretch on the rendered patrol, seed 2: decimetres for over a second) must not be
-  /// reset onto it.
+  /// Divergence reset. A run-away estimate gates out every pose, and since agreement between
+  /// rejections is judged through the estimate, it never comes: the filter would coast on (seen
+  /// on the real MH_01 IMU from a hand-held start: 72093x the visual error; docs/fusion.md).
+  /// The reset fires on a gated-out pose when, since the last GOOD pose (accepted under a
+  /// confirmed anchor without a recovery), `reset_after` seconds and at least
+  /// `reset_min_poses` poses have passed, an anchor has been confirmed (or set), the pose is
+  /// not a dropout's return, it is more than `reset_min_error` from the estimate, and the last
+  /// three gated-out poses move smoothly in the map frame (second difference under
+  /// `reset_max_accel`: a running VO, not garbage). The filter then returns to the last
+  /// confirmed anchor, takes position and attitude from the pose and velocity from the last
+  /// two, keeps the biases and their covariance, and resets the rest of P
+  /// (`eskf_stats::divergence_resets`). A self-consistent re-anchor (a new VO map) restarts the
+  /// watch and forgets the old confirmed anchor. `reset_min_error` keeps a filter that is right
+  /// to refuse a bad VO (a night stretch of the rendered patrol, seed 2: decimetres off for
+  /// over a second) from being reset onto it; a run-away estimate leaves the poses by metres.
+  /// `reset_after = 0` switches the rule off.
   S reset_min_error = S(1.0);   ///< [m]
   S reset_after = S(1.0);       ///< [s]
   int reset_min_poses = 5;
