@@ -50,21 +50,25 @@ void push_one(F& f, std::int64_t& t) {
   benchmark::DoNotOptimize(st);
 }
 
+/// A pose at the newest time; counts the attempts that did not succeed in `failed` (a timing of
+/// a failure path measures nothing).
 template <class F>
-void update_one(F& f) {
+void update_one(F& f, int* failed = nullptr) {
   using S = typename F::vec3::Scalar;
   using v3 = typename F::vec3;
   const auto st = f.push_pose(f.time_ns(), Eigen::Quaternion<S>::Identity(), v3(S(0.01), S(0), S(0)));
+  if (failed != nullptr && !st.ok()) ++*failed;
   benchmark::DoNotOptimize(st);
 }
 
 template <class F>
-void update_one_cov(F& f) {
+void update_one_cov(F& f, int* failed = nullptr) {
   using S = typename F::vec3::Scalar;
   using v3 = typename F::vec3;
   Eigen::Matrix<S, 6, 6> C = Eigen::Matrix<S, 6, 6>::Identity() * S(2.5e-5);
   C(0, 1) = C(1, 0) = S(5e-6);
   const auto st = f.push_pose(f.time_ns(), Eigen::Quaternion<S>::Identity(), v3(S(0.01), S(0), S(0)), C);
+  if (failed != nullptr && !st.ok()) ++*failed;
   benchmark::DoNotOptimize(st);
 }
 
@@ -149,24 +153,38 @@ double time_ns(Fn&& fn, int n) {
 template <class S>
 void bm_ratio(benchmark::State& state) {
   double sp = 0, dp = 0, su = 0, du = 0, sc = 0, dc = 0, sv = 0, dv = 0;
+  int failed = 0;
   for (auto _ : state) {
-    auto fs = make_filter<S, structured_covariance>();
-    auto fd = make_filter<S, dense_covariance>();
-    std::int64_t ts = fs->time_ns(), td = fd->time_ns();
     const int n = 20000;
     for (int rep = 0; rep < 3; ++rep) {
+      // Fresh filters per phase: after the propagation phase's 100 s without a pose the float
+      // P is too ill-conditioned for a pose update (S not positive definite: every update would
+      // time the failure path, as bm_ratio<float> did until session 7).
+      auto fs = make_filter<S, structured_covariance>();
+      auto fd = make_filter<S, dense_covariance>();
+      std::int64_t ts = fs->time_ns(), td = fd->time_ns();
       sp += time_ns([&] { push_one(*fs, ts); }, n);
       dp += time_ns([&] { push_one(*fd, td); }, n);
-      su += time_ns([&] { update_one(*fs); }, n / 4);
-      du += time_ns([&] { update_one(*fd); }, n / 4);
-      sv += time_ns([&] { update_one_cov(*fs); }, n / 4);
-      dv += time_ns([&] { update_one_cov(*fd); }, n / 4);
+      fs = make_filter<S, structured_covariance>();
+      fd = make_filter<S, dense_covariance>();
+      ts = fs->time_ns();
+      td = fd->time_ns();
+      for (int i = 0; i < 10; ++i) {
+        push_one(*fs, ts);
+        push_one(*fd, td);
+      }
+      su += time_ns([&] { update_one(*fs, &failed); }, n / 4);
+      du += time_ns([&] { update_one(*fd, &failed); }, n / 4);
+      sv += time_ns([&] { update_one_cov(*fs, &failed); }, n / 4);
+      dv += time_ns([&] { update_one_cov(*fd, &failed); }, n / 4);
       auto s = fs->current();
       auto P1 = s.P, P2 = s.P;
       sc += time_ns([&] { fs->propagate_covariance(s, S(0.005), P1); benchmark::DoNotOptimize(P1.data()); }, n);
       dc += time_ns([&] { fd->propagate_covariance(s, S(0.005), P2); benchmark::DoNotOptimize(P2.data()); }, n);
     }
   }
+  if (failed > 0) state.SkipWithError("bm_ratio: a timed pose update did not succeed");
+  state.counters["update_failures"] = failed;
   state.counters["propagate_structured_ns"] = sp / (3.0 * static_cast<double>(state.iterations()));
   state.counters["propagate_dense_ns"] = dp / (3.0 * static_cast<double>(state.iterations()));
   state.counters["propagate_ratio"] = sp / dp;

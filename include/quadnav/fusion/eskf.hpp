@@ -711,7 +711,8 @@ class eskf {
   /// (in, ev, params), kept out of line so that in-order steps and replays run the very same
   /// machine code (bit-identical results). `out` must not alias `in`. On `rejected_by_gate`
   /// `out` is the propagated state with the rejection bookkeeping; on another failure of a pose
-  /// it is the propagated state; on a non-finite propagation it is unusable.
+  /// it is the propagated state; on a non-finite propagation or a non-finite covariance after a
+  /// correction it is unusable (the callers never keep a failed `out`).
 #if defined(__GNUC__)
   __attribute__((noinline))
 #endif
@@ -1088,7 +1089,7 @@ class eskf {
     }
 
     // Transactional: nothing in `s` changes unless the pose is accepted, gated out (only the
-    // bookkeeping below) or re-anchors.
+    // bookkeeping below) or re-anchors; but for a non-finite P+, which is written in place.
     const cov_t* P = &s.P;
     cov_t P_wide;  // the widened covariance of a recovery (rare)
     eskf_stats stats = s.stats;
@@ -1182,16 +1183,19 @@ class eskf {
     }
     const Eigen::Matrix<S, N, 6> K = filter::detail::gain_small<S, N, 6>(PHt, ldlt);
     const vec15 dx = K * r;
-    cov_t Pn;
+    if (!finite(dx)) return status(errc::not_finite, "eskf: correction not finite");
     if constexpr (std::is_same_v<Policy, dense_covariance>) {
       // The textbook dense Joseph form (the baseline).
+      cov_t Pn;
       filter::detail::joseph_dense<S, N, 6>(*P, K, H, Eigen::Matrix<S, N, 6>(K * Rm), Pn);
+      s.P = Pn;
     } else {
-      // The same Joseph form expanded at O(n^2 m) (see filter::detail::joseph_expanded).
-      filter::detail::joseph_expanded<S, N, 6>(*P, PHt, K, Sm, Pn);
+      // The same Joseph form expanded at O(n^2 m) (see filter::detail::joseph_expanded),
+      // written in place (it may alias its input; no 15x15 temporary and copy).
+      filter::detail::joseph_expanded<S, N, 6>(*P, PHt, K, Sm, s.P);
     }
-    if (!finite(dx) || !finite(Pn))
-      return status(errc::not_finite, "eskf: correction not finite");
+    // A non-finite P+ leaves `s` unusable, which the callers discard (see `advance`).
+    if (!finite(s.P)) return status(errc::not_finite, "eskf: correction not finite");
     if (params_.adaptive_noise) {
       // Innovation-based estimate of R (Mehra 1972; Sage-Husa form): E[r r^T] = H P H^T + R.
       const mat6 HPHt = Sm - Rm;
@@ -1204,7 +1208,6 @@ class eskf {
       s.adaptive_var_r = std::min(hi, std::max(lo, (S(1) - a) * s.adaptive_var_r + a * er));
     }
     inject(s.x, dx);
-    s.P = Pn;
     if (stats.recoveries != s.stats.recoveries) s.last_candidate = candidate;
     s.rejections_in_row = 0;
     if (s.accepted_since_anchor >= params_.reanchor_after && stats.recoveries == s.stats.recoveries) {

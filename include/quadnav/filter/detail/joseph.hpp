@@ -80,10 +80,14 @@ inline void joseph_finish(Eigen::Matrix<Scalar, NX, NX>& AP,
 /// form's guarantee that P+ stays symmetric positive semi-definite up to rounding). The cost is
 /// one NX x NZ x NX product; the textbook form needs three (with H dense, A = I - K H).
 /// `PHt` = P H^T and `S` = H P H^T + R are the caller's own (already exploiting a structured
-/// H), so H itself is never formed. Coefficient-based (unrolled) products: at the fusion
-/// filter's 15 x 6 x 15 Eigen's default is its blocked GEMM with packing, whose overhead
-/// dominates at this size (perf, session 4). `P_out` is symmetric by construction (the sum of
-/// P and a matrix plus its transpose) and must not alias `P`. No allocation.
+/// H), so H itself is never formed. Evaluated by hand (session 7; perf had the 15 x 6 x 15
+/// product at 23 % of a double pose update): X = K G^T column by column as NZ broadcast
+/// multiply-adds of K's columns, in a column length padded to a multiple of 4 (15 -> 16: two
+/// AVX-512 / four AVX2 / eight NEON double vectors, no scalar tail), then only the upper triangle
+/// of P + X + X^T is summed and written to both halves. 455 -> 180 ns at 15 x 6, double,
+/// AVX-512; Eigen's own choices (its blocked GEMM, its coefficient-based lazy product over 15
+/// rows) take 455-460 ns. `P_out` is exactly symmetric (each pair is one sum) and may alias `P`
+/// (every output pair is read from P before it is written). No allocation.
 /// Used by the pose and zero-motion updates of `fusion::eskf`. Always inlined: GCC contracts
 /// a * b + c into FMAs (-ffp-contract=fast, its default) after inlining, so a helper it may or
 /// may not inline can round differently from the code written out in place; measured in
@@ -96,9 +100,22 @@ EIGEN_ALWAYS_INLINE void joseph_expanded(const Eigen::Matrix<Scalar, NX, NX>& P,
                                          Eigen::Matrix<Scalar, NX, NX>& P_out) noexcept {
   Eigen::Matrix<Scalar, NX, NZ> G = -PHt;
   G.noalias() += (Scalar(0.5) * K).lazyProduct(S);
-  Eigen::Matrix<Scalar, NX, NX> KGt;
-  KGt.noalias() = K.lazyProduct(G.transpose());
-  P_out = P + KGt + KGt.transpose();
+  constexpr int NP = (NX + 3) / 4 * 4;  // padded column length
+  Eigen::Matrix<Scalar, NP, NZ> Kp;
+  Kp.template topRows<NX>() = K;
+  if constexpr (NP > NX) Kp.template bottomRows<NP - NX>().setZero();
+  Eigen::Matrix<Scalar, NP, NX> X;  // X = K G^T (rows NX.. are zero)
+  for (int j = 0; j < NX; ++j) {
+    Eigen::Matrix<Scalar, NP, 1> c = Kp.col(0) * G(j, 0);
+    for (int k = 1; k < NZ; ++k) c += Kp.col(k) * G(j, k);
+    X.col(j) = c;
+  }
+  for (int j = 0; j < NX; ++j)
+    for (int i = 0; i <= j; ++i) {
+      const Scalar v = P(i, j) + X(i, j) + X(j, i);
+      P_out(i, j) = v;
+      P_out(j, i) = v;
+    }
 }
 
 /// The textbook Joseph form P+ = A P A^T + (K R) K^T with A = I - K H, symmetrised: three dense
