@@ -1024,6 +1024,17 @@ class eskf {
     s.last_accepted_ns = s.t_ns;
   }
 
+  /// True when the camera pose `map_T_cam`, mapped into the world through an earlier pose's
+  /// implied `anchor`, lands on the estimated camera pose `world_T_cam_hat` within the re-anchor
+  /// tolerances: two poses agree on the anchor, judged at the camera (free of the map origin's
+  /// lever arm). Used by the first anchor's vote and by the re-anchor rule.
+  bool agrees_at_camera(const rigid<S>& anchor, const rigid<S>& map_T_cam,
+                        const rigid<S>& world_T_cam_hat) const noexcept {
+    const rigid<S> via = anchor * map_T_cam;
+    return (via.p - world_T_cam_hat.p).norm() < params_.reanchor_position_tolerance &&
+           so3_log<S>(via.q.conjugate() * world_T_cam_hat.q).norm() < params_.reanchor_rotation_tolerance;
+  }
+
   /// The visual update on `s` (already at the pose's time).
   status update_pose(filter_state& s, const rigid<S>& map_T_cam, const mat6* map_cov,
                      pose_outcome& outcome) const noexcept {
@@ -1035,10 +1046,7 @@ class eskf {
     const rigid<S> candidate = world_T_cam_hat * map_T_cam.inverse();  // anchor it implies
     if (!s.anchored && params_.anchor_votes > 1) {
       // The vote for the first anchor: agreement judged at the camera, as for a re-anchor.
-      const rigid<S> via_prev = s.vote_candidate * map_T_cam;
-      const bool agrees =
-          s.votes > 0 && (via_prev.p - world_T_cam_hat.p).norm() < params_.reanchor_position_tolerance &&
-          so3_log<S>(via_prev.q.conjugate() * world_T_cam_hat.q).norm() < params_.reanchor_rotation_tolerance;
+      const bool agrees = s.votes > 0 && agrees_at_camera(s.vote_candidate, map_T_cam, world_T_cam_hat);
       const int votes = agrees ? s.votes + 1 : 1;
       if (votes < params_.anchor_votes) {
         s.votes = votes;
@@ -1113,11 +1121,8 @@ class eskf {
       // or the VO's frame changed (map reset, a relocalisation into another map). Agreement is
       // judged at the camera: the pose mapped through the previous rejected pose's anchor must
       // land on the current estimate (free of the map origin's lever arm).
-      const rigid<S> via_prev = s.last_candidate * map_T_cam;
       const bool consistent =
-          s.rejections_in_row > 0 &&
-          (via_prev.p - world_T_cam_hat.p).norm() < params_.reanchor_position_tolerance &&
-          so3_log<S>(via_prev.q.conjugate() * world_T_cam_hat.q).norm() < params_.reanchor_rotation_tolerance;
+          s.rejections_in_row > 0 && agrees_at_camera(s.last_candidate, map_T_cam, world_T_cam_hat);
       // Until `reanchor_after` poses have confirmed the anchor, the anchoring pose itself is the
       // suspect: rejections count whether or not they agree (an anchor tilted by an outlier
       // makes the estimate run away while coasting, so agreement through it is never reached),
