@@ -73,13 +73,7 @@ fixture& shared() {
   return *f;
 }
 
-Eigen::Isometry3d body_pose(double t) {
-  const quadnav::sim::body_state s = shared().motion->state_at(t);
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = s.q.toRotationMatrix();
-  T.translation() = s.p;
-  return T;
-}
+Eigen::Isometry3d body_pose(double t) { return shared().motion->state_at(t).world_T_body(); }
 
 /// The naive ray caster (baseline).
 void naive_render(const scene& sc, const quadnav::camera::any_camera<double>& cam,

@@ -210,13 +210,7 @@ int run_render(int argc, char** argv) {
   std::fprintf(info_file, "#timestamp [ns],light,exposure [s],collected,night\n");
 
   const sim::patrol_motion& m = *motion;
-  auto world_T_body = [&m](double t) {
-    const sim::body_state s = m.state_at(t);
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = s.q.toRotationMatrix();
-    T.translation() = s.p;
-    return T;
-  };
+  auto world_T_body = [&m](double t) { return m.state_at(t).world_T_body(); };
   gray8_image img[2] = {gray8_image(width, height), gray8_image(width, height)};
   const auto t_start = std::chrono::steady_clock::now();
   long night_frames = 0;

@@ -56,13 +56,7 @@ inline rendered_sequence render_patrol(const sequence_options& o) {
   auto cams = render::stereo_camera::make(render_test::patrol_hall(), out.rig, ex, o.seed);
   REQUIRE(cams.has_value());
   const sim::patrol_motion& m = *motion;
-  auto world_T_body = [&m](double t) {
-    const sim::body_state s = m.state_at(t);
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = s.q.toRotationMatrix();
-    T.translation() = s.p;
-    return T;
-  };
+  auto world_T_body = [&m](double t) { return m.state_at(t).world_T_body(); };
   const int frames = static_cast<int>(o.seconds * 20.0);
   for (int k = 1; k <= frames; ++k) {
     const double t = 0.05 * k;

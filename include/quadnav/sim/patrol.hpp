@@ -51,6 +51,14 @@ struct body_state {
   Eigen::Quaterniond q = Eigen::Quaterniond::Identity();  ///< world_R_body
   Eigen::Vector3d omega = Eigen::Vector3d::Zero();        ///< body angular rate [rad/s]
   double gait_phase = 0.0;  ///< stride phase [rad]
+
+  /// world_T_body as a rigid transform (what the renderer's cameras take).
+  Eigen::Isometry3d world_T_body() const noexcept {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = q.toRotationMatrix();
+    T.translation() = p;
+    return T;
+  }
 };
 
 /// Go1-class IMU noise: SEROW's per-sample covariances (imu_rate 500 Hz) read as densities
