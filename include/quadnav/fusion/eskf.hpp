@@ -1201,7 +1201,20 @@ class eskf {
     }
     // A non-finite P+ leaves `s` unusable, which the callers discard (see `advance`).
     if (!finite(s.P)) return status(errc::not_finite, "eskf: correction not finite");
-    if (params_.adaptive_noise) {
+    // The innovation-based estimate below holds only where P is the filter's own settled
+    // prediction: not on a recovery (P widened by the disagreement), not under an anchor that
+    // accepted poses have yet to confirm (the first updates after anchoring, a re-anchor, a
+    // reset) and not on the first pose after coasting for `recover_after_coast` (P grown by
+    // the dark stretch). There H P H^T dwarfs r r^T, the sample is far below zero and one
+    // update drives R to its floor; a floored R gates out the good poses, recoveries widen P
+    // and floor it again, and after a dropout the filter re-anchors on its own coasted state
+    // (docs/fusion.md, session 7: 2700x the visual error on one EuRoC run).
+    const bool adapt_here =
+        params_.adaptive_noise && stats.recoveries == s.stats.recoveries &&
+        s.accepted_since_anchor >= params_.reanchor_after &&
+        !(params_.recover_after_coast > S(0) &&
+          static_cast<S>(static_cast<double>(s.t_ns - s.last_accepted_ns) * 1e-9) >= params_.recover_after_coast);
+    if (adapt_here) {
       // Innovation-based estimate of R (Mehra 1972; Sage-Husa form): E[r r^T] = H P H^T + R.
       const mat6 HPHt = Sm - Rm;
       const S a = params_.adaptive_forgetting;
