@@ -45,6 +45,7 @@
 #include "quadnav/features/detail/orientation.hpp"
 #include "quadnav/features/detail/quadtree.hpp"
 #include "quadnav/features/detail/rbrief.hpp"
+#include "quadnav/features/detail/subpixel.hpp"
 #include "quadnav/features/fast.hpp"
 #include "quadnav/image/blur.hpp"
 #include "quadnav/image/enhance.hpp"
@@ -64,6 +65,18 @@ enum class retain_rule : std::uint8_t {
 enum class spread_rule : std::uint8_t {
   quadtree,  ///< ORB-SLAM's quadtree, one keypoint per node
   anms,      ///< adaptive non-maximal suppression (Brown, Szeliski, Winder, CVPR 2005)
+};
+
+/// Where a keypoint of level l is reported in level-0 pixels (the descriptor and the angle are
+/// computed at the integer level pixel under every rule).
+enum class position_rule : std::uint8_t {
+  level_corner,  ///< level position times scale^l (ORB-SLAM2/3 and cv::ORB)
+  /// the level pixel's centre, mapped as the pyramid's resize maps it: (x + 0.5) r - 0.5 with
+  /// r = level-0 size / level size per axis (removes the 0.5 (s - 1) px shift of level_corner)
+  pixel_centre,
+  /// pixel_centre of the level position plus a sub-pixel offset: a parabola through the FAST
+  /// scores of the 3x3 neighbourhood (column sums across x, row sums across y), in [-0.5, 0.5]
+  pixel_centre_subpixel,
 };
 
 /// Extractor parameters; the defaults are ORB-SLAM's (EuRoC settings file: 1000 features) except
@@ -93,11 +106,13 @@ struct orb_params {
   spread_rule spread_by = spread_rule::quadtree;
   float anms_robust = 0.9f;  ///< Brown et al.'s c_robust, in (0, 1]
   float anms_pool = 0.0f;    ///< 0, or in [1, 64]: ANMS only among this many budgets of the strongest
+  /// How level positions map to level-0 pixels (docs/features.md measures the rules).
+  position_rule position = position_rule::level_corner;
 };
 
 /// A keypoint in level-0 pixels, with ORB-SLAM's fields.
 struct orb_keypoint {
-  float x, y;      ///< level-0 position (level position times scale^octave)
+  float x, y;      ///< level-0 position (level position times scale^octave; orb_params::position)
   float angle;     ///< degrees in [0, 360), intensity-centroid direction
   float response;  ///< FAST-9 score on its level
   float size;      ///< 31 * scale^octave
@@ -256,10 +271,22 @@ class orb_extractor {
       times_.detect += ms(ta, tb);
       const float s = pyr_.scale(l);
       const std::size_t first = count;
+      const bool centre = params_.position != position_rule::level_corner;
+      const bool subpixel = params_.position == position_rule::pixel_centre_subpixel;
+      // Level-0 size over level size, per axis: the pyramid's resizes compose to this ratio.
+      const float rx = static_cast<float>(width_) / static_cast<float>(lv.width());
+      const float ry = static_cast<float>(height_) / static_cast<float>(lv.height());
       for (int k = 0; k < n; ++k) {
         const detail::candidate& c = candidates_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])];
-        const float x0 = l == 0 ? static_cast<float>(c.x) : static_cast<float>(c.x) * s;
-        const float y0 = l == 0 ? static_cast<float>(c.y) : static_cast<float>(c.y) * s;
+        float x0 = l == 0 ? static_cast<float>(c.x) : static_cast<float>(c.x) * s;
+        float y0 = l == 0 ? static_cast<float>(c.y) : static_cast<float>(c.y) * s;
+        if (centre) {
+          float dx = 0.0f, dy = 0.0f;
+          // The level's score map is intact until the next level is detected.
+          if (subpixel) detail::score_peak_offset(scores_.row(c.y) + c.x, scores_.stride(), dx, dy);
+          x0 = detail::level_to_base(static_cast<float>(c.x) + dx, rx);
+          y0 = detail::level_to_base(static_cast<float>(c.y) + dy, ry);
+        }
         if (!mask.empty()) {
           const int mx = std::min(static_cast<int>(std::lround(x0)), mask.width() - 1);
           const int my = std::min(static_cast<int>(std::lround(y0)), mask.height() - 1);
@@ -339,6 +366,9 @@ class orb_extractor {
       return status(errc::invalid_argument, "anms_robust must be in (0, 1]");
     if (!(p.anms_pool == 0.0f || (p.anms_pool >= 1.0f && p.anms_pool <= 64.0f)))
       return status(errc::invalid_argument, "anms_pool must be 0 or in [1, 64]");
+    if (p.position != position_rule::level_corner && p.position != position_rule::pixel_centre &&
+        p.position != position_rule::pixel_centre_subpixel)
+      return status(errc::invalid_argument, "position is not a position_rule");
     if (p.nlevels < 1 || p.nlevels > 16) return status(errc::invalid_argument, "nlevels must be in [1, 16]");
     if (!(p.scale_factor > 1.0f && p.scale_factor <= 1.75f))
       return status(errc::invalid_argument, "scale_factor must be in (1, 1.75]");
