@@ -490,11 +490,7 @@ int run_experiment(int argc, char** argv) {
     vp.relocalisation_position = vp.relocalisation_yaw = 0.0;
   } else if (drift_scale != 1.0) {
     // The sweep: the slow parts scaled (densities and relocalisation step sizes; their rate kept).
-    vp.drift_position_density *= drift_scale;
-    vp.drift_yaw_density *= drift_scale;
-    vp.drift_tilt_density *= drift_scale;
-    vp.relocalisation_position *= drift_scale;
-    vp.relocalisation_yaw *= drift_scale;
+    vp.scale_drift(drift_scale);
   }
   const double sig_p = std::sqrt(vp.position_noise * vp.position_noise + 0.5 * vp.vibration_position * vp.vibration_position);
   const double sig_r = std::sqrt(vp.rotation_noise * vp.rotation_noise + 0.5 * vp.vibration_rotation * vp.vibration_rotation);

@@ -313,23 +313,30 @@ TEST_SUITE("features.orb") {
                                         features::simd_fast<B>>;
     using ref_ext = features::orb_extractor<image::no_enhancement, image::bilinear_kernel<simd::scalar_t>,
                                             features::simd_fast<simd::scalar_t>>;
-    for (int i = 0; i < 2; ++i) {
-      cv::Mat a = euroc_frame(i);
-      // An awkward width (not a multiple of 16 or 32 on any level).
-      if (i == 1) a = a(cv::Rect(3, 5, 701, 459)).clone();
-      REQUIRE(!a.empty());
-      ext got;
-      ref_ext ref;
-      std::vector<orb_keypoint> k1(ref.max_keypoints_for(ref.params())), k2(k1.size());
-      std::vector<orb_descriptor> d1(k1.size()), d2(k1.size());
-      auto n1 = ref.extract(view_of(a), k1, d1);
-      auto n2 = got.extract(view_of(a), k2, d2);
-      REQUIRE(n1.has_value());
-      REQUIRE(n2.has_value());
-      REQUIRE(*n1 == *n2);
-      CHECK(*n1 > 900);
-      CHECK(std::memcmp(k1.data(), k2.data(), *n1 * sizeof(orb_keypoint)) == 0);
-      CHECK(std::memcmp(d1.data(), d2.data(), *n1 * sizeof(orb_descriptor)) == 0);
+    // Under every keypoint position rule (the sub-pixel one reads the level's score map).
+    for (features::position_rule rule : {features::position_rule::level_corner, features::position_rule::pixel_centre,
+                                         features::position_rule::pixel_centre_subpixel}) {
+      for (int i = 0; i < 2; ++i) {
+        CAPTURE(static_cast<int>(rule));
+        cv::Mat a = euroc_frame(i);
+        REQUIRE(!a.empty());
+        // An awkward width (not a multiple of 16 or 32 on any level).
+        if (i == 1) a = a(cv::Rect(3, 5, 701, 459)).clone();
+        features::orb_params p;
+        p.position = rule;
+        ext got(p);
+        ref_ext ref(p);
+        std::vector<orb_keypoint> k1(ref.max_keypoints_for(ref.params())), k2(k1.size());
+        std::vector<orb_descriptor> d1(k1.size()), d2(k1.size());
+        auto n1 = ref.extract(view_of(a), k1, d1);
+        auto n2 = got.extract(view_of(a), k2, d2);
+        REQUIRE(n1.has_value());
+        REQUIRE(n2.has_value());
+        REQUIRE(*n1 == *n2);
+        CHECK(*n1 > 900);
+        CHECK(std::memcmp(k1.data(), k2.data(), *n1 * sizeof(orb_keypoint)) == 0);
+        CHECK(std::memcmp(d1.data(), d2.data(), *n1 * sizeof(orb_descriptor)) == 0);
+      }
     }
   }
   TEST_CASE_TEMPLATE_APPLY(orb_backends, features::all_backends);

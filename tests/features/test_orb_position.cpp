@@ -356,35 +356,8 @@ TEST_SUITE("features.orb_position") {
     CHECK(err[2] < err[0]);
   }
 
-  TEST_CASE_TEMPLATE_DEFINE("the new rules: every backend gives the scalar output", B, position_backends) {
-    using ext = features::orb_extractor<image::no_enhancement,
-                                        image::bilinear_kernel<features::kernel_backend_t<B>>,
-                                        features::simd_fast<B>>;
-    using ref_ext = features::orb_extractor<image::no_enhancement, image::bilinear_kernel<simd::scalar_t>,
-                                            features::simd_fast<simd::scalar_t>>;
-    for (position_rule rule : {position_rule::pixel_centre, position_rule::pixel_centre_subpixel}) {
-      for (int i = 0; i < 2; ++i) {
-        cv::Mat a = euroc_frame(i);
-        REQUIRE(!a.empty());
-        if (i == 1) a = a(cv::Rect(3, 5, 701, 459)).clone();  // awkward widths on every level
-        features::orb_params p;
-        p.position = rule;
-        ext got(p);
-        ref_ext ref(p);
-        std::vector<orb_keypoint> k1(ref.max_keypoints_for(p)), k2(k1.size());
-        std::vector<orb_descriptor> d1(k1.size()), d2(k1.size());
-        auto n1 = ref.extract(view_of(a), k1, d1);
-        auto n2 = got.extract(view_of(a), k2, d2);
-        REQUIRE(n1.has_value());
-        REQUIRE(n2.has_value());
-        REQUIRE(*n1 == *n2);
-        CHECK(*n1 > 900);
-        CHECK(std::memcmp(k1.data(), k2.data(), *n1 * sizeof(orb_keypoint)) == 0);
-        CHECK(std::memcmp(d1.data(), d2.data(), *n1 * sizeof(orb_descriptor)) == 0);
-      }
-    }
-  }
-  TEST_CASE_TEMPLATE_APPLY(position_backends, features::all_backends);
+  // Every backend gives the scalar output under each rule: the whole-extractor backend test in
+  // test_orb.cpp runs all three rules.
 
   TEST_CASE("the new rules: zero heap allocations per frame after warm-up") {
     const cv::Mat a = euroc_frame(0), b = euroc_frame(2);

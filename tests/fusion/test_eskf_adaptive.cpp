@@ -44,11 +44,7 @@ sequence load_mh01_cut() {
 /// and the visual model's slow parts scaled by `drift`.
 quadnav::sim::visual_pose_params dropout_model(const sequence& seq, double drift) {
   auto vis = qn_euroc::visual_params(0.5 * (seq.imu.front().t() + seq.imu.back().t()));
-  vis.drift_position_density *= drift;
-  vis.drift_yaw_density *= drift;
-  vis.drift_tilt_density *= drift;
-  vis.relocalisation_position *= drift;
-  vis.relocalisation_yaw *= drift;
+  vis.scale_drift(drift);
   return vis;
 }
 

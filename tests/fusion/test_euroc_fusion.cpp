@@ -77,11 +77,7 @@ mean_ratios check_runs(const sequence& seq, const char* name,
     vis.dropout_rate = 0;
     vis.dark_intervals.clear();
   }
-  vis.drift_position_density *= drift;
-  vis.drift_yaw_density *= drift;
-  vis.drift_tilt_density *= drift;
-  vis.relocalisation_position *= drift;
-  vis.relocalisation_yaw *= drift;
+  vis.scale_drift(drift);
   mean_ratios m;
   int n = 0;
   const std::string label = std::string(name) + (dropouts ? " (dropouts)" : " (no dropouts)") +

@@ -76,6 +76,16 @@ struct visual_pose_params {
   double relocalisation_position = 0.02;     ///< m, 1 sigma per axis of the jump
   double relocalisation_yaw = 0.01;          ///< rad, 1 sigma of the jump
 
+  /// The slow parts scaled by `k` (`quadnav experiment --visual-drift K`, docs/fusion.md's
+  /// sweep): the drift densities and the relocalisation jumps' sizes; their rate is kept.
+  void scale_drift(double k) noexcept {
+    drift_position_density *= k;
+    drift_yaw_density *= k;
+    drift_tilt_density *= k;
+    relocalisation_position *= k;
+    relocalisation_yaw *= k;
+  }
+
   /// Every error term off: the stream equals the truth (with zero latency).
   static visual_pose_params perfect() noexcept {
     visual_pose_params p;
