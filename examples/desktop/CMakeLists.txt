@@ -75,4 +75,12 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(replay_odd_size 0 "\"width\":751,\"height\":479,.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
                    replay ${_odd} --out ${_odd}/replay --no-fuse --json)
   set_tests_properties(cli_replay_odd_size PROPERTIES DEPENDS cli_render_odd_size)
+  # the ORB spread share (issue 3: docs/features.md measures the VO accuracy of each)
+  quadnav_cli_test(replay_bad_spread 2 "error: --spread expects a share in \\(0, 1\\] or orbslam, got '0'"
+                   replay ${_odd} --out ${_odd}/replay --spread 0)
+  quadnav_cli_test(replay_spread_orbslam 0 "\"spread\":\"orbslam\",.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
+                   replay ${_odd} --out ${_odd}/replay_orbslam --no-fuse --json --spread orbslam)
+  quadnav_cli_test(replay_spread_share 0 "\"spread\":0\\.2,.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
+                   replay ${_odd} --out ${_odd}/replay_spread --no-fuse --json --spread 0.2)
+  set_tests_properties(cli_replay_spread_orbslam cli_replay_spread_share PROPERTIES DEPENDS cli_render_odd_size)
 endif()

@@ -3,6 +3,7 @@
 // DIR/fused_tum.txt with an IMU, prints a per-stage timing table and, when the folder has ground
 // truth, the ATE of VO and of the fused poses.
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <sys/stat.h>
 
@@ -14,8 +15,8 @@ namespace {
 
 const char* const k_usage =
     "usage: quadnav replay FOLDER --out DIR [--agc none|truncated] [--stereo subpixel|rows]\n"
-    "                      [--max-frames N] [--features N] [--no-fuse] [--imu-scale K]\n"
-    "                      [--init-window S] [--table1] [--json]\n\n"
+    "                      [--max-frames N] [--features N] [--spread S|orbslam] [--no-fuse]\n"
+    "                      [--imu-scale K] [--init-window S] [--table1] [--json]\n\n"
     "Runs the stereo visual odometry on an EuRoC-format folder (FOLDER/mav0/cam0, cam1 with\n"
     "data.csv, data/*.png and sensor.yaml; any resolution, pinhole-radtan or equidistant, zero\n"
     "distortion allowed): enhance -> ORB on both images -> stereo matching -> tracking.\n"
@@ -39,6 +40,10 @@ const char* const k_usage =
     "                  rows (rectified keypoints, descriptor only)\n"
     "  --max-frames N  stop after N stereo pairs\n"
     "  --features N    ORB features per image (default 1000, ORB-SLAM's EuRoC setting)\n"
+    "  --spread S      share of each pyramid level's ORB budget that the quadtree spreads, in\n"
+    "                  (0, 1] (default 0.4; the strongest other corners fill the rest; 1: the\n"
+    "                  quadtree alone over twice the budget), or orbslam (ORB-SLAM2's rule: one\n"
+    "                  corner per node over the budget); docs/features.md has the VO accuracy\n"
     "  --no-fuse       skip the fusion even with imu0\n"
     "  --imu-scale K   filter IMU densities: imu0/sensor.yaml's times K; 0 (default) uses the\n"
     "                  module defaults inflated 6x/2x (as `quadnav fuse`)\n"
@@ -51,6 +56,12 @@ const char* const k_usage =
     "  --help          this text\n\n"
     "Exit status: 0 on success, 2 on bad arguments or unreadable input (the message names the\n"
     "file and line), 3 if no frame tracked.\n";
+
+std::string format_share(float v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.4g", static_cast<double>(v));
+  return b;
+}
 
 void print_ate_json(const char* name, const quadnav_cli::ate_summary& s) {
   if (!s.valid) {
@@ -75,7 +86,8 @@ void print_ate_row(const char* name, const quadnav_cli::ate_summary& s) {
 }
 
 int run_replay(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv, {"out", "enhance", "agc", "stereo", "max-frames", "features", "imu-scale", "init-window"},
+  quadnav_cli::args a(argc, argv, {"out", "enhance", "agc", "stereo", "max-frames", "features", "spread", "imu-scale",
+                       "init-window"},
                       {"json", "no-fuse", "table1"});
   quadnav_cli::replay_options o;
   o.max_frames = a.get_int("max-frames", 0, 0, 100000000);
@@ -87,6 +99,17 @@ int run_replay(int argc, char** argv) {
   o.enhance = a.get("agc", a.get("enhance", "truncated"));
   if (a.ok() && o.enhance != "none" && o.enhance != "truncated")
     a.fail("--agc expects none or truncated, got '" + o.enhance + "'");
+  const std::string spread = a.get("spread", "0.4");
+  if (a.ok() && spread == "orbslam") {
+    o.spread = 1.0f;
+    o.oversample = 1.0f;
+  } else if (a.ok()) {
+    char* end = nullptr;
+    const double v = std::strtod(spread.c_str(), &end);
+    if (end == spread.c_str() || *end != '\0' || !(v > 0.0 && v <= 1.0))
+      a.fail("--spread expects a share in (0, 1] or orbslam, got '" + spread + "'");
+    o.spread = static_cast<float>(v);
+  }
   const std::string stereo = a.get("stereo", "subpixel");
   if (a.ok() && stereo != "subpixel" && stereo != "rows")
     a.fail("--stereo expects subpixel or rows, got '" + stereo + "'");
@@ -132,8 +155,11 @@ int run_replay(int argc, char** argv) {
     return 2;
   }
   const char* method = quadnav::vo::to_string(o.stereo);
+  const bool orbslam_spread = o.oversample == 1.0f && o.spread == 1.0f;
+  const std::string spread_text = orbslam_spread ? std::string("orbslam") : format_share(o.spread);
+  const std::string spread_json = orbslam_spread ? "\"" + spread_text + "\"" : spread_text;
   if (json) {
-    std::printf("{\"folder\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"stereo\":\"%s\","
+    std::printf("{\"folder\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"stereo\":\"%s\",\"spread\":%s,"
                 "\"row_aligned\":%s,\"remapped\":%s,\"backend\":\"%s\","
                 "\"width\":%d,\"height\":%d,\"frames\":%zu,\"tracked\":%zu,\"tracked_share\":%.4f,"
                 "\"lost\":%zu,\"skipped\":%zu,\"keyframes_inserted\":%zu,\"relocalized\":%zu,"
@@ -142,7 +168,7 @@ int run_replay(int argc, char** argv) {
                 "\"only_cam1\":%zu,\"missing_files\":%zu,\"duplicates\":%zu,\"unreadable\":%zu,"
                 "\"bad_size\":%zu},\"before_init\":%zu,\"tracked_share_after_init\":%.4f,"
                 "\"gt_position_only\":%s",
-                o.folder.c_str(), vo_path.c_str(), o.enhance.c_str(), method,
+                o.folder.c_str(), vo_path.c_str(), o.enhance.c_str(), method, spread_json.c_str(),
                 r.row_aligned ? "true" : "false", r.remapped ? "true" : "false",
                 quadnav::simd::best_backend_name(), r.width, r.height, r.frames, r.tracked,
                 r.tracked_share(), r.lost, r.skipped, r.keyframes, r.relocalized, r.reinitialized,
@@ -160,8 +186,8 @@ int run_replay(int argc, char** argv) {
     }
     std::printf("}}\n");
   } else {
-    std::printf("replay %s: %dx%d, enhance %s, stereo %s (%s), backend %s\n", o.folder.c_str(),
-                r.width, r.height, o.enhance.c_str(), method,
+    std::printf("replay %s: %dx%d, enhance %s, ORB spread %s, stereo %s (%s), backend %s\n",
+                o.folder.c_str(), r.width, r.height, o.enhance.c_str(), spread_text.c_str(), method,
                 r.remapped ? "images rectified" : (r.row_aligned ? "row-aligned rig" : "keypoints rectified"),
                 quadnav::simd::best_backend_name());
     std::printf("frames %zu, tracked %zu (%.1f %%), lost %zu, skipped %zu, keyframes %zu, "

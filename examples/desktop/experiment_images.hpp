@@ -64,6 +64,10 @@ struct replay_options {
   quadnav::vo::stereo_method stereo = quadnav::vo::stereo_method::subpixel;
   long max_frames = 0;                ///< 0: all
   int features = 1000;                ///< ORB features per image
+  /// The ORB extractor's spread share and quadtree oversampling (features::orb_params; the
+  /// defaults are the extractor's, spread = oversample = 1 is ORB-SLAM2's rule).
+  float spread = quadnav::features::orb_params{}.spread;
+  float oversample = quadnav::features::orb_params{}.oversample;
   bool fuse = true;                   ///< run the offline ESKF when imu0 exists
   /// IMU densities of the filter: imu0/sensor.yaml's times `yaml_scale` when that file exists
   /// and yaml_scale > 0, else the module defaults inflated 6x (white) / 2x (walks) as
@@ -221,6 +225,8 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
   if (opt.evaluate && !read_any_ground_truth(opt.folder, gt_in, err)) return false;
   vo::frontend_params fp;
   fp.orb.nfeatures = opt.features;
+  fp.orb.spread = opt.spread;
+  fp.orb.oversample = opt.oversample;
   fp.method = opt.stereo;
   vo::stereo_frontend<Enhancement> fe(*calib, *rect, fp);
   const int raw_w = calib->cam0.width, raw_h = calib->cam0.height;
