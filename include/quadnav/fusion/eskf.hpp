@@ -794,16 +794,18 @@ class eskf {
     }
     const Eigen::Matrix<S, N, 3> K = filter::detail::gain_small<S, N, 3>(PHt, ldlt);
     const vec15 dx = K * r;
-    cov_t Pn;
+    if (!finite(dx)) return status(errc::not_finite, "eskf: zero-update correction not finite");
     if constexpr (std::is_same_v<Policy, dense_covariance>) {
+      cov_t Pn;
       filter::detail::joseph_dense<S, N, 3>(s.P, K, H, var * K, Pn);
+      s.P = Pn;
     } else {
-      filter::detail::joseph_expanded<S, N, 3>(s.P, PHt, K, Sm, Pn);  // Joseph form, expanded
+      // Joseph form, expanded, written in place as the pose update does.
+      filter::detail::joseph_expanded<S, N, 3>(s.P, PHt, K, Sm, s.P);
     }
-    if (!finite(dx) || !finite(Pn))
-      return status(errc::not_finite, "eskf: zero-update correction not finite");
+    // A non-finite P+ leaves `s` unusable, which the callers discard (see `advance`).
+    if (!finite(s.P)) return status(errc::not_finite, "eskf: zero-update correction not finite");
     inject(s.x, dx);
-    s.P = Pn;
     ++(velocity ? s.stats.zero_velocity_accepted : s.stats.zero_rate_accepted);
     outcome = pose_outcome::accepted;
     return status::success();
@@ -1096,6 +1098,8 @@ class eskf {
       Rm.diagonal() << vp, vp, vp, vr, vr, vr;
     }
 
+    // Seconds since the last accepted pose (the coast of a dropout; the rules below read it).
+    const S coasted = static_cast<S>(static_cast<double>(s.t_ns - s.last_accepted_ns) * 1e-9);
     // Transactional: nothing in `s` changes unless the pose is accepted, gated out (only the
     // bookkeeping below) or re-anchors; but for a non-finite P+, which is written in place.
     const cov_t* P = &s.P;
@@ -1130,7 +1134,6 @@ class eskf {
       const bool confirmed = s.accepted_since_anchor >= params_.reanchor_after;
       const int in_row = (consistent || !confirmed) ? s.rejections_in_row + 1 : 1;
       // A dropout's return (see eskf_params::recover_after_coast).
-      const S coasted = static_cast<S>(static_cast<double>(s.t_ns - s.last_accepted_ns) * 1e-9);
       const bool returning = s.rejections_in_row == 0 && params_.recover_after_coast > S(0) &&
                              coasted >= params_.recover_after_coast;
       ++stats.poses_rejected;
@@ -1153,8 +1156,7 @@ class eskf {
         return status(errc::rejected_by_gate, "eskf: pose outside the gate");
       }
       const S jump_p = r.template head<3>().norm(), jump_r = r.template tail<3>().norm();
-      const S coast = static_cast<S>(static_cast<double>(s.t_ns - s.last_accepted_ns) * 1e-9);
-      const S limit_p = params_.reanchor_min_jump_position + S(0.5) * params_.reanchor_coast_accel * coast * coast;
+      const S limit_p = params_.reanchor_min_jump_position + S(0.5) * params_.reanchor_coast_accel * coasted * coasted;
       if (in_row >= params_.reanchor_after &&
           (!confirmed || jump_p > limit_p || jump_r > params_.reanchor_min_jump_rotation)) {
         // A large, self-consistent jump: a new map. Keep the state, take the new anchor.
@@ -1212,8 +1214,7 @@ class eskf {
     const bool adapt_here =
         params_.adaptive_noise && stats.recoveries == s.stats.recoveries &&
         s.accepted_since_anchor >= params_.reanchor_after &&
-        !(params_.recover_after_coast > S(0) &&
-          static_cast<S>(static_cast<double>(s.t_ns - s.last_accepted_ns) * 1e-9) >= params_.recover_after_coast);
+        !(params_.recover_after_coast > S(0) && coasted >= params_.recover_after_coast);
     if (adapt_here) {
       // Innovation-based estimate of R (Mehra 1972; Sage-Husa form): E[r r^T] = H P H^T + R.
       const mat6 HPHt = Sm - Rm;
