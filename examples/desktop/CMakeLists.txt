@@ -82,5 +82,10 @@ if(QUADNAV_BUILD_TESTS)
                    replay ${_odd} --out ${_odd}/replay_orbslam --no-fuse --json --spread orbslam)
   quadnav_cli_test(replay_spread_share 0 "\"spread\":0\\.2,.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
                    replay ${_odd} --out ${_odd}/replay_spread --no-fuse --json --spread 0.2)
-  set_tests_properties(cli_replay_spread_orbslam cli_replay_spread_share PROPERTIES DEPENDS cli_render_odd_size)
+  quadnav_cli_test(replay_spread_anms 0 "\"spread\":0\\.4,\"spread_by\":\"anms\",.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
+                   replay ${_odd} --out ${_odd}/replay_anms --no-fuse --json --spread-by anms)
+  quadnav_cli_test(replay_bad_spread_by 2 "error: --spread-by expects quadtree or anms, got 'grid'"
+                   replay ${_odd} --out ${_odd}/replay --spread-by grid)
+  set_tests_properties(cli_replay_spread_orbslam cli_replay_spread_share cli_replay_spread_anms
+                       PROPERTIES DEPENDS cli_render_odd_size)
 endif()

@@ -15,8 +15,9 @@ namespace {
 
 const char* const k_usage =
     "usage: quadnav replay FOLDER --out DIR [--agc none|truncated] [--stereo subpixel|rows]\n"
-    "                      [--max-frames N] [--features N] [--spread S|orbslam] [--no-fuse]\n"
-    "                      [--imu-scale K] [--init-window S] [--table1] [--json]\n\n"
+    "                      [--max-frames N] [--features N] [--spread S|orbslam]\n"
+    "                      [--spread-by quadtree|anms] [--no-fuse] [--imu-scale K]\n"
+    "                      [--init-window S] [--table1] [--json]\n\n"
     "Runs the stereo visual odometry on an EuRoC-format folder (FOLDER/mav0/cam0, cam1 with\n"
     "data.csv, data/*.png and sensor.yaml; any resolution, pinhole-radtan or equidistant, zero\n"
     "distortion allowed): enhance -> ORB on both images -> stereo matching -> tracking.\n"
@@ -43,7 +44,9 @@ const char* const k_usage =
     "  --spread S      share of each pyramid level's ORB budget that the quadtree spreads, in\n"
     "                  (0, 1] (default 0.4; the strongest other corners fill the rest; 1: the\n"
     "                  quadtree alone over twice the budget), or orbslam (ORB-SLAM2's rule: one\n"
-    "                  corner per node over the budget); docs/features.md has the VO accuracy\n"
+    "                  corner per node over the budget); docs/features.md measures the VO\n"
+    "                  accuracy of each\n"    "  --spread-by R   the rule that places the spread share: quadtree (default) or anms\n"
+    "                  (adaptive non-maximal suppression, c_robust 1; Brown et al. 2005)\n"
     "  --no-fuse       skip the fusion even with imu0\n"
     "  --imu-scale K   filter IMU densities: imu0/sensor.yaml's times K; 0 (default) uses the\n"
     "                  module defaults inflated 6x/2x (as `quadnav fuse`)\n"
@@ -86,8 +89,8 @@ void print_ate_row(const char* name, const quadnav_cli::ate_summary& s) {
 }
 
 int run_replay(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv, {"out", "enhance", "agc", "stereo", "max-frames", "features", "spread", "imu-scale",
-                       "init-window"},
+  quadnav_cli::args a(argc, argv, {"out", "enhance", "agc", "stereo", "max-frames", "features", "spread", "spread-by",
+                       "imu-scale", "init-window"},
                       {"json", "no-fuse", "table1"});
   quadnav_cli::replay_options o;
   o.max_frames = a.get_int("max-frames", 0, 0, 100000000);
@@ -110,6 +113,12 @@ int run_replay(int argc, char** argv) {
       a.fail("--spread expects a share in (0, 1] or orbslam, got '" + spread + "'");
     o.spread = static_cast<float>(v);
   }
+  const std::string spread_by = a.get("spread-by", "quadtree");
+  if (a.ok() && spread_by != "quadtree" && spread_by != "anms")
+    a.fail("--spread-by expects quadtree or anms, got '" + spread_by + "'");
+  if (a.ok() && spread_by == "anms" && spread == "orbslam")
+    a.fail("--spread orbslam is a quadtree rule; --spread-by anms takes a share");
+  o.anms = spread_by == "anms";
   const std::string stereo = a.get("stereo", "subpixel");
   if (a.ok() && stereo != "subpixel" && stereo != "rows")
     a.fail("--stereo expects subpixel or rows, got '" + stereo + "'");
@@ -157,9 +166,10 @@ int run_replay(int argc, char** argv) {
   const char* method = quadnav::vo::to_string(o.stereo);
   const bool orbslam_spread = o.oversample == 1.0f && o.spread == 1.0f;
   const std::string spread_text = orbslam_spread ? std::string("orbslam") : format_share(o.spread);
+  const char* spread_rule = o.anms ? "anms" : "quadtree";
   const std::string spread_json = orbslam_spread ? "\"" + spread_text + "\"" : spread_text;
   if (json) {
-    std::printf("{\"folder\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"stereo\":\"%s\",\"spread\":%s,"
+    std::printf("{\"folder\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"stereo\":\"%s\",\"spread\":%s,\"spread_by\":\"%s\","
                 "\"row_aligned\":%s,\"remapped\":%s,\"backend\":\"%s\","
                 "\"width\":%d,\"height\":%d,\"frames\":%zu,\"tracked\":%zu,\"tracked_share\":%.4f,"
                 "\"lost\":%zu,\"skipped\":%zu,\"keyframes_inserted\":%zu,\"relocalized\":%zu,"
@@ -169,7 +179,7 @@ int run_replay(int argc, char** argv) {
                 "\"bad_size\":%zu},\"before_init\":%zu,\"tracked_share_after_init\":%.4f,"
                 "\"gt_position_only\":%s",
                 o.folder.c_str(), vo_path.c_str(), o.enhance.c_str(), method, spread_json.c_str(),
-                r.row_aligned ? "true" : "false", r.remapped ? "true" : "false",
+                spread_rule, r.row_aligned ? "true" : "false", r.remapped ? "true" : "false",
                 quadnav::simd::best_backend_name(), r.width, r.height, r.frames, r.tracked,
                 r.tracked_share(), r.lost, r.skipped, r.keyframes, r.relocalized, r.reinitialized,
                 r.mean_inliers, r.fusion_state.c_str(), r.fused.poses.size(), r.input.cam0_rows,
@@ -186,8 +196,8 @@ int run_replay(int argc, char** argv) {
     }
     std::printf("}}\n");
   } else {
-    std::printf("replay %s: %dx%d, enhance %s, ORB spread %s, stereo %s (%s), backend %s\n",
-                o.folder.c_str(), r.width, r.height, o.enhance.c_str(), spread_text.c_str(), method,
+    std::printf("replay %s: %dx%d, enhance %s, ORB spread %s by %s, stereo %s (%s), backend %s\n",
+                o.folder.c_str(), r.width, r.height, o.enhance.c_str(), spread_text.c_str(), spread_rule, method,
                 r.remapped ? "images rectified" : (r.row_aligned ? "row-aligned rig" : "keypoints rectified"),
                 quadnav::simd::best_backend_name());
     std::printf("frames %zu, tracked %zu (%.1f %%), lost %zu, skipped %zu, keyframes %zu, "

@@ -68,6 +68,7 @@ struct replay_options {
   /// defaults are the extractor's, spread = oversample = 1 is ORB-SLAM2's rule).
   float spread = quadnav::features::orb_params{}.spread;
   float oversample = quadnav::features::orb_params{}.oversample;
+  bool anms = false;  ///< the spread share by ANMS (c_robust 1) instead of the quadtree
   bool fuse = true;                   ///< run the offline ESKF when imu0 exists
   /// IMU densities of the filter: imu0/sensor.yaml's times `yaml_scale` when that file exists
   /// and yaml_scale > 0, else the module defaults inflated 6x (white) / 2x (walks) as
@@ -227,6 +228,10 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
   fp.orb.nfeatures = opt.features;
   fp.orb.spread = opt.spread;
   fp.orb.oversample = opt.oversample;
+  if (opt.anms) {
+    fp.orb.spread_by = features::spread_rule::anms;
+    fp.orb.anms_robust = 1.0f;
+  }
   fp.method = opt.stereo;
   vo::stereo_frontend<Enhancement> fe(*calib, *rect, fp);
   const int raw_w = calib->cam0.width, raw_h = calib->cam0.height;
