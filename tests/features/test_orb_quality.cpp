@@ -210,7 +210,9 @@ TEST_SUITE("features.quality") {
 
   // NOT MET (reported to the lead): the spread costs repeatability against cv::ORB's pure
   // best-score selection (spread 0.25 reaches it on graf at n = 1000, with less spread). Kept as
-  // an expected failure so that the gap stays visible.
+  // an expected failure so that the gap stays visible. The spread is what night VO needs
+  // (docs/features.md, "the spread that VO tracking needs": the score-only rule's worst night
+  // run is 8.5 cm ATE, ANMS's 1.5 cm), so closing the gap by dropping it is not the fix.
   TEST_CASE("graf1 -> graf3: repeatability (and precision at n = 2000) at least cv::ORB's" *
             doctest::may_fail()) {
     REQUIRE(rep_ours[0] >= 0.0);
