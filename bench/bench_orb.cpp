@@ -157,56 +157,67 @@ void BM_ratio_quadnav_over_cv(benchmark::State& state) {
   label_backend(state);
 }
 
-// The two spread rules and cv::ORB in one loop, alternating, each timed by this thread's CPU
-// clock: the default (quadtree share 0.4) and ANMS (session 4's pre-registered setting: share
-// 0.4, c_robust 1, every corner in the pool; docs/features.md). Ratios of medians.
+// The spread rules and cv::ORB in one loop, alternating, each timed by this thread's CPU clock:
+// the default (session 9: ANMS share 0.4, c_robust 1, among the strongest 2 budgets), the
+// quadtree share 0.4 (the default before) and ANMS among all corners (session 4's setting;
+// docs/features.md). Ratios of medians.
 void BM_ratio_spread_rules(benchmark::State& state) {
   cv::setNumThreads(1);
   const cv::Mat im = frame(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
   features::orb_params p;
   p.nfeatures = static_cast<int>(state.range(2));
-  features::orb_extractor<> tree(p);
+  features::orb_extractor<> def(p);  // the default: ANMS share 0.4 among the strongest 2 budgets
+  p.spread_by = features::spread_rule::quadtree;
+  features::orb_extractor<> tree(p);  // the quadtree share 0.4 (the default before session 9)
   p.spread_by = features::spread_rule::anms;
-  p.anms_robust = 1.0f;
-  features::orb_extractor<> anms(p);
+  p.anms_pool = 0.0f;
+  features::orb_extractor<> all(p);   // ANMS among all corners (session 4)
   auto cvorb = make_cv_orb(p.nfeatures, 0);
   std::vector<features::orb_keypoint> kps(features::orb_extractor<>::max_keypoints_for(p));
   std::vector<features::orb_descriptor> desc(kps.size());
   std::vector<cv::KeyPoint> ckps;
   cv::Mat cdesc;
-  std::vector<double> tt, ta, tc;
-  double detect_t = 0, detect_a = 0;
+  std::vector<double> td, tt, ta, tc;
+  double detect_d = 0, detect_t = 0, detect_a = 0;
   for (auto _ : state) {
     const double a = thread_cpu_ms();
+    auto r0 = def.extract(view_of(im), kps, desc);
+    benchmark::DoNotOptimize(r0);
+    const double b = thread_cpu_ms();
     auto r1 = tree.extract(view_of(im), kps, desc);
     benchmark::DoNotOptimize(r1);
-    const double b = thread_cpu_ms();
-    auto r2 = anms.extract(view_of(im), kps, desc);
-    benchmark::DoNotOptimize(r2);
     const double c = thread_cpu_ms();
+    auto r2 = all.extract(view_of(im), kps, desc);
+    benchmark::DoNotOptimize(r2);
+    const double d = thread_cpu_ms();
     cvorb->detectAndCompute(im, cv::noArray(), ckps, cdesc);
     benchmark::DoNotOptimize(cdesc.data);
-    const double d = thread_cpu_ms();
-    tt.push_back(b - a);
-    ta.push_back(c - b);
-    tc.push_back(d - c);
+    const double e = thread_cpu_ms();
+    td.push_back(b - a);
+    tt.push_back(c - b);
+    ta.push_back(d - c);
+    tc.push_back(e - d);
+    detect_d += def.last_times().detect;
     detect_t += tree.last_times().detect;
-    detect_a += anms.last_times().detect;
+    detect_a += all.last_times().detect;
   }
   auto median = [](std::vector<double> v) {
     std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
     return v[v.size() / 2];
   };
-  const double mt = median(tt), ma = median(ta), mc = median(tc);
+  const double md = median(td), mt = median(tt), ma = median(ta), mc = median(tc);
   const double it = static_cast<double>(state.iterations());
+  state.counters["default_ms"] = md;
   state.counters["quadtree_ms"] = mt;
-  state.counters["anms_ms"] = ma;
+  state.counters["anms_all_ms"] = ma;
   state.counters["cv_orb_ms"] = mc;
+  state.counters["ratio_default"] = md / mc;
   state.counters["ratio_quadtree"] = mt / mc;
-  state.counters["ratio_anms"] = ma / mc;
-  state.counters["anms_over_quadtree"] = ma / mt;
+  state.counters["ratio_anms_all"] = ma / mc;
+  state.counters["default_over_quadtree"] = md / mt;
+  state.counters["detect_default_ms"] = detect_d / it;
   state.counters["detect_quadtree_ms"] = detect_t / it;
-  state.counters["detect_anms_ms"] = detect_a / it;
+  state.counters["detect_anms_all_ms"] = detect_a / it;
   label_backend(state);
 }
 

@@ -72,7 +72,7 @@ if(QUADNAV_BUILD_TESTS)
   set(_odd ${CMAKE_CURRENT_BINARY_DIR}/cli_render_751x479)
   quadnav_cli_test(render_odd_size 0 "" render --size 751x479 --seconds 2 --seed 36 --subframes 1
                    --textures ${PROJECT_SOURCE_DIR}/tests/data/render --out ${_odd})
-  quadnav_cli_test(replay_odd_size 0 "\"width\":751,\"height\":479,.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
+  quadnav_cli_test(replay_odd_size 0 "\"spread\":0\\.4,\"spread_by\":\"anms\",\"anms_pool\":2,.*\"width\":751,\"height\":479,.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
                    replay ${_odd} --out ${_odd}/replay --no-fuse --json)
   set_tests_properties(cli_replay_odd_size PROPERTIES DEPENDS cli_render_odd_size)
   # the ORB spread share (issue 3: docs/features.md measures the VO accuracy of each)
@@ -82,10 +82,16 @@ if(QUADNAV_BUILD_TESTS)
                    replay ${_odd} --out ${_odd}/replay_orbslam --no-fuse --json --spread orbslam)
   quadnav_cli_test(replay_spread_share 0 "\"spread\":0\\.2,.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
                    replay ${_odd} --out ${_odd}/replay_spread --no-fuse --json --spread 0.2)
-  quadnav_cli_test(replay_spread_anms 0 "\"spread\":0\\.4,\"spread_by\":\"anms\",.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
-                   replay ${_odd} --out ${_odd}/replay_anms --no-fuse --json --spread-by anms)
+  quadnav_cli_test(replay_spread_quadtree 0 "\"spread\":0\\.4,\"spread_by\":\"quadtree\",\"anms_pool\":0,.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
+                   replay ${_odd} --out ${_odd}/replay_quadtree --no-fuse --json --spread-by quadtree)
+  quadnav_cli_test(replay_anms_all 0 "\"spread\":0\\.4,\"spread_by\":\"anms\",\"anms_pool\":0,.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
+                   replay ${_odd} --out ${_odd}/replay_anms --no-fuse --json --anms-pool 0)
+  quadnav_cli_test(replay_bad_anms_pool 2 "error: --anms-pool expects 0 or a value in \\[1, 64\\]"
+                   replay ${_odd} --out ${_odd}/replay --anms-pool 0.5)
+  quadnav_cli_test(replay_anms_pool_quadtree 2 "error: --anms-pool applies to --spread-by anms"
+                   replay ${_odd} --out ${_odd}/replay --spread-by quadtree --anms-pool 2)
   quadnav_cli_test(replay_bad_spread_by 2 "error: --spread-by expects quadtree or anms, got 'grid'"
                    replay ${_odd} --out ${_odd}/replay --spread-by grid)
-  set_tests_properties(cli_replay_spread_orbslam cli_replay_spread_share cli_replay_spread_anms
-                       PROPERTIES DEPENDS cli_render_odd_size)
+  set_tests_properties(cli_replay_spread_orbslam cli_replay_spread_share cli_replay_spread_quadtree
+                       cli_replay_anms_all PROPERTIES DEPENDS cli_render_odd_size)
 endif()

@@ -16,8 +16,8 @@ namespace {
 const char* const k_usage =
     "usage: quadnav replay FOLDER --out DIR [--agc none|truncated] [--stereo subpixel|rows]\n"
     "                      [--max-frames N] [--features N] [--spread S|orbslam]\n"
-    "                      [--spread-by quadtree|anms] [--no-fuse] [--imu-scale K]\n"
-    "                      [--init-window S] [--table1] [--json]\n\n"
+    "                      [--spread-by anms|quadtree] [--anms-pool P] [--no-fuse]\n"
+    "                      [--imu-scale K] [--init-window S] [--table1] [--json]\n\n"
     "Runs the stereo visual odometry on an EuRoC-format folder (FOLDER/mav0/cam0, cam1 with\n"
     "data.csv, data/*.png and sensor.yaml; any resolution, pinhole-radtan or equidistant, zero\n"
     "distortion allowed): enhance -> ORB on both images -> stereo matching -> tracking.\n"
@@ -41,13 +41,16 @@ const char* const k_usage =
     "                  rows (rectified keypoints, descriptor only)\n"
     "  --max-frames N  stop after N stereo pairs\n"
     "  --features N    ORB features per image (default 1000, ORB-SLAM's EuRoC setting)\n"
-    "  --spread S      share of each pyramid level's ORB budget that the quadtree spreads, in\n"
+    "  --spread S      share of each pyramid level's ORB budget placed by the spread rule, in\n"
     "                  (0, 1] (default 0.4; the strongest other corners fill the rest; 1: the\n"
-    "                  quadtree alone over twice the budget), or orbslam (ORB-SLAM2's rule: one\n"
-    "                  corner per node over the budget); docs/features.md measures the VO\n"
-    "                  accuracy of each\n"
-    "  --spread-by R   the rule that places the spread share: quadtree (default) or anms\n"
-    "                  (adaptive non-maximal suppression, c_robust 1; Brown et al. 2005)\n"
+    "                  rule alone, the quadtree over twice the budget), or orbslam (ORB-SLAM2's\n"
+    "                  rule: the quadtree, one corner per node over the budget);\n"
+    "                  docs/features.md measures the VO accuracy of each\n"
+    "  --spread-by R   the rule that places the spread share: anms (default: adaptive\n"
+    "                  non-maximal suppression, c_robust 1; Brown et al. 2005) or quadtree\n"
+    "                  (ORB-SLAM's; quadnav's default before session 9)\n"
+    "  --anms-pool P   ANMS chooses among the strongest P budgets of each level's corners\n"
+    "                  (default 2; 0: among all corners, session 4's rule; or in [1, 64])\n"
     "  --no-fuse       skip the fusion even with imu0\n"
     "  --imu-scale K   filter IMU densities: imu0/sensor.yaml's times K; 0 (default) uses the\n"
     "                  module defaults inflated 6x/2x (as `quadnav fuse`)\n"
@@ -91,11 +94,11 @@ void print_ate_row(const char* name, const quadnav_cli::ate_summary& s) {
 
 int run_replay(int argc, char** argv) {
   quadnav_cli::args a(argc, argv, {"out", "enhance", "agc", "stereo", "max-frames", "features", "spread", "spread-by",
-                       "imu-scale", "init-window"},
+                       "anms-pool", "imu-scale", "init-window"},
                       {"json", "no-fuse", "table1"});
   quadnav_cli::replay_options o;
   o.max_frames = a.get_int("max-frames", 0, 0, 100000000);
-  o.features = static_cast<int>(a.get_int("features", 1000, 50, 10000));
+  o.orb.nfeatures = static_cast<int>(a.get_int("features", 1000, 50, 10000));
   o.yaml_scale = a.get_double("imu-scale", 0.0, 0.0, 100.0);
   o.init_window = a.get_double("init-window", 0.25, 0.05, 10.0);
   if (a.ok() && a.positional().size() != 1) a.fail("replay needs exactly one FOLDER");
@@ -103,23 +106,35 @@ int run_replay(int argc, char** argv) {
   o.enhance = a.get("agc", a.get("enhance", "truncated"));
   if (a.ok() && o.enhance != "none" && o.enhance != "truncated")
     a.fail("--agc expects none or truncated, got '" + o.enhance + "'");
-  const std::string spread = a.get("spread", "0.4");
+  // The spread rule: the extractor's defaults unless a flag says otherwise.
+  quadnav::features::orb_params& orb = o.orb;
+  const quadnav::features::orb_params defaults{};
+  const bool default_anms = defaults.spread_by == quadnav::features::spread_rule::anms;
+  const std::string spread_by = a.get("spread-by", default_anms ? "anms" : "quadtree");
+  if (a.ok() && spread_by != "quadtree" && spread_by != "anms")
+    a.fail("--spread-by expects quadtree or anms, got '" + spread_by + "'");
+  const std::string spread = a.get("spread", "");
   if (a.ok() && spread == "orbslam") {
-    o.spread = 1.0f;
-    o.oversample = 1.0f;
-  } else if (a.ok()) {
+    if (a.has("spread-by") && spread_by == "anms")
+      a.fail("--spread orbslam is a quadtree rule; --spread-by anms takes a share");
+    orb.spread = 1.0f;
+    orb.oversample = 1.0f;
+  } else if (a.ok() && !spread.empty()) {
     char* end = nullptr;
     const double v = std::strtod(spread.c_str(), &end);
     if (end == spread.c_str() || *end != '\0' || !(v > 0.0 && v <= 1.0))
       a.fail("--spread expects a share in (0, 1] or orbslam, got '" + spread + "'");
-    o.spread = static_cast<float>(v);
+    orb.spread = static_cast<float>(v);
   }
-  const std::string spread_by = a.get("spread-by", "quadtree");
-  if (a.ok() && spread_by != "quadtree" && spread_by != "anms")
-    a.fail("--spread-by expects quadtree or anms, got '" + spread_by + "'");
-  if (a.ok() && spread_by == "anms" && spread == "orbslam")
-    a.fail("--spread orbslam is a quadtree rule; --spread-by anms takes a share");
-  o.anms = spread_by == "anms";
+  orb.spread_by = spread == "orbslam" || spread_by == "quadtree" ? quadnav::features::spread_rule::quadtree
+                                                                 : quadnav::features::spread_rule::anms;
+  if (a.ok() && a.has("anms-pool")) {
+    const double pool = a.get_double("anms-pool", 0.0, 0.0, 64.0);
+    if (a.ok() && pool != 0.0 && pool < 1.0) a.fail("--anms-pool expects 0 or a value in [1, 64]");
+    if (a.ok() && orb.spread_by != quadnav::features::spread_rule::anms)
+      a.fail("--anms-pool applies to --spread-by anms");
+    orb.anms_pool = static_cast<float>(pool);
+  }
   const std::string stereo = a.get("stereo", "subpixel");
   if (a.ok() && stereo != "subpixel" && stereo != "rows")
     a.fail("--stereo expects subpixel or rows, got '" + stereo + "'");
@@ -133,7 +148,7 @@ int run_replay(int argc, char** argv) {
   if (a.flag("table1")) {
     quadnav_cli::image_experiment_options eo;
     eo.folder = o.folder;
-    eo.features = o.features;
+    eo.features = o.orb.nfeatures;
     std::string err;
     const std::string md = quadnav_cli::run_image_experiment(eo, err);
     if (md.empty()) {
@@ -165,13 +180,15 @@ int run_replay(int argc, char** argv) {
     return 2;
   }
   const char* method = quadnav::vo::to_string(o.stereo);
-  const bool orbslam_spread = o.oversample == 1.0f && o.spread == 1.0f;
-  const std::string spread_text = orbslam_spread ? std::string("orbslam") : format_share(o.spread);
-  const char* spread_rule = o.anms ? "anms" : "quadtree";
+  const bool by_anms = o.orb.spread_by == quadnav::features::spread_rule::anms;
+  const bool orbslam_spread = !by_anms && o.orb.oversample == 1.0f && o.orb.spread == 1.0f;
+  const std::string spread_text = orbslam_spread ? std::string("orbslam") : format_share(o.orb.spread);
+  const char* spread_rule = by_anms ? "anms" : "quadtree";
   const std::string spread_json = orbslam_spread ? "\"" + spread_text + "\"" : spread_text;
+  const std::string pool_text = format_share(by_anms ? o.orb.anms_pool : 0.0f);
   if (json) {
     std::printf("{\"folder\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"stereo\":\"%s\",\"spread\":%s,\"spread_by\":\"%s\","
-                "\"row_aligned\":%s,\"remapped\":%s,\"backend\":\"%s\","
+                "\"anms_pool\":%s,\"row_aligned\":%s,\"remapped\":%s,\"backend\":\"%s\","
                 "\"width\":%d,\"height\":%d,\"frames\":%zu,\"tracked\":%zu,\"tracked_share\":%.4f,"
                 "\"lost\":%zu,\"skipped\":%zu,\"keyframes_inserted\":%zu,\"relocalized\":%zu,"
                 "\"reinitialized\":%zu,\"mean_inliers\":%.1f,\"fusion\":\"%s\",\"fused_poses\":%zu,"
@@ -180,7 +197,7 @@ int run_replay(int argc, char** argv) {
                 "\"bad_size\":%zu},\"before_init\":%zu,\"tracked_share_after_init\":%.4f,"
                 "\"gt_position_only\":%s",
                 o.folder.c_str(), vo_path.c_str(), o.enhance.c_str(), method, spread_json.c_str(),
-                spread_rule, r.row_aligned ? "true" : "false", r.remapped ? "true" : "false",
+                spread_rule, pool_text.c_str(), r.row_aligned ? "true" : "false", r.remapped ? "true" : "false",
                 quadnav::simd::best_backend_name(), r.width, r.height, r.frames, r.tracked,
                 r.tracked_share(), r.lost, r.skipped, r.keyframes, r.relocalized, r.reinitialized,
                 r.mean_inliers, r.fusion_state.c_str(), r.fused.poses.size(), r.input.cam0_rows,
@@ -197,8 +214,12 @@ int run_replay(int argc, char** argv) {
     }
     std::printf("}}\n");
   } else {
-    std::printf("replay %s: %dx%d, enhance %s, ORB spread %s by %s, stereo %s (%s), backend %s\n",
-                o.folder.c_str(), r.width, r.height, o.enhance.c_str(), spread_text.c_str(), spread_rule, method,
+    const std::string pool_words = !by_anms ? std::string()
+                                   : o.orb.anms_pool > 0.0f ? " among the strongest " + pool_text + " budgets"
+                                                            : std::string(" among all corners");
+    std::printf("replay %s: %dx%d, enhance %s, ORB spread %s by %s%s, stereo %s (%s), backend %s\n",
+                o.folder.c_str(), r.width, r.height, o.enhance.c_str(), spread_text.c_str(), spread_rule,
+                pool_words.c_str(), method,
                 r.remapped ? "images rectified" : (r.row_aligned ? "row-aligned rig" : "keypoints rectified"),
                 quadnav::simd::best_backend_name());
     std::printf("frames %zu, tracked %zu (%.1f %%), lost %zu, skipped %zu, keyframes %zu, "

@@ -63,12 +63,9 @@ struct replay_options {
   std::string enhance = "truncated";  ///< none or truncated (the paper's AGC)
   quadnav::vo::stereo_method stereo = quadnav::vo::stereo_method::subpixel;
   long max_frames = 0;                ///< 0: all
-  int features = 1000;                ///< ORB features per image
-  /// The ORB extractor's spread share and quadtree oversampling (features::orb_params; the
-  /// defaults are the extractor's, spread = oversample = 1 is ORB-SLAM2's rule).
-  float spread = quadnav::features::orb_params{}.spread;
-  float oversample = quadnav::features::orb_params{}.oversample;
-  bool anms = false;  ///< the spread share by ANMS (c_robust 1) instead of the quadtree
+  /// The ORB extractor's settings, the features per image and the spread rule among them
+  /// (the defaults are the extractor's).
+  quadnav::features::orb_params orb{};
   bool fuse = true;                   ///< run the offline ESKF when imu0 exists
   /// IMU densities of the filter: imu0/sensor.yaml's times `yaml_scale` when that file exists
   /// and yaml_scale > 0, else the module defaults inflated 6x (white) / 2x (walks) as
@@ -225,13 +222,7 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
   ground_truth gt_in;
   if (opt.evaluate && !read_any_ground_truth(opt.folder, gt_in, err)) return false;
   vo::frontend_params fp;
-  fp.orb.nfeatures = opt.features;
-  fp.orb.spread = opt.spread;
-  fp.orb.oversample = opt.oversample;
-  if (opt.anms) {
-    fp.orb.spread_by = features::spread_rule::anms;
-    fp.orb.anms_robust = 1.0f;
-  }
+  fp.orb = opt.orb;
   fp.method = opt.stereo;
   vo::stereo_frontend<Enhancement> fe(*calib, *rect, fp);
   const int raw_w = calib->cam0.width, raw_h = calib->cam0.height;
@@ -759,7 +750,7 @@ inline std::string run_image_experiment(const image_experiment_options& o, std::
     replay_options ro;
     ro.folder = folder;
     ro.enhance = v.enhance;
-    ro.features = o.features;
+    ro.orb.nfeatures = o.features;
     if (!run_replay_pipeline(ro, v.r, err)) return "";
     if (v.r.ground_truth.empty()) {
       err = folder + " has no ground truth (groundtruth_tum.txt or the EuRoC state csv)";

@@ -105,9 +105,8 @@ TEST_SUITE("features.orb") {
 
   TEST_CASE("ANMS spread rule: per-level budgets, deterministic, no allocation, other rules unchanged") {
     cv::Mat a = euroc_frame(0), b = euroc_frame(2);
-    features::orb_params p;
-    p.spread_by = features::spread_rule::anms;
-    p.anms_robust = 1.0f;
+    features::orb_params p;  // the default: ANMS share 0.4 among the strongest 2 budgets
+    REQUIRE(p.spread_by == features::spread_rule::anms);
     features::orb_extractor<> orb(p);
     REQUIRE(orb.prepare(a.cols, a.rows).ok());
     std::vector<orb_keypoint> k1(orb.max_keypoints()), k2(k1.size());
@@ -128,12 +127,21 @@ TEST_SUITE("features.orb") {
     REQUIRE(*n1 == *n2);
     CHECK(std::memcmp(k1.data(), k2.data(), *n1 * sizeof(orb_keypoint)) == 0);
     CHECK(std::memcmp(d1.data(), d2.data(), *n1 * sizeof(orb_descriptor)) == 0);
-    // The ANMS share differs from the quadtree's, the score-filled rest is the same rule.
-    features::orb_extractor<> tree;
+    // The ANMS share differs from the quadtree's and from ANMS among all corners.
+    features::orb_params q = p;
+    q.spread_by = features::spread_rule::quadtree;
+    features::orb_extractor<> tree(q);
     std::vector<orb_keypoint> k3(k1.size());
     auto n3 = tree.extract(view_of(a), k3, {});
     REQUIRE(n3.has_value());
     CHECK(*n3 == *n1);
+    CHECK(std::memcmp(k1.data(), k3.data(), *n1 * sizeof(orb_keypoint)) != 0);
+    q = p;
+    q.anms_pool = 0.0f;
+    features::orb_extractor<> all(q);
+    auto n5 = all.extract(view_of(a), k3, {});
+    REQUIRE(n5.has_value());
+    CHECK(*n5 == *n1);
     CHECK(std::memcmp(k1.data(), k3.data(), *n1 * sizeof(orb_keypoint)) != 0);
     // ANMS alone (spread 1) also fills each level's budget; every kept corner is a detected one.
     p.spread = 1.0f;

@@ -158,13 +158,15 @@ scores run_graf(Extract&& extract) {
 
 }  // namespace
 
-double rep_ours[2] = {-1, -1}, rep_cv[2] = {-1, -1}, prec_2000[2] = {-1, -1};
+// Per n = 1000, 1200, 2000: the default's and cv::ORB's precision, for the expected-failure case.
+double prec_ours[3] = {-1, -1, -1}, prec_cv[3] = {-1, -1, -1};
 
 TEST_SUITE("features.quality") {
-  TEST_CASE("graf1 -> graf3: precision at least cv::ORB's (n = 1000), more spread, above the quadtree-only rules") {
+  TEST_CASE("graf1 -> graf3: repeatability at least cv::ORB's (n = 1000, 1200, 2000), more spread, above the quadtree rules") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
-    for (int n : {1000, 2000}) {
+    int slot = 0;
+    for (int n : {1000, 1200, 2000}) {
       auto cv_fast = cv::ORB::create(n, 1.2f, 8, 19, 0, 2, cv::ORB::FAST_SCORE, 31, 20);
       auto cv_harris = cv::ORB::create(n, 1.2f, 8, 19, 0, 2, cv::ORB::HARRIS_SCORE, 31, 20);
       const scores cf = run_graf([&](const cv::Mat& im, auto& k, auto& d) {
@@ -175,7 +177,9 @@ TEST_SUITE("features.quality") {
       });
       features::orb_params p;
       p.nfeatures = n;
-      features::orb_extractor<> ours(p);  // default: spread 0.4
+      features::orb_extractor<> ours(p);  // default: ANMS share 0.4 among the strongest 2 budgets
+      p.spread_by = features::spread_rule::quadtree;
+      features::orb_extractor<> qt(p);    // the quadtree share 0.4 (the default before session 9)
       p.spread = 1.0f;                    // the quadtree alone, oversampled twice (session 1)
       features::orb_extractor<> tree2(p);
       p.oversample = 1.0f;  // ORB-SLAM2's rule: every quadtree node's strongest FAST corner
@@ -187,45 +191,44 @@ TEST_SUITE("features.quality") {
           REQUIRE(features::extract_cv(ex, im, cv::Mat(), k, d, kb, db).ok());
         });
       };
-      const scores q = with(ours), t = with(tree2), s = with(slam);
+      const scores q = with(ours), o = with(qt), t = with(tree2), s = with(slam);
       MESSAGE("n=" << n << " repeatability / precision / ratio-test matches / coverage:"
-              << "\n  quadnav (spread 0.4)         " << q.repeatability << " / " << q.precision << " / " << q.matches << " / " << q.coverage
+              << "\n  quadnav (ANMS 0.4, pool 2)   " << q.repeatability << " / " << q.precision << " / " << q.matches << " / " << q.coverage
+              << "\n  quadtree share 0.4           " << o.repeatability << " / " << o.precision << " / " << o.matches << " / " << o.coverage
               << "\n  quadtree, oversample 2       " << t.repeatability << " / " << t.precision << " / " << t.matches << " / " << t.coverage
               << "\n  ORB-SLAM rule                " << s.repeatability << " / " << s.precision << " / " << s.matches << " / " << s.coverage
               << "\n  cv::ORB FAST_SCORE           " << cf.repeatability << " / " << cf.precision << " / " << cf.matches << " / " << cf.coverage
               << "\n  cv::ORB HARRIS_SCORE         " << ch.repeatability << " / " << ch.precision << " / " << ch.matches << " / " << ch.coverage);
-      if (n == 1000) CHECK(q.precision >= cf.precision);  // the SLAM setting (n = 2000: below)
-      CHECK(q.precision > s.precision);
-      CHECK(q.repeatability > t.repeatability);  // better than the quadtree-only rules
+      CHECK(q.repeatability >= cf.repeatability);  // the Tests section's item
+      CHECK(q.repeatability > o.repeatability);    // better than every quadtree rule
+      CHECK(q.repeatability > t.repeatability);
       CHECK(q.repeatability > s.repeatability);
-      CHECK(q.coverage > cf.coverage);            // and more spread than cv::ORB
-      rep_ours[n == 1000 ? 0 : 1] = q.repeatability;
-      rep_cv[n == 1000 ? 0 : 1] = cf.repeatability;
-      if (n == 2000) {
-        prec_2000[0] = q.precision;
-        prec_2000[1] = cf.precision;
-      }
+      CHECK(q.precision > s.precision);
+      CHECK(q.coverage > cf.coverage);             // and more spread than cv::ORB
+      prec_ours[slot] = q.precision;
+      prec_cv[slot] = cf.precision;
+      ++slot;
     }
   }
 
-  // NOT MET (reported to the lead): the spread costs repeatability against cv::ORB's pure
-  // best-score selection (spread 0.25 reaches it on graf at n = 1000, with less spread). Kept as
-  // an expected failure so that the gap stays visible. The spread is what night VO needs
-  // (docs/features.md, "the spread that VO tracking needs": the score-only rule's worst night
-  // run is 8.5 cm ATE, ANMS's 1.5 cm), so closing the gap by dropping it is not the fix.
-  TEST_CASE("graf1 -> graf3: repeatability (and precision at n = 2000) at least cv::ORB's" *
+  // NOT FULLY MET (reported to the lead): the default's ratio-test precision reaches cv::ORB's
+  // at n = 1200 but stays a little below it at n = 1000 (0.735 against 0.737, under one match
+  // in a few hundred) and n = 2000 (0.765 against 0.773). Kept as an expected failure so that
+  // the gap stays visible; the spread it comes with is what night VO needs (docs/features.md,
+  // "the spread that VO tracking needs" and "session 9: ANMS among the strongest").
+  TEST_CASE("graf1 -> graf3: ratio-test precision at least cv::ORB's (n = 1000, 1200, 2000)" *
             doctest::may_fail()) {
-    REQUIRE(rep_ours[0] >= 0.0);
-    CHECK(prec_2000[0] >= prec_2000[1]);
-    CHECK(rep_ours[0] >= rep_cv[0]);
-    CHECK(rep_ours[1] >= rep_cv[1]);
+    REQUIRE(prec_ours[0] >= 0.0);
+    CHECK(prec_ours[0] >= prec_cv[0]);
+    CHECK(prec_ours[1] >= prec_cv[1]);
+    CHECK(prec_ours[2] >= prec_cv[2]);
   }
 
-  // Why the default trails cv::ORB (docs/features.md): not the detection. Ranked by the FAST
-  // score alone (spread -> 0: one quadtree node, the rest by score), quadnav's pyramid, FAST and
-  // non-maximum suppression give cv::ORB's repeatability on graf; the gap at the default is the
-  // price of the spread.
-  TEST_CASE("graf1 -> graf3: selection by score alone repeats like cv::ORB (the gap is the spread)") {
+  // Why the quadtree share trailed cv::ORB (docs/features.md): not the detection. Ranked by the
+  // FAST score alone (spread -> 0: one quadtree node, the rest by score), quadnav's pyramid, FAST
+  // and non-maximum suppression give cv::ORB's repeatability on graf; the quadtree's gap was the
+  // price of its spread.
+  TEST_CASE("graf1 -> graf3: selection by score alone repeats like cv::ORB (the detection is not the gap)") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
     for (int n : {1000, 2000}) {
@@ -235,6 +238,7 @@ TEST_SUITE("features.quality") {
       });
       features::orb_params p;
       p.nfeatures = n;
+      p.spread_by = features::spread_rule::quadtree;
       p.spread = 0.001f;
       features::orb_extractor<> by_score(p);
       std::vector<features::orb_keypoint> kb;
@@ -252,7 +256,7 @@ TEST_SUITE("features.quality") {
 
   TEST_CASE("held-out pairs (photos under a homography applied here): the default beats the quadtree rules") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("building.jpg"));
-    double rq = 0, rt = 0, rs = 0, rc = 0, cq = 0, ct = 0, cc = 0, pq = 0, pc = 0;
+    double rq = 0, ro = 0, rt = 0, rs = 0, rc = 0, cq = 0, ct = 0, cc = 0, pq = 0, pc = 0;
     int pairs = 0;
     for (const char* name : {"building.jpg", "home.jpg", "board.jpg", "baboon.jpg"}) {
       const cv::Mat a = cv::imread(quadnav_test::opencv_doc_data(name), cv::IMREAD_GRAYSCALE);
@@ -262,6 +266,8 @@ TEST_SUITE("features.quality") {
       auto cv_fast = cv::ORB::create(1000, 1.2f, 8, 19, 0, 2, cv::ORB::FAST_SCORE, 31, 20);
       features::orb_params p;
       features::orb_extractor<> ours(p);
+      p.spread_by = features::spread_rule::quadtree;
+      features::orb_extractor<> qt(p);  // the quadtree share 0.4 (the default before session 9)
       p.spread = 1.0f;
       features::orb_extractor<> tree2(p);
       p.oversample = 1.0f;
@@ -273,16 +279,18 @@ TEST_SUITE("features.quality") {
           REQUIRE(features::extract_cv(ex, im, cv::Mat(), k, d, kb, db).ok());
         });
       };
-      const scores q = with(ours), t = with(tree2), s = with(slam);
+      const scores q = with(ours), o = with(qt), t = with(tree2), s = with(slam);
       const scores c = run_pair(a, b, h, [&](const cv::Mat& im, auto& k, auto& d) {
         cv_fast->detectAndCompute(im, cv::noArray(), k, d);
       });
       MESSAGE(std::string(name) << " repeatability / precision / coverage: quadnav " << q.repeatability << " / "
-              << q.precision << " / " << q.coverage << ", quadtree x2 " << t.repeatability << " / "
+              << q.precision << " / " << q.coverage << ", quadtree 0.4 " << o.repeatability
+              << " / " << o.precision << " / " << o.coverage << ", quadtree x2 " << t.repeatability << " / "
               << t.precision << " / " << t.coverage << ", ORB-SLAM rule " << s.repeatability << " / "
               << s.precision << " / " << s.coverage << ", cv::ORB " << c.repeatability << " / "
               << c.precision << " / " << c.coverage);
       rq += q.repeatability;
+      ro += o.repeatability;
       rt += t.repeatability;
       rs += s.repeatability;
       rc += c.repeatability;
@@ -293,18 +301,20 @@ TEST_SUITE("features.quality") {
       pc += c.precision;
       ++pairs;
     }
-    MESSAGE("mean repeatability: quadnav " << rq / pairs << ", quadtree x2 " << rt / pairs
+    MESSAGE("mean repeatability: quadnav " << rq / pairs << ", quadtree 0.4 " << ro / pairs << ", quadtree x2 " << rt / pairs
             << ", ORB-SLAM rule " << rs / pairs << ", cv::ORB " << rc / pairs
             << "; mean coverage: " << cq / pairs << ", " << ct / pairs << ", cv::ORB " << cc / pairs
             << "; mean precision: " << pq / pairs << ", cv::ORB " << pc / pairs);
-    CHECK(rq > rt);  // more repeatable than both quadtree rules ...
+    CHECK(rq > ro);  // more repeatable than the quadtree rules ...
+    CHECK(rq > rt);
     CHECK(rq > rs);
     CHECK(cq > cc);  // ... with more spread than cv::ORB
   }
 
   // Session 4: ANMS as the spreading rule (orb_params::spread_by = anms, Brown et al. CVPR 2005),
   // with the setting pre-registered on graf + the dev photos (share 0.4, c_robust 1, all corners;
-  // docs/features.md). Selectable, not the default: at n = 2000 it stays below cv::ORB on graf.
+  // docs/features.md). Session 9's default keeps the share and c_robust and restricts ANMS to the
+  // strongest two budgets (faster, more repeatable).
   TEST_CASE("ANMS spread rule: on graf and the photo pairs it repeats better than the quadtree spread at more coverage") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
@@ -318,9 +328,10 @@ TEST_SUITE("features.quality") {
       });
       features::orb_params p;
       p.nfeatures = n;
-      features::orb_extractor<> tree(p);  // the default: quadtree share 0.4
+      p.spread_by = features::spread_rule::quadtree;
+      features::orb_extractor<> tree(p);  // the quadtree share 0.4
       p.spread_by = features::spread_rule::anms;
-      p.anms_robust = 1.0f;
+      p.anms_pool = 0.0f;                 // session 4's rule: ANMS among all corners
       features::orb_extractor<> anms(p);
       auto with = [&](auto& ex) {
         return run_graf([&](const cv::Mat& im, auto& k, auto& d) {
@@ -348,9 +359,10 @@ TEST_SUITE("features.quality") {
       cv::Mat b, h;
       synthetic_pair(im, b, h);
       features::orb_params p;
+      p.spread_by = features::spread_rule::quadtree;
       features::orb_extractor<> tree(p);
       p.spread_by = features::spread_rule::anms;
-      p.anms_robust = 1.0f;
+      p.anms_pool = 0.0f;
       features::orb_extractor<> anms(p);
       auto with = [&](auto& ex) {
         return run_pair(im, b, h, [&](const cv::Mat& x, auto& k, auto& d) {

@@ -8,10 +8,10 @@
 /// [19, w-19) x [19, h-19) (ORB-SLAM's 19-pixel edge minus its 3-pixel FAST border, plus that
 /// border), corners are the 3x3 strict local maxima with score >= `ini_threshold`, or
 /// >= `min_threshold` in the ~30-pixel cells with no corner at `ini_threshold`; of the level's
-/// budget (`n (1 - 1/s) / (1 - 1/s^L)` times `1/s^l`, ORB-SLAM's geometric series) the quadtree
-/// places the share `orb_params::spread`, one keypoint per node (or adaptive non-maximal
-/// suppression places it, `orb_params::spread_by`), and the strongest remaining corners fill
-/// the rest; the angle is the intensity centroid over the circular 31-pixel patch;
+/// budget (`n (1 - 1/s) / (1 - 1/s^L)` times `1/s^l`, ORB-SLAM's geometric series) the share
+/// `orb_params::spread` is placed by adaptive non-maximal suppression among the strongest
+/// corners (or by ORB-SLAM's quadtree, one keypoint per node: `orb_params::spread_by`), and the
+/// strongest remaining corners fill the rest; the angle is the intensity centroid over the circular 31-pixel patch;
 /// the windows that rBRIEF reads are blurred (7x7, sigma 2) and rBRIEF computed on them. Each
 /// pyramid level is built right before it is processed.
 /// Keypoints are reported in level-0 pixels (level coordinates times `scale^l`) with octave,
@@ -21,7 +21,8 @@
 /// non-maximum suppression runs over the whole level rather than inside each cell (no duplicate
 /// corners on cell seams); the quadtree breaks ties deterministically; the node's keypoint is
 /// chosen by `orb_params::retain` (ORB-SLAM's largest FAST score by default); only part of the
-/// budget is spread by the quadtree (`spread = 1, oversample = 1` restores ORB-SLAM's rule); the
+/// budget is spread, by ANMS rather than the quadtree (`spread_by = quadtree, spread = 1,
+/// oversample = 1` restores ORB-SLAM's rule); the
 /// pyramid and blur are quadnav's fixed-point kernels (within 1-2 grey levels of OpenCV's).
 #pragma once
 
@@ -80,8 +81,9 @@ enum class position_rule : std::uint8_t {
 };
 
 /// Extractor parameters; the defaults are ORB-SLAM's (EuRoC settings file: 1000 features) except
-/// `spread` = 0.4 (quadnav's choice; set `spread = 1, oversample = 1` for ORB-SLAM's exact
-/// distribution rule).
+/// the spread rule: 0.4 of each level's budget placed by ANMS among the strongest two budgets,
+/// the rest by score (quadnav's choice, session 9, docs/features.md; set `spread_by = quadtree,
+/// spread = 1, oversample = 1` for ORB-SLAM's exact distribution rule).
 struct orb_params {
   int nfeatures = 1000;
   float scale_factor = 1.2f;
@@ -93,19 +95,21 @@ struct orb_params {
   /// keypoints are then kept (1 = ORB-SLAM: every node's keypoint). Values above 1 trade a little
   /// spread for repeatability (docs/features.md).
   float oversample = 2.0f;
-  /// The share of each level's budget placed by the quadtree (one keypoint per node, ORB-SLAM's
-  /// spreading rule, over `spread * budget` nodes); the rest of the budget goes to the strongest
-  /// of the level's remaining corners. 1 = the quadtree alone (then `oversample` applies; with
-  /// oversample 1 this is ORB-SLAM's exact rule). docs/features.md measures the trade-off
-  /// between spread and repeatability that sets the default.
+  /// The share of each level's budget placed by the spread rule (`spread_by`: ANMS, or the
+  /// quadtree with one keypoint per node over `spread * budget` nodes); the rest of the budget
+  /// goes to the strongest of the level's remaining corners. 1 = the rule alone (the quadtree
+  /// then applies `oversample`; with oversample 1 this is ORB-SLAM's exact rule).
+  /// docs/features.md measures the trade-off between spread, repeatability and VO accuracy that
+  /// sets the default.
   float spread = 0.4f;
-  /// The rule that places the `spread` share. `anms`: the corners with the largest ANMS
-  /// suppression radii (distance to the nearest corner whose FAST score times `anms_robust`
-  /// exceeds theirs), among the strongest `anms_pool * budget` corners of the level (0: all);
-  /// with `spread = 1` ANMS places the whole budget (`oversample` is not used).
-  spread_rule spread_by = spread_rule::quadtree;
-  float anms_robust = 0.9f;  ///< Brown et al.'s c_robust, in (0, 1]
-  float anms_pool = 0.0f;    ///< 0, or in [1, 64]: ANMS only among this many budgets of the strongest
+  /// The rule that places the `spread` share. `anms` (default): the corners with the largest
+  /// ANMS suppression radii (distance to the nearest corner whose FAST score times
+  /// `anms_robust` exceeds theirs), among the strongest `anms_pool * budget` corners of the
+  /// level (0: all); with `spread = 1` ANMS places the whole budget (`oversample` is not used).
+  /// `quadtree`: ORB-SLAM's quadtree (quadnav's default before session 9).
+  spread_rule spread_by = spread_rule::anms;
+  float anms_robust = 1.0f;  ///< Brown et al.'s c_robust, in (0, 1] (1: any stronger corner suppresses)
+  float anms_pool = 2.0f;    ///< 0, or in [1, 64]: ANMS only among this many budgets of the strongest
   /// How level positions map to level-0 pixels (docs/features.md measures the rules).
   position_rule position = position_rule::level_corner;
 };
