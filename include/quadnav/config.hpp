@@ -40,3 +40,13 @@
 #define QUADNAV_UNLIKELY(x) (x)
 #define QUADNAV_RESTRICT
 #endif
+
+/// Asks for the next loop to be unrolled completely (a loop over a fixed register array: at
+/// GCC's -O2 such loops stay rolled and the array lives on the stack).
+#if defined(__clang__)
+#define QUADNAV_UNROLL _Pragma("unroll")
+#elif defined(__GNUC__)
+#define QUADNAV_UNROLL _Pragma("GCC unroll 16")
+#else
+#define QUADNAV_UNROLL
+#endif

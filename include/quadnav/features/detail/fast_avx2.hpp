@@ -31,6 +31,7 @@ inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
     const std::uint8_t* p = c + x;
     const __m256i v = ld(p);
     __m256i q[4];
+    QUADNAV_UNROLL
     for (int k = 0; k < 4; ++k) q[k] = ld(p + off[4 * k]);
     auto above = [&](int k) { return _mm256_subs_epu8(_mm256_subs_epu8(q[k], v), t); };
     auto below = [&](int k) { return _mm256_subs_epu8(_mm256_subs_epu8(v, q[k]), t); };
@@ -42,6 +43,7 @@ inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
       return;
     }
     __m256i b[16], d[16];
+    QUADNAV_UNROLL
     for (int k = 0; k < 16; ++k) {
       const __m256i r = ld(p + off[k]);
       b[k] = _mm256_subs_epu8(r, v);
@@ -50,6 +52,7 @@ inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
     // Second rejection: a 9-arc holds k or k + 8 for every k, so each of the 8 opposite pairs
     // needs a pixel beyond the threshold.
     __m256i pb = vmax(b[0], b[8]), pd = vmax(d[0], d[8]);
+    QUADNAV_UNROLL
     for (int k = 1; k < 8; ++k) {
       pb = vmin(pb, vmax(b[k], b[k + 8]));
       pd = vmin(pd, vmax(d[k], d[k + 8]));
@@ -65,6 +68,7 @@ inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
     // is the arc reduction of b where pd = 0 and of d elsewhere.
     const __m256i use_b = _mm256_cmpeq_epi8(pd, _mm256_setzero_si256());
     __m256i e[16];
+    QUADNAV_UNROLL
     for (int k = 0; k < 16; ++k) e[k] = _mm256_blendv_epi8(d[k], b[k], use_b);
     const __m256i best = fast_best_arc(e, vmin, vmax);
     const __m256i is_corner = _mm256_xor_si256(

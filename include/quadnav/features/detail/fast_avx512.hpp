@@ -38,6 +38,7 @@ inline void fast9_row_avx512(const std::uint8_t* c, std::ptrdiff_t stride, int n
     const __m512i v = ld(p);
     // Quick rejection: a 9-arc holds circle pixel 0 or 8, and 4 or 12.
     __m512i q[4];
+    QUADNAV_UNROLL
     for (int k = 0; k < 4; ++k) q[k] = ld(p + off[4 * k]);
     auto above = [&](int k) { return _mm512_subs_epu8(_mm512_subs_epu8(q[k], v), t); };
     auto below = [&](int k) { return _mm512_subs_epu8(_mm512_subs_epu8(v, q[k]), t); };
@@ -51,6 +52,7 @@ inline void fast9_row_avx512(const std::uint8_t* c, std::ptrdiff_t stride, int n
     // The dark opposite-pair minimum (the polarity selector). The differences are recomputed
     // from (L1-resident) loads below rather than kept, which leaves registers for the arcs.
     __m512i pd = zero;
+    QUADNAV_UNROLL
     for (int k = 0; k < 8; ++k) {
       const __m512i r0 = ld(p + off[k]), r1 = ld(p + off[k + 8]);
       const __m512i dd = vmax(_mm512_subs_epu8(v, r0), _mm512_subs_epu8(v, r1));
@@ -59,6 +61,7 @@ inline void fast9_row_avx512(const std::uint8_t* c, std::ptrdiff_t stride, int n
     // One arc reduction (see fast_avx2.hpp): the bright differences where pd = 0, else the dark.
     const __mmask64 use_b = _mm512_cmpeq_epi8_mask(pd, zero);
     __m512i e[16];
+    QUADNAV_UNROLL
     for (int k = 0; k < 16; ++k) {
       const __m512i r = ld(p + off[k]);
       e[k] = _mm512_mask_subs_epu8(_mm512_subs_epu8(v, r), use_b, r, v);

@@ -26,6 +26,7 @@ inline void fast9_row_neon(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
     const std::uint8_t* p = c + x;
     const uint8x16_t v = vld1q_u8(p);
     uint8x16_t q[4];
+    QUADNAV_UNROLL
     for (int k = 0; k < 4; ++k) q[k] = vld1q_u8(p + off[4 * k]);
     auto above = [&](int k) { return vqsubq_u8(vqsubq_u8(q[k], v), t); };
     auto below = [&](int k) { return vqsubq_u8(vqsubq_u8(v, q[k]), t); };
@@ -36,6 +37,7 @@ inline void fast9_row_neon(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
       return;
     }
     uint8x16_t b[16], d[16];
+    QUADNAV_UNROLL
     for (int k = 0; k < 16; ++k) {
       const uint8x16_t r = vld1q_u8(p + off[k]);
       b[k] = vqsubq_u8(r, v);
@@ -44,9 +46,11 @@ inline void fast9_row_neon(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
     // One arc reduction instead of two (see fast_avx2.hpp): with the opposite-pair minimum pd,
     // the dark score is 0 where pd = 0 and the bright score is 0 where pd > 0.
     uint8x16_t pd = vmax(d[0], d[8]);
+    QUADNAV_UNROLL
     for (int k = 1; k < 8; ++k) pd = vmin(pd, vmax(d[k], d[k + 8]));
     const uint8x16_t use_b = vceqq_u8(pd, vdupq_n_u8(0));
     uint8x16_t e[16];
+    QUADNAV_UNROLL
     for (int k = 0; k < 16; ++k) e[k] = vbslq_u8(use_b, b[k], d[k]);
     const uint8x16_t best = fast_best_arc(e, vmin, vmax);
     const uint8x16_t is_corner = vcgtq_u8(best, t);

@@ -29,6 +29,7 @@ inline void fast9_row_sse(const std::uint8_t* c, std::ptrdiff_t stride, int n, i
     const __m128i v = ld(p);
     // Quick rejection: a 9-arc holds circle pixel 0 or 8, and 4 or 12.
     __m128i q[4];
+    QUADNAV_UNROLL
     for (int k = 0; k < 4; ++k) q[k] = ld(p + off[4 * k]);
     auto above = [&](int k) { return _mm_subs_epu8(_mm_subs_epu8(q[k], v), t); };
     auto below = [&](int k) { return _mm_subs_epu8(_mm_subs_epu8(v, q[k]), t); };
@@ -40,6 +41,7 @@ inline void fast9_row_sse(const std::uint8_t* c, std::ptrdiff_t stride, int n, i
       return;
     }
     __m128i b[16], d[16];
+    QUADNAV_UNROLL
     for (int k = 0; k < 16; ++k) {
       const __m128i r = ld(p + off[k]);
       b[k] = _mm_subs_epu8(r, v);
@@ -48,9 +50,11 @@ inline void fast9_row_sse(const std::uint8_t* c, std::ptrdiff_t stride, int n, i
     // One arc reduction instead of two (see fast_avx2.hpp): with the opposite-pair minima pb, pd,
     // the dark score is 0 where pd = 0 and the bright score is 0 where pd > 0.
     __m128i pd = vmax(d[0], d[8]);
+    QUADNAV_UNROLL
     for (int k = 1; k < 8; ++k) pd = vmin(pd, vmax(d[k], d[k + 8]));
     const __m128i use_b = _mm_cmpeq_epi8(pd, _mm_setzero_si128());
     __m128i e[16];
+    QUADNAV_UNROLL
     for (int k = 0; k < 16; ++k) e[k] = _mm_blendv_epi8(d[k], b[k], use_b);
     const __m128i best = fast_best_arc(e, vmin, vmax);
     const __m128i is_corner = _mm_xor_si128(

@@ -130,6 +130,7 @@ inline void rbrief_describe(const std::uint8_t* center, std::ptrdiff_t stride, f
   for (int byte = 0; byte < 32; ++byte) {
     unsigned v = 0;
     const std::int32_t* o = off + 16 * byte;
+    QUADNAV_UNROLL
     for (int bit = 0; bit < 8; ++bit)
       v |= static_cast<unsigned>(center[o[2 * bit]] < center[o[2 * bit + 1]]) << bit;
     out[byte] = static_cast<std::uint8_t>(v);
