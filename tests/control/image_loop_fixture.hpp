@@ -55,11 +55,14 @@ struct outcome {
 enum class source_kind { truth, vision, fused };
 
 /// Walks `short_route()` with the robot seeded `seed` at uniform light `light`, the VO front
-/// end using `Enhancement`, the tracker fed by `kind`. Counts allocations after 10 ticks.
+/// end using `Enhancement` and the ORB spread rule `spread_by`, the tracker fed by `kind`.
+/// Counts allocations after 10 ticks.
 template <class Enhancement>
-outcome walk(source_kind kind, double light, std::uint64_t seed, double seconds = 25.0) {
+outcome walk(source_kind kind, double light, std::uint64_t seed, double seconds = 25.0,
+             features::spread_rule spread_by = features::orb_params{}.spread_by) {
   outcome o;
   control::image_source_params sp;
+  sp.frontend.orb.spread_by = spread_by;
   sp.exposure.subframes = 2;
   sp.seed = seed;
   auto src = std::make_unique<control::image_pose_source<Enhancement>>(render_test::patrol_hall(),

@@ -56,9 +56,15 @@ TEST_SUITE("control/image_loop") {
     CHECK(fused.allocations_after_warmup == 0);
   }
 
+  // With the quadtree spread (the ORB default until session 9). With session 9's default (ANMS
+  // among the strongest two budgets) this seed tracks 80 % of the frames and the route is not
+  // completed; at this light and size neither rule is reliable: over seeds 3-8 the quadtree
+  // share completes 2 of 6 routes and ANMS 1 of 6, at similar cross-track errors (means 17 and
+  // 16 cm; docs/control.md). The test is about AGC, so it keeps the rule it was written with.
   TEST_CASE("night (light 0.01): with AGC the VO-driven robot completes the route, without it does not") {
-    const outcome agc = walk<image::truncated_agc>(source_kind::vision, 0.01, 2);
-    const outcome raw = walk<image::no_enhancement>(source_kind::vision, 0.01, 2, 6.0);
+    const auto quadtree = features::spread_rule::quadtree;
+    const outcome agc = walk<image::truncated_agc>(source_kind::vision, 0.01, 2, 25.0, quadtree);
+    const outcome raw = walk<image::no_enhancement>(source_kind::vision, 0.01, 2, 6.0, quadtree);
     report("night AGC ", agc);
     report("night none", raw);
     REQUIRE(agc.st.ok());
