@@ -377,6 +377,71 @@ TEST_SUITE("fusion/eskf_zupt") {
     CHECK(f->stats().poses_rejected <= 2);  // the pose stream did not notice
   }
 
+  TEST_CASE("a known stand recovers a velocity that left its covariance (zero_velocity_recover_after)") {
+    // A robot at rest whose filter believes it moves at 1.5 m/s with a 1-sigma of 5 cm/s (a
+    // velocity coasted outside its covariance through a long VO loss). The chi-square(3) gate
+    // refuses every zero-velocity update, and the estimate runs away; with the recovery (the
+    // caller knows the robot stands) the fourth is applied after widening P, and the rest
+    // hold the estimate.
+    still_options o;
+    o.duration = 30;
+    const auto d = make_still(o, 21);
+    auto run = [&](int recover_after, double& final_error, std::size_t& accepted, std::size_t& recovered,
+                   std::size_t& first_accept) {
+      qn_synth::options so;
+      so.noise = o.noise;
+      auto prm = qn_synth::params_for<double>(so, qn_synth::euroc_imu_T_cam());
+      prm.zero_velocity_recover_after = recover_after;
+      auto f = std::make_unique<filter_t<double>>(prm);
+      nominal_state<double> x0;
+      x0.p = d.truth[0].p;
+      x0.v = d.truth[0].v + Eigen::Vector3d(1.5, -0.4, 0.0);
+      x0.q = d.truth[0].q;
+      Eigen::Matrix<double, 15, 15> P0 = qn_synth::initial_cov();
+      P0.block<3, 3>(3, 3) = 0.05 * 0.05 * Eigen::Matrix3d::Identity();
+      REQUIRE(f->initialize(d.imu[0], x0, P0).ok());
+      REQUIRE(f->set_anchor(rigid<double>{}).ok());
+      int calls = 0;
+      first_accept = 0;
+      for (std::size_t k = 1; k < d.imu.size(); ++k) {
+        REQUIRE(f->push_imu(d.imu[k]).ok());
+        if (k % zupt_every != 0) continue;
+        ++calls;
+        const std::uint32_t before = f->stats().zero_velocity_rejected;
+        const status st = f->push_zero_velocity(d.imu[k].t_ns, 0.02);
+        REQUIRE((st.ok() || st == errc::rejected_by_gate));
+        if (!st.ok()) CHECK(f->stats().zero_velocity_rejected == before + 1);
+        if (st.ok() && first_accept == 0) first_accept = static_cast<std::size_t>(calls);
+      }
+      final_error = (f->state().p - d.truth.back().p).norm();
+      accepted = f->stats().zero_velocity_accepted;
+      recovered = f->stats().zero_velocity_recovered;
+    };
+    double err_off = 0, err_on = 0;
+    std::size_t acc_off = 0, acc_on = 0, rec_off = 0, rec_on = 0, first_off = 0, first_on = 0;
+    run(0, err_off, acc_off, rec_off, first_off);
+    run(3, err_on, acc_on, rec_on, first_on);
+    MESSAGE("off: " << acc_off << " accepted, error " << err_off << " m after 30 s; on: " << acc_on
+                    << " accepted (" << rec_on << " recovered, the first at call " << first_on << "), error "
+                    << err_on << " m");
+    CHECK(acc_off < 10);  // a few, late, once the run-away velocity's P has grown
+    CHECK(rec_off == 0);
+    CHECK(err_off > 40.0);  // 1.5 m/s for 30 s
+    CHECK(first_on == 4);   // three gated out, the fourth recovers
+    CHECK(rec_on >= 1);
+    CHECK(acc_on >= 290);   // of 300
+    // Position is not observed by a ZUPT: what the wrong velocity covered before the recovery
+    // stays (the 3 gated-out calls' 0.3-0.4 s at 1.55 m/s, about 0.5 m), nothing after it.
+    CHECK(err_on < 0.8);
+    CHECK(err_on < err_off / 100.0);
+    // Bad setting: negative is refused.
+    qn_synth::options so;
+    auto prm = qn_synth::params_for<double>(so, qn_synth::euroc_imu_T_cam());
+    prm.zero_velocity_recover_after = -1;
+    filter_t<double> g(qn_synth::params_for<double>(so, qn_synth::euroc_imu_T_cam()));
+    CHECK(g.set_params(prm) == errc::invalid_argument);
+  }
+
   TEST_CASE("late poses after ZUPTs, and late ZUPTs, equal the in-order run bit for bit") {
     still_options o;
     o.duration = 20;

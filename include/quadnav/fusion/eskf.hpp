@@ -183,6 +183,17 @@ struct eskf_params {
   S reset_after = S(1.0);       ///< [s]
   int reset_min_poses = 5;
   S reset_max_accel = S(20.0);  ///< [m/s^2] (second difference of 20-Hz poses)
+  /// Zero-velocity recovery. After this many consecutive gated-out `push_zero_velocity`
+  /// updates (none accepted in between), the next gated-out one widens the velocity block of P
+  /// by its innovation (per axis, r_i^2) and is applied (`eskf_stats::zero_velocity_recovered`).
+  /// For a caller that KNOWS the robot stands (a commanded stand, feet loaded): then a
+  /// persistent disagreement is the filter's own velocity error, not motion. Without it, a
+  /// velocity that coasted outside its covariance through a long VO loss gates out every
+  /// zero-velocity update, and the estimate runs away while the robot stands (the rendered
+  /// image loop at light 0.01, seed 1: 2.3 m/s estimated against a 1-sigma of 0.17 m/s at
+  /// the first stand, 449 m away 30 s later; docs/fusion.md). 0 (the default) switches it
+  /// off: a stance DETECTED from the IMU can be wrong, and the gate is its check.
+  int zero_velocity_recover_after = 0;
 };
 
 /// Counters kept by the filter (part of its state, so a replay recounts consistently).
@@ -196,6 +207,7 @@ struct eskf_stats {
   std::uint32_t recoveries = 0;      ///< covariance widened after consistent small rejections
   std::uint32_t zero_velocity_accepted = 0;  ///< `push_zero_velocity` updates applied
   std::uint32_t zero_velocity_rejected = 0;  ///< ... gated out (the robot was moving)
+  std::uint32_t zero_velocity_recovered = 0;  ///< ... applied after widening P (zero_velocity_recover_after)
   std::uint32_t zero_rate_accepted = 0;      ///< `push_zero_rate` updates applied
   std::uint32_t zero_rate_rejected = 0;      ///< ... gated out (the robot was turning)
 };
@@ -258,7 +270,8 @@ inline expected<static_init<S>> initialize_static(span<const imu::imu_sample<S>>
   return out;
 }
 
-/// The complete mutable state of an `eskf` (what a replay restores).
+/// The complete mutable state of an `eskf` (what a replay restores). A new field must also be
+/// copied in `eskf::copy_all_but_covariance` (the propagation's copy, which skips P).
 template <class S>
 struct eskf_state {
   using vec3 = Eigen::Matrix<S, 3, 1>;
@@ -286,6 +299,7 @@ struct eskf_state {
   rigid<S> confirmed_anchor{};  ///< the last anchor that reanchor_after accepted poses confirmed
   vec3 rejected_map_p[2] = {vec3::Zero(), vec3::Zero()};
   std::int64_t rejected_ns[2] = {0, 0};
+  int zero_velocity_rejections_in_row = 0;  ///< see eskf_params::zero_velocity_recover_after
   eskf_stats stats{};
 };
 
@@ -324,7 +338,7 @@ class eskf {
         std::abs(p.imu_T_cam.q.norm() - S(1)) > S(1e-3) || !p.imu_T_cam.p.allFinite() ||
         p.reanchor_after < 1 || p.anchor_votes < 1 || !(p.reset_after >= S(0)) || p.reset_min_poses < 3 ||
         !(p.reset_max_accel > S(0)) || !(p.reset_min_error >= S(0)) || !(p.recover_after_coast >= S(0)) || !(p.adaptive_min_sigma > S(0)) ||
-        !(p.adaptive_max_sigma >= p.adaptive_min_sigma) || !(p.reanchor_coast_accel >= S(0)))
+        !(p.adaptive_max_sigma >= p.adaptive_min_sigma) || !(p.reanchor_coast_accel >= S(0)) || p.zero_velocity_recover_after < 0)
       return status(errc::invalid_argument, "eskf: invalid parameters");
     params_ = p;
     params_.imu_T_cam.q.normalize();
@@ -787,10 +801,31 @@ class eskf {
       return status(errc::not_positive_definite, "eskf: zero-update innovation covariance not PD");
     const S nis = r.dot(ldlt.solve(r));
     last_nis_ = nis;
+    bool recovered = false;
     if (!(nis <= gate3_)) {
-      ++(velocity ? s.stats.zero_velocity_rejected : s.stats.zero_rate_rejected);
-      outcome = pose_outcome::rejected;
-      return status(errc::rejected_by_gate, "eskf: zero-motion update outside the gate");
+      const int after = params_.zero_velocity_recover_after;
+      if (!velocity || after == 0 || s.zero_velocity_rejections_in_row < after) {
+        ++(velocity ? s.stats.zero_velocity_rejected : s.stats.zero_rate_rejected);
+        if (velocity) ++s.zero_velocity_rejections_in_row;
+        outcome = pose_outcome::rejected;
+        return status(errc::rejected_by_gate, "eskf: zero-motion update outside the gate");
+      }
+      // Recovery (the robot is known to stand): the velocity error is the filter's own. Widen
+      // the velocity variances by the innovation, so the update pulls the estimate to rest.
+      for (int i = 0; i < 3; ++i) s.P(3 + i, 3 + i) += r(i) * r(i);
+      if constexpr (std::is_same_v<Policy, dense_covariance>) {
+        PHt.noalias() = s.P * H.transpose();
+        Sm.noalias() = H * PHt;
+      } else {
+        PHt = s.P.template middleCols<3>(k);
+        Sm = s.P.template block<3, 3>(k, k);
+      }
+      Sm.diagonal().array() += var;
+      Sm = S(0.5) * (Sm + Sm.transpose()).eval();
+      ldlt.compute(Sm);
+      if (!filter::detail::ldlt_positive_definite<S, 3>(ldlt))
+        return status(errc::not_positive_definite, "eskf: zero-update innovation covariance not PD");
+      recovered = true;
     }
     const Eigen::Matrix<S, N, 3> K = filter::detail::gain_small<S, N, 3>(PHt, ldlt);
     const vec15 dx = K * r;
@@ -807,7 +842,9 @@ class eskf {
     if (!finite(s.P)) return status(errc::not_finite, "eskf: zero-update correction not finite");
     inject(s.x, dx);
     ++(velocity ? s.stats.zero_velocity_accepted : s.stats.zero_rate_accepted);
-    outcome = pose_outcome::accepted;
+    if (recovered) ++s.stats.zero_velocity_recovered;
+    if (velocity) s.zero_velocity_rejections_in_row = 0;
+    outcome = pose_outcome::accepted;  // as a pose's recovery: counted, and applied
     return status::success();
   }
 
@@ -897,6 +934,7 @@ class eskf {
       out.rejected_map_p[i] = in.rejected_map_p[i];
       out.rejected_ns[i] = in.rejected_ns[i];
     }
+    out.zero_velocity_rejections_in_row = in.zero_velocity_rejections_in_row;
     out.stats = in.stats;
   }
 
