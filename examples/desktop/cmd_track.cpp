@@ -264,7 +264,7 @@ int run_track_images(quadnav_cli::args& a) {
         "\"held_ticks\": %zu, \"stale_ticks\": %zu, \"ticks_without_estimate\": %zu, "
         "\"recovery\": {\"enabled\": %s, \"corners_rounded\": %zu, \"losses\": %zu, \"recoveries\": %zu, \"recovered\": %zu, "
         "\"lost_seconds\": %.2f, \"backed_m\": %.3f, \"turned_rad\": %.3f, \"lost_predictions\": %zu}, "
-        "\"zero_velocity\": {\"available\": %s, \"stand_ticks\": %zu, \"updates\": %zu}, "
+        "\"zero_velocity\": {\"available\": %s, \"stand_ticks\": %zu, \"updates\": %zu, \"recovered\": %zu, \"gated\": %zu, \"refused\": %zu}, "
         "\"guide\": {\"bound\": %s, \"sigma_max\": %s, \"untrusted_ticks\": %zu}, "
         "\"vo_ms\": {\"mean\": %.3f, \"max\": %.3f}, "
         "\"localiser\": \"%s\", \"covariance\": \"%s\", "
@@ -280,7 +280,7 @@ int run_track_images(quadnav_cli::args& a) {
         o.recovery ? "true" : "false", r.corners_rounded, r.recovery.losses, r.recovery.recoveries, r.recovery.recovered,
         r.recovery.lost_seconds, r.recovery.backed_distance, r.recovery.turned_angle,
         r.lost_predictions, t.zero_velocity_available ? "true" : "false", r.stand_updates,
-        t.zero_velocity_updates, bound.c_str(), sigma_max.c_str(), r.untrusted_ticks, r.mean_compute_ms(),
+        t.zero_velocity_updates, t.zero_velocity_recovered, t.zero_velocity_gated, t.zero_velocity_refused, bound.c_str(), sigma_max.c_str(), r.untrusted_ticks, r.mean_compute_ms(),
         r.compute_ms_max, t.localiser.c_str(), t.covariance.c_str(), t.filter_accepted,
         t.filter_rejected, t.filter_reanchors, t.filter_resets, t.wall_seconds);
     return 0;

@@ -498,6 +498,10 @@ struct image_track_result {
   std::string covariance;  ///< how the fused filter's R was set
   std::size_t filter_accepted = 0, filter_rejected = 0, filter_reanchors = 0, filter_resets = 0;
   std::size_t zero_velocity_updates = 0;  ///< fused: zero-velocity updates the filter applied
+  std::size_t zero_velocity_gated = 0;    ///< fused: ... it gated out (it saw the robot moving)
+  std::size_t zero_velocity_refused = 0;  ///< fused: ... it refused with an error
+  std::size_t zero_velocity_recovered = 0;  ///< fused: ... applied after widening P (of the updates)
+  std::string zero_velocity_refusal;      ///< fused: the last refusal's message, if any
   bool zero_velocity_available = false;   ///< fused: fusion::eskf has push_zero_velocity
   double wall_seconds = 0.0;
 };
@@ -583,6 +587,10 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
     out.filter_reanchors = fs.reanchors;
     out.filter_resets = fs.divergence_resets;
     out.zero_velocity_updates = loc->stats().zero_velocity_updates;
+    out.zero_velocity_gated = loc->stats().zero_velocity_gated;
+    out.zero_velocity_refused = loc->stats().zero_velocity_refused;
+    out.zero_velocity_recovered = fs.zero_velocity_recovered;
+    if (out.zero_velocity_refused > 0) out.zero_velocity_refusal = loc->stats().last_refusal.message();
     out.zero_velocity_available = control::eskf_localiser<>::has_zero_velocity;
     out.localiser = "eskf_localiser (fusion::eskf, IMU + VO poses)";
     const std::size_t with = loc->stats().poses_with_covariance;

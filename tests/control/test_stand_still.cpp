@@ -83,9 +83,86 @@ blind_run stand_blind(std::uint64_t seed, bool tell_standing) {
   return out;
 }
 
+/// 1 s standing, 4 s walking on true poses, then `drift_s` s on poses that run away from the
+/// truth at `drift_speed` m/s along x (a VO losing its way: the filter follows it and takes on
+/// a wrong velocity it is sure of), then 20 s standing blind with on_stand from 0.75 s.
+struct drift_run {
+  double error_at_stand = 0.0;  // planar estimate error when the stand starts (m)
+  double error_end = 0.0;
+  std::size_t applied = 0, gated = 0, recovered = 0;
+};
+
+drift_run stand_after_drift(std::uint64_t seed, int recover_after, double drift_speed, double drift_s) {
+  constexpr double dt = 0.05;
+  sim::robot_params rp;
+  sim::robot bot(rp, seed);
+  eskf_localiser_params lp;
+  lp.filter.imu = rp.imu_noise;
+  lp.filter.gravity = rp.gravity;
+  lp.filter.zero_velocity_recover_after = recover_after;
+  auto loc = std::make_unique<eskf_localiser<>>(lp);
+  forward<eskf_localiser<>> sink{loc.get()};
+  const body_command stand{};
+  const body_command walk{0.4, 0.0, 0.1};
+  double offset = 0.0;
+  const int drift_ticks = static_cast<int>(std::lround(drift_s / dt));
+  for (int k = 0; k < 100 + drift_ticks; ++k) {
+    REQUIRE(bot.advance(k >= 20 ? walk : stand, dt, sink).ok());
+    if (k >= 100) offset += drift_speed * dt;
+    const metrics::stamped_pose s = bot.truth();
+    sim::visual_pose_measurement m;
+    m.t_meas = m.t_arrival = s.t;
+    m.p = s.p + Eigen::Vector3d(offset, 0.0, 0.0);
+    m.q = s.q;
+    m.valid = true;
+    loc->on_visual(m);
+  }
+  auto error = [&]() {
+    pose2d e{};
+    REQUIRE(loc->estimate(bot.time(), e));
+    const metrics::stamped_pose s = bot.truth();
+    return std::hypot(e.x - s.p.x(), e.y - s.p.y());
+  };
+  drift_run out;
+  out.error_at_stand = error();
+  for (int k = 0; k < 400; ++k) {
+    REQUIRE(bot.advance(stand, dt, sink).ok());
+    if (k + 1 >= 15) loc->on_stand(bot.time());
+  }
+  out.error_end = error();
+  out.applied = loc->stats().zero_velocity_updates;
+  out.gated = loc->stats().zero_velocity_gated;
+  out.recovered = loc->filter().stats().zero_velocity_recovered;
+  return out;
+}
+
 }  // namespace
 
 TEST_SUITE("control_stand_still") {
+  TEST_CASE("a stand after the VO led the filter astray: the known stand overrides the gate") {
+    CHECK(eskf_localiser_params{}.filter.zero_velocity_recover_after == 3);
+    for (std::uint64_t seed : {1u, 2u}) {
+      const drift_run off = stand_after_drift(seed, 0, 1.0, 2.0);
+      const drift_run on = stand_after_drift(seed, 3, 1.0, 2.0);
+      MESSAGE("seed " << seed << ": error at the stand " << on.error_at_stand << " m; after 20 s "
+                      << off.error_end << " m gated (" << off.applied << " applied, " << off.gated
+                      << " gated), " << on.error_end << " m with the recovery (" << on.applied
+                      << " applied, " << on.recovered << " of them recovered, " << on.gated << " gated)");
+      // Without the recovery the gate refuses the stand for seconds (until the velocity's P
+      // has grown enough), and the estimate walks on at about 1 m/s meanwhile.
+      CHECK(off.gated > 50);
+      CHECK(off.error_end > on.error_end + 1.0);
+      // With it: three refused, the fourth recovers, all the rest applied.
+      CHECK(on.recovered >= 1);
+      CHECK(on.gated <= 6);
+      CHECK(on.applied >= 380);
+      // What is left is the walk before the first update: 0.75 s of stand command before
+      // on_stand, then 3 refused ticks, at the wrong 1 m/s: 0.9 m.
+      CHECK(on.error_end < on.error_at_stand + 1.2);
+    }
+  }
+
+
   TEST_CASE("standing blind for 30 s: the estimate stays put with zero-velocity updates") {
     for (std::uint64_t seed : {1u, 2u}) {
       const blind_run coast = stand_blind(seed, false);

@@ -42,12 +42,22 @@
 
 namespace quadnav::control {
 
+/// fusion::eskf_params with the zero-velocity recovery on (after 3 gated-out updates).
+inline fusion::eskf_params<double> stand_aware_filter_params() noexcept {
+  fusion::eskf_params<double> p;
+  p.zero_velocity_recover_after = 3;
+  return p;
+}
+
 /// Settings of `eskf_localiser`.
 struct eskf_localiser_params {
   /// The filter's own settings (IMU densities, visual noise, gate, ...). `imu_T_cam` is the
   /// transform from the frame the visual poses describe to the IMU frame (identity for
-  /// sim::robot, whose visual poses are of the body = IMU frame).
-  fusion::eskf_params<double> filter{};
+  /// sim::robot, whose visual poses are of the body = IMU frame). The defaults are
+  /// fusion::eskf_params' but for `zero_velocity_recover_after` = 3: `on_stand` is called on a
+  /// COMMANDED stand, so three gated-out zero-velocity updates in a row mean the filter's
+  /// velocity is wrong, not that the robot moves (fusion::eskf_params).
+  fusion::eskf_params<double> filter = stand_aware_filter_params();
   /// Prior 1-sigma of the initial state: position, velocity, attitude, accel bias, gyro bias
   /// (the gyro-bias prior is used as is only when the still window fails).
   double prior_position = 0.01;      ///< m
