@@ -42,6 +42,9 @@ if(QUADNAV_BUILD_TESTS)
   # the stale-guide bound: on by default (0.1 m, session 6), `--guide-sigma off` turns it off
   quadnav_cli_test(track_help_guide_sigma 0 "--guide-sigma M\\|off.*default 0\\.1;.*off \\(or inf\\) turns the bound off"
                    track --help)
+  # replay's --help takes the ORB spread defaults from features::orb_params (no literal copy).
+  quadnav_cli_test(replay_help_orb_defaults 0 "default 0\\.4;.*default anms.*c_robust 1;.*default 2;"
+                   replay --help)
   quadnav_cli_test(track_images_guide_default 0 "\"guide\": {\"bound\": 0\\.1000, \"sigma_max\": "
                    track --images --route corner --seconds 1 --size 320x240
                    --textures ${PROJECT_SOURCE_DIR}/tests/data/render --json)

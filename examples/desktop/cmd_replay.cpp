@@ -42,15 +42,15 @@ const char* const k_usage =
     "  --max-frames N  stop after N stereo pairs\n"
     "  --features N    ORB features per image (default 1000, ORB-SLAM's EuRoC setting)\n"
     "  --spread S      share of each pyramid level's ORB budget placed by the spread rule, in\n"
-    "                  (0, 1] (default 0.4; the strongest other corners fill the rest; 1: the\n"
+    "                  (0, 1] (default {SPREAD}; the strongest other corners fill the rest; 1: the\n"
     "                  rule alone, the quadtree over twice the budget), or orbslam (ORB-SLAM2's\n"
     "                  rule: the quadtree, one corner per node over the budget);\n"
     "                  docs/features.md measures the VO accuracy of each\n"
-    "  --spread-by R   the rule that places the spread share: anms (default: adaptive\n"
-    "                  non-maximal suppression, c_robust 1; Brown et al. 2005) or quadtree\n"
-    "                  (ORB-SLAM's; quadnav's default before session 9)\n"
+    "  --spread-by R   the rule that places the spread share (default {SPREAD_BY}): anms\n"
+    "                  (adaptive non-maximal suppression, c_robust {ROBUST}; Brown et al. 2005) or\n"
+    "                  quadtree (ORB-SLAM's; quadnav's default before session 9)\n"
     "  --anms-pool P   ANMS chooses among the strongest P budgets of each level's corners\n"
-    "                  (default 2; 0: among all corners, session 4's rule; or in [1, 64])\n"
+    "                  (default {POOL}; 0: among all corners, session 4's rule; or in [1, 64])\n"
     "  --no-fuse       skip the fusion even with imu0\n"
     "  --imu-scale K   filter IMU densities: imu0/sensor.yaml's times K; 0 (default) uses the\n"
     "                  module defaults inflated 6x/2x (as `quadnav fuse`)\n"
@@ -68,6 +68,22 @@ std::string format_share(float v) {
   char b[32];
   std::snprintf(b, sizeof b, "%.4g", static_cast<double>(v));
   return b;
+}
+
+/// k_usage with the extractor's defaults (features::orb_params) in place of its {NAME} fields,
+/// so that --help cannot fall out of step with the library.
+std::string usage_text() {
+  const quadnav::features::orb_params d{};
+  std::string u = k_usage;
+  auto put = [&u](const std::string& key, const std::string& value) {
+    for (std::size_t at = u.find(key); at != std::string::npos; at = u.find(key, at + value.size()))
+      u.replace(at, key.size(), value);
+  };
+  put("{SPREAD}", format_share(d.spread));
+  put("{SPREAD_BY}", d.spread_by == quadnav::features::spread_rule::anms ? "anms" : "quadtree");
+  put("{ROBUST}", format_share(d.anms_robust));
+  put("{POOL}", format_share(d.anms_pool));
+  return u;
 }
 
 void print_ate_json(const char* name, const quadnav_cli::ate_summary& s) {
@@ -107,9 +123,8 @@ int run_replay(int argc, char** argv) {
   if (a.ok() && o.enhance != "none" && o.enhance != "truncated")
     a.fail("--agc expects none or truncated, got '" + o.enhance + "'");
   // The spread rule: the extractor's defaults unless a flag says otherwise.
-  quadnav::features::orb_params& orb = o.orb;
-  const quadnav::features::orb_params defaults{};
-  const bool default_anms = defaults.spread_by == quadnav::features::spread_rule::anms;
+  quadnav::features::orb_params& orb = o.orb;  // still the extractor's defaults here
+  const bool default_anms = orb.spread_by == quadnav::features::spread_rule::anms;
   const std::string spread_by = a.get("spread-by", default_anms ? "anms" : "quadtree");
   if (a.ok() && spread_by != "quadtree" && spread_by != "anms")
     a.fail("--spread-by expects quadtree or anms, got '" + spread_by + "'");
@@ -138,7 +153,8 @@ int run_replay(int argc, char** argv) {
   const std::string stereo = a.get("stereo", "subpixel");
   if (a.ok() && stereo != "subpixel" && stereo != "rows")
     a.fail("--stereo expects subpixel or rows, got '" + stereo + "'");
-  const int h = quadnav_cli::handle_help_and_errors(a, k_usage);
+  const std::string usage = usage_text();
+  const int h = quadnav_cli::handle_help_and_errors(a, usage.c_str());
   if (h >= 0) return h;
   o.folder = a.positional()[0];
   o.stereo = stereo == "rows" ? quadnav::vo::stereo_method::rows : quadnav::vo::stereo_method::subpixel;
