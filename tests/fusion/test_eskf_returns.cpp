@@ -6,6 +6,7 @@
 #endif
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <random>
@@ -184,6 +185,68 @@ TEST_SUITE("fusion/eskf returns") {
     // filter cannot tell it from a coasted error) but must not re-anchor on one pose.
     const return_result r = run_return(0.5, Eigen::Vector3d(3.0, -2.0, 0.5));
     CHECK(r.stats.reanchors == 0);
+  }
+
+  TEST_CASE("a recovery on tilted poses keeps the IMU's tilt; on yawed poses it takes the yaw (recover_tilt)") {
+    // 20 s of the synthetic motion; from 10 s for 1.5 s the camera poses are rotated by 0.06 rad
+    // about a world axis (horizontal: a tilted night pose; vertical: a yaw step), then true
+    // again. The rotated poses agree with each other, so after `reanchor_after` rejections the
+    // filter recovers on them. Returned: the largest tilt and yaw error of the estimate.
+    auto run = [](const Eigen::Vector3d& world_axis, double recover_tilt, double& tilt_max, double& yaw_max,
+                  std::uint32_t& recoveries) {
+      qn_synth::options o;
+      o.duration = 20;
+      const auto d = qn_synth::make(o, 31);
+      auto prm = qn_synth::params_for<double>(o, d.imu_T_cam);
+      prm.recover_tilt = recover_tilt;
+      auto f = start_at_first_state(d, prm);
+      REQUIRE(f->set_anchor(rigid<double>{}).ok());
+      const std::int64_t t0 = d.imu[0].t_ns + 10000000000LL, t1 = t0 + 250000000LL;
+      const Eigen::Quaterniond rot(Eigen::AngleAxisd(0.06, world_axis.normalized()));
+      tilt_max = yaw_max = 0;
+      std::size_t next = 0;
+      for (std::size_t k = 1; k < d.imu.size(); ++k) {
+        REQUIRE(f->push_imu(d.imu[k]).ok());
+        while (next < d.poses.size() && d.poses[next].imu_index == k) {
+          const auto& m = d.poses[next++];
+          const bool bad = m.t_ns >= t0 && m.t_ns < t1;
+          const status st = f->push_pose(m.t_ns, bad ? Eigen::Quaterniond(rot * m.q) : m.q, m.p);
+          CHECK((st.ok() || st == errc::rejected_by_gate));
+        }
+        const Eigen::Matrix3d e = (d.truth[k].q.conjugate() * f->state().q).toRotationMatrix();
+        // Tilt: the angle between the world vertical as the truth and the estimate see it in
+        // the body frame (yaw leaves it alone).
+        const Eigen::Vector3d zt = d.truth[k].q.conjugate() * Eigen::Vector3d::UnitZ(),
+                              zf = f->state().q.conjugate() * Eigen::Vector3d::UnitZ();
+        tilt_max = std::max(tilt_max, std::acos(std::min(1.0, zt.dot(zf))));
+        yaw_max = std::max(yaw_max, std::abs(so3_log<double>(Eigen::Quaterniond(e)).dot(d.truth[k].q.conjugate() * Eigen::Vector3d::UnitZ())));
+      }
+      recoveries = f->stats().recoveries;
+    };
+    double tilt0 = 0, yaw0 = 0, tilt1 = 0, yaw1 = 0, ytilt0 = 0, yyaw0 = 0;
+    std::uint32_t rec0 = 0, rec1 = 0, yrec0 = 0;
+    run(Eigen::Vector3d(1, 1, 0), 0.0, tilt0, yaw0, rec0);
+    run(Eigen::Vector3d(1, 1, 0), 1.0, tilt1, yaw1, rec1);
+    run(Eigen::Vector3d(0, 0, 1), 0.0, ytilt0, yyaw0, yrec0);
+    MESSAGE("tilted poses: tilt error max " << tilt0 << " rad with recover_tilt 0 (" << rec0 << " recoveries), "
+            << tilt1 << " with 1 (" << rec1 << "); yawed poses, recover_tilt 0: yaw error max " << yyaw0
+            << ", tilt " << ytilt0 << " (" << yrec0 << " recoveries)");
+    CHECK(rec0 >= 1);
+    CHECK(rec1 >= 1);
+    CHECK(tilt1 > 0.03);         // the old rule: the tilted poses tilt the estimate
+    CHECK(tilt0 < 0.5 * tilt1);  // the new one keeps most of the IMU's tilt
+    CHECK(tilt0 < 0.03);
+    CHECK(yrec0 >= 1);
+    CHECK(yyaw0 > 0.03);  // a consistent yaw step is still taken
+    CHECK(ytilt0 < 0.02);
+    // Bad setting: outside [0, 1].
+    qn_synth::options o;
+    auto prm = qn_synth::params_for<double>(o, qn_synth::euroc_imu_T_cam());
+    filter_t g(prm);
+    prm.recover_tilt = 1.5;
+    CHECK(g.set_params(prm) == errc::invalid_argument);
+    prm.recover_tilt = std::nan("");
+    CHECK(g.set_params(prm) == errc::invalid_argument);
   }
 
   TEST_CASE("the recover-after-coast setting is validated") {

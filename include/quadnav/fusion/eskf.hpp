@@ -194,6 +194,16 @@ struct eskf_params {
   /// the first stand, 449 m away 30 s later; docs/fusion.md). 0 (the default) switches it
   /// off: a stance DETECTED from the IMU can be wrong, and the gate is its check.
   int zero_velocity_recover_after = 0;
+  /// The recovery's attitude widening in tilt (roll/pitch), as a share of the rotation
+  /// disagreement's horizontal part (yaw is always widened by its vertical part). 1 widens tilt
+  /// by its whole disagreement, like the rule to session 9 (which spread the squared norm of
+  /// the whole disagreement over the three axes). 0 (default): tilt
+  /// only by the pose's own noise. The IMU's tilt is held by gravity whenever poses arrive, so
+  /// a tilt disagreement beyond P is the VO's. Measured (docs/fusion.md, session 10): on the
+  /// rendered image loop at light 0.01 (seed 1) three recoveries on tilted night poses took
+  /// the tilt from 8 to 95 mrad, 0.93 m/s^2 of gravity into the horizontal, and the estimate
+  /// ran away from the robot when the VO was lost. In [0, 1].
+  S recover_tilt = S(0);
 };
 
 /// Counters kept by the filter (part of its state, so a replay recounts consistently).
@@ -338,7 +348,8 @@ class eskf {
         std::abs(p.imu_T_cam.q.norm() - S(1)) > S(1e-3) || !p.imu_T_cam.p.allFinite() ||
         p.reanchor_after < 1 || p.anchor_votes < 1 || !(p.reset_after >= S(0)) || p.reset_min_poses < 3 ||
         !(p.reset_max_accel > S(0)) || !(p.reset_min_error >= S(0)) || !(p.recover_after_coast >= S(0)) || !(p.adaptive_min_sigma > S(0)) ||
-        !(p.adaptive_max_sigma >= p.adaptive_min_sigma) || !(p.reanchor_coast_accel >= S(0)) || p.zero_velocity_recover_after < 0)
+        !(p.adaptive_max_sigma >= p.adaptive_min_sigma) || !(p.reanchor_coast_accel >= S(0)) || p.zero_velocity_recover_after < 0 ||
+        !(p.recover_tilt >= S(0) && p.recover_tilt <= S(1)))
       return status(errc::invalid_argument, "eskf: invalid parameters");
     params_ = p;
     params_.imu_T_cam.q.normalize();
@@ -1216,13 +1227,23 @@ class eskf {
       }
       // Recovery: widen position, velocity and attitude by the disagreement, then update. The
       // velocity gets the disagreement per 0.5 s (a coasted error builds up over the dropout).
-      const S add_p = jump_p * jump_p / S(3) + vp, add_r = jump_r * jump_r / S(3) + vr;
+      // The attitude is widened about the world vertical (yaw, which the IMU cannot see) by the
+      // rotation disagreement's vertical part, and in tilt only by `recover_tilt` times its
+      // horizontal part (eskf_params::recover_tilt: gravity keeps the IMU's tilt honest).
+      const S add_p = jump_p * jump_p / S(3) + vp;
+      const vec3 u = R.transpose() * vec3::UnitZ();  // the world vertical in dtheta's (body) frame
+      const vec3 r_body = Ric * r.template tail<3>();  // the rotation disagreement, body frame
+      const S r_yaw = u.dot(r_body);
+      const S r_tilt2 = (r_body - r_yaw * u).squaredNorm();
+      const mat3 Pu = u * u.transpose();
+      const mat3 widen = (r_yaw * r_yaw + vr) * Pu +
+                         params_.recover_tilt * (r_tilt2 / S(2) + vr) * (mat3::Identity() - Pu);
       P_wide = s.P;
       for (int i = 0; i < 3; ++i) {
         P_wide(i, i) += add_p;
         P_wide(3 + i, 3 + i) += S(4) * add_p;
-        P_wide(6 + i, 6 + i) += add_r;
       }
+      P_wide.template block<3, 3>(6, 6) += widen;
       P = &P_wide;
       ++stats.recoveries;
     }
