@@ -54,6 +54,14 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(track_bad_guide_sigma 2 "error: --guide-sigma expects metres in \\[0\\.001, 100\\] or off, got '0'"
                    track --images --guide-sigma 0)
   quadnav_cli_test(track_light_needs_images 2 "error: --light needs --images" track --light 0.5)
+  # night: the photos named or every image of --lowlight; none found or unreadable is an error
+  quadnav_cli_test(night_missing_photo 2 "error: no such night photo '.*no_such_photo.png'"
+                   night ${CMAKE_CURRENT_BINARY_DIR}/no_such_photo.png)
+  quadnav_cli_test(night_empty_lowlight 2 "error: --lowlight '.*' holds no image files"
+                   night --lowlight ${PROJECT_SOURCE_DIR}/cmake)
+  quadnav_cli_test(night_one_photo 0 "780.png vs warped copy \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| 0\\.[0-9]+ \\|.*1 of 1 night photos, pooled"
+                   night ${PROJECT_SOURCE_DIR}/tests/data/lowlight/780.png --exposures 0.1 --brief
+                   --data ${PROJECT_SOURCE_DIR}/tests/data)
   quadnav_cli_test(experiment_bad_drift 2 "error: --visual-drift takes on, off or a scale" experiment --visual-drift 11)
   set(_sim ${CMAKE_CURRENT_BINARY_DIR}/cli_sim)
   quadnav_cli_test(simulate_short 0 "" simulate --seconds 8 --seed 2 --out ${_sim})

@@ -1,33 +1,92 @@
 // quadnav night: the night-frame quality report of the enhancement policies (ORB, 1000 features)
 // on real images darkened by the night sensor model and on real night photos. Prints Markdown
-// tables (the ones in bench/RESULTS.md). The evaluation itself is tests/image/night_eval.hpp,
-// shared with the test that asserts the thresholds.
+// tables (the ones in bench/RESULTS.md). The evaluation itself is tests/image/night_eval.hpp
+// (OpenCV ORB) and tests/features/night_matching.hpp (quadnav's extractor), shared with the
+// tests that assert the issues' thresholds.
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "../../tests/features/night_matching.hpp"
 #include "../../tests/image/night_eval.hpp"
 #include "cli.hpp"
+#include "quadnav/features/orb.hpp"
 
 namespace {
 
 const char* const k_usage =
-    "usage: quadnav night [--exposures E1,E2,...] [--opencv-doc DIR] [--data DIR] [--lowlight DIR]\n"
-    "                     [--brief]\n\n"
+    "usage: quadnav night [NIGHT_PHOTO ...] [--lowlight DIR] [--exposures E1,E2,...]\n"
+    "                     [--opencv-doc DIR] [--data DIR] [--seed S] [--brief]\n\n"
     "Night-frame quality of every enhancement policy, measured with OpenCV ORB (1000 features):\n"
     "keypoint counts vs the clean frame, the share of keypoints within 3 px of a clean keypoint,\n"
     "and the share of correct graf1->graf3 matches (homography H1to3p, 3 px) vs the clean pair.\n"
     "Night frames come from the night sensor model (linear irradiance x exposure, shot + read\n"
-    "noise, 8-bit quantisation) and from real LOL night photos.\n\n"
+    "noise, 8-bit quantisation) and from real night photos.\n\n"
+    "Then quadnav's own ORB extractor (1000 features) with and without the default AGC: the\n"
+    "darkened graf pair and each real night photo against a copy warped by a known homography\n"
+    "(10 degrees, scale 0.9); ratio-test (0.8) matches, correct ones (5 px) and the precision,\n"
+    "and AGC's precision at equal recall (its best-ranked matches, as many correct ones as\n"
+    "without AGC).\n\n"
+    "  NIGHT_PHOTO     real night photos (any format imgcodecs reads); with none given, every\n"
+    "                  .png/.jpg/.jpeg/.pgm/.bmp/.tif file of --lowlight\n"
+    "  --lowlight D    folder of real night photos (default <data>/lowlight: three LOL photos)\n"
     "  --exposures L   comma-separated irradiance scales (default 0.03,0.06,0.1,0.15)\n"
     "  --opencv-doc D  opencv-doc examples/data folder (default /usr/share/doc/opencv-doc/examples/data)\n"
     "  --data D        the project's tests/data folder (default tests/data)\n"
-    "  --lowlight D    folder of real night photos 1.png 22.png 780.png (default <data>/lowlight)\n"
     "  --seed S        first noise seed (default 1)\n"
-    "  --brief         only the summary table\n";
+    "  --brief         only the summary tables\n";
+
+/// The image files of `dir`, sorted by name (empty when it is not a folder).
+std::vector<std::string> images_in(const std::string& dir) {
+  namespace fs = std::filesystem;
+  std::vector<std::string> out;
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return out;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    if (!it->is_regular_file(ec)) continue;
+    std::string ext = it->path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(),
+                   [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".pgm" || ext == ".bmp" ||
+        ext == ".tif" || ext == ".tiff")
+      out.push_back(it->path().string());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+/// One row of the quadnav-extractor table: a night pair with and without AGC.
+struct extractor_row {
+  std::string name;
+  quadnav_eval::match_count plain, agc;
+  int agc_equal_recall_matches = -1;  ///< AGC's best-ranked matches holding plain.correct correct
+  double agc_at_equal_recall() const {
+    if (agc_equal_recall_matches < 0) return std::nan("");
+    return agc_equal_recall_matches == 0 ? 1.0
+                                         : static_cast<double>(plain.correct) / agc_equal_recall_matches;
+  }
+};
+
+extractor_row extractor_pair(const std::string& name, const cv::Mat& a, const cv::Mat& b,
+                             const cv::Mat& h) {
+  namespace qf = quadnav::features;
+  qf::orb_extractor<> plain;
+  qf::orb_extractor<quadnav::image::truncated_agc> agc;
+  quadnav_eval::match_ranking rp, rq;
+  extractor_row r;
+  r.name = name;
+  if (!quadnav_eval::rank_matches(plain, a, b, h, rp) || !quadnav_eval::rank_matches(agc, a, b, h, rq))
+    return r;
+  r.plain = quadnav_eval::at_ratio(rp);
+  r.agc = quadnav_eval::at_ratio(rq);
+  r.agc_equal_recall_matches = quadnav_eval::matches_for_correct(rq, r.plain.correct);
+  return r;
+}
 
 std::vector<double> parse_list(const std::string& s, bool& ok) {
   std::vector<double> v;
@@ -50,11 +109,39 @@ int run_night(int argc, char** argv) {
   const std::vector<double> exposures = parse_list(a.get("exposures", "0.03,0.06,0.1,0.15"), list_ok);
   if (a.ok() && !list_ok) a.fail("--exposures expects numbers in (0, 1] separated by commas");
   const long seed0 = a.get_int("seed", 1, 1, 1000000);
-  if (a.ok() && !a.positional().empty()) a.fail("unexpected argument '" + a.positional()[0] + "'");
   if (int rc = quadnav_cli::handle_help_and_errors(a, k_usage); rc >= 0) return rc;
   const std::string doc = a.get("opencv-doc", "/usr/share/doc/opencv-doc/examples/data");
   const std::string data = a.get("data", "tests/data");
   const std::string lowlight = a.get("lowlight", data + "/lowlight");
+  // Real night photos: the ones named, else the folder's images. A named photo that cannot be
+  // read, or an explicit --lowlight folder without images, is an error, never a silent skip.
+  std::vector<std::string> photo_paths = a.positional();
+  if (photo_paths.empty()) {
+    photo_paths = images_in(lowlight);
+    if (photo_paths.empty() && a.has("lowlight")) {
+      std::fprintf(stderr, "error: --lowlight '%s' holds no image files\n", lowlight.c_str());
+      return 2;
+    }
+  }
+  std::vector<std::pair<std::string, cv::Mat>> photos;
+  for (const auto& path : photo_paths) {
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec)) {
+      std::fprintf(stderr, "error: no such night photo '%s'\n", path.c_str());
+      return 2;
+    }
+    cv::Mat m = cv::imread(path, cv::IMREAD_GRAYSCALE);
+    if (m.empty()) {
+      std::fprintf(stderr, "error: cannot read the night photo '%s'\n", path.c_str());
+      return 2;
+    }
+    if (m.cols < 64 || m.rows < 64) {
+      std::fprintf(stderr, "error: the night photo '%s' is %dx%d; at least 64x64 is needed\n",
+                   path.c_str(), m.cols, m.rows);
+      return 2;
+    }
+    photos.emplace_back(std::filesystem::path(path).filename().string(), std::move(m));
+  }
 
   auto policies = quadnav_eval::policies_side_by_side();
   const auto clean = quadnav_eval::load_clean_frames(doc, data);
@@ -82,9 +169,23 @@ int run_night(int argc, char** argv) {
     for (double e : exposures) pairs.push_back(quadnav_eval::evaluate_pair(g1, g3, h, e, policies, 3, static_cast<std::uint32_t>(seed0)));
 
   std::vector<quadnav_eval::real_result> reals;
-  for (const char* f : {"1.png", "22.png", "780.png"}) {
-    const cv::Mat m = cv::imread(lowlight + "/" + f, cv::IMREAD_GRAYSCALE);
-    if (!m.empty()) reals.push_back(quadnav_eval::evaluate_real(std::string("lowlight/") + f, m, policies));
+  for (const auto& ph : photos) reals.push_back(quadnav_eval::evaluate_real(ph.first, ph.second, policies));
+
+  // quadnav's extractor with and without AGC: the darkened graf pair (noise seeds 1 and 2,
+  // as tests/features/test_orb_night.cpp) and each photo against its warped copy.
+  std::vector<extractor_row> extractor_rows;
+  if (have_pair)
+    for (double e : exposures) {
+      char label[48];
+      std::snprintf(label, sizeof label, "graf1 -> graf3 at exposure %.2f", e);
+      extractor_rows.push_back(extractor_pair(label, quadnav_eval::darken(g1, e, 1),
+                                              quadnav_eval::darken(g3, e, 2), h));
+    }
+  const std::size_t first_photo_row = extractor_rows.size();
+  for (const auto& ph : photos) {
+    cv::Mat hw;
+    const cv::Mat warped = quadnav_eval::warped_copy(ph.second, hw);
+    extractor_rows.push_back(extractor_pair(ph.first + " vs warped copy", ph.second, warped, hw));
   }
 
   const auto sum = quadnav_eval::summarise(policies, frames, pairs);
@@ -110,6 +211,39 @@ int run_night(int argc, char** argv) {
   std::printf("\nmargin = min(min count ratio - 0.8, median share - 0.70, graf min - 0.9); "
               "best margin: %s (%+.3f); the default: %+.3f\n",
               sum[best].label.c_str(), sum[best].margin(), sum[1].margin());
+
+  if (!extractor_rows.empty()) {
+    std::printf("\nquadnav ORB extractor (1000 features) without / with truncated AGC: ratio-test "
+                "(0.8) matches, correct (5 px), precision; AGC's precision at equal recall\n\n"
+                "| pair | without AGC: correct / matches, precision | with AGC | AGC at equal "
+                "recall |\n|---|---|---|---|\n");
+    int pc = 0, pm = 0, qc = 0, qm = 0, qn = 0, used = 0;
+    for (std::size_t i = 0; i < extractor_rows.size(); ++i) {
+      const auto& r = extractor_rows[i];
+      char equal[32] = "n/a (none without AGC)";
+      if (r.plain.correct > 0) std::snprintf(equal, sizeof equal, "%.3f", r.agc_at_equal_recall());
+      std::printf("| %s | %d / %d, %.3f | %d / %d, %.3f | %s |\n", r.name.c_str(),
+                  r.plain.correct, r.plain.matches, r.plain.precision(), r.agc.correct,
+                  r.agc.matches, r.agc.precision(), equal);
+      if (i >= first_photo_row && r.agc_equal_recall_matches >= 0) {
+        pc += r.plain.correct;
+        pm += r.plain.matches;
+        qc += r.agc.correct;
+        qm += r.agc.matches;
+        qn += r.agc_equal_recall_matches;
+        ++used;
+      }
+    }
+    const std::size_t n_photos = extractor_rows.size() - first_photo_row;
+    if (pm > 0 && qm > 0 && qn > 0)
+      std::printf("| %d of %zu night photos, pooled | %d / %d, %.3f | %d / %d, %.3f | %.3f |\n",
+                  used, n_photos, pc, pm, static_cast<double>(pc) / pm, qc, qm,
+                  static_cast<double>(qc) / qm, static_cast<double>(pc) / qn);
+    if (static_cast<std::size_t>(used) < n_photos)
+      std::printf("\n%zu photo(s) left out of the pooled row: an extraction failed, or AGC's "
+                  "matches never held as many correct ones as without AGC (equal recall: nan).\n",
+                  n_photos - static_cast<std::size_t>(used));
+  }
   if (a.flag("brief")) return 0;
 
   if (have_pair) {
