@@ -62,6 +62,14 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(night_one_photo 0 "780.png vs warped copy \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| 0\\.[0-9]+ \\|.*1 of 1 night photos, pooled"
                    night ${PROJECT_SOURCE_DIR}/tests/data/lowlight/780.png --exposures 0.1 --brief
                    --data ${PROJECT_SOURCE_DIR}/tests/data)
+  # features: the spread options are replay's (orb_spread_options.hpp), and per-stage medians
+  set(_ll ${PROJECT_SOURCE_DIR}/tests/data/lowlight/780.png)
+  quadnav_cli_test(features_json 0 "\"keypoints\": 1000, \"per_level\": \\[[0-9, ]+\\], \"spread\": 0\\.4, \"spread_by\": \"anms\", \"anms_pool\": 2, \"repeat\": 2, \"median_ms\": [0-9.]+, \"stages_median_ms\": {\"enhance\": [0-9.]+, \"pyramid\""
+                   features ${_ll} --agc truncated --repeat 2 --json)
+  quadnav_cli_test(features_spread_orbslam 0 "\"spread\": \"orbslam\", \"spread_by\": \"quadtree\", \"anms_pool\": 0,"
+                   features ${_ll} --spread orbslam --repeat 1 --json)
+  quadnav_cli_test(features_bad_spread_by 2 "error: --spread-by expects quadtree or anms, got 'grid'"
+                   features ${_ll} --spread-by grid)
   quadnav_cli_test(experiment_bad_drift 2 "error: --visual-drift takes on, off or a scale" experiment --visual-drift 11)
   set(_sim ${CMAKE_CURRENT_BINARY_DIR}/cli_sim)
   quadnav_cli_test(simulate_short 0 "" simulate --seconds 8 --seed 2 --out ${_sim})

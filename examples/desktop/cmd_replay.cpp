@@ -9,6 +9,7 @@
 
 #include "cli.hpp"
 #include "experiment_images.hpp"
+#include "orb_spread_options.hpp"
 #include "quadnav/simd/backend.hpp"
 
 namespace {
@@ -41,16 +42,7 @@ const char* const k_usage =
     "                  rows (rectified keypoints, descriptor only)\n"
     "  --max-frames N  stop after N stereo pairs\n"
     "  --features N    ORB features per image (default 1000, ORB-SLAM's EuRoC setting)\n"
-    "  --spread S      share of each pyramid level's ORB budget placed by the spread rule, in\n"
-    "                  (0, 1] (default {SPREAD}; the strongest other corners fill the rest; 1: the\n"
-    "                  rule alone, the quadtree over twice the budget), or orbslam (ORB-SLAM2's\n"
-    "                  rule: the quadtree, one corner per node over the budget);\n"
-    "                  docs/features.md measures the VO accuracy of each\n"
-    "  --spread-by R   the rule that places the spread share (default {SPREAD_BY}): anms\n"
-    "                  (adaptive non-maximal suppression, c_robust {ROBUST}; Brown et al. 2005) or\n"
-    "                  quadtree (ORB-SLAM's; quadnav's default before session 9)\n"
-    "  --anms-pool P   ANMS chooses among the strongest P budgets of each level's corners\n"
-    "                  (default {POOL}; 0: among all corners, session 4's rule; or in [1, 64])\n"
+    "{ORB_SPREAD_HELP}"
     "  --no-fuse       skip the fusion even with imu0\n"
     "  --imu-scale K   filter IMU densities: imu0/sensor.yaml's times K; 0 (default) uses the\n"
     "                  module defaults inflated 6x/2x (as `quadnav fuse`)\n"
@@ -63,28 +55,6 @@ const char* const k_usage =
     "  --help          this text\n\n"
     "Exit status: 0 on success, 2 on bad arguments or unreadable input (the message names the\n"
     "file and line), 3 if no frame tracked.\n";
-
-std::string format_share(float v) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%.4g", static_cast<double>(v));
-  return b;
-}
-
-/// k_usage with the extractor's defaults (features::orb_params) in place of its {NAME} fields,
-/// so that --help cannot fall out of step with the library.
-std::string usage_text() {
-  const quadnav::features::orb_params d{};
-  std::string u = k_usage;
-  auto put = [&u](const std::string& key, const std::string& value) {
-    for (std::size_t at = u.find(key); at != std::string::npos; at = u.find(key, at + value.size()))
-      u.replace(at, key.size(), value);
-  };
-  put("{SPREAD}", format_share(d.spread));
-  put("{SPREAD_BY}", d.spread_by == quadnav::features::spread_rule::anms ? "anms" : "quadtree");
-  put("{ROBUST}", format_share(d.anms_robust));
-  put("{POOL}", format_share(d.anms_pool));
-  return u;
-}
 
 void print_ate_json(const char* name, const quadnav_cli::ate_summary& s) {
   if (!s.valid) {
@@ -123,37 +93,11 @@ int run_replay(int argc, char** argv) {
   if (a.ok() && o.enhance != "none" && o.enhance != "truncated")
     a.fail("--agc expects none or truncated, got '" + o.enhance + "'");
   // The spread rule: the extractor's defaults unless a flag says otherwise.
-  quadnav::features::orb_params& orb = o.orb;  // still the extractor's defaults here
-  const bool default_anms = orb.spread_by == quadnav::features::spread_rule::anms;
-  const std::string spread_by = a.get("spread-by", default_anms ? "anms" : "quadtree");
-  if (a.ok() && spread_by != "quadtree" && spread_by != "anms")
-    a.fail("--spread-by expects quadtree or anms, got '" + spread_by + "'");
-  const std::string spread = a.get("spread", "");
-  if (a.ok() && spread == "orbslam") {
-    if (a.has("spread-by") && spread_by == "anms")
-      a.fail("--spread orbslam is a quadtree rule; --spread-by anms takes a share");
-    orb.spread = 1.0f;
-    orb.oversample = 1.0f;
-  } else if (a.ok() && !spread.empty()) {
-    char* end = nullptr;
-    const double v = std::strtod(spread.c_str(), &end);
-    if (end == spread.c_str() || *end != '\0' || !(v > 0.0 && v <= 1.0))
-      a.fail("--spread expects a share in (0, 1] or orbslam, got '" + spread + "'");
-    orb.spread = static_cast<float>(v);
-  }
-  orb.spread_by = spread == "orbslam" || spread_by == "quadtree" ? quadnav::features::spread_rule::quadtree
-                                                                 : quadnav::features::spread_rule::anms;
-  if (a.ok() && a.has("anms-pool")) {
-    const double pool = a.get_double("anms-pool", 0.0, 0.0, 64.0);
-    if (a.ok() && pool != 0.0 && pool < 1.0) a.fail("--anms-pool expects 0 or a value in [1, 64]");
-    if (a.ok() && orb.spread_by != quadnav::features::spread_rule::anms)
-      a.fail("--anms-pool applies to --spread-by anms");
-    orb.anms_pool = static_cast<float>(pool);
-  }
+  quadnav_cli::read_orb_spread(a, o.orb);
   const std::string stereo = a.get("stereo", "subpixel");
   if (a.ok() && stereo != "subpixel" && stereo != "rows")
     a.fail("--stereo expects subpixel or rows, got '" + stereo + "'");
-  const std::string usage = usage_text();
+  const std::string usage = quadnav_cli::with_orb_spread_help(k_usage);
   const int h = quadnav_cli::handle_help_and_errors(a, usage.c_str());
   if (h >= 0) return h;
   o.folder = a.positional()[0];
@@ -196,12 +140,7 @@ int run_replay(int argc, char** argv) {
     return 2;
   }
   const char* method = quadnav::vo::to_string(o.stereo);
-  const bool by_anms = o.orb.spread_by == quadnav::features::spread_rule::anms;
-  const bool orbslam_spread = !by_anms && o.orb.oversample == 1.0f && o.orb.spread == 1.0f;
-  const std::string spread_text = orbslam_spread ? std::string("orbslam") : format_share(o.orb.spread);
-  const char* spread_rule = by_anms ? "anms" : "quadtree";
-  const std::string spread_json = orbslam_spread ? "\"" + spread_text + "\"" : spread_text;
-  const std::string pool_text = format_share(by_anms ? o.orb.anms_pool : 0.0f);
+  const quadnav_cli::orb_spread_text sp = quadnav_cli::describe_orb_spread(o.orb);
   if (json) {
     std::printf("{\"folder\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"stereo\":\"%s\",\"spread\":%s,\"spread_by\":\"%s\","
                 "\"anms_pool\":%s,\"row_aligned\":%s,\"remapped\":%s,\"backend\":\"%s\","
@@ -212,8 +151,8 @@ int run_replay(int argc, char** argv) {
                 "\"only_cam1\":%zu,\"missing_files\":%zu,\"duplicates\":%zu,\"unreadable\":%zu,"
                 "\"bad_size\":%zu},\"before_init\":%zu,\"tracked_share_after_init\":%.4f,"
                 "\"gt_position_only\":%s",
-                o.folder.c_str(), vo_path.c_str(), o.enhance.c_str(), method, spread_json.c_str(),
-                spread_rule, pool_text.c_str(), r.row_aligned ? "true" : "false", r.remapped ? "true" : "false",
+                o.folder.c_str(), vo_path.c_str(), o.enhance.c_str(), method, sp.share_json.c_str(),
+                sp.rule, sp.pool.c_str(), r.row_aligned ? "true" : "false", r.remapped ? "true" : "false",
                 quadnav::simd::best_backend_name(), r.width, r.height, r.frames, r.tracked,
                 r.tracked_share(), r.lost, r.skipped, r.keyframes, r.relocalized, r.reinitialized,
                 r.mean_inliers, r.fusion_state.c_str(), r.fused.poses.size(), r.input.cam0_rows,
@@ -230,12 +169,9 @@ int run_replay(int argc, char** argv) {
     }
     std::printf("}}\n");
   } else {
-    const std::string pool_words = !by_anms ? std::string()
-                                   : o.orb.anms_pool > 0.0f ? " among the strongest " + pool_text + " budgets"
-                                                            : std::string(" among all corners");
     std::printf("replay %s: %dx%d, enhance %s, ORB spread %s by %s%s, stereo %s (%s), backend %s\n",
-                o.folder.c_str(), r.width, r.height, o.enhance.c_str(), spread_text.c_str(), spread_rule,
-                pool_words.c_str(), method,
+                o.folder.c_str(), r.width, r.height, o.enhance.c_str(), sp.share.c_str(), sp.rule,
+                sp.pool_words.c_str(), method,
                 r.remapped ? "images rectified" : (r.row_aligned ? "row-aligned rig" : "keypoints rectified"),
                 quadnav::simd::best_backend_name());
     std::printf("frames %zu, tracked %zu (%.1f %%), lost %zu, skipped %zu, keyframes %zu, "
