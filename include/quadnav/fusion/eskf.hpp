@@ -799,16 +799,24 @@ class eskf {
     if constexpr (std::is_same_v<Policy, dense_covariance>) {
       H.setZero();
       H.template middleCols<3>(k).setIdentity();
-      PHt.noalias() = s.P * H.transpose();
-      Sm.noalias() = H * PHt;
-    } else {
-      PHt = s.P.template middleCols<3>(k);
-      Sm = s.P.template block<3, 3>(k, k);
     }
-    Sm.diagonal().array() += var;
-    Sm = S(0.5) * (Sm + Sm.transpose()).eval();
-    Eigen::LDLT<mat3> ldlt(Sm);
-    if (!filter::detail::ldlt_positive_definite<S, 3>(ldlt))
+    Eigen::LDLT<mat3> ldlt;
+    // P H^T and the innovation covariance H P H^T + var I (symmetrised) from the current s.P,
+    // and its factorisation; false when it is not positive definite.
+    auto factor_innovation = [&]() -> bool {
+      if constexpr (std::is_same_v<Policy, dense_covariance>) {
+        PHt.noalias() = s.P * H.transpose();
+        Sm.noalias() = H * PHt;
+      } else {
+        PHt = s.P.template middleCols<3>(k);
+        Sm = s.P.template block<3, 3>(k, k);
+      }
+      Sm.diagonal().array() += var;
+      Sm = S(0.5) * (Sm + Sm.transpose()).eval();
+      ldlt.compute(Sm);
+      return filter::detail::ldlt_positive_definite<S, 3>(ldlt);
+    };
+    if (!factor_innovation())
       return status(errc::not_positive_definite, "eskf: zero-update innovation covariance not PD");
     const S nis = r.dot(ldlt.solve(r));
     last_nis_ = nis;
@@ -824,17 +832,7 @@ class eskf {
       // Recovery (the robot is known to stand): the velocity error is the filter's own. Widen
       // the velocity variances by the innovation, so the update pulls the estimate to rest.
       for (int i = 0; i < 3; ++i) s.P(3 + i, 3 + i) += r(i) * r(i);
-      if constexpr (std::is_same_v<Policy, dense_covariance>) {
-        PHt.noalias() = s.P * H.transpose();
-        Sm.noalias() = H * PHt;
-      } else {
-        PHt = s.P.template middleCols<3>(k);
-        Sm = s.P.template block<3, 3>(k, k);
-      }
-      Sm.diagonal().array() += var;
-      Sm = S(0.5) * (Sm + Sm.transpose()).eval();
-      ldlt.compute(Sm);
-      if (!filter::detail::ldlt_positive_definite<S, 3>(ldlt))
+      if (!factor_innovation())
         return status(errc::not_positive_definite, "eskf: zero-update innovation covariance not PD");
       recovered = true;
     }
