@@ -26,6 +26,44 @@ struct forward {
   }
 };
 
+/// sim::robot and an eskf_localiser on the robot's IMU densities and gravity, with the true pose
+/// (optionally offset) as a visual measurement and the planar estimate error.
+struct stand_rig {
+  sim::robot_params rp;
+  sim::robot bot;
+  std::unique_ptr<eskf_localiser<>> loc;
+  forward<eskf_localiser<>> sink;
+
+  /// `recover_after` < 0 keeps the localiser's default zero-velocity recovery.
+  explicit stand_rig(std::uint64_t seed, int recover_after = -1) : bot(rp, seed) {
+    eskf_localiser_params lp;
+    lp.filter.imu = rp.imu_noise;
+    lp.filter.gravity = rp.gravity;
+    if (recover_after >= 0) lp.filter.zero_velocity_recover_after = recover_after;
+    loc = std::make_unique<eskf_localiser<>>(lp);
+    sink.loc = loc.get();
+  }
+  sim::visual_pose_measurement pose(const Eigen::Vector3d& offset = Eigen::Vector3d::Zero()) const {
+    const metrics::stamped_pose s = bot.truth();
+    sim::visual_pose_measurement m;
+    m.t_meas = m.t_arrival = s.t;
+    m.p = s.p + offset;
+    m.q = s.q;
+    m.valid = true;
+    return m;
+  }
+  double error() const {
+    pose2d e{};
+    REQUIRE(loc->estimate(bot.time(), e));
+    const metrics::stamped_pose s = bot.truth();
+    return std::hypot(e.x - s.p.x(), e.y - s.p.y());
+  }
+};
+
+constexpr double k_dt = 0.05;
+const body_command k_stand{};
+const body_command k_walk{0.4, 0.0, 0.1};
+
 struct blind_run {
   double error_at_blind = 0.0;  // planar estimate error when the poses stop (m)
   double error_end = 0.0;       // ... after standing 30 s blind
@@ -35,51 +73,26 @@ struct blind_run {
 };
 
 blind_run stand_blind(std::uint64_t seed, bool tell_standing) {
-  constexpr double dt = 0.05;
-  sim::robot_params rp;
-  sim::robot bot(rp, seed);
-  eskf_localiser_params lp;
-  lp.filter.imu = rp.imu_noise;
-  lp.filter.gravity = rp.gravity;
-  auto loc = std::make_unique<eskf_localiser<>>(lp);
-  forward<eskf_localiser<>> sink{loc.get()};
+  stand_rig r(seed);
   blind_run out;
-  auto pose_now = [&]() {
-    const metrics::stamped_pose s = bot.truth();
-    sim::visual_pose_measurement m;
-    m.t_meas = m.t_arrival = s.t;
-    m.p = s.p;
-    m.q = s.q;
-    m.valid = true;
-    return m;
-  };
-  auto error = [&]() {
-    pose2d e{};
-    REQUIRE(loc->estimate(bot.time(), e));
-    const metrics::stamped_pose s = bot.truth();
-    return std::hypot(e.x - s.p.x(), e.y - s.p.y());
-  };
   // 1 s standing (the still window), then 4 s walking at 0.4 m/s with a pose every tick.
-  const body_command stand{};
-  const body_command walk{0.4, 0.0, 0.1};
   for (int k = 0; k < 100; ++k) {
-    const bool moving = k >= 20;
-    REQUIRE(bot.advance(moving ? walk : stand, dt, sink).ok());
-    loc->on_visual(pose_now());
+    REQUIRE(r.bot.advance(k >= 20 ? k_walk : k_stand, k_dt, r.sink).ok());
+    r.loc->on_visual(r.pose());
   }
-  out.error_at_blind = error();
+  out.error_at_blind = r.error();
   // Stand 30 s blind; after 0.75 s of the stand command the controller says so each tick.
   quadnav_test::alloc_counter allocs;
   for (int k = 0; k < 600; ++k) {
-    REQUIRE(bot.advance(stand, dt, sink).ok());
+    REQUIRE(r.bot.advance(k_stand, k_dt, r.sink).ok());
     if (tell_standing && k + 1 >= 15) {  // stood 0.75 s
-      loc->on_stand(bot.time());
+      r.loc->on_stand(r.bot.time());
       ++out.stand_updates;
     }
   }
   out.allocations = allocs.count();
-  out.error_end = error();
-  out.applied = loc->stats().zero_velocity_updates;
+  out.error_end = r.error();
+  out.applied = r.loc->stats().zero_velocity_updates;
   return out;
 }
 
@@ -93,46 +106,24 @@ struct drift_run {
 };
 
 drift_run stand_after_drift(std::uint64_t seed, int recover_after, double drift_speed, double drift_s) {
-  constexpr double dt = 0.05;
-  sim::robot_params rp;
-  sim::robot bot(rp, seed);
-  eskf_localiser_params lp;
-  lp.filter.imu = rp.imu_noise;
-  lp.filter.gravity = rp.gravity;
-  lp.filter.zero_velocity_recover_after = recover_after;
-  auto loc = std::make_unique<eskf_localiser<>>(lp);
-  forward<eskf_localiser<>> sink{loc.get()};
-  const body_command stand{};
-  const body_command walk{0.4, 0.0, 0.1};
+  stand_rig r(seed, recover_after);
   double offset = 0.0;
-  const int drift_ticks = static_cast<int>(std::lround(drift_s / dt));
+  const int drift_ticks = static_cast<int>(std::lround(drift_s / k_dt));
   for (int k = 0; k < 100 + drift_ticks; ++k) {
-    REQUIRE(bot.advance(k >= 20 ? walk : stand, dt, sink).ok());
-    if (k >= 100) offset += drift_speed * dt;
-    const metrics::stamped_pose s = bot.truth();
-    sim::visual_pose_measurement m;
-    m.t_meas = m.t_arrival = s.t;
-    m.p = s.p + Eigen::Vector3d(offset, 0.0, 0.0);
-    m.q = s.q;
-    m.valid = true;
-    loc->on_visual(m);
+    REQUIRE(r.bot.advance(k >= 20 ? k_walk : k_stand, k_dt, r.sink).ok());
+    if (k >= 100) offset += drift_speed * k_dt;
+    r.loc->on_visual(r.pose(Eigen::Vector3d(offset, 0.0, 0.0)));
   }
-  auto error = [&]() {
-    pose2d e{};
-    REQUIRE(loc->estimate(bot.time(), e));
-    const metrics::stamped_pose s = bot.truth();
-    return std::hypot(e.x - s.p.x(), e.y - s.p.y());
-  };
   drift_run out;
-  out.error_at_stand = error();
+  out.error_at_stand = r.error();
   for (int k = 0; k < 400; ++k) {
-    REQUIRE(bot.advance(stand, dt, sink).ok());
-    if (k + 1 >= 15) loc->on_stand(bot.time());
+    REQUIRE(r.bot.advance(k_stand, k_dt, r.sink).ok());
+    if (k + 1 >= 15) r.loc->on_stand(r.bot.time());
   }
-  out.error_end = error();
-  out.applied = loc->stats().zero_velocity_updates;
-  out.gated = loc->stats().zero_velocity_gated;
-  out.recovered = loc->filter().stats().zero_velocity_recovered;
+  out.error_end = r.error();
+  out.applied = r.loc->stats().zero_velocity_updates;
+  out.gated = r.loc->stats().zero_velocity_gated;
+  out.recovered = r.loc->filter().stats().zero_velocity_recovered;
   return out;
 }
 
@@ -161,7 +152,6 @@ TEST_SUITE("control_stand_still") {
       CHECK(on.error_end < on.error_at_stand + 1.2);
     }
   }
-
 
   TEST_CASE("standing blind for 30 s: the estimate stays put with zero-velocity updates") {
     for (std::uint64_t seed : {1u, 2u}) {
