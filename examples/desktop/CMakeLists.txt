@@ -62,6 +62,8 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(night_one_photo 0 "780.png vs warped copy \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| 0\\.[0-9]+ \\|.*1 of 1 night photos, pooled"
                    night ${PROJECT_SOURCE_DIR}/tests/data/lowlight/780.png --exposures 0.1 --brief
                    --data ${PROJECT_SOURCE_DIR}/tests/data)
+  # about 6 s natively (17 darkened frames x 30 policies); not repeated under qemu
+  set_tests_properties(cli_night_one_photo PROPERTIES LABELS "cli;slow")
   # features: the spread options are replay's (orb_spread_options.hpp), and per-stage medians
   set(_ll ${PROJECT_SOURCE_DIR}/tests/data/lowlight/780.png)
   quadnav_cli_test(features_json 0 "\"keypoints\": 1000, \"per_level\": \\[[0-9, ]+\\], \"spread\": 0\\.4, \"spread_by\": \"anms\", \"anms_pool\": 2, \"repeat\": 2, \"median_ms\": [0-9.]+, \"stages_median_ms\": {\"enhance\": [0-9.]+, \"pyramid\""
