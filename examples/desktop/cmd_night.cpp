@@ -60,16 +60,13 @@ std::vector<std::string> images_in(const std::string& dir) {
   return out;
 }
 
-/// One row of the quadnav-extractor table: a night pair with and without AGC.
+/// One row of the quadnav-extractor table: a night pair with and without AGC. `agc_equal`:
+/// AGC's best-ranked matches that hold as many correct ones as `plain` (matches < 0: its
+/// ranking never does). `error`: why an extraction failed (the counts are then empty).
 struct extractor_row {
   std::string name;
-  quadnav_eval::match_count plain, agc;
-  int agc_equal_recall_matches = -1;  ///< AGC's best-ranked matches holding plain.correct correct
-  double agc_at_equal_recall() const {
-    if (agc_equal_recall_matches < 0) return std::nan("");
-    return agc_equal_recall_matches == 0 ? 1.0
-                                         : static_cast<double>(plain.correct) / agc_equal_recall_matches;
-  }
+  quadnav_eval::match_count plain, agc, agc_equal;
+  std::string error;
 };
 
 extractor_row extractor_pair(const std::string& name, const cv::Mat& a, const cv::Mat& b,
@@ -80,11 +77,16 @@ extractor_row extractor_pair(const std::string& name, const cv::Mat& a, const cv
   quadnav_eval::match_ranking rp, rq;
   extractor_row r;
   r.name = name;
-  if (!quadnav_eval::rank_matches(plain, a, b, h, rp) || !quadnav_eval::rank_matches(agc, a, b, h, rq))
+  quadnav::status st = quadnav_eval::rank_matches(plain, a, b, h, rp);
+  if (st.ok()) st = quadnav_eval::rank_matches(agc, a, b, h, rq);
+  if (!st.ok()) {
+    r.error = st.message();
     return r;
+  }
   r.plain = quadnav_eval::at_ratio(rp);
   r.agc = quadnav_eval::at_ratio(rq);
-  r.agc_equal_recall_matches = quadnav_eval::matches_for_correct(rq, r.plain.correct);
+  r.agc_equal.correct = r.plain.correct;
+  r.agc_equal.matches = quadnav_eval::matches_for_correct(rq, r.plain.correct);
   return r;
 }
 
@@ -133,11 +135,6 @@ int run_night(int argc, char** argv) {
     cv::Mat m = cv::imread(path, cv::IMREAD_GRAYSCALE);
     if (m.empty()) {
       std::fprintf(stderr, "error: cannot read the night photo '%s'\n", path.c_str());
-      return 2;
-    }
-    if (m.cols < 64 || m.rows < 64) {
-      std::fprintf(stderr, "error: the night photo '%s' is %dx%d; at least 64x64 is needed\n",
-                   path.c_str(), m.cols, m.rows);
       return 2;
     }
     photos.emplace_back(std::filesystem::path(path).filename().string(), std::move(m));
@@ -220,17 +217,22 @@ int run_night(int argc, char** argv) {
     int pc = 0, pm = 0, qc = 0, qm = 0, qn = 0, used = 0;
     for (std::size_t i = 0; i < extractor_rows.size(); ++i) {
       const auto& r = extractor_rows[i];
+      if (!r.error.empty()) {
+        std::printf("| %s | extraction failed: %s | | |\n", r.name.c_str(), r.error.c_str());
+        continue;
+      }
       char equal[32] = "n/a (none without AGC)";
-      if (r.plain.correct > 0) std::snprintf(equal, sizeof equal, "%.3f", r.agc_at_equal_recall());
+      if (r.agc_equal.matches < 0) std::snprintf(equal, sizeof equal, "not reached");
+      else if (r.plain.correct > 0) std::snprintf(equal, sizeof equal, "%.3f", r.agc_equal.precision());
       std::printf("| %s | %d / %d, %.3f | %d / %d, %.3f | %s |\n", r.name.c_str(),
                   r.plain.correct, r.plain.matches, r.plain.precision(), r.agc.correct,
                   r.agc.matches, r.agc.precision(), equal);
-      if (i >= first_photo_row && r.agc_equal_recall_matches >= 0) {
+      if (i >= first_photo_row && r.agc_equal.matches >= 0) {
         pc += r.plain.correct;
         pm += r.plain.matches;
         qc += r.agc.correct;
         qm += r.agc.matches;
-        qn += r.agc_equal_recall_matches;
+        qn += r.agc_equal.matches;
         ++used;
       }
     }
@@ -241,7 +243,7 @@ int run_night(int argc, char** argv) {
                   static_cast<double>(qc) / qm, static_cast<double>(pc) / qn);
     if (static_cast<std::size_t>(used) < n_photos)
       std::printf("\n%zu photo(s) left out of the pooled row: an extraction failed, or AGC's "
-                  "matches never held as many correct ones as without AGC (equal recall: nan).\n",
+                  "matches never held as many correct ones as without AGC (not reached).\n",
                   n_photos - static_cast<std::size_t>(used));
   }
   if (a.flag("brief")) return 0;

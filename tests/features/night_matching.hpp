@@ -53,21 +53,21 @@ inline cv::Point2d apply_homography(const cv::Mat& h, cv::Point2f pf) {
   return {u / w, v / w};
 }
 
-/// Extracts both images with `orb` and ranks the nearest-neighbour matches of a -> b. False
-/// when an extraction fails (the ranking is then empty).
+/// Extracts both images with `orb` and ranks the nearest-neighbour matches of a -> b. The
+/// extractor's error when an extraction fails (the ranking is then empty).
 template <class Extractor>
-bool rank_matches(Extractor& orb, const cv::Mat& a, const cv::Mat& b, const cv::Mat& h,
-                  match_ranking& out, double tolerance_px = 5.0) {
+quadnav::status rank_matches(Extractor& orb, const cv::Mat& a, const cv::Mat& b, const cv::Mat& h,
+                             match_ranking& out, double tolerance_px = 5.0) {
   out = match_ranking{};
   std::vector<cv::KeyPoint> k1, k2;
   cv::Mat d1, d2;
   std::vector<quadnav::features::orb_keypoint> kb;
   std::vector<quadnav::features::orb_descriptor> db;
-  if (!quadnav::features::extract_cv(orb, a, cv::Mat(), k1, d1, kb, db).ok()) return false;
-  if (!quadnav::features::extract_cv(orb, b, cv::Mat(), k2, d2, kb, db).ok()) return false;
+  QUADNAV_TRY(quadnav::features::extract_cv(orb, a, cv::Mat(), k1, d1, kb, db));
+  QUADNAV_TRY(quadnav::features::extract_cv(orb, b, cv::Mat(), k2, d2, kb, db));
   out.keypoints_first = static_cast<int>(k1.size());
   out.keypoints_second = static_cast<int>(k2.size());
-  if (d1.empty() || d2.rows < 2) return true;
+  if (d1.empty() || d2.rows < 2) return quadnav::status::success();
   cv::BFMatcher bf(cv::NORM_HAMMING);
   std::vector<std::vector<cv::DMatch>> knn;
   bf.knnMatch(d1, d2, knn, 2);
@@ -83,7 +83,7 @@ bool rank_matches(Extractor& orb, const cv::Mat& a, const cv::Mat& b, const cv::
   // Ties in the ratio keep the query order (stable), so the ranking is deterministic.
   std::stable_sort(out.by_ratio.begin(), out.by_ratio.end(),
                    [](const auto& x, const auto& y) { return x.first < y.first; });
-  return true;
+  return quadnav::status::success();
 }
 
 /// The matches that pass the ratio test `ratio < max_ratio`.

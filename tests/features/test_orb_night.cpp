@@ -40,8 +40,8 @@ TEST_SUITE("features.night") {
       features::orb_extractor<> plain;
       features::orb_extractor<image::truncated_agc> agc;
       quadnav_eval::match_ranking rp, rq;
-      REQUIRE(quadnav_eval::rank_matches(plain, da, db, h, rp));
-      REQUIRE(quadnav_eval::rank_matches(agc, da, db, h, rq));
+      REQUIRE(quadnav_eval::rank_matches(plain, da, db, h, rp).ok());
+      REQUIRE(quadnav_eval::rank_matches(agc, da, db, h, rq).ok());
       const auto p = quadnav_eval::at_ratio(rp), q = quadnav_eval::at_ratio(rq);
       MESSAGE("exposure " << exposure << ": correct matches / precision without AGC " << p.correct
               << " / " << p.precision() << ", with truncated AGC " << q.correct << " / "
@@ -68,8 +68,8 @@ TEST_SUITE("features.night") {
       features::orb_extractor<> plain;
       features::orb_extractor<image::truncated_agc> agc;
       quadnav_eval::match_ranking rp, rq;
-      REQUIRE(quadnav_eval::rank_matches(plain, im, warped, h, rp));
-      REQUIRE(quadnav_eval::rank_matches(agc, im, warped, h, rq));
+      REQUIRE(quadnav_eval::rank_matches(plain, im, warped, h, rp).ok());
+      REQUIRE(quadnav_eval::rank_matches(agc, im, warped, h, rq).ok());
       const auto p = quadnav_eval::at_ratio(rp), q = quadnav_eval::at_ratio(rq);
       const int n = quadnav_eval::matches_for_correct(rq, p.correct);
       MESSAGE(std::string(name) << ": correct matches / precision without AGC " << p.correct << " / "
