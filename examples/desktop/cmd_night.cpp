@@ -31,7 +31,8 @@ const char* const k_usage =
     "darkened graf pair and each real night photo against a copy warped by a known homography\n"
     "(10 degrees, scale 0.9); ratio-test (0.8) matches, correct ones (5 px) and the precision,\n"
     "and AGC's precision at equal recall (its best-ranked matches, as many correct ones as\n"
-    "without AGC).\n\n"
+    "without AGC). Then each photo under 14 view changes (rotations up to 45 degrees, scales\n"
+    "down to 0.75), pooled: each extractor's precision at the other's ratio-test recall.\n\n"
     "  NIGHT_PHOTO     real night photos (any format imgcodecs reads); with none given, every\n"
     "                  .png/.jpg/.jpeg/.pgm/.bmp/.tif file of --lowlight\n"
     "  --lowlight D    folder of real night photos (default <data>/lowlight: three LOL photos)\n"
@@ -88,6 +89,53 @@ extractor_row extractor_pair(const std::string& name, const cv::Mat& a, const cv
   r.agc_equal.correct = r.plain.correct;
   r.agc_equal.matches = quadnav_eval::matches_for_correct(rq, r.plain.correct);
   return r;
+}
+
+/// One row of the view-sweep table: a photo under every view change of
+/// quadnav_eval::view_sweep(), the pairs pooled; `error`: why an extraction failed.
+struct sweep_row {
+  std::string name;
+  quadnav_eval::match_ranking plain, agc;
+  std::string error;
+};
+
+sweep_row sweep_photo(const std::string& name, const cv::Mat& im) {
+  namespace qf = quadnav::features;
+  qf::orb_extractor<> plain;
+  qf::orb_extractor<quadnav::image::truncated_agc> agc;
+  sweep_row r;
+  r.name = name;
+  for (const auto& v : quadnav_eval::view_sweep()) {
+    cv::Mat h;
+    const cv::Mat warped = quadnav_eval::warped_copy(im, h, v);
+    quadnav_eval::match_ranking rp, rq;
+    quadnav::status st = quadnav_eval::rank_matches(plain, im, warped, h, rp);
+    if (st.ok()) st = quadnav_eval::rank_matches(agc, im, warped, h, rq);
+    if (!st.ok()) {
+      r.error = st.message();
+      return r;
+    }
+    quadnav_eval::pool_into(r.plain, rp);
+    quadnav_eval::pool_into(r.agc, rq);
+  }
+  return r;
+}
+
+/// "0.984", or "not reached" when the ranking never holds the other's correct count.
+std::string precision_or_unreached(double p) {
+  if (std::isnan(p)) return "not reached";
+  char buf[16];
+  std::snprintf(buf, sizeof buf, "%.3f", p);
+  return buf;
+}
+
+void print_sweep_row(const std::string& name, const quadnav_eval::match_ranking& plain,
+                     const quadnav_eval::match_ranking& agc) {
+  const auto c = quadnav_eval::compare_at_recall(plain, agc);
+  std::printf("| %s | %d / %d, %.3f | %d / %d, %.3f | %s | %s |\n", name.c_str(), c.without.correct,
+              c.without.matches, c.without.precision(), c.with.correct, c.with.matches,
+              c.with.precision(), precision_or_unreached(c.with_at_without_recall).c_str(),
+              precision_or_unreached(c.without_at_with_recall).c_str());
 }
 
 std::vector<double> parse_list(const std::string& s, bool& ok) {
@@ -185,6 +233,9 @@ int run_night(int argc, char** argv) {
     extractor_rows.push_back(extractor_pair(ph.first + " vs warped copy", ph.second, warped, hw));
   }
 
+  std::vector<sweep_row> sweep_rows;
+  for (const auto& ph : photos) sweep_rows.push_back(sweep_photo(ph.first, ph.second));
+
   const auto sum = quadnav_eval::summarise(policies, frames, pairs);
   int hard = 0;
   for (const auto& f : frames) hard += f.hard();
@@ -245,6 +296,33 @@ int run_night(int argc, char** argv) {
       std::printf("\n%zu photo(s) left out of the pooled row: an extraction failed, or AGC's "
                   "matches never held as many correct ones as without AGC (not reached).\n",
                   n_photos - static_cast<std::size_t>(used));
+  }
+  if (!sweep_rows.empty()) {
+    const std::size_t n_views = quadnav_eval::view_sweep().size();
+    std::printf("\nThe same extractor on each night photo under %zu view changes (rotations 0, 10, "
+                "20, 30, 45 degrees x scales 1, 0.9, 0.75), the pairs pooled under one ratio "
+                "threshold; each one's precision at the other's ratio-test recall\n\n"
+                "| photo | without AGC: correct / matches, precision | with AGC | AGC at the "
+                "unenhanced recall | unenhanced at AGC's recall |\n|---|---|---|---|---|\n",
+                n_views);
+    quadnav_eval::match_ranking all_plain, all_agc;
+    int used = 0;
+    for (const auto& r : sweep_rows) {
+      if (!r.error.empty()) {
+        std::printf("| %s | extraction failed: %s | | | |\n", r.name.c_str(), r.error.c_str());
+        continue;
+      }
+      print_sweep_row(r.name, r.plain, r.agc);
+      quadnav_eval::pool_into(all_plain, r.plain);
+      quadnav_eval::pool_into(all_agc, r.agc);
+      ++used;
+    }
+    if (used > 0 && sweep_rows.size() > 1) {
+      char label[64];
+      std::snprintf(label, sizeof label, "%d of %zu photos x %zu views, pooled", used,
+                    sweep_rows.size(), n_views);
+      print_sweep_row(label, all_plain, all_agc);
+    }
   }
   if (a.flag("brief")) return 0;
 

@@ -16,6 +16,8 @@
 //   precision at equal recall (Mikolajczyk and Schmid, PAMI 2005, use the same recall /
 //   1-precision view); at a fixed ratio the one with more candidate matches is penalised for
 //   reaching further down its ranking.
+// compare_at_recall() gives both directions: each extractor's precision at the other's
+// ratio-test recall; pool_into() merges pairs (e.g. a photo under view_sweep()) into one ranking.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -117,17 +119,64 @@ inline double precision_at_correct(const match_ranking& r, int correct) {
   return n == 0 ? 1.0 : static_cast<double>(correct) / n;
 }
 
-/// The known view change the night photos are matched under: 10 degrees of rotation and a
-/// 0.9 scale about the centre (bilinear, black outside). Returns the warped copy; `h` receives
-/// the homography from `im` to it.
-inline cv::Mat warped_copy(const cv::Mat& im, cv::Mat& h) {
+/// A view change about the image centre: rotation (degrees, counter-clockwise) and scale.
+struct view_change {
+  double degrees = 10.0;
+  double scale = 0.9;
+};
+
+/// The view changes one night photo is matched under in the sweep: rotations of 0, 10, 20, 30
+/// and 45 degrees by scales of 1, 0.9 and 0.75, the identity left out (14 pairs). Fixed before
+/// it was first run (session 12), as a wider sample than the single warp.
+inline std::vector<view_change> view_sweep() {
+  std::vector<view_change> out;
+  for (double degrees : {0.0, 10.0, 20.0, 30.0, 45.0})
+    for (double scale : {1.0, 0.9, 0.75})
+      if (degrees != 0.0 || scale != 1.0) out.push_back({degrees, scale});
+  return out;
+}
+
+/// A copy of `im` under the view change `v` (bilinear, black outside; the default is the single
+/// warp the night photos are matched under: 10 degrees, scale 0.9). `h` receives the homography
+/// from `im` to the copy.
+inline cv::Mat warped_copy(const cv::Mat& im, cv::Mat& h, view_change v = {}) {
   const cv::Mat r = cv::getRotationMatrix2D(
-      cv::Point2f(static_cast<float>(im.cols) / 2, static_cast<float>(im.rows) / 2), 10.0, 0.9);
+      cv::Point2f(static_cast<float>(im.cols) / 2, static_cast<float>(im.rows) / 2), v.degrees,
+      v.scale);
   h = cv::Mat::eye(3, 3, CV_64F);
   r.copyTo(h.rowRange(0, 2));
   cv::Mat warped;
   cv::warpPerspective(im, warped, h, im.size());
   return warped;
+}
+
+/// Appends `r`'s matches to `into` and re-ranks (stable: equal ratios keep their order). Pooling
+/// the rankings of several pairs puts one ratio threshold across all of them.
+inline void pool_into(match_ranking& into, const match_ranking& r) {
+  into.by_ratio.insert(into.by_ratio.end(), r.by_ratio.begin(), r.by_ratio.end());
+  into.keypoints_first += r.keypoints_first;
+  into.keypoints_second += r.keypoints_second;
+  std::stable_sort(into.by_ratio.begin(), into.by_ratio.end(),
+                   [](const auto& x, const auto& y) { return x.first < y.first; });
+}
+
+/// Two extractors' rankings of the same pairs, compared at both operating points: each one's
+/// ratio-test matches, and each one's precision at the other's ratio-test recall (NaN: its
+/// ranking never holds that many correct matches).
+struct recall_comparison {
+  match_count without, with;
+  double with_at_without_recall = 0;
+  double without_at_with_recall = 0;
+};
+
+inline recall_comparison compare_at_recall(const match_ranking& without, const match_ranking& with,
+                                           float max_ratio = 0.8f) {
+  recall_comparison c;
+  c.without = at_ratio(without, max_ratio);
+  c.with = at_ratio(with, max_ratio);
+  c.with_at_without_recall = precision_at_correct(with, c.without.correct);
+  c.without_at_with_recall = precision_at_correct(without, c.with.correct);
+  return c;
 }
 
 }  // namespace quadnav_eval

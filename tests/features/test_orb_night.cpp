@@ -95,4 +95,48 @@ TEST_SUITE("features.night") {
             << agc_equal_recall);
     CHECK(agc_equal_recall > plain_precision);
   }
+  // The single warp above is one sample of view change. The sweep (night_matching.hpp: 14
+  // rotations x scales, fixed before it was first run) pools each photo's pairs under one ratio
+  // threshold, and compares the two extractors at both operating points: AGC at the unenhanced
+  // extractor's ratio-test recall, and the unenhanced extractor at AGC's. At the fixed ratio
+  // AGC's precision is the lower on 22.png and 780.png; at equal recall it is the higher, in
+  // both directions, on each photo.
+  TEST_CASE("real low-light photos under 14 view changes: at equal recall AGC's precision is the higher") {
+    quadnav_eval::match_ranking all_plain, all_agc;
+    for (const char* name : {"1.png", "22.png", "780.png"}) {
+      const cv::Mat im = cv::imread(quadnav_test::test_data(std::string("lowlight/") + name), cv::IMREAD_GRAYSCALE);
+      REQUIRE(!im.empty());
+      features::orb_extractor<> plain;
+      features::orb_extractor<image::truncated_agc> agc;
+      quadnav_eval::match_ranking photo_plain, photo_agc;
+      for (const auto& v : quadnav_eval::view_sweep()) {
+        cv::Mat h;
+        const cv::Mat warped = quadnav_eval::warped_copy(im, h, v);
+        quadnav_eval::match_ranking rp, rq;
+        REQUIRE(quadnav_eval::rank_matches(plain, im, warped, h, rp).ok());
+        REQUIRE(quadnav_eval::rank_matches(agc, im, warped, h, rq).ok());
+        quadnav_eval::pool_into(photo_plain, rp);
+        quadnav_eval::pool_into(photo_agc, rq);
+      }
+      const auto c = quadnav_eval::compare_at_recall(photo_plain, photo_agc);
+      MESSAGE(std::string(name) << " under 14 view changes: without AGC " << c.without.correct << " / "
+              << c.without.matches << ", " << c.without.precision() << "; with AGC "
+              << c.with.correct << " / " << c.with.matches << ", " << c.with.precision()
+              << "; AGC at the unenhanced recall " << c.with_at_without_recall
+              << ", unenhanced at AGC's recall " << c.without_at_with_recall);
+      CHECK(c.with.correct > c.without.correct);
+      CHECK(c.with_at_without_recall > c.without.precision());
+      // NaN: without AGC the ranking never holds as many correct matches as AGC's ratio test.
+      CHECK(!(c.without_at_with_recall >= c.with.precision()));
+      quadnav_eval::pool_into(all_plain, photo_plain);
+      quadnav_eval::pool_into(all_agc, photo_agc);
+    }
+    const auto c = quadnav_eval::compare_at_recall(all_plain, all_agc);
+    MESSAGE("pooled, 42 pairs: without AGC " << c.without.correct << " / " << c.without.matches
+            << ", " << c.without.precision() << "; with AGC " << c.with.correct << " / "
+            << c.with.matches << ", " << c.with.precision() << "; AGC at the unenhanced recall "
+            << c.with_at_without_recall << ", unenhanced at AGC's recall " << c.without_at_with_recall);
+    CHECK(c.with_at_without_recall > c.without.precision());
+    CHECK(!(c.without_at_with_recall >= c.with.precision()));
+  }
 }
