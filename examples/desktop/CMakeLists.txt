@@ -59,7 +59,7 @@ if(QUADNAV_BUILD_TESTS)
                    night ${CMAKE_CURRENT_BINARY_DIR}/no_such_photo.png)
   quadnav_cli_test(night_empty_lowlight 2 "error: --lowlight '.*' holds no image files"
                    night --lowlight ${PROJECT_SOURCE_DIR}/cmake)
-  quadnav_cli_test(night_one_photo 0 "780.png vs warped copy \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| 0\\.[0-9]+ \\|.*1 of 1 night photos, pooled.*under 14 view changes.*\\| 780.png \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| (0\\.[0-9]+|not reached) \\| (0\\.[0-9]+|not reached) \\|"
+  quadnav_cli_test(night_one_photo 0 "exposure 0\\.10, 5 noise seeds \\| [0-9]+ / [0-9]+, 0\\.[0-9]+.*780.png vs warped copy \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| (0\\.[0-9]+|not reached) \\| (0\\.[0-9]+|not reached) \\|.*under 14 view changes.*\\| 780.png \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| [0-9]+ / [0-9]+, 0\\.[0-9]+ \\| (0\\.[0-9]+|not reached) \\| (0\\.[0-9]+|not reached) \\|"
                    night ${PROJECT_SOURCE_DIR}/tests/data/lowlight/780.png --exposures 0.1 --brief
                    --data ${PROJECT_SOURCE_DIR}/tests/data)
   # about 6 s natively (17 darkened frames x 30 policies); not repeated under qemu

@@ -28,11 +28,12 @@ const char* const k_usage =
     "Night frames come from the night sensor model (linear irradiance x exposure, shot + read\n"
     "noise, 8-bit quantisation) and from real night photos.\n\n"
     "Then quadnav's own ORB extractor (1000 features) with and without the default AGC: the\n"
-    "darkened graf pair and each real night photo against a copy warped by a known homography\n"
-    "(10 degrees, scale 0.9); ratio-test (0.8) matches, correct ones (5 px) and the precision,\n"
-    "and AGC's precision at equal recall (its best-ranked matches, as many correct ones as\n"
-    "without AGC). Then each photo under 14 view changes (rotations up to 45 degrees, scales\n"
-    "down to 0.75), pooled: each extractor's precision at the other's ratio-test recall.\n\n"
+    "darkened graf pair at each exposure (5 noise seeds, pooled), each real night photo against\n"
+    "a copy warped by a known homography (10 degrees, scale 0.9), and each photo under 14 view\n"
+    "changes (rotations up to 45 degrees, scales down to 0.75, pooled). Ratio-test (0.8)\n"
+    "matches, correct ones (5 px) and the precision, and each extractor's precision at the\n"
+    "other's ratio-test recall (its matches ranked by ratio, cut where they hold as many correct\n"
+    "ones).\n\n"
     "  NIGHT_PHOTO     real night photos (any format imgcodecs reads); with none given, every\n"
     "                  .png/.jpg/.jpeg/.pgm/.bmp/.tif file of --lowlight\n"
     "  --lowlight D    folder of real night photos (default <data>/lowlight: three LOL photos)\n"
@@ -61,64 +62,47 @@ std::vector<std::string> images_in(const std::string& dir) {
   return out;
 }
 
-/// One row of the quadnav-extractor table: a night pair with and without AGC. `agc_equal`:
-/// AGC's best-ranked matches that hold as many correct ones as `plain` (matches < 0: its
-/// ranking never does). `error`: why an extraction failed (the counts are then empty).
-struct extractor_row {
-  std::string name;
-  quadnav_eval::match_count plain, agc, agc_equal;
-  std::string error;
+/// A night pair for quadnav's extractor: two views and the homography from the first to the
+/// second.
+struct view_pair {
+  cv::Mat a, b, h;
 };
 
-extractor_row extractor_pair(const std::string& name, const cv::Mat& a, const cv::Mat& b,
-                             const cv::Mat& h) {
-  namespace qf = quadnav::features;
-  qf::orb_extractor<> plain;
-  qf::orb_extractor<quadnav::image::truncated_agc> agc;
-  quadnav_eval::match_ranking rp, rq;
-  extractor_row r;
-  r.name = name;
-  quadnav::status st = quadnav_eval::rank_matches(plain, a, b, h, rp);
-  if (st.ok()) st = quadnav_eval::rank_matches(agc, a, b, h, rq);
-  if (!st.ok()) {
-    r.error = st.message();
-    return r;
-  }
-  r.plain = quadnav_eval::at_ratio(rp);
-  r.agc = quadnav_eval::at_ratio(rq);
-  r.agc_equal.correct = r.plain.correct;
-  r.agc_equal.matches = quadnav_eval::matches_for_correct(rq, r.plain.correct);
-  return r;
-}
-
-/// One row of the view-sweep table: a photo under every view change of
-/// quadnav_eval::view_sweep(), the pairs pooled; `error`: why an extraction failed.
-struct sweep_row {
+/// One row of the quadnav-extractor tables: the rankings of one or more pairs, pooled, with and
+/// without AGC. `error`: why an extraction failed (the rankings are then empty).
+struct extractor_row {
   std::string name;
   quadnav_eval::match_ranking plain, agc;
   std::string error;
 };
 
-sweep_row sweep_photo(const std::string& name, const cv::Mat& im) {
+extractor_row rank_pairs(const std::string& name, const std::vector<view_pair>& pairs) {
   namespace qf = quadnav::features;
   qf::orb_extractor<> plain;
   qf::orb_extractor<quadnav::image::truncated_agc> agc;
-  sweep_row r;
+  extractor_row r;
   r.name = name;
-  for (const auto& v : quadnav_eval::view_sweep()) {
-    cv::Mat h;
-    const cv::Mat warped = quadnav_eval::warped_copy(im, h, v);
-    quadnav_eval::match_ranking rp, rq;
-    quadnav::status st = quadnav_eval::rank_matches(plain, im, warped, h, rp);
-    if (st.ok()) st = quadnav_eval::rank_matches(agc, im, warped, h, rq);
+  for (const auto& p : pairs) {
+    const quadnav::status st = quadnav_eval::rank_and_pool(plain, agc, p.a, p.b, p.h, r.plain, r.agc);
     if (!st.ok()) {
       r.error = st.message();
+      r.plain = r.agc = quadnav_eval::match_ranking{};
       return r;
     }
-    quadnav_eval::pool_into(r.plain, rp);
-    quadnav_eval::pool_into(r.agc, rq);
   }
   return r;
+}
+
+/// `im` against its copy under `views`.
+std::vector<view_pair> warped_pairs(const cv::Mat& im, const std::vector<quadnav_eval::view_change>& views) {
+  std::vector<view_pair> out;
+  for (const auto& v : views) {
+    view_pair p;
+    p.a = im;
+    p.b = quadnav_eval::warped_copy(im, p.h, v);
+    out.push_back(std::move(p));
+  }
+  return out;
 }
 
 /// "0.984", or "not reached" when the ranking never holds the other's correct count.
@@ -129,12 +113,14 @@ std::string precision_or_unreached(double p) {
   return buf;
 }
 
-void print_sweep_row(const std::string& name, const quadnav_eval::match_ranking& plain,
-                     const quadnav_eval::match_ranking& agc) {
+void print_row(const std::string& name, const quadnav_eval::match_ranking& plain,
+               const quadnav_eval::match_ranking& agc) {
   const auto c = quadnav_eval::compare_at_recall(plain, agc);
   std::printf("| %s | %d / %d, %.3f | %d / %d, %.3f | %s | %s |\n", name.c_str(), c.without.correct,
               c.without.matches, c.without.precision(), c.with.correct, c.with.matches,
-              c.with.precision(), precision_or_unreached(c.with_at_without_recall).c_str(),
+              c.with.precision(),
+              c.without.correct > 0 ? precision_or_unreached(c.with_at_without_recall).c_str()
+                                    : "n/a (none without AGC)",
               precision_or_unreached(c.without_at_with_recall).c_str());
 }
 
@@ -216,25 +202,25 @@ int run_night(int argc, char** argv) {
   std::vector<quadnav_eval::real_result> reals;
   for (const auto& ph : photos) reals.push_back(quadnav_eval::evaluate_real(ph.first, ph.second, policies));
 
-  // quadnav's extractor with and without AGC: the darkened graf pair (noise seeds 1 and 2,
-  // as tests/features/test_orb_night.cpp) and each photo against its warped copy.
-  std::vector<extractor_row> extractor_rows;
+  // quadnav's extractor with and without AGC: the darkened graf pair at each exposure (noise
+  // seeds 1-10, five pairs, as tests/features/test_orb_night.cpp), each photo against its
+  // warped copy, and each photo under the view sweep.
+  std::vector<extractor_row> extractor_rows, sweep_rows;
   if (have_pair)
     for (double e : exposures) {
-      char label[48];
-      std::snprintf(label, sizeof label, "graf1 -> graf3 at exposure %.2f", e);
-      extractor_rows.push_back(extractor_pair(label, quadnav_eval::darken(g1, e, 1),
-                                              quadnav_eval::darken(g3, e, 2), h));
+      std::vector<view_pair> graf;
+      for (std::uint32_t s = 1; s <= 5; ++s)
+        graf.push_back({quadnav_eval::darken(g1, e, 2 * s - 1), quadnav_eval::darken(g3, e, 2 * s), h});
+      char label[64];
+      std::snprintf(label, sizeof label, "graf1 -> graf3 at exposure %.2f, 5 noise seeds", e);
+      extractor_rows.push_back(rank_pairs(label, graf));
     }
   const std::size_t first_photo_row = extractor_rows.size();
   for (const auto& ph : photos) {
-    cv::Mat hw;
-    const cv::Mat warped = quadnav_eval::warped_copy(ph.second, hw);
-    extractor_rows.push_back(extractor_pair(ph.first + " vs warped copy", ph.second, warped, hw));
+    extractor_rows.push_back(rank_pairs(ph.first + " vs warped copy",
+                                        warped_pairs(ph.second, {quadnav_eval::view_change{}})));
+    sweep_rows.push_back(rank_pairs(ph.first, warped_pairs(ph.second, quadnav_eval::view_sweep())));
   }
-
-  std::vector<sweep_row> sweep_rows;
-  for (const auto& ph : photos) sweep_rows.push_back(sweep_photo(ph.first, ph.second));
 
   const auto sum = quadnav_eval::summarise(policies, frames, pairs);
   int hard = 0;
@@ -260,69 +246,45 @@ int run_night(int argc, char** argv) {
               "best margin: %s (%+.3f); the default: %+.3f\n",
               sum[best].label.c_str(), sum[best].margin(), sum[1].margin());
 
-  if (!extractor_rows.empty()) {
-    std::printf("\nquadnav ORB extractor (1000 features) without / with truncated AGC: ratio-test "
-                "(0.8) matches, correct (5 px), precision; AGC's precision at equal recall\n\n"
-                "| pair | without AGC: correct / matches, precision | with AGC | AGC at equal "
-                "recall |\n|---|---|---|---|\n");
-    int pc = 0, pm = 0, qc = 0, qm = 0, qn = 0, used = 0;
-    for (std::size_t i = 0; i < extractor_rows.size(); ++i) {
-      const auto& r = extractor_rows[i];
-      if (!r.error.empty()) {
-        std::printf("| %s | extraction failed: %s | | |\n", r.name.c_str(), r.error.c_str());
-        continue;
-      }
-      char equal[32] = "n/a (none without AGC)";
-      if (r.agc_equal.matches < 0) std::snprintf(equal, sizeof equal, "not reached");
-      else if (r.plain.correct > 0) std::snprintf(equal, sizeof equal, "%.3f", r.agc_equal.precision());
-      std::printf("| %s | %d / %d, %.3f | %d / %d, %.3f | %s |\n", r.name.c_str(),
-                  r.plain.correct, r.plain.matches, r.plain.precision(), r.agc.correct,
-                  r.agc.matches, r.agc.precision(), equal);
-      if (i >= first_photo_row && r.agc_equal.matches >= 0) {
-        pc += r.plain.correct;
-        pm += r.plain.matches;
-        qc += r.agc.correct;
-        qm += r.agc.matches;
-        qn += r.agc_equal.matches;
-        ++used;
-      }
-    }
-    const std::size_t n_photos = extractor_rows.size() - first_photo_row;
-    if (pm > 0 && qm > 0 && qn > 0)
-      std::printf("| %d of %zu night photos, pooled | %d / %d, %.3f | %d / %d, %.3f | %.3f |\n",
-                  used, n_photos, pc, pm, static_cast<double>(pc) / pm, qc, qm,
-                  static_cast<double>(qc) / qm, static_cast<double>(pc) / qn);
-    if (static_cast<std::size_t>(used) < n_photos)
-      std::printf("\n%zu photo(s) left out of the pooled row: an extraction failed, or AGC's "
-                  "matches never held as many correct ones as without AGC (not reached).\n",
-                  n_photos - static_cast<std::size_t>(used));
-  }
-  if (!sweep_rows.empty()) {
-    const std::size_t n_views = quadnav_eval::view_sweep().size();
-    std::printf("\nThe same extractor on each night photo under %zu view changes (rotations 0, 10, "
-                "20, 30, 45 degrees x scales 1, 0.9, 0.75), the pairs pooled under one ratio "
-                "threshold; each one's precision at the other's ratio-test recall\n\n"
-                "| photo | without AGC: correct / matches, precision | with AGC | AGC at the "
-                "unenhanced recall | unenhanced at AGC's recall |\n|---|---|---|---|---|\n",
-                n_views);
+  // Prints `rows` and, over rows[first_pooled..] without a failed extraction, a pooled row.
+  const auto print_table = [](const std::vector<extractor_row>& rows, std::size_t first_pooled,
+                              const char* pooled_what) {
     quadnav_eval::match_ranking all_plain, all_agc;
     int used = 0;
-    for (const auto& r : sweep_rows) {
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const auto& r = rows[i];
       if (!r.error.empty()) {
         std::printf("| %s | extraction failed: %s | | | |\n", r.name.c_str(), r.error.c_str());
         continue;
       }
-      print_sweep_row(r.name, r.plain, r.agc);
+      print_row(r.name, r.plain, r.agc);
+      if (i < first_pooled) continue;
       quadnav_eval::pool_into(all_plain, r.plain);
       quadnav_eval::pool_into(all_agc, r.agc);
       ++used;
     }
-    if (used > 0 && sweep_rows.size() > 1) {
-      char label[64];
-      std::snprintf(label, sizeof label, "%d of %zu photos x %zu views, pooled", used,
-                    sweep_rows.size(), n_views);
-      print_sweep_row(label, all_plain, all_agc);
+    const std::size_t n = rows.size() - first_pooled;
+    if (used > 0 && n > 1) {
+      char label[80];
+      std::snprintf(label, sizeof label, "%d of %zu %s, pooled", used, n, pooled_what);
+      print_row(label, all_plain, all_agc);
     }
+  };
+  const char* const columns =
+      "| pair | without AGC: correct / matches, precision | with AGC | AGC at the unenhanced "
+      "recall | unenhanced at AGC's recall |\n|---|---|---|---|---|\n";
+  if (!extractor_rows.empty()) {
+    std::printf("\nquadnav ORB extractor (1000 features) without / with truncated AGC: ratio-test "
+                "(0.8) matches, correct (5 px), precision; each one's precision at the other's "
+                "ratio-test recall (not reached: its ranking never holds that many correct "
+                "matches)\n\n%s", columns);
+    print_table(extractor_rows, first_photo_row, "night photos");
+  }
+  if (!sweep_rows.empty()) {
+    std::printf("\nThe same extractor on each night photo under %zu view changes (rotations 0, 10, "
+                "20, 30, 45 degrees x scales 1, 0.9, 0.75), the pairs pooled under one ratio "
+                "threshold\n\n%s", quadnav_eval::view_sweep().size(), columns);
+    print_table(sweep_rows, 0, "photos x 14 views");
   }
   if (a.flag("brief")) return 0;
 

@@ -160,6 +160,20 @@ inline void pool_into(match_ranking& into, const match_ranking& r) {
                    [](const auto& x, const auto& y) { return x.first < y.first; });
 }
 
+/// Ranks the pair (a, b, h) with both extractors and pools the rankings into `into_without` and
+/// `into_with`; the first extractor's error, if any (nothing is pooled then).
+template <class Without, class With>
+quadnav::status rank_and_pool(Without& without, With& with, const cv::Mat& a, const cv::Mat& b,
+                              const cv::Mat& h, match_ranking& into_without,
+                              match_ranking& into_with) {
+  match_ranking rw, rq;
+  QUADNAV_TRY(rank_matches(without, a, b, h, rw));
+  QUADNAV_TRY(rank_matches(with, a, b, h, rq));
+  pool_into(into_without, rw);
+  pool_into(into_with, rq);
+  return quadnav::status::success();
+}
+
 /// Two extractors' rankings of the same pairs, compared at both operating points: each one's
 /// ratio-test matches, and each one's precision at the other's ratio-test recall (NaN: its
 /// ranking never holds that many correct matches).
