@@ -30,6 +30,7 @@ status extract_cv(Extractor& orb, const cv::Mat& image, const cv::Mat& mask,
   if (image.type() != CV_8UC1) return status(errc::unsupported_format, "the image must be CV_8UC1");
   if (!mask.empty() && mask.type() != CV_8UC1)
     return status(errc::unsupported_format, "the mask must be CV_8UC1");
+  QUADNAV_TRY(Extractor::check_params(orb.params()));  // before sizing buffers from them
   const std::size_t cap = Extractor::max_keypoints_for(orb.params());
   if (kp_buf.size() < cap) kp_buf.resize(cap);
   if (desc_buf.size() < cap) desc_buf.resize(cap);
@@ -55,8 +56,11 @@ status extract_cv(Extractor& orb, const cv::Mat& image, const cv::Mat& mask,
 template <class Enhancement = image::no_enhancement>
 class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
  public:
+  /// Invalid values (say nlevels 0) leave the scale vectors and `mvImagePyramid` empty, and every
+  /// call fails with invalid_argument (`last_status()`).
   ORBextractor(int nfeatures, float scaleFactor, int nlevels, int iniThFAST, int minThFAST)
       : orb_(make_params(nfeatures, scaleFactor, nlevels, iniThFAST, minThFAST)) {
+    if (!orb_extractor<Enhancement>::check_params(orb_.params()).ok()) nlevels = 0;
     float s = 1.0f;
     for (int l = 0; l < nlevels; ++l) {
       if (l > 0) s *= scaleFactor;
@@ -78,6 +82,7 @@ class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
     if (!status_.ok()) {
       keypoints.clear();
       descriptors.release();
+      clear_pyramid();
       return;
     }
     d.copyTo(descriptors);
@@ -95,6 +100,7 @@ class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
       if (status_.ok()) status_ = status(errc::invalid_argument, "vLappingArea needs two values");
       keypoints.clear();
       descriptors.release();
+      clear_pyramid();
       return 0;
     }
     const int n = static_cast<int>(all.size());
@@ -122,7 +128,7 @@ class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
   std::vector<float> inline GetInverseScaleSigmaSquares() const { return mvInvLevelSigma2; }
 
   /// The pyramid of the last frame (headers on the extractor's buffers, valid until the next
-  /// call), as ORB-SLAM's stereo matcher reads it.
+  /// call; empty headers after a failed call), as ORB-SLAM's stereo matcher reads it.
   std::vector<cv::Mat> mvImagePyramid;
 
   status last_status() const noexcept { return status_; }
@@ -140,6 +146,9 @@ class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
     p.ini_threshold = ini;
     p.min_threshold = min;
     return p;
+  }
+  void clear_pyramid() {
+    for (auto& m : mvImagePyramid) m = cv::Mat();
   }
   void publish_pyramid() {
     for (int l = 0; l < orb_.levels(); ++l) {
