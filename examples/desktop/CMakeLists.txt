@@ -25,6 +25,15 @@ if(QUADNAV_BUILD_TESTS)
                      "-DEXPECT_REGEX=${regex}" -P ${PROJECT_SOURCE_DIR}/cmake/quadnavRunExpect.cmake)
     set_tests_properties(cli_${name} PROPERTIES LABELS "cli" TIMEOUT 600)
   endfunction()
+  # The same, and the command must write `file`, which must match `file_regex`.
+  function(quadnav_cli_test_writes name file file_regex)
+    string(REPLACE ";" "|" _args "${ARGN}")
+    add_test(NAME cli_${name}
+             COMMAND ${CMAKE_COMMAND} "-DCMD=${_q_arg}|${_args}" -DEXPECT_RC=0
+                     "-DEXPECT_FILE=${file}" "-DEXPECT_FILE_REGEX=${file_regex}"
+                     -P ${PROJECT_SOURCE_DIR}/cmake/quadnavRunExpect.cmake)
+    set_tests_properties(cli_${name} PROPERTIES LABELS "cli" TIMEOUT 600)
+  endfunction()
   foreach(_cmd_src IN LISTS QUADNAV_CLI_COMMANDS)
     get_filename_component(_cmd ${_cmd_src} NAME_WE)
     string(REGEX REPLACE "^cmd_" "" _cmd ${_cmd})
@@ -72,6 +81,14 @@ if(QUADNAV_BUILD_TESTS)
                    features ${_ll} --spread orbslam --repeat 1 --json)
   quadnav_cli_test(features_bad_spread_by 2 "error: --spread-by expects quadtree or anms, got 'grid'"
                    features ${_ll} --spread-by grid)
+  # features --out: keypoints (x y octave angle response size) and descriptors, cv::FileStorage;
+  # a path that cannot be written is an error (exit 1)
+  set(_euroc_frame ${PROJECT_SOURCE_DIR}/tests/data/euroc/V1_01_easy_mini/mav0/cam0/data/1403715274312143104.png)
+  quadnav_cli_test_writes(features_out ${CMAKE_CURRENT_BINARY_DIR}/features_out.yml
+                          "columns: x y octave angle response size\nkeypoints: !!opencv-matrix\n +rows: 1000\n +cols: 6\n +dt: f.*descriptors: !!opencv-matrix\n +rows: 1000\n +cols: 32\n +dt: u"
+                          features ${_euroc_frame} --repeat 0 --out ${CMAKE_CURRENT_BINARY_DIR}/features_out.yml)
+  quadnav_cli_test(features_out_unwritable 1 "error: cannot write .*no_such_dir/k.yml"
+                   features ${_euroc_frame} --repeat 0 --out ${CMAKE_CURRENT_BINARY_DIR}/no_such_dir/k.yml)
   quadnav_cli_test(experiment_bad_drift 2 "error: --visual-drift takes on, off or a scale" experiment --visual-drift 11)
   set(_sim ${CMAKE_CURRENT_BINARY_DIR}/cli_sim)
   quadnav_cli_test(simulate_short 0 "" simulate --seconds 8 --seed 2 --out ${_sim})
