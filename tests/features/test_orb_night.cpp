@@ -53,7 +53,8 @@ TEST_SUITE("features.night") {
   // Five noise seeds per exposure, pooled under one ratio threshold. AGC gives more correct
   // matches, and at equal recall (each extractor at the other's ratio-test recall) the better
   // precision, at every exposure. At the fixed ratio 0.8 its precision is the higher at 0.05,
-  // 0.15 and 0.2, not at 0.1 (0.765 against 0.774; docs/features.md): reported, not asserted.
+  // 0.15 and 0.2, not at 0.1 (0.765 against 0.774; docs/features.md); pooled over the four
+  // exposures it is the higher (session 11's assertion, on 2 seeds and 2 exposures before).
   TEST_CASE("darkened graf1 -> graf3: AGC gives more correct matches and, at equal recall, the better precision") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     const cv::Mat a = cv::imread(quadnav_test::opencv_doc_data("graf1.png"), cv::IMREAD_GRAYSCALE);
@@ -63,6 +64,7 @@ TEST_SUITE("features.night") {
     fs.getFirstTopLevelNode() >> h;
     features::orb_extractor<> plain;
     features::orb_extractor<image::truncated_agc> agc;
+    quadnav_eval::match_count fixed_plain, fixed_agc;  // at the ratio test, over all exposures
     for (double exposure : {0.05, 0.1, 0.15, 0.2}) {
       quadnav_eval::match_ranking all_plain, all_agc;
       for (std::uint32_t seed = 1; seed <= 5; ++seed) {
@@ -73,7 +75,15 @@ TEST_SUITE("features.night") {
       MESSAGE("exposure " << exposure << ", 5 seeds: " << describe(c));
       CHECK(c.with.correct > c.without.correct);
       check_agc_better_at_equal_recall(c);
+      fixed_plain.matches += c.without.matches;
+      fixed_plain.correct += c.without.correct;
+      fixed_agc.matches += c.with.matches;
+      fixed_agc.correct += c.with.correct;
     }
+    MESSAGE("at the ratio test, pooled over the exposures: without AGC " << fixed_plain.correct << " / "
+            << fixed_plain.matches << ", " << fixed_plain.precision() << "; with AGC "
+            << fixed_agc.correct << " / " << fixed_agc.matches << ", " << fixed_agc.precision());
+    CHECK(fixed_agc.precision() > fixed_plain.precision());
   }
 
   TEST_CASE("real low-light photos against a warped copy: with and without AGC") {
