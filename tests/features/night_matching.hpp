@@ -26,6 +26,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <limits>
 #include <utility>
 #include <vector>
@@ -150,18 +151,20 @@ inline cv::Mat warped_copy(const cv::Mat& im, cv::Mat& h, view_change v = {}) {
   return warped;
 }
 
-/// Appends `r`'s matches to `into` and re-ranks (stable: equal ratios keep their order). Pooling
-/// the rankings of several pairs puts one ratio threshold across all of them.
+/// Merges the ranking `r` into `into` (both best first; at equal ratios `into`'s matches stay
+/// ahead). Pooling the rankings of several pairs puts one ratio threshold across all of them.
 inline void pool_into(match_ranking& into, const match_ranking& r) {
+  const auto middle = static_cast<std::ptrdiff_t>(into.by_ratio.size());
   into.by_ratio.insert(into.by_ratio.end(), r.by_ratio.begin(), r.by_ratio.end());
+  std::inplace_merge(into.by_ratio.begin(), into.by_ratio.begin() + middle, into.by_ratio.end(),
+                     [](const auto& x, const auto& y) { return x.first < y.first; });
   into.keypoints_first += r.keypoints_first;
   into.keypoints_second += r.keypoints_second;
-  std::stable_sort(into.by_ratio.begin(), into.by_ratio.end(),
-                   [](const auto& x, const auto& y) { return x.first < y.first; });
 }
 
 /// Ranks the pair (a, b, h) with both extractors and pools the rankings into `into_without` and
-/// `into_with`; the first extractor's error, if any (nothing is pooled then).
+/// `into_with`; the error of the first extraction that fails, if one does (nothing is pooled
+/// then).
 template <class Without, class With>
 quadnav::status rank_and_pool(Without& without, With& with, const cv::Mat& a, const cv::Mat& b,
                               const cv::Mat& h, match_ranking& into_without,
