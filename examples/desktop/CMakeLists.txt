@@ -18,21 +18,25 @@ target_link_libraries(quadnav_cli PRIVATE Threads::Threads)
 if(QUADNAV_BUILD_TESTS)
   set(_q ${CMAKE_CROSSCOMPILING_EMULATOR} $<TARGET_FILE:quadnav_cli>)
   string(REPLACE ";" "|" _q_arg "${_q}")
+  # Runs `quadnav ARGN`, expects exit code `rc` and output matching `regex`. Called from
+  # quadnav_cli_test_writes, it also expects the file that function names.
   function(quadnav_cli_test name rc regex)
     string(REPLACE ";" "|" _args "${ARGN}")
+    set(_file_args)
+    if(DEFINED _cli_expect_file)
+      set(_file_args "-DEXPECT_FILE=${_cli_expect_file}" "-DEXPECT_FILE_REGEX=${_cli_expect_file_regex}")
+    endif()
     add_test(NAME cli_${name}
              COMMAND ${CMAKE_COMMAND} "-DCMD=${_q_arg}|${_args}" -DEXPECT_RC=${rc}
-                     "-DEXPECT_REGEX=${regex}" -P ${PROJECT_SOURCE_DIR}/cmake/quadnavRunExpect.cmake)
-    set_tests_properties(cli_${name} PROPERTIES LABELS "cli" TIMEOUT 600)
-  endfunction()
-  # The same, and the command must write `file`, which must match `file_regex`.
-  function(quadnav_cli_test_writes name file file_regex)
-    string(REPLACE ";" "|" _args "${ARGN}")
-    add_test(NAME cli_${name}
-             COMMAND ${CMAKE_COMMAND} "-DCMD=${_q_arg}|${_args}" -DEXPECT_RC=0
-                     "-DEXPECT_FILE=${file}" "-DEXPECT_FILE_REGEX=${file_regex}"
+                     "-DEXPECT_REGEX=${regex}" ${_file_args}
                      -P ${PROJECT_SOURCE_DIR}/cmake/quadnavRunExpect.cmake)
     set_tests_properties(cli_${name} PROPERTIES LABELS "cli" TIMEOUT 600)
+  endfunction()
+  # The same with exit code 0, and the command must write `file`, which must match `file_regex`.
+  function(quadnav_cli_test_writes name file file_regex)
+    set(_cli_expect_file "${file}")
+    set(_cli_expect_file_regex "${file_regex}")
+    quadnav_cli_test(${name} 0 "" ${ARGN})
   endfunction()
   foreach(_cmd_src IN LISTS QUADNAV_CLI_COMMANDS)
     get_filename_component(_cmd ${_cmd_src} NAME_WE)
