@@ -25,22 +25,33 @@ const char* k_usage =
     "  --noise-inflation K   white-noise densities x K (default 12, measured on EuRoC, see\n"
     "                        docs/fusion.md)\n"
     "  --walk-inflation K    bias random walks x K (default 4)\n"
-    "  --pose-sigma-p M      visual position noise, m (default 0.006)\n"
-    "  --pose-sigma-r RAD    visual rotation noise, rad (default 0.006)\n"
-    "  --adaptive            estimate the visual noise from the innovations\n"
+    "  --pose-sigma-p M      visual position noise, m, until the first estimate (default 0.006)\n"
+    "  --pose-sigma-r RAD    visual rotation noise, rad, likewise (default 0.006)\n"
+    "  --fixed-noise         keep the two sigmas above: do not estimate the visual noise from\n"
+    "                        the poses (by default, once a second, from the poses' residual\n"
+    "                        about a motion that agrees with the IMU; fusion/estimator.hpp)\n"
+    "  --pose-noise-inflation K  the estimated visual noise x K (default 1.5)\n"
+    "  --adaptive            estimate the visual noise from the innovations instead (Sage-Husa)\n"
     "  --latency S           poses reach the filter S seconds after their timestamp (default 0)\n"
     "  --gate P              chi-square(6) gate probability (default 0.999; 1 disables)\n"
     "  --out-exposure FILE   also write, per pose, the estimate at the pose's own timestamp given\n"
     "                        every pose up to it, read when it arrived (equal latency with the\n"
     "                        VO: compare this, not --out, with the poses at their timestamps);\n"
     "                        map_T_imu, TUM, one line per pose the filter took\n"
-    "  --json                print a JSON summary on stdout\n";
+    "  --json                print a JSON summary on stdout\n\n"
+    "The filter starts from a visual-inertial alignment of the first second of poses with the\n"
+    "IMU (any start: still, carried, flying); the output begins there, one line per IMU sample.\n"
+    "Poses refused for a second that agree with each other restart it (\"reinitialisations\").\n";
 
 int run_fuse(int argc, char** argv) {
   quadnav_cli::args a(argc, argv,
                       {"imu", "poses", "out", "calib", "imu-calib", "noise-inflation",
-                       "walk-inflation", "pose-sigma-p", "pose-sigma-r", "latency", "gate", "out-exposure"},
-                      {"json", "adaptive"});
+                       "walk-inflation", "pose-sigma-p", "pose-sigma-r", "latency", "gate", "out-exposure",
+                       "pose-noise-inflation"},
+                      {"json", "adaptive", "fixed-noise"});
+  quadnav::fusion::offline_options opt;
+  opt.noise_inflation = a.get_double("pose-noise-inflation", opt.noise_inflation, 0.1, 100.0);
+  opt.estimate_pose_noise = !a.flag("fixed-noise") && !a.flag("adaptive");
   const double white = a.get_double("noise-inflation", 12.0, 0.1, 1000.0);
   const double walk = a.get_double("walk-inflation", 4.0, 0.1, 1000.0);
   const double sp = a.get_double("pose-sigma-p", 0.006, 1e-6, 10.0);
@@ -111,7 +122,7 @@ int run_fuse(int argc, char** argv) {
   std::vector<quadnav::fusion::fused_sample> fused, at_exposure;
   quadnav::fusion::offline_summary sum;
   const bool want_exposure = a.has("out-exposure");
-  s = quadnav::fusion::run_offline(imu, poses, params, {}, fused, sum, want_exposure ? &at_exposure : nullptr);
+  s = quadnav::fusion::run_offline(imu, poses, params, opt, fused, sum, want_exposure ? &at_exposure : nullptr);
   if (!s.ok()) {
     std::fprintf(stderr, "error: fusion: %s\n", s.message());
     return 1;
@@ -154,14 +165,19 @@ int run_fuse(int argc, char** argv) {
         "\"imu_gaps_bridged\": %zu, \"fused_samples\": %zu, \"poses\": %zu, "
         "\"updates_accepted\": %zu, \"updates_rejected\": %zu, \"updates_voting\": %zu, \"poses_refused\": %zu, "
         "\"reanchors\": %zu, \"dropouts\": %zu, \"static_init\": %s, "
-        "\"accel_noise_density\": %.6g, \"gyro_noise_density\": %.6g}\n",
+        "\"accel_noise_density\": %.6g, \"gyro_noise_density\": %.6g, \"start_time\": %.6f, "
+        "\"imu_before_start\": %zu, \"poses_waiting\": %zu, \"poses_aligned\": %zu, "
+        "\"reinitialisations\": %zu, \"divergence_resets\": %zu, \"recoveries\": %zu, "
+        "\"pose_sigma_position\": %.6g, \"pose_sigma_rotation\": %.6g}\n",
         imu.size(), issues.size(), sum.imu_rejected, sum.imu_gaps_bridged, sum.imu_samples,
         sum.poses, sum.poses_accepted, sum.poses_rejected, sum.poses_voting, sum.poses_refused, sum.reanchors,
-        sum.dropouts, sum.static_init ? "true" : "false", sum.accel_density, sum.gyro_density);
+        sum.dropouts, sum.static_init ? "true" : "false", sum.accel_density, sum.gyro_density, sum.start_time,
+        sum.imu_before_start, sum.poses_waiting, sum.poses_aligned, sum.reinitialisations, sum.divergence_resets,
+        sum.recoveries, sum.pose_sigma_position, sum.pose_sigma_rotation);
   } else {
-    std::fprintf(stderr, "fused %zu IMU samples with %zu poses (%zu accepted, %zu rejected, %zu voting on the anchor, %zu re-anchors) -> %s\n",
-                 sum.imu_samples, sum.poses, sum.poses_accepted, sum.poses_rejected, sum.poses_voting, sum.reanchors,
-                 a.get("out").c_str());
+    std::fprintf(stderr, "fused %zu IMU samples with %zu poses (started at %.3f s; %zu accepted, %zu aligned, %zu rejected, %zu re-anchors, %zu restarts) -> %s\n",
+                 sum.imu_samples, sum.poses, sum.start_time, sum.poses_accepted, sum.poses_aligned, sum.poses_rejected,
+                 sum.reanchors, sum.reinitialisations, a.get("out").c_str());
   }
   return 0;
 }

@@ -111,7 +111,7 @@ TEST_SUITE("fusion/eskf adaptive R") {
                                                     << on.summary.recoveries << "), fixed R "
                                                     << off.equal_rmse_ratio());
     REQUIRE(on.frames > 100);
-    CHECK(on.fused == on.imu);
+    CHECK(on.fused == on.imu - on.summary.imu_before_start);  // one per IMU sample from the start on
     CHECK(on.summary.reanchors == 0);
     CHECK(on.summary.poses_rejected < on.summary.poses_accepted / 20);
     CHECK(on.equal_rmse_ratio() < 0.6);  // 0.425 (fixed R: 0.423)

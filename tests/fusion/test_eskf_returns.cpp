@@ -140,7 +140,10 @@ void first_pose_outlier(const Eigen::Vector3d& dp, const Eigen::Vector3d& dtheta
   auto rmse_of = [&](const std::vector<timed_pose>& poses, offline_summary& sm) {
     std::vector<fused_sample> out;
     REQUIRE(run_offline(imu_samples, poses, params, offline_options{}, out, sm).ok());
-    REQUIRE(out.size() == imu_samples.size());
+    // One output per IMU sample from the start on, and the start within a second of the poses.
+    REQUIRE(out.size() == imu_samples.size() - sm.imu_before_start - sm.imu_rejected);
+    REQUIRE(sm.start_time >= 0.0);
+    CHECK(sm.start_time - poses.front().t_meas < 1.0);
     double s2 = 0;
     std::size_t n = 0, gi = 0;
     for (const auto& o : out) {
@@ -277,11 +280,10 @@ TEST_SUITE("fusion/eskf returns") {
     CHECK(r_dirty < r_clean + 0.005);
   }
 
-  TEST_CASE("run_offline: a first pose tilted by 7 or 20 degrees is voted out") {
-    // Before session 6 (eskf_params::anchor_votes) the first pose alone set the anchor: tilted
-    // by several degrees, it made every later pose disagree with gravity; they were gated out,
-    // the estimate ran away while coasting (106 m on this cut), and consecutive rejections never
-    // agreed through the running-away estimate. Now three poses must agree first.
+  TEST_CASE("run_offline: a first pose tilted by 7 or 20 degrees is left out of the start") {
+    // The first pose alone must not set the frame: tilted by several degrees, it would make
+    // every later pose disagree with gravity. The start's alignment finds it by its rotation
+    // residual against the gyro and leaves it out.
     for (const double deg : {7.0, 20.0}) {
       const double a = deg * 3.14159265358979 / 180.0;
       double r_clean = 0, r_dirty = 0;
@@ -289,11 +291,12 @@ TEST_SUITE("fusion/eskf returns") {
       first_pose_outlier(Eigen::Vector3d(0.15, -0.12, 0.08), Eigen::Vector3d(0.8, -0.45, 0.4).normalized() * a, r_clean,
                          r_dirty, sd);
       MESSAGE("RMSE from 5 s on: clean " << r_clean << " m, first pose tilted by " << deg << " degrees " << r_dirty
-                                         << " m (voting " << sd.poses_voting << ", rejected " << sd.poses_rejected
-                                         << ", re-anchors " << sd.reanchors << ")");
+                                         << " m (left out of the start " << sd.start_poses_dropped << ", rejected "
+                                         << sd.poses_rejected << ", re-anchors " << sd.reanchors << ")");
       CHECK(r_clean < 0.03);
       CHECK(r_dirty < r_clean + 0.005);
-      CHECK(sd.poses_voting == 3);  // the outlier, then two agreeing poses; the third anchors
+      CHECK(sd.start_poses_dropped >= 1);
+      CHECK(sd.reanchors == 0);
     }
   }
 
