@@ -136,4 +136,25 @@ if(QUADNAV_BUILD_TESTS)
                    replay ${_odd} --out ${_odd}/replay --spread-by grid)
   set_tests_properties(cli_replay_spread_orbslam cli_replay_spread_share cli_replay_spread_quadtree
                        cli_replay_anms_all PROPERTIES DEPENDS cli_render_odd_size)
+  # replay on a real moving EuRoC sequence with IMU (MH_01_handheld_150 from the optional
+  # ../shared/data; absent: the test is registered disabled, i.e. skipped): >= 100 of the 150
+  # frames tracked, the fusion ran, and both ATEs are objects with >= 100 pairs and an RMSE
+  # under 0.1 m (not null, not nan). fused < VO is not asserted: docs/vo.md measures it.
+  if(NOT DEFINED QUADNAV_SHARED_DATA_DIR)
+    set(QUADNAV_SHARED_DATA_DIR ${PROJECT_SOURCE_DIR}/../shared/data)
+  endif()
+  set(_hh ${QUADNAV_SHARED_DATA_DIR}/euroc/MH_01_handheld_150)
+  quadnav_cli_test(replay_euroc_handheld 0 "\"tracked\":1[0-9][0-9],.*\"fusion\":\"fused[^\"]*\",.*\"vo_ate\":{\"pairs\":1[0-9][0-9],\"rmse\":0\\.0[0-9]+,.*\"fused_ate\":{\"pairs\":1[0-9][0-9],\"rmse\":0\\.0[0-9]+,"
+                   replay ${_hh} --out ${CMAKE_CURRENT_BINARY_DIR}/cli_replay_handheld --json)
+  # about 4 s natively (150 stereo pairs); not repeated under qemu
+  set_tests_properties(cli_replay_euroc_handheld PROPERTIES LABELS "cli;slow")
+  if(NOT EXISTS ${_hh}/mav0/cam0/data.csv OR NOT EXISTS ${_hh}/mav0/imu0/data.csv)
+    set_tests_properties(cli_replay_euroc_handheld PROPERTIES DISABLED TRUE)
+  endif()
+endif()
+if(QUADNAV_BUILD_TESTS)
+  # the fusion robustness suite on one shipped cut, two held-out seeds: both runs scored
+  quadnav_cli_test(suite_cut 0 "\"runs\": 2, \"failed\": 0, \"mean_rmse_ratio\": 0\\.[0-9]+"
+                   suite --tests ${PROJECT_SOURCE_DIR}/tests/data --streams cut_v102 --seeds 2000:2002 --json)
+  quadnav_cli_test(suite_bad_seeds 2 "error: --seeds expects A:B" suite --seeds 5)
 endif()

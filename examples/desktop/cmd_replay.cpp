@@ -1,7 +1,7 @@
 // quadnav replay: enhance -> extract -> stereo VO (-> fusion with imu0) on an EuRoC-format folder
 // (real or rendered). Writes DIR/vo_tum.txt (camera-0 poses), DIR/vo_body_tum.txt (body poses),
-// DIR/fused_tum.txt with an IMU, prints a per-stage timing table and, when the folder has ground
-// truth, the ATE of VO and of the fused poses.
+// DIR/fused_tum.txt and DIR/fused_exposure_tum.txt with an IMU, prints a per-stage timing table
+// and, when the folder has ground truth, the ATE of VO and of the fused poses.
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -27,14 +27,18 @@ const char* const k_usage =
     "Writes DIR/vo_tum.txt (raw camera-0 pose per tracked frame, TUM: t tx ty tz qx qy qz qw,\n"
     "the first keyframe is the origin) and DIR/vo_body_tum.txt (the same as body poses, through\n"
     "cam0's T_BS). With FOLDER/mav0/imu0/data.csv it also runs the error-state EKF\n"
-    "(fusion/offline.hpp, default densities inflated as `quadnav fuse` does, T_imu_cam from\n"
-    "cam0/sensor.yaml) on the VO poses and writes DIR/fused_tum.txt (map_T_imu per IMU sample).\n"
+    "(fusion/offline.hpp; the module's default densities inflated 6x white / 2x walk, where\n"
+    "`quadnav fuse` uses 12x/4x; T_imu_cam from cam0/sensor.yaml) on the VO poses and writes\n"
+    "DIR/fused_tum.txt (map_T_imu per IMU sample, causal) and DIR/fused_exposure_tum.txt\n"
+    "(map_T_imu at each VO pose's exposure given the poses up to it: equal latency with VO).\n"
     "With ground truth (the first of FOLDER/groundtruth_tum.txt, mav0/state_groundtruth_estimate0,\n"
     "mocap0, vicon0, leica0 /data.csv; leica0 position only; a tracker's sensor.yaml T_BS places\n"
     "its marker) it prints the ATE (SE(3) alignment) of VO (tracked frames) and of the fused\n"
-    "poses (every frame). Stereo pairs are matched by timestamp (data.csv: header optional, CRLF,\n"
-    "spaces, ns or seconds); grey, RGB and 16-bit PNGs are read; rows of one camera only or with\n"
-    "an absent image file are left out and counted in the output.\n\n"
+    "poses (every frame: at exposure where VO has a pose, the causal stream elsewhere; also the\n"
+    "causal stream alone, and VO over the fused frames). Stereo pairs are matched by timestamp\n"
+    "(data.csv: header optional, CRLF, spaces, ns or seconds); grey, RGB and 16-bit PNGs are\n"
+    "read; rows of one camera only or with an absent image file are left out and counted in the\n"
+    "output.\n\n"
     "  --out DIR       output folder (created if missing)\n"
     "  --agc P         truncated (default: the paper's adaptive gamma correction) or none\n"
     "  --enhance P     the same as --agc\n"
@@ -139,6 +143,13 @@ int run_replay(int argc, char** argv) {
     std::fprintf(stderr, "error: cannot write %s/fused_tum.txt\n", out_dir.c_str());
     return 2;
   }
+  if (!r.fused_exposure.poses.empty() &&
+      !quadnav::metrics::write_tum(out_dir + "/fused_exposure_tum.txt", r.fused_exposure,
+                                   "t tx ty tz qx qy qz qw (quadnav replay: map_T_imu at each VO pose's "
+                                   "exposure, given the poses up to it)", &et).ok()) {
+    std::fprintf(stderr, "error: cannot write %s/fused_exposure_tum.txt\n", out_dir.c_str());
+    return 2;
+  }
   const char* method = quadnav::vo::to_string(o.stereo);
   const quadnav_cli::orb_spread_text sp = quadnav_cli::describe_orb_spread(o.orb);
   if (json) {
@@ -161,6 +172,18 @@ int run_replay(int argc, char** argv) {
                 r.before_init, r.tracked_share_after_init(), r.gt_position_only ? "true" : "false");
     print_ate_json("vo_ate", r.vo_ate);
     print_ate_json("fused_ate", r.fused_ate);
+    print_ate_json("fused_ate_causal", r.fused_ate_causal);
+    print_ate_json("vo_ate_fused_frames", r.vo_ate_fused_frames);
+    if (r.fusion.ran) {
+      const auto& c = r.fusion;
+      std::printf(",\"fusion_counts\":{\"still_start\":%s,\"poses\":%zu,\"accepted\":%zu,\"rejected\":%zu,"
+                  "\"voting\":%zu,\"reanchors\":%zu,\"recoveries\":%zu,\"resets\":%zu,\"refused\":%zu,"
+                  "\"exposure_poses\":%zu}",
+                  c.still_start ? "true" : "false", c.poses, c.accepted, c.rejected, c.voting,
+                  c.reanchors, c.recoveries, c.resets, c.refused, r.fused_exposure.poses.size());
+    } else {
+      std::printf(",\"fusion_counts\":null");
+    }
     std::printf(",\"stages_ms\":{");
     for (std::size_t i = 0; i < r.stages.size(); ++i) {
       const auto& s = r.stages[i];
@@ -197,12 +220,24 @@ int run_replay(int argc, char** argv) {
                 r.vo_cam0.poses.size(), r.fusion_state.c_str());
     if (!r.fused.poses.empty())
       std::printf(", wrote %s/fused_tum.txt (%zu poses)", out_dir.c_str(), r.fused.poses.size());
+    if (!r.fused_exposure.poses.empty())
+      std::printf(" and fused_exposure_tum.txt (%zu)", r.fused_exposure.poses.size());
     std::printf("\n");
+    if (r.fusion.ran) {
+      const auto& c = r.fusion;
+      std::printf("filter: %s start; poses %zu: accepted %zu, gated out %zu, voting %zu, re-anchors %zu, "
+                  "recoveries %zu, resets %zu, refused %zu\n",
+                  c.still_start ? "still" : "moving", c.poses, c.accepted, c.rejected, c.voting,
+                  c.reanchors, c.recoveries, c.resets, c.refused);
+    }
     if (!r.ground_truth.empty()) {
       std::printf("ground truth: %s%s\n", r.ground_truth.c_str(),
                   r.gt_position_only ? " (position only: the rotation part of the ATE is not used)" : "");
       print_ate_row("VO", r.vo_ate);
       print_ate_row("fused", r.fused_ate);
+      print_ate_row("causal", r.fused_ate_causal);
+      if (r.vo_ate_fused_frames.valid && r.fused_ate.valid && r.vo_ate_fused_frames.pairs != r.vo_ate.pairs)
+        print_ate_row("VO@fused", r.vo_ate_fused_frames);
     }
   }
   return r.tracked > 0 ? 0 : 3;

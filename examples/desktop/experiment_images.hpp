@@ -120,11 +120,28 @@ struct replay_result {
   quadnav::metrics::trajectory vo_cam0;  ///< world_T_cam0 per tracked frame
   quadnav::metrics::trajectory vo_body;  ///< world_T_body = world_T_cam0 * cam0_T_body
   quadnav::metrics::trajectory fused;    ///< map_T_imu per IMU sample (empty without imu0)
+  /// map_T_imu at each VO pose's exposure time given every pose up to it, read when the pose
+  /// arrived (fusion::run_offline's `at_exposure`): the estimate at equal latency with the VO.
+  /// One per pose the filter gave an estimate for (none before its start).
+  quadnav::metrics::trajectory fused_exposure;
   std::string fusion_state = "not run";
+  /// The filter's counters (fusion::offline_summary) of the run, when it ran.
+  struct fusion_counts {
+    bool ran = false, still_start = false;
+    std::size_t poses = 0, accepted = 0, rejected = 0, voting = 0, reanchors = 0, recoveries = 0,
+                resets = 0, refused = 0;
+  } fusion{};
   std::vector<stage_stats> stages;
   std::vector<double> frame_times;  ///< every processed frame (tracked or not)
   std::string ground_truth;  ///< the file used for the evaluation ("" when none)
-  ate_summary vo_ate, fused_ate;
+  /// vo_ate: VO body poses, tracked frames. fused_ate: the fused estimate at every frame time
+  /// it exists, at equal latency with the VO (`fused_exposure` at the frames with a VO pose,
+  /// the causal stream's sample at the others, e.g. frames VO lost). fused_ate_causal: the
+  /// causal stream's sample at every frame time (at a tracked frame, the prediction from the
+  /// previous poses: that frame's own pose reaches the filter just after it).
+  /// vo_ate_fused_frames: VO over the frames fused_ate has that VO tracked (the like-for-like
+  /// comparison when the fusion starts late).
+  ate_summary vo_ate, fused_ate, fused_ate_causal, vo_ate_fused_frames;
   double tracked_share() const {
     return frames ? static_cast<double>(tracked) / static_cast<double>(frames) : 0.0;
   }
@@ -341,11 +358,12 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
       z.p = sp.p;
       poses.push_back(z);
     }
-    std::vector<fusion::fused_sample> fused;
+    std::vector<fusion::fused_sample> fused, at_exposure;
     fusion::offline_summary sum;
     fusion::offline_options oo;
     oo.init_window = opt.init_window;
-    if (!poses.empty() && fusion::run_offline(imu_samples, poses, params, oo, fused, sum).ok()) {
+    if (!poses.empty() &&
+        fusion::run_offline(imu_samples, poses, params, oo, fused, sum, &at_exposure).ok()) {
       // only the span the camera covered (the IMU may start earlier)
       const double t_first = poses.front().t_meas, t_last = res.vo_cam0.poses.back().t;
       for (const auto& s : fused) {
@@ -356,6 +374,26 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
         sp.q = s.q;
         res.fused.poses.push_back(sp);
       }
+      // at_exposure[i] belongs to poses[i] (= vo_cam0.poses[i]); t_ns < 0: no estimate
+      for (std::size_t i = 0; i < at_exposure.size() && i < res.vo_cam0.poses.size(); ++i) {
+        const auto& s = at_exposure[i];
+        if (s.t_ns < 0 || !s.p.allFinite()) continue;
+        metrics::stamped_pose sp;
+        sp.t = res.vo_cam0.poses[i].t;  // the frame's own stamp
+        sp.p = s.p;
+        sp.q = s.q;
+        res.fused_exposure.poses.push_back(sp);
+      }
+      res.fusion.ran = true;
+      res.fusion.still_start = sum.static_init;
+      res.fusion.poses = sum.poses;
+      res.fusion.accepted = sum.poses_accepted;
+      res.fusion.rejected = sum.poses_rejected;
+      res.fusion.voting = sum.poses_voting;
+      res.fusion.reanchors = sum.reanchors;
+      res.fusion.recoveries = sum.recoveries;
+      res.fusion.resets = sum.divergence_resets;
+      res.fusion.refused = sum.poses_refused;
       res.fusion_state = sum.static_init ? "fused" : "fused (no still start)";
     } else if (!opt.fuse) {
       res.fusion_state = "off";
@@ -386,20 +424,41 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
         }
         return t;
       };
-      res.vo_ate = ate_of(to_sensor(res.vo_body), gt);
-      if (!res.fused.poses.empty()) {
+      const metrics::trajectory vo_s = to_sensor(res.vo_body);
+      res.vo_ate = ate_of(vo_s, gt);
+      if (!res.fused.poses.empty() || !res.fused_exposure.poses.empty()) {
         const metrics::trajectory fused_s = to_sensor(res.fused);
-        // the fused stream is at the IMU rate: evaluate it at every camera frame time (also
-        // those VO lost), so that both errors are sampled alike
-        metrics::trajectory at_cam;
-        std::size_t j = 0;
+        const metrics::trajectory exposure_s = to_sensor(res.fused_exposure);
+        // Both fused errors are sampled at every camera frame time (also those VO lost).
+        // The causal stream's sample nearest a tracked frame's stamp is recorded before that
+        // frame's pose is applied (the pose is delivered when the IMU passes its stamp), so it
+        // is the filter's prediction, not its estimate with the pose: fused_ate takes the
+        // estimate at the pose's exposure instead (equal latency with the VO, whose pose of
+        // that frame also exists only from then on) and the causal sample where no pose is.
+        metrics::trajectory at_cam, causal_at_cam, vo_common;
+        std::size_t j = 0, e = 0, v = 0;
         for (const double t : res.frame_times) {
-          while (j + 1 < fused_s.poses.size() &&
-                 std::abs(fused_s.poses[j + 1].t - t) <= std::abs(fused_s.poses[j].t - t))
-            ++j;
-          if (std::abs(fused_s.poses[j].t - t) < 0.003) at_cam.poses.push_back(fused_s.poses[j]);
+          const metrics::stamped_pose* causal = nullptr;
+          if (!fused_s.poses.empty()) {
+            while (j + 1 < fused_s.poses.size() &&
+                   std::abs(fused_s.poses[j + 1].t - t) <= std::abs(fused_s.poses[j].t - t))
+              ++j;
+            if (std::abs(fused_s.poses[j].t - t) < 0.003) causal = &fused_s.poses[j];
+          }
+          if (causal != nullptr) causal_at_cam.poses.push_back(*causal);
+          while (e < exposure_s.poses.size() && exposure_s.poses[e].t < t) ++e;
+          const bool has_exposure = e < exposure_s.poses.size() && exposure_s.poses[e].t == t;
+          if (has_exposure)
+            at_cam.poses.push_back(exposure_s.poses[e]);
+          else if (causal != nullptr)
+            at_cam.poses.push_back(*causal);
+          while (v < vo_s.poses.size() && vo_s.poses[v].t < t) ++v;
+          if ((has_exposure || causal != nullptr) && v < vo_s.poses.size() && vo_s.poses[v].t == t)
+            vo_common.poses.push_back(vo_s.poses[v]);
         }
         res.fused_ate = ate_of(at_cam, gt);
+        res.fused_ate_causal = ate_of(causal_at_cam, gt);
+        res.vo_ate_fused_frames = ate_of(vo_common, gt);
       }
     }
   }
