@@ -167,13 +167,13 @@ int run_fuse(int argc, char** argv) {
         "\"reanchors\": %zu, \"dropouts\": %zu, \"static_init\": %s, "
         "\"accel_noise_density\": %.6g, \"gyro_noise_density\": %.6g, \"start_time\": %.6f, "
         "\"imu_before_start\": %zu, \"poses_waiting\": %zu, \"poses_aligned\": %zu, "
-        "\"reinitialisations\": %zu, \"divergence_resets\": %zu, \"recoveries\": %zu, "
+        "\"reinitialisations\": %zu, \"divergence_resets\": %zu, \"recoveries\": %zu, \"return_vetoes\": %zu, "
         "\"pose_sigma_position\": %.6g, \"pose_sigma_rotation\": %.6g}\n",
         imu.size(), issues.size(), sum.imu_rejected, sum.imu_gaps_bridged, sum.imu_samples,
         sum.poses, sum.poses_accepted, sum.poses_rejected, sum.poses_voting, sum.poses_refused, sum.reanchors,
         sum.dropouts, sum.static_init ? "true" : "false", sum.accel_density, sum.gyro_density, sum.start_time,
         sum.imu_before_start, sum.poses_waiting, sum.poses_aligned, sum.reinitialisations, sum.divergence_resets,
-        sum.recoveries, sum.pose_sigma_position, sum.pose_sigma_rotation);
+        sum.recoveries, sum.return_vetoes, sum.pose_sigma_position, sum.pose_sigma_rotation);
   } else {
     std::fprintf(stderr, "fused %zu IMU samples with %zu poses (started at %.3f s; %zu accepted, %zu aligned, %zu rejected, %zu re-anchors, %zu restarts) -> %s\n",
                  sum.imu_samples, sum.poses, sum.start_time, sum.poses_accepted, sum.poses_aligned, sum.poses_rejected,

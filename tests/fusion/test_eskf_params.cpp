@@ -53,6 +53,7 @@ eskf_params<S> reference() {
   p.max_imu_gap = S(0.04);
   p.reanchor_after = 4;
   p.recover_after_coast = S(0.6);
+  p.return_vetoes = 1;
   p.reanchor_position_tolerance = S(0.06);
   p.reanchor_rotation_tolerance = S(0.04);
   p.reanchor_min_jump_position = S(0.3);
@@ -80,7 +81,7 @@ bool same_params(const eskf_params<S>& a, const eskf_params<S>& b) {
          a.adaptive_min_sigma == b.adaptive_min_sigma && a.adaptive_max_sigma == b.adaptive_max_sigma &&
          a.gate_probability == b.gate_probability && a.vibration_accel_psd == b.vibration_accel_psd &&
          a.max_imu_gap == b.max_imu_gap && a.reanchor_after == b.reanchor_after &&
-         a.recover_after_coast == b.recover_after_coast &&
+         a.recover_after_coast == b.recover_after_coast && a.return_vetoes == b.return_vetoes &&
          a.reanchor_position_tolerance == b.reanchor_position_tolerance &&
          a.reanchor_rotation_tolerance == b.reanchor_rotation_tolerance &&
          a.reanchor_min_jump_position == b.reanchor_min_jump_position &&
@@ -150,6 +151,7 @@ std::vector<bad_case<S>> bad_cases() {
       {"recover_after_coast", [](P& p) { p.recover_after_coast = S(-1); }},
       {"recover_after_coast", [](P& p) { p.recover_after_coast = inf_v<S>(); }},
       {"recover_after_coast", [](P& p) { p.recover_after_coast = nan_v<S>(); }},
+      {"return_vetoes", [](P& p) { p.return_vetoes = -1; }},
       {"reanchor_position_tolerance", [](P& p) { p.reanchor_position_tolerance = S(0); }},
       {"reanchor_position_tolerance", [](P& p) { p.reanchor_position_tolerance = nan_v<S>(); }},
       {"reanchor_rotation_tolerance", [](P& p) { p.reanchor_rotation_tolerance = S(-0.1); }},
@@ -191,6 +193,7 @@ std::vector<bad_case<S>> edge_cases() {
       {"vibration_accel_psd 0", [](P& p) { p.vibration_accel_psd = S(0); }},
       {"reanchor_after 1", [](P& p) { p.reanchor_after = 1; }},
       {"recover_after_coast 0", [](P& p) { p.recover_after_coast = S(0); }},
+      {"return_vetoes 0", [](P& p) { p.return_vetoes = 0; }},
       {"reanchor_coast_accel 0", [](P& p) { p.reanchor_coast_accel = S(0); }},
       {"anchor_votes 1", [](P& p) { p.anchor_votes = 1; }},
       {"reset_min_error 0", [](P& p) { p.reset_min_error = S(0); }},

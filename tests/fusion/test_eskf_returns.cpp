@@ -106,6 +106,60 @@ return_result run_return(double recover_after_coast, const Eigen::Vector3d& outl
   return r;
 }
 
+/// The same dark stretch, with the first `offsets.size()` returning poses moved by `offsets`
+/// (zero: a good pose), `return_vetoes` as given; the position error after each of those poses
+/// and after the last pose, and the filter's counters.
+struct veto_result {
+  std::vector<double> err_after;  // after each of the first returning poses [m]
+  std::vector<pose_outcome> outcomes;
+  double final_err = 0;  // after the last pose [m]
+  eskf_stats stats{};
+  nominal_state<double> final_state{};
+};
+
+/// `delay` IMU samples between a pose's time and its delivery (0: in order, with its sample).
+veto_result run_return_vetoes(int return_vetoes, const std::vector<Eigen::Vector3d>& offsets, std::size_t delay = 0) {
+  qn_synth::options o;
+  o.duration = 20;
+  const auto d = qn_synth::make(o, 77);
+  auto prm = qn_synth::params_for<double>(o, d.imu_T_cam);
+  prm.return_vetoes = return_vetoes;
+  auto f = start_at_first_state(d, prm);
+  REQUIRE(f->set_anchor(rigid<double>{}).ok());
+  const std::int64_t dark_begin = d.imu[0].t_ns + 12000000000LL, dark_end = dark_begin + 2000000000LL;
+  veto_result r;
+  std::size_t next = 0, returned = 0;
+  for (std::size_t k = 1; k < d.imu.size(); ++k) {
+    auto s = d.imu[k];
+    if (s.t_ns > dark_begin && s.t_ns <= dark_end) s.accel += Eigen::Vector3d(0.4, 0.0, 0.0);
+    REQUIRE(f->push_imu(s).ok());
+    while (next < d.poses.size() && d.poses[next].imu_index + delay <= k) {
+      const auto& m = d.poses[next++];
+      if (m.t_ns >= dark_begin && m.t_ns < dark_end) continue;
+      const bool under_test = m.t_ns >= dark_end && returned < offsets.size();
+      const Eigen::Vector3d p = under_test ? Eigen::Vector3d(m.p + offsets[returned]) : m.p;
+      pose_outcome oc{};
+      const status st = f->push_pose(m.t_ns, m.q, p, &oc);
+      CHECK((st.ok() || st == errc::rejected_by_gate));
+      CHECK(st.ok() == (oc != pose_outcome::rejected));
+      if (under_test) {
+        ++returned;
+        r.err_after.push_back((f->state().p - d.truth[k].p).norm());
+        r.outcomes.push_back(oc);
+      }
+      r.final_err = (f->state().p - d.truth[k].p).norm();
+    }
+  }
+  for (; next < d.poses.size(); ++next) {  // the poses still in flight at the end
+    const auto& m = d.poses[next];
+    const status st = f->push_pose(m.t_ns, m.q, m.p);
+    CHECK((st.ok() || st == errc::rejected_by_gate));
+  }
+  r.stats = f->stats();
+  r.final_state = f->state();
+  return r;
+}
+
 /// RMSE from 5 s on of run_offline's output on the shipped MH_01 cut (real IMU), with poses
 /// from its ground truth (3 mm / 2 mrad noise), without and with the very first pose moved
 /// by (dp, dtheta).
@@ -188,6 +242,76 @@ TEST_SUITE("fusion/eskf returns") {
     // filter cannot tell it from a coasted error) but must not re-anchor on one pose.
     const return_result r = run_return(0.5, Eigen::Vector3d(3.0, -2.0, 0.5));
     CHECK(r.stats.reanchors == 0);
+  }
+
+  TEST_CASE("return_vetoes: an outlier as the first pose after a dropout is taken back by the next pose") {
+    const Eigen::Vector3d none = Eigen::Vector3d::Zero();
+    const Eigen::Vector3d outlier(0.12, -0.08, 0.05);  // 15 cm, rotation intact: the rotation rule takes it
+    // The premise, without the check: the outlier is taken, and the next good pose is refused.
+    const veto_result off = run_return_vetoes(0, {outlier, none, none});
+    MESSAGE("off: errors after the returning poses " << off.err_after[0] << ", " << off.err_after[1] << ", "
+                                                     << off.err_after[2] << " m; final " << off.final_err << " m");
+    REQUIRE(off.outcomes[0] == pose_outcome::accepted);
+    CHECK(off.err_after[0] > 0.08);
+    CHECK(off.outcomes[1] == pose_outcome::rejected);
+    CHECK(off.err_after[1] > 0.08);
+    CHECK(off.stats.return_vetoes == 0);
+    // With it (the default): the second pose vetoes the first and returns in its place.
+    const veto_result on = run_return_vetoes(eskf_params<double>{}.return_vetoes, {outlier, none, none});
+    MESSAGE("on: errors after the returning poses " << on.err_after[0] << ", " << on.err_after[1] << ", "
+                                                    << on.err_after[2] << " m; final " << on.final_err << " m, vetoes "
+                                                    << on.stats.return_vetoes);
+    CHECK(on.outcomes[0] == pose_outcome::accepted);  // what the filter knew then
+    CHECK(on.outcomes[1] == pose_outcome::accepted);
+    CHECK(on.outcomes[2] == pose_outcome::accepted);
+    CHECK(on.err_after[1] < 0.03);
+    CHECK(on.err_after[2] < 0.03);
+    CHECK(on.stats.return_vetoes == 1);
+    CHECK(on.stats.reanchors == 0);
+    CHECK(on.final_err < 0.03);
+  }
+
+  TEST_CASE("return_vetoes: a good return is kept; an outlier after it costs two vetoes, not the estimate") {
+    const Eigen::Vector3d none = Eigen::Vector3d::Zero();
+    const veto_result clean = run_return_vetoes(2, {none, none, none});
+    CHECK(clean.stats.return_vetoes == 0);
+    CHECK(clean.err_after[0] < 0.03);
+    CHECK(clean.err_after[2] < 0.03);
+    // A good return, then an outlier the gate refuses (40 cm): it vetoes the good pose and
+    // returns in its place (the filter cannot tell which of the two is wrong); the third pose,
+    // good, vetoes it in turn and returns; the budget is spent, the fourth is accepted.
+    const Eigen::Vector3d outlier(-0.30, 0.25, -0.08);
+    const veto_result bad = run_return_vetoes(2, {none, outlier, none, none});
+    MESSAGE("good return then an outlier: errors " << bad.err_after[0] << ", " << bad.err_after[1] << ", "
+                                                   << bad.err_after[2] << ", " << bad.err_after[3] << " m, vetoes "
+                                                   << bad.stats.return_vetoes);
+    CHECK(bad.err_after[0] < 0.03);
+    CHECK(bad.stats.return_vetoes == 2);
+    CHECK(bad.err_after[2] < 0.03);
+    CHECK(bad.err_after[3] < 0.03);
+    CHECK(bad.final_err < 0.03);
+    CHECK(bad.stats.reanchors == 0);
+    // With a budget of one the outlier, once it has returned, stays until the ordinary rules
+    // (recovery on agreeing poses) take the estimate back: the count never exceeds the budget.
+    const veto_result one = run_return_vetoes(1, {none, outlier, none, none});
+    MESSAGE("budget 1: errors " << one.err_after[0] << ", " << one.err_after[1] << ", " << one.err_after[2] << ", "
+                                << one.err_after[3] << " m, final " << one.final_err << " m, vetoes " << one.stats.return_vetoes);
+    CHECK(one.stats.return_vetoes == 1);
+    CHECK(one.final_err < 0.03);
+  }
+
+  TEST_CASE("return_vetoes: a veto on late poses (60 ms) ends in the same state as in order") {
+    const Eigen::Vector3d none = Eigen::Vector3d::Zero();
+    const Eigen::Vector3d outlier(0.12, -0.08, 0.05);
+    const veto_result in_order = run_return_vetoes(2, {outlier, none, none});
+    const veto_result late = run_return_vetoes(2, {outlier, none, none}, 12);
+    CHECK(in_order.stats.return_vetoes == 1);
+    CHECK(late.stats.return_vetoes == 1);
+    CHECK(late.stats.poses_accepted == in_order.stats.poses_accepted);
+    CHECK(late.stats.poses_rejected == in_order.stats.poses_rejected);
+    CHECK(late.final_state.p == in_order.final_state.p);
+    CHECK(late.final_state.v == in_order.final_state.v);
+    CHECK(late.final_state.q.coeffs() == in_order.final_state.q.coeffs());
   }
 
   TEST_CASE("a recovery on tilted poses keeps the IMU's tilt; on yawed poses it takes the yaw (recover_tilt)") {

@@ -180,6 +180,9 @@ class eskf {
   /// The NIS of the newest update attempt (pose or zero-motion update) in the history; after a
   /// late pose's replay, that of the newest update replayed (diagnostics).
   S last_nis() const noexcept { return last().post.last_nis; }
+  /// True while a dropout's return is on probation (eskf_params::return_vetoes): the newest
+  /// accepted pose may still be taken back.
+  bool return_pending() const noexcept { return last().post.return_probation > 0; }
   std::size_t history_size() const noexcept { return history_.size(); }
   static constexpr std::size_t history_capacity() noexcept { return History; }
   /// Time of the oldest event in the history (the earliest time `state_at` answers) [ns].
@@ -203,12 +206,16 @@ class eskf {
     s.have_confirmed_anchor = true;  // a known alignment
     s.confirmed_anchor = s.world_T_map;
     s.accepted_since_anchor = params_.reanchor_after;  // confirmed: a rejection does not re-anchor at once
+    s.return_probation = 0;  // a veto never replays across the new anchor
     return status::success();
   }
 
   /// Declares that the VO has reset its map: the next pose re-anchors.
   void reset_map() noexcept {
-    if (initialized_) last().post.reset_requested = true;
+    if (initialized_) {
+      last().post.reset_requested = true;
+      last().post.return_probation = 0;  // a veto never replays across the request
+    }
   }
 
   /// Propagates to the IMU sample `s` (the previous sample's reading held over the interval).
@@ -386,6 +393,7 @@ class eskf {
     vec3 gyro = vec3::Zero(), accel = vec3::Zero();
     rigid<S> pose{};
     bool has_cov = false;          ///< the pose came with its own covariance (map frame)
+    bool vetoed = false;           ///< a dropout's return taken back (eskf_params::return_vetoes)
     mat6 pose_cov = mat6::Zero();  ///< see the covariance overload of push_pose
     S zero_sigma = S(0);           ///< sigma of a zero-velocity / zero-rate event
     filter_state post{};
@@ -414,6 +422,7 @@ class eskf {
           e.pose.q = map_q_cam.normalized();
           e.pose.p = map_p_cam;
           e.has_cov = cov != nullptr;
+          e.vetoed = false;
           if (cov != nullptr) e.pose_cov = *cov;
         },
         outcome, "eskf::push_pose: older than the history");
@@ -434,6 +443,7 @@ class eskf {
           e.outcome = pose_outcome::accepted;
           e.t_ns = t_ns;
           e.has_cov = false;
+          e.vetoed = false;
           e.zero_sigma = sigma;
         },
         outcome, "eskf::push_zero_*: older than the history");
@@ -465,10 +475,8 @@ class eskf {
       fill(e);
       const status st = advance(h.at(pos - 1).post, e.post, e);
       if (st != errc::ok && st != errc::rejected_by_gate) return st;  // nothing stored
-      const pose_outcome oc = e.outcome;
       h.commit_append();
-      if (outcome != nullptr) *outcome = oc;
-      return st;
+      return finish_insert(t_ns, st, outcome);
     }
     // A late event: move the newer events up by one (into the spare slot), apply it at its own
     // time and replay the newer events in place.
@@ -490,10 +498,54 @@ class eskf {
         return status(errc::not_finite, "eskf: replay after a late event failed");
       }
     }
-    const pose_outcome oc = h.at(pos).outcome;
     h.commit_append();
+    return finish_insert(t_ns, st, outcome);
+  }
+
+  /// After an insertion: carries out a veto the newest state asks for, then reports the
+  /// inserted event's outcome (the newest event at time `t_ns`; a veto can change it).
+  status finish_insert(std::int64_t t_ns, status st, pose_outcome* outcome) noexcept {
+    const bool veto = last().post.veto_ns >= 0;
+    if (veto) carry_out_veto();
+    std::size_t i = history_.size() - 1;
+    while (i > 0 && history_.at(i).t_ns > t_ns) --i;
+    const pose_outcome oc = history_.at(i).outcome;
+    if (veto) st = oc == pose_outcome::rejected ? status(errc::rejected_by_gate, "eskf: pose outside the gate") : status::success();
     if (outcome != nullptr) *outcome = oc;
     return st;
+  }
+
+  /// The veto of a pose during a dropout's return's probation (eskf_params::return_vetoes): a
+  /// later pose was gated out against it, so the vetoed pose is marked and the history replayed
+  /// from it; the gated-out pose then meets the estimate from before it (the coasted one when
+  /// the vetoed pose was the return itself). A replay that fails is undone (the veto is
+  /// dropped). Bounded: each veto is counted in the state, and a return whose vetoes are spent
+  /// is not on probation.
+  void carry_out_veto() noexcept {
+    auto& h = history_;
+    for (int k = 0; k <= params_.return_vetoes && last().post.veto_ns >= 0; ++k) {
+      const std::int64_t t = last().post.veto_ns;
+      std::size_t i = h.size() - 1;
+      while (i > 0 && !(h.at(i).kind == event_kind::pose && h.at(i).t_ns == t)) --i;
+      if (i == 0 || h.at(i).vetoed) break;  // no longer in the history
+      h.at(i).vetoed = true;
+      if (!replay_from(i)) {
+        h.at(i).vetoed = false;
+        static_cast<void>(replay_from(i));  // bit-identical to before
+        break;
+      }
+    }
+    last().post.veto_ns = -1;
+  }
+
+  /// Recomputes the events i .. size() - 1 from the state before i; false when one fails.
+  bool replay_from(std::size_t i) noexcept {
+    auto& h = history_;
+    for (std::size_t j = i; j < h.size(); ++j) {
+      const status sr = advance(h.at(j - 1).post, h.at(j).post, h.at(j));
+      if (sr != errc::ok && sr != errc::rejected_by_gate) return false;
+    }
+    return true;
   }
 
   /// `out` = `in` moved forward to the event `ev` with the event applied. A pure function of
@@ -515,7 +567,7 @@ class eskf {
       return status::success();
     }
     if (ev.kind == event_kind::pose)
-      return update_pose(out, ev.pose, ev.has_cov ? &ev.pose_cov : nullptr, ev.outcome);
+      return update_pose(out, ev.pose, ev.has_cov ? &ev.pose_cov : nullptr, ev.vetoed, ev.outcome);
     return detail::zero_update<S, Policy>(params_, gate3_, out, ev.kind == event_kind::zero_velocity, ev.zero_sigma,
                                           ev.outcome);
   }
@@ -557,7 +609,7 @@ class eskf {
   /// reset, re-anchor or recovery) and the correction. Transactional: nothing in `s` changes
   /// unless the pose is accepted, gated out (only the bookkeeping) or re-anchors; but for a
   /// non-finite P+, which is written in place (the callers discard it).
-  status update_pose(filter_state& s, const rigid<S>& map_T_cam, const mat6* map_cov,
+  status update_pose(filter_state& s, const rigid<S>& map_T_cam, const mat6* map_cov, bool vetoed,
                      pose_outcome& outcome) const noexcept {
     const rigid<S>& ic = params_.imu_T_cam;
     rigid<S> world_T_imu;
@@ -569,7 +621,17 @@ class eskf {
       outcome = pose_outcome::voting;
       return status::success();
     }
-    if (detail::take_anchor_if_due(s, candidate, outcome)) return status::success();
+    if (detail::take_anchor_if_due(s, candidate, outcome)) {
+      s.return_probation = 0;
+      return status::success();
+    }
+    if (vetoed) {  // a pose on a return's probation that a later pose disagreed with: not applied
+      ++s.return_vetoes;
+      ++s.stats.return_vetoes;
+      ++s.stats.poses_rejected;
+      outcome = pose_outcome::rejected;
+      return status(errc::rejected_by_gate, "eskf: returning pose vetoed");
+    }
     // The innovation: residual, H's blocks, R.
     const rigid<S> world_T_cam = s.world_T_map * map_T_cam;
     const mat3 R = s.x.q.toRotationMatrix();
@@ -598,6 +660,15 @@ class eskf {
       const S nis = r.dot(ldlt.solve(r));
       s.last_nis = nis;
       if (nis <= gate_ || pass > 0) break;
+      if (s.return_probation > 0) {
+        // A pose disagrees with the estimate of a return on probation: the last accepted pose
+        // had only its own word (or the return's). Ask for its veto (carry_out_veto).
+        s.veto_ns = s.last_accepted_ns;
+        s.return_probation = 0;
+        ++s.stats.poses_rejected;
+        outcome = pose_outcome::rejected;
+        return status(errc::rejected_by_gate, "eskf: pose outside the gate");
+      }
       // The rotation part of the innovation against its own 3-DoF gate (the dropout-return rule).
       bool rotation_agrees = false;
       {
@@ -628,6 +699,16 @@ class eskf {
     if (detail::adapts_here(params_, s, recovered, coasted)) detail::adapt_noise(params_, s, r, mat6(Sm - Rm));
     detail::inject<S>(s.x, dx);
     detail::book_acceptance(params_, s, candidate, recovered);
+    // A dropout's return is on probation until the next pose is accepted
+    // (eskf_params::return_vetoes).
+    const bool returned = params_.recover_after_coast > S(0) && coasted >= params_.recover_after_coast;
+    if (returned) {
+      s.return_probation = s.return_vetoes < params_.return_vetoes ? 1 : 0;
+    } else if (s.return_probation > 0) {
+      if (--s.return_probation == 0) s.return_vetoes = 0;  // confirmed
+    } else {
+      s.return_vetoes = 0;
+    }
     ++stats.poses_accepted;
     s.stats = stats;
     outcome = pose_outcome::accepted;

@@ -45,6 +45,10 @@ struct eskf_params {
   /// A gated-out pose after this long without an accepted one (a dropout's return) recovers at
   /// once [s], >= 0; 0 = off.
   S recover_after_coast = S(0.5);
+  /// A dropout's return is on probation until the next pose is accepted: a pose gated out
+  /// meanwhile vetoes it (the history is replayed without it, and the gated-out pose meets the
+  /// coasted estimate in its place). At most this many vetoes per return, >= 0; 0 = off.
+  int return_vetoes = 2;
   S reanchor_position_tolerance = S(0.05);  ///< agreement of two poses' anchors [m], > 0
   S reanchor_rotation_tolerance = S(0.03);  ///< ... [rad], > 0
   /// A consistent disagreement above these re-anchors; below, it recovers [m], > 0.
@@ -102,6 +106,7 @@ struct eskf_params {
     if (reanchor_after < 1) return bad("eskf_params::reanchor_after must be >= 1");
     if (!finite_non_negative(recover_after_coast))
       return bad("eskf_params::recover_after_coast must be finite and >= 0");
+    if (return_vetoes < 0) return bad("eskf_params::return_vetoes must be >= 0");
     if (!finite_positive(reanchor_position_tolerance))
       return bad("eskf_params::reanchor_position_tolerance must be finite and > 0");
     if (!finite_positive(reanchor_rotation_tolerance))

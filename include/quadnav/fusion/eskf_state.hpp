@@ -37,6 +37,7 @@ struct eskf_stats {
   std::uint32_t zero_velocity_recovered = 0;  ///< ... applied after widening P (zero_velocity_recover_after)
   std::uint32_t zero_rate_accepted = 0;      ///< `push_zero_rate` updates applied
   std::uint32_t zero_rate_rejected = 0;      ///< ... gated out (the robot was turning)
+  std::uint32_t return_vetoes = 0;  ///< dropout returns taken back (eskf_params::return_vetoes)
 };
 
 /// What happened to one pose.
@@ -74,6 +75,12 @@ struct eskf_book {
   vec3 rejected_map_p[2] = {vec3::Zero(), vec3::Zero()};
   std::int64_t rejected_ns[2] = {0, 0};
   int zero_velocity_rejections_in_row = 0;  ///< see eskf_params::zero_velocity_recover_after
+  // The check of a dropout's return (eskf_params::return_vetoes): the poses still to be
+  // accepted before the return is confirmed (0: none pending), the vetoes spent on this
+  // return, and a veto the filter has still to carry out (the vetoed pose's time; -1: none).
+  int return_probation = 0;
+  int return_vetoes = 0;
+  std::int64_t veto_ns = -1;
   /// The NIS of the newest update attempt (pose or zero-motion) up to this state: after a late
   /// pose's replay, that of the newest update in the history.
   S last_nis = S(0);

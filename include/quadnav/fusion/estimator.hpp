@@ -232,6 +232,7 @@ class estimator {
     a.zero_velocity_recovered += b.zero_velocity_recovered;
     a.zero_rate_accepted += b.zero_rate_accepted;
     a.zero_rate_rejected += b.zero_rate_rejected;
+    a.return_vetoes += b.return_vetoes;
   }
 
   status keep_pose(std::int64_t t_ns, const quat& q, const vec3& p) noexcept {
@@ -488,7 +489,9 @@ class estimator {
     if (!st.ok() && st != errc::rejected_by_gate) return st;  // bad input: nothing kept
     static_cast<void>(keep_pose(t_ns, q, p));
     monitor_noise();
-    refine();
+    // The start's refinement reads the filter's state: only on a pose the filter took and will
+    // keep (not a dropout's return that the next pose may still veto).
+    if (oc == pose_outcome::accepted && !filter_.return_pending()) refine();
     const bool refused = st == errc::rejected_by_gate || oc == pose_outcome::voting;
     if (!refused) {
       first_refused_ns_ = -1;

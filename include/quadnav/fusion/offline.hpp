@@ -71,6 +71,7 @@ struct offline_summary {
   std::size_t poses_refused = 0;    ///< bad input or too old
   std::size_t reanchors = 0;
   std::size_t recoveries = 0;       ///< consistent disagreements taken after widening P
+  std::size_t return_vetoes = 0;    ///< dropout returns taken back by the next pose (eskf_params::return_vetoes)
   std::size_t dropouts = 0;
   bool static_init = false;         ///< the first window was still (its spread measured the noise)
   double start_time = -1.0;         ///< s: time of the first start's state (-1: never started)
@@ -246,6 +247,7 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   summary.reinitialisations = es.reinitialisations;
   summary.reanchors = st_final.reanchors;
   summary.recoveries = st_final.recoveries;
+  summary.return_vetoes = st_final.return_vetoes;
   summary.imu_gaps_bridged = f->gaps_bridged();
   summary.start_time = es.first_start_ns >= 0 ? static_cast<double>(es.first_start_ns) * 1e-9 : -1.0;
   summary.pose_sigma_position = f->pose_position_sigma();

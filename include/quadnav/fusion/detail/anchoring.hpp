@@ -232,8 +232,7 @@ EIGEN_ALWAYS_INLINE gate_action on_gated_out(const eskf_params<S>& p, eskf_state
     ++stats.reanchors;
     return gate_action::reanchored;
   }
-  // A smaller one: recover (here, in the same block as the decision: the code, and so the
-  // contraction of its multiply-adds, is the one the rule has always had).
+  // A smaller one: recover, with P widened by the disagreement.
   recovery_widening(p, s.P, R, Ric, r, jump_p, vp, vr, P_wide);
   ++stats.recoveries;
   return gate_action::recover;

@@ -155,8 +155,7 @@ inline void propagate_cov(const eskf_params<S>& prm, const step_terms<S>& t, S d
 }
 
 // P H^T and H P H^T of the visual update, H = [[I, 0, Hpt, 0, 0], [0, 0, Htt, 0, 0]]. The
-// structured P H^T is kept out of line and the rest inlined: the code (and so the rounding of
-// the multiply-adds GCC contracts) that the visual update has always had.
+// structured P H^T is kept out of line (one copy shared by the first pass and a recovery's).
 template <class S>
 #if defined(__GNUC__)
 __attribute__((noinline))
