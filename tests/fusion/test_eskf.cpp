@@ -586,4 +586,134 @@ TEST_SUITE("fusion/eskf") {
     CHECK(sp == doctest::Approx(0.004).epsilon(0.35));
     CHECK(sr == doctest::Approx(0.003).epsilon(0.35));
   }
+
+  TEST_CASE("last_nis: the NIS kept in the state, the same after a late pose's replay as in order") {
+    qn_synth::options o;
+    o.duration = 4;
+    const auto d = qn_synth::make(o, 17);
+    auto in_order = start<double>(d, o, 17);
+    auto late = start<double>(d, o, 17);
+    std::size_t next_a = 0, next_b = 0;
+    std::vector<double> nis_in_order;  // per pose, in order
+    for (std::size_t k = 1; k < d.imu.size(); ++k) {
+      REQUIRE(in_order->push_imu(d.imu[k]).ok());
+      REQUIRE(late->push_imu(d.imu[k]).ok());
+      while (next_a < d.poses.size() && d.poses[next_a].imu_index == k) {
+        const auto& m = d.poses[next_a++];
+        const status s = in_order->push_pose(m.t_ns, m.q, m.p);
+        CHECK((s.ok() || s == errc::rejected_by_gate));
+        nis_in_order.push_back(in_order->last_nis());
+      }
+      // Every pose 60 ms late, the pairs swapped (the second of a pair arrives first): each pose
+      // is replayed under the events after it.
+      while (next_b + 1 < d.poses.size() && d.poses[next_b + 1].imu_index + 12 == k) {
+        for (std::size_t j : {next_b + 1, next_b}) {
+          const auto& m = d.poses[j];
+          const status s = late->push_pose(m.t_ns, m.q, m.p);
+          CHECK((s.ok() || s == errc::rejected_by_gate));
+        }
+        // The newest update in the history is pose next_b + 1, replayed after the older one.
+        CHECK(late->last_nis() == nis_in_order[next_b + 1]);
+        next_b += 2;
+      }
+    }
+    while (next_b < d.poses.size()) {
+      const auto& m = d.poses[next_b++];
+      const status s = late->push_pose(m.t_ns, m.q, m.p);
+      CHECK((s.ok() || s == errc::rejected_by_gate));
+    }
+    CHECK(same_state(*late, *in_order));
+    CHECK(late->last_nis() > 0.0);
+    CHECK(late->last_nis() == in_order->last_nis());
+    // The state after each event keeps its own: state_at gives the NIS of the newest pose by then.
+    filter_t<double>::filter_state at;
+    const std::size_t i = nis_in_order.size() - 5;
+    REQUIRE(late->state_at(d.poses[i].t_ns, at).ok());
+    CHECK(at.last_nis == nis_in_order[i]);
+  }
+
+  TEST_CASE("the first anchor's vote is bounded in time: poses that never agree anchor after anchor_vote_timeout") {
+    // A start in motion with a wrong velocity (1.5 m/s off, no anchor set): the voting poses are
+    // not applied, the estimate dead-reckons away from them at 7.5 cm per pose, and two poses
+    // never agree within the 5 cm tolerance. Without a bound the vote never ends.
+    qn_synth::options o;
+    o.duration = 5;
+    const auto d = qn_synth::make(o, 31);
+    Eigen::Matrix<double, 15, 15> P0 = qn_synth::initial_cov();
+    P0.block<3, 3>(3, 3) = Eigen::Matrix3d::Identity();  // 1 m/s per axis: the start's velocity is a guess
+    struct result {
+      double anchored_after = -1;  // s from the first pose to the anchoring one
+      int accepted_after = 0, poses_after = 0, accepted_last_second = 0, poses_last_second = 0;
+      eskf_stats stats{};
+      bool anchored = false;
+      double map_error = 0;  // mean camera position error against the poses in the last second [m]
+    };
+    auto run = [&](double timeout) {
+      auto prm = qn_synth::params_for<double>(o, d.imu_T_cam);
+      prm.anchor_vote_timeout = timeout;
+      auto f = std::make_unique<filter_t<double>>(prm);
+      nominal_state<double> x0;
+      x0.p = d.truth[0].p;
+      x0.v = d.truth[0].v + Eigen::Vector3d(1.5, 0.0, 0.0);
+      x0.q = d.truth[0].q;
+      x0.ba = d.truth[0].ba;
+      x0.bg = d.truth[0].bg;
+      REQUIRE(f->initialize(d.imu[0], x0, P0).ok());
+      result r;
+      std::size_t next = 0;
+      const double t_end = static_cast<double>(d.poses.back().t_ns - d.poses.front().t_ns) * 1e-9;
+      for (std::size_t k = 1; k < d.imu.size(); ++k) {
+        REQUIRE(f->push_imu(d.imu[k]).ok());
+        while (next < d.poses.size() && d.poses[next].imu_index == k) {
+          const auto& m = d.poses[next++];
+          const double t = static_cast<double>(m.t_ns - d.poses.front().t_ns) * 1e-9;
+          pose_outcome out{};
+          const status s = f->push_pose(m.t_ns, m.q, m.p, &out);
+          CHECK((s.ok() || s == errc::rejected_by_gate));
+          if (out == pose_outcome::anchored) r.anchored_after = t;
+          if (r.anchored_after >= 0 && t > r.anchored_after) {
+            ++r.poses_after;
+            if (out == pose_outcome::accepted) ++r.accepted_after;
+            if (t > t_end - 1.0) {
+              ++r.poses_last_second;
+              if (out == pose_outcome::accepted) ++r.accepted_last_second;
+              rigid<double> world_T_imu;
+              world_T_imu.q = f->state().q;
+              world_T_imu.p = f->state().p;
+              const rigid<double> map_T_cam_est = f->world_T_map().inverse() * world_T_imu * d.imu_T_cam;
+              r.map_error += (map_T_cam_est.p - m.p).norm();
+            }
+          }
+        }
+      }
+      r.stats = f->stats();
+      r.anchored = f->anchored();
+      if (r.poses_last_second > 0) r.map_error /= r.poses_last_second;
+      return r;
+    };
+    const result unbounded = run(0.0);
+    CHECK_FALSE(unbounded.anchored);
+    CHECK(unbounded.stats.poses_voting == d.poses.size());
+    CHECK(unbounded.stats.vote_timeouts == 0);
+    const result bounded = run(1.0);  // the default
+    MESSAGE("vote timeout: anchored " << bounded.anchored_after << " s after the first pose, then "
+                                      << bounded.accepted_after << " of " << bounded.poses_after
+                                      << " poses accepted (" << bounded.accepted_last_second << " of "
+                                      << bounded.poses_last_second << " in the last second, camera "
+                                      << bounded.map_error << " m from them), " << bounded.stats.reanchors
+                                      << " re-anchors, " << bounded.stats.recoveries << " recoveries");
+    CHECK(bounded.anchored);
+    CHECK(bounded.stats.vote_timeouts == 1);
+    CHECK(bounded.anchored_after >= 1.0);
+    CHECK(bounded.anchored_after < 1.1);  // the first pose once the vote has lasted 1 s (20 Hz)
+    CHECK(bounded.stats.poses_voting == 20);
+    CHECK(bounded.poses_after > 50);
+    // Then it takes the poses. Not cleanly: the anchor is the dead-reckoned estimate's, whose P
+    // still ties the position to the wrong velocity, so the first updates make the velocity
+    // overconfident and a few re-anchors and recoveries follow (measured: 50 of 79 accepted,
+    // 5 re-anchors, 5 recoveries, 16 of 20 in the last second, 2 cm).
+    CHECK(2 * bounded.accepted_after > bounded.poses_after);
+    CHECK(bounded.accepted_last_second * 4 >= bounded.poses_last_second * 3);
+    CHECK(bounded.map_error < 0.03);
+  }
 }

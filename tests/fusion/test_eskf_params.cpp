@@ -60,6 +60,7 @@ eskf_params<S> reference() {
   p.reanchor_min_jump_rotation = S(0.12);
   p.reanchor_coast_accel = S(0.3);
   p.anchor_votes = 2;
+  p.anchor_vote_timeout = S(1.5);
   p.reset_min_error = S(1.5);
   p.reset_after = S(1.2);
   p.reset_min_poses = 6;
@@ -87,6 +88,7 @@ bool same_params(const eskf_params<S>& a, const eskf_params<S>& b) {
          a.reanchor_min_jump_position == b.reanchor_min_jump_position &&
          a.reanchor_min_jump_rotation == b.reanchor_min_jump_rotation &&
          a.reanchor_coast_accel == b.reanchor_coast_accel && a.anchor_votes == b.anchor_votes &&
+         a.anchor_vote_timeout == b.anchor_vote_timeout &&
          a.reset_min_error == b.reset_min_error && a.reset_after == b.reset_after &&
          a.reset_min_poses == b.reset_min_poses && a.reset_max_accel == b.reset_max_accel &&
          a.zero_velocity_recover_after == b.zero_velocity_recover_after && a.recover_tilt == b.recover_tilt;
@@ -164,6 +166,9 @@ std::vector<bad_case<S>> bad_cases() {
       {"reanchor_coast_accel", [](P& p) { p.reanchor_coast_accel = nan_v<S>(); }},
       {"anchor_votes", [](P& p) { p.anchor_votes = 0; }},
       {"anchor_votes", [](P& p) { p.anchor_votes = -1; }},
+      {"anchor_vote_timeout", [](P& p) { p.anchor_vote_timeout = S(-0.1); }},
+      {"anchor_vote_timeout", [](P& p) { p.anchor_vote_timeout = inf_v<S>(); }},
+      {"anchor_vote_timeout", [](P& p) { p.anchor_vote_timeout = nan_v<S>(); }},
       {"reset_min_error", [](P& p) { p.reset_min_error = S(-1); }},
       {"reset_min_error", [](P& p) { p.reset_min_error = inf_v<S>(); }},
       {"reset_min_error", [](P& p) { p.reset_min_error = nan_v<S>(); }},
@@ -196,6 +201,7 @@ std::vector<bad_case<S>> edge_cases() {
       {"return_vetoes 0", [](P& p) { p.return_vetoes = 0; }},
       {"reanchor_coast_accel 0", [](P& p) { p.reanchor_coast_accel = S(0); }},
       {"anchor_votes 1", [](P& p) { p.anchor_votes = 1; }},
+      {"anchor_vote_timeout 0", [](P& p) { p.anchor_vote_timeout = S(0); }},
       {"reset_min_error 0", [](P& p) { p.reset_min_error = S(0); }},
       {"reset_after 0", [](P& p) { p.reset_after = S(0); }},
       {"reset_min_poses 3", [](P& p) { p.reset_min_poses = 3; }},

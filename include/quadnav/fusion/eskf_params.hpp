@@ -59,6 +59,9 @@ struct eskf_params {
   /// Agreeing poses that vote for the first anchor before it is taken, >= 1; 1 = the first
   /// pose anchors.
   int anchor_votes = 3;
+  /// The vote's longest duration [s], >= 0: the first pose this long after the vote's first
+  /// one anchors though the vote did not agree; 0 = unbounded.
+  S anchor_vote_timeout = S(1.0);
   /// Divergence reset: least position disagreement of the resetting pose [m], >= 0.
   S reset_min_error = S(1.0);
   S reset_after = S(1.0);       ///< ... least time since the last good pose [s], >= 0; 0 = off
@@ -118,6 +121,8 @@ struct eskf_params {
     if (!finite_non_negative(reanchor_coast_accel))
       return bad("eskf_params::reanchor_coast_accel must be finite and >= 0");
     if (anchor_votes < 1) return bad("eskf_params::anchor_votes must be >= 1");
+    if (!finite_non_negative(anchor_vote_timeout))
+      return bad("eskf_params::anchor_vote_timeout must be finite and >= 0");
     if (!finite_non_negative(reset_min_error))
       return bad("eskf_params::reset_min_error must be finite and >= 0");
     if (!finite_non_negative(reset_after)) return bad("eskf_params::reset_after must be finite and >= 0");

@@ -37,6 +37,7 @@ struct eskf_stats {
   std::uint32_t zero_velocity_recovered = 0;  ///< ... applied after widening P (zero_velocity_recover_after)
   std::uint32_t zero_rate_accepted = 0;      ///< `push_zero_rate` updates applied
   std::uint32_t zero_rate_rejected = 0;      ///< ... gated out (the robot was turning)
+  std::uint32_t vote_timeouts = 0;  ///< first anchors taken when the vote ran out of time (anchor_vote_timeout)
   std::uint32_t return_vetoes = 0;  ///< dropout returns taken back (eskf_params::return_vetoes)
 };
 
@@ -65,6 +66,7 @@ struct eskf_book {
   rigid<S> last_candidate{};  ///< the anchor the last rejected pose implied
   rigid<S> vote_candidate{};  ///< the anchor the last voting pose implied
   int votes = 0;              ///< agreeing poses so far in the vote for the first anchor
+  std::int64_t vote_started_ns = 0;  ///< time of the vote's first pose (when votes > 0)
   // The divergence watch (eskf_params::reset_after): poses since the last GOOD one (accepted
   // without a recovery under a confirmed anchor) and its time, the map positions and times of
   // the last two gated-out poses, and the last confirmed anchor.

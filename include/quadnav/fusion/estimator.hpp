@@ -232,6 +232,7 @@ class estimator {
     a.zero_velocity_recovered += b.zero_velocity_recovered;
     a.zero_rate_accepted += b.zero_rate_accepted;
     a.zero_rate_rejected += b.zero_rate_rejected;
+    a.vote_timeouts += b.vote_timeouts;
     a.return_vetoes += b.return_vetoes;
   }
 

@@ -37,7 +37,8 @@ inline bool agrees_at_camera(const eskf_params<S>& p, const rigid<S>& anchor, co
 }
 
 /// The vote for the first anchor (eskf_params::anchor_votes): true when the pose is spent on
-/// it (counted, not applied); false when the pose anchors or the vote is over.
+/// it (counted, not applied); false when the pose anchors: the vote agreed, or it has lasted
+/// `anchor_vote_timeout` since its first pose (counted in `vote_timeouts`), or it is over.
 template <class S>
 EIGEN_ALWAYS_INLINE bool vote_for_first_anchor(const eskf_params<S>& p, eskf_state<S>& s,
                                                const rigid<S>& map_T_cam, const rigid<S>& world_T_cam_hat,
@@ -46,6 +47,12 @@ EIGEN_ALWAYS_INLINE bool vote_for_first_anchor(const eskf_params<S>& p, eskf_sta
   const bool agrees = s.votes > 0 && agrees_at_camera(p, s.vote_candidate, map_T_cam, world_T_cam_hat);
   const int votes = agrees ? s.votes + 1 : 1;
   if (votes >= p.anchor_votes) return false;
+  if (s.votes > 0 && p.anchor_vote_timeout > S(0) &&
+      seconds_between<S>(s.vote_started_ns, s.t_ns) >= p.anchor_vote_timeout) {
+    ++s.stats.vote_timeouts;  // poses that never agree (a start in motion, a wrong velocity)
+    return false;
+  }
+  if (s.votes == 0) s.vote_started_ns = s.t_ns;
   s.votes = votes;
   s.vote_candidate = candidate;
   ++s.stats.poses_voting;
