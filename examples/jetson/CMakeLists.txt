@@ -12,13 +12,14 @@ target_link_libraries(quadnav_jetson PRIVATE quadnav::quadnav opencv_imgcodecs o
 if(QUADNAV_BUILD_TESTS)
   # Runs the loop on the shipped EuRoC replay (natively, and under qemu-aarch64 in a cross build,
   # through CMAKE_CROSSCOMPILING_EMULATOR). It must process every frame without a pipeline error
-  # and without a heap allocation after warm-up; the program's exit status says so.
+  # and without a heap allocation after warm-up (the estimator's start, in the 19th frame,
+  # included); the program's exit status says so.
   add_test(NAME jetson_replay_euroc_mini
            COMMAND quadnav_jetson --replay ${PROJECT_SOURCE_DIR}/tests/data/euroc/V1_01_easy_mini
                    --frames 20)
   set_tests_properties(jetson_replay_euroc_mini PROPERTIES LABELS "example" TIMEOUT 900
     PASS_REGULAR_EXPRESSION
-    "frames 20, .*heap allocations in the pipeline after the first frame: 0[\r\n]+  pipeline errors: 0")
+    "frames 20, .*fusion [(]error-state EKF[)]: starts 1, .*heap allocations in the pipeline after the first frame: 0[\r\n]+  pipeline errors: 0")
   add_test(NAME jetson_rejects_bad_arguments COMMAND quadnav_jetson --frames)
   set_tests_properties(jetson_rejects_bad_arguments PROPERTIES LABELS "example" WILL_FAIL TRUE)
 endif()

@@ -28,9 +28,9 @@
 #include "latency.hpp"
 #include "quadnav/control/closed_loop.hpp"
 #include "quadnav/control/pure_pursuit.hpp"
-#include "quadnav/core/static_vector.hpp"
 #include "quadnav/features/stereo.hpp"
-#include "quadnav/fusion/eskf.hpp"
+#include "quadnav/fusion/estimator.hpp"
+#include "quadnav/fusion/offline.hpp"
 #include "quadnav/image/agc.hpp"
 #include "quadnav/metrics/trajectory_io.hpp"
 #include "replay_source.hpp"
@@ -104,82 +104,50 @@ struct ground_truth_vo {
 
 // ---- fusion ---------------------------------------------------------------------------------------
 
-/// The fusion stage: quadnav::fusion's 15-state error-state EKF (docs/fusion.md). The first
-/// second of IMU samples initialises it (gravity direction and gyro bias from a still interval;
-/// a wide covariance when the robot was moving), then every IMU sample propagates it and every
-/// visual pose updates it at the pose's own time. The filter and its event history are made once,
+/// The fusion stage: quadnav's visual-inertial estimator (fusion::estimator, docs/fusion.md), the
+/// library's one way to start and run the 15-state error-state EKF. It starts from a
+/// visual-inertial alignment of the first second of poses with the IMU between them (from any
+/// motion: standing, carried, walking), restarts from poses it has refused for a second, and
+/// measures the visual noise from the poses. Every IMU sample propagates the filter and every
+/// visual pose updates it at the pose's own time. The estimator and its buffers are made once,
 /// before the loop; nothing here allocates per sample or per pose.
 class eskf_fuser {
  public:
-  using filter_t = quadnav::fusion::eskf<double, 256>;
-  static constexpr std::size_t k_init_samples = 200;  // 1 s at EuRoC's 200 Hz
+  using estimator_t = quadnav::fusion::estimator<double, 256>;
 
-  eskf_fuser() : filter_(std::make_unique<filter_t>(default_params())) {}
+  eskf_fuser() : est_(std::make_unique<estimator_t>(default_params())) {}
 
   void on_imu(const quadnav::imu::imu_sample<double>& s) noexcept {
     ++imu_samples_;
-    if (!filter_->initialized()) {
-      if (!s.finite() || (!init_.empty() && s.t_ns <= init_.back().t_ns)) {
-        ++rejected_;
-        return;
-      }
-      static_cast<void>(init_.push_back(s));
-      if (init_.full()) start();
-      return;
-    }
-    quadnav::status st = filter_->push_imu(s);
-    if (st == quadnav::errc::time_gap) st = filter_->bridge_gap(s);
-    if (!st.ok()) ++rejected_;
+    if (!est_->push_imu(s).ok()) ++rejected_;
   }
   /// `z` is the pose of the IMU frame in the SLAM's map (the stand-in SLAM reports it so, hence
   /// an identity imu_T_cam; with a real SLAM set imu_T_cam from the Kalibr calibration).
   void on_visual(const vo_pose& z) noexcept {
-    if (!filter_->initialized()) return;
-    const quadnav::status st = filter_->push_pose(z.t_ns, z.q.normalized(), z.p);
+    const quadnav::status st = est_->push_pose(z.t_ns, z.q.normalized(), z.p);
     if (!st.ok() && st != quadnav::errc::rejected_by_gate) ++rejected_;
   }
-  /// The fused planar pose, in the world frame of the filter (gravity-aligned, yaw of the start).
+  /// The fused planar pose, in the world frame of the estimator (gravity-aligned, the map's
+  /// origin and yaw at the start).
   bool pose(quadnav::control::pose2d& out) const noexcept {
-    if (!filter_->initialized() || !filter_->anchored()) return false;
-    out = quadnav::control::planar_pose(filter_->state().p, filter_->state().q);
+    if (!est_->started()) return false;
+    out = quadnav::control::planar_pose(est_->state().p, est_->state().q);
     return true;
   }
   long long imu_samples() const noexcept { return imu_samples_; }
   long long rejected() const noexcept { return rejected_; }
-  const quadnav::fusion::eskf_stats& stats() const noexcept { return filter_->stats(); }
+  quadnav::fusion::eskf_stats stats() const noexcept { return est_->filter_stats(); }
+  const quadnav::fusion::estimator_stats& start_stats() const noexcept { return est_->stats(); }
 
  private:
-  static quadnav::fusion::eskf_params<double> default_params() noexcept {
-    quadnav::fusion::eskf_params<double> p;
+  static quadnav::fusion::estimator_params<double> default_params() noexcept {
+    quadnav::fusion::estimator_params<double> p;
     // EuRoC datasheet densities inflated as docs/fusion.md measured (x12 white, x4 bias walk).
-    p.imu.accel_noise_density *= 12.0;
-    p.imu.gyro_noise_density *= 12.0;
-    p.imu.accel_random_walk *= 4.0;
-    p.imu.gyro_random_walk *= 4.0;
+    p.filter.imu = quadnav::fusion::euroc_effective_noise();
     return p;
   }
-  void start() noexcept {
-    using namespace quadnav;
-    const span<const imu::imu_sample<double>> window(init_.data(), init_.size());
-    auto init = fusion::initialize_static<double>(window);
-    const bool still = init.has_value();
-    if (!still) init = fusion::initialize_static<double>(window, 1e9, 1e9);
-    if (!init.has_value()) {
-      init_.clear();  // try again on the next second of samples
-      return;
-    }
-    fusion::nominal_state<double> x0;
-    x0.q = init->q;
-    x0.bg = init->gyro_bias;
-    Eigen::Matrix<double, 15, 1> sd;
-    const double sv = still ? 0.05 : 0.5, sq = still ? 0.01 : 0.05, sbg = still ? 0.003 : 0.02;
-    sd << 0.01, 0.01, 0.01, sv, sv, sv, sq, sq, sq, 0.1, 0.1, 0.1, sbg, sbg, sbg;
-    const Eigen::Matrix<double, 15, 15> P0 = sd.array().square().matrix().asDiagonal();
-    if (!filter_->initialize(init_.back(), x0, P0).ok()) init_.clear();
-  }
 
-  std::unique_ptr<filter_t> filter_;
-  quadnav::static_vector<quadnav::imu::imu_sample<double>, k_init_samples> init_;
+  std::unique_ptr<estimator_t> est_;
   long long imu_samples_ = 0, rejected_ = 0;
 };
 
@@ -381,11 +349,13 @@ int run(const options& opt) {
   // --- report ---
   std::printf("  frames %ld, SLAM poses %ld, AGC applied on %ld left frames, IMU samples %lld\n", frames,
               tracked, agc_applied, fuser.imu_samples());
-  std::printf("  fusion (error-state EKF): poses accepted %u, gated out %u, re-anchors %u; "
-              "inputs refused %lld\n",
-              static_cast<unsigned>(fuser.stats().poses_accepted),
-              static_cast<unsigned>(fuser.stats().poses_rejected),
-              static_cast<unsigned>(fuser.stats().reanchors), fuser.rejected());
+  const fusion::eskf_stats fs = fuser.stats();
+  std::printf("  fusion (error-state EKF): starts %u, poses aligned %u, accepted %u, gated out %u, "
+              "re-anchors %u, returns vetoed %u; inputs refused %lld\n",
+              static_cast<unsigned>(fuser.start_stats().starts),
+              static_cast<unsigned>(fuser.start_stats().poses_aligned),
+              static_cast<unsigned>(fs.poses_accepted), static_cast<unsigned>(fs.poses_rejected),
+              static_cast<unsigned>(fs.reanchors), static_cast<unsigned>(fs.return_vetoes), fuser.rejected());
   if (frames > 0) {
     std::printf("  ORB keypoints per frame: left %.0f, right %.0f\n",
                 static_cast<double>(keypoints_left) / static_cast<double>(frames),
