@@ -115,10 +115,12 @@ struct veto_result {
   double final_err = 0;  // after the last pose [m]
   eskf_stats stats{};
   nominal_state<double> final_state{};
+  Eigen::Vector3d coast_error = Eigen::Vector3d::Zero();  // estimate - truth before the first returning pose
 };
 
 /// `delay` IMU samples between a pose's time and its delivery (0: in order, with its sample).
-veto_result run_return_vetoes(int return_vetoes, const std::vector<Eigen::Vector3d>& offsets, std::size_t delay = 0) {
+veto_result run_return_vetoes(int return_vetoes, const std::vector<Eigen::Vector3d>& offsets, std::size_t delay = 0,
+                              double accel_error = 0.4) {
   qn_synth::options o;
   o.duration = 20;
   const auto d = qn_synth::make(o, 77);
@@ -131,12 +133,13 @@ veto_result run_return_vetoes(int return_vetoes, const std::vector<Eigen::Vector
   std::size_t next = 0, returned = 0;
   for (std::size_t k = 1; k < d.imu.size(); ++k) {
     auto s = d.imu[k];
-    if (s.t_ns > dark_begin && s.t_ns <= dark_end) s.accel += Eigen::Vector3d(0.4, 0.0, 0.0);
+    if (s.t_ns > dark_begin && s.t_ns <= dark_end) s.accel += Eigen::Vector3d(accel_error, 0.0, 0.0);
     REQUIRE(f->push_imu(s).ok());
     while (next < d.poses.size() && d.poses[next].imu_index + delay <= k) {
       const auto& m = d.poses[next++];
       if (m.t_ns >= dark_begin && m.t_ns < dark_end) continue;
       const bool under_test = m.t_ns >= dark_end && returned < offsets.size();
+      if (under_test && returned == 0) r.coast_error = f->state().p - d.truth[k].p;
       const Eigen::Vector3d p = under_test ? Eigen::Vector3d(m.p + offsets[returned]) : m.p;
       pose_outcome oc{};
       const status st = f->push_pose(m.t_ns, m.q, p, &oc);
@@ -246,9 +249,16 @@ TEST_SUITE("fusion/eskf returns") {
 
   TEST_CASE("return_vetoes: an outlier as the first pose after a dropout is taken back by the next pose") {
     const Eigen::Vector3d none = Eigen::Vector3d::Zero();
-    const Eigen::Vector3d outlier(0.12, -0.08, 0.05);  // 15 cm, rotation intact: the rotation rule takes it
+    // A 0.1 m/s^2 unmodelled acceleration in the dark leaves a coast error e (estimate -
+    // truth) of about 0.19 m: a good pose's residual is -e. The outlier, 30 cm with its
+    // rotation intact (the rotation rule takes it), is off to the side, so its residual is the
+    // larger.
+    const double ae = 0.1;
+    const Eigen::Vector3d e = run_return_vetoes(0, {none}, 0, ae).coast_error;
+    REQUIRE(e.norm() > 0.1);
+    const Eigen::Vector3d outlier = 0.3 * e.cross(Eigen::Vector3d::UnitZ()).normalized();
     // The premise, without the check: the outlier is taken, and the next good pose is refused.
-    const veto_result off = run_return_vetoes(0, {outlier, none, none});
+    const veto_result off = run_return_vetoes(0, {outlier, none, none}, 0, ae);
     MESSAGE("off: errors after the returning poses " << off.err_after[0] << ", " << off.err_after[1] << ", "
                                                      << off.err_after[2] << " m; final " << off.final_err << " m");
     REQUIRE(off.outcomes[0] == pose_outcome::accepted);
@@ -257,7 +267,7 @@ TEST_SUITE("fusion/eskf returns") {
     CHECK(off.err_after[1] > 0.08);
     CHECK(off.stats.return_vetoes == 0);
     // With it (the default): the second pose vetoes the first and returns in its place.
-    const veto_result on = run_return_vetoes(eskf_params<double>{}.return_vetoes, {outlier, none, none});
+    const veto_result on = run_return_vetoes(eskf_params<double>{}.return_vetoes, {outlier, none, none}, 0, ae);
     MESSAGE("on: errors after the returning poses " << on.err_after[0] << ", " << on.err_after[1] << ", "
                                                     << on.err_after[2] << " m; final " << on.final_err << " m, vetoes "
                                                     << on.stats.return_vetoes);
@@ -269,42 +279,49 @@ TEST_SUITE("fusion/eskf returns") {
     CHECK(on.stats.return_vetoes == 1);
     CHECK(on.stats.reanchors == 0);
     CHECK(on.final_err < 0.03);
+    // The tie-break's blind side: an outlier offset towards the coasted estimate lands nearer
+    // to it than the good pose does, and the good pose's veto is undone (the filter cannot tell
+    // the two apart). The filter alone then stays off (0.28 m at the end: its velocity was
+    // pulled, so the refused poses never agree through it); fusion::estimator's restart rule
+    // (refused poses that align with the IMU for reinit_after) is the bound on that.
+    const veto_result toward = run_return_vetoes(2, {Eigen::Vector3d(0.2 * e.normalized() + 0.1 * e.cross(Eigen::Vector3d::UnitZ()).normalized()), none, none}, 0, ae);
+    MESSAGE("outlier towards the coasted estimate: errors " << toward.err_after[0] << ", " << toward.err_after[1]
+                                                            << " m, final " << toward.final_err << " m, vetoes "
+                                                            << toward.stats.return_vetoes);
+    CHECK(toward.stats.return_vetoes == 0);
+    CHECK(toward.outcomes[1] == pose_outcome::rejected);
   }
 
-  TEST_CASE("return_vetoes: a good return is kept; an outlier after it costs two vetoes, not the estimate") {
+  TEST_CASE("return_vetoes: a good return is kept, and an outlier after it is refused, not let in") {
     const Eigen::Vector3d none = Eigen::Vector3d::Zero();
     const veto_result clean = run_return_vetoes(2, {none, none, none});
     CHECK(clean.stats.return_vetoes == 0);
     CHECK(clean.err_after[0] < 0.03);
     CHECK(clean.err_after[2] < 0.03);
-    // A good return, then an outlier the gate refuses (40 cm): it vetoes the good pose and
-    // returns in its place (the filter cannot tell which of the two is wrong); the third pose,
-    // good, vetoes it in turn and returns; the budget is spent, the fourth is accepted.
+    // A good return, then a 40-cm outlier the gate refuses. Without the return it would meet
+    // the coasted estimate, but it jumps further from it than the return did: the veto is
+    // undone, the return stands and the outlier is refused.
     const Eigen::Vector3d outlier(-0.30, 0.25, -0.08);
     const veto_result bad = run_return_vetoes(2, {none, outlier, none, none});
     MESSAGE("good return then an outlier: errors " << bad.err_after[0] << ", " << bad.err_after[1] << ", "
                                                    << bad.err_after[2] << ", " << bad.err_after[3] << " m, vetoes "
                                                    << bad.stats.return_vetoes);
+    CHECK(bad.stats.return_vetoes == 0);
+    CHECK(bad.outcomes[1] == pose_outcome::rejected);
     CHECK(bad.err_after[0] < 0.03);
-    CHECK(bad.stats.return_vetoes == 2);
+    CHECK(bad.err_after[1] < 0.06);  // the prediction 50 ms past the return, its velocity still loose
     CHECK(bad.err_after[2] < 0.03);
     CHECK(bad.err_after[3] < 0.03);
     CHECK(bad.final_err < 0.03);
     CHECK(bad.stats.reanchors == 0);
-    // With a budget of one the outlier, once it has returned, stays until the ordinary rules
-    // (recovery on agreeing poses) take the estimate back: the count never exceeds the budget.
-    const veto_result one = run_return_vetoes(1, {none, outlier, none, none});
-    MESSAGE("budget 1: errors " << one.err_after[0] << ", " << one.err_after[1] << ", " << one.err_after[2] << ", "
-                                << one.err_after[3] << " m, final " << one.final_err << " m, vetoes " << one.stats.return_vetoes);
-    CHECK(one.stats.return_vetoes == 1);
-    CHECK(one.final_err < 0.03);
   }
 
   TEST_CASE("return_vetoes: a veto on late poses (60 ms) ends in the same state as in order") {
     const Eigen::Vector3d none = Eigen::Vector3d::Zero();
-    const Eigen::Vector3d outlier(0.12, -0.08, 0.05);
-    const veto_result in_order = run_return_vetoes(2, {outlier, none, none});
-    const veto_result late = run_return_vetoes(2, {outlier, none, none}, 12);
+    const Eigen::Vector3d outlier =
+        0.3 * run_return_vetoes(0, {none}, 0, 0.1).coast_error.cross(Eigen::Vector3d::UnitZ()).normalized();
+    const veto_result in_order = run_return_vetoes(2, {outlier, none, none}, 0, 0.1);
+    const veto_result late = run_return_vetoes(2, {outlier, none, none}, 12, 0.1);
     CHECK(in_order.stats.return_vetoes == 1);
     CHECK(late.stats.return_vetoes == 1);
     CHECK(late.stats.poses_accepted == in_order.stats.poses_accepted);

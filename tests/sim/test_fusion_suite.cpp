@@ -65,6 +65,10 @@ TEST_SUITE("sim/fusion suite") {
     CHECK(sum.worst_rmse <= 0.85);
     CHECK(sum.worst_jitter <= 0.3);
     CHECK(sum.mean_causal <= 1.0);
+    // Regression bounds on the causal output (measured 0.78-0.80 / 1.10-1.11 on these runs
+    // with GCC x86-64 and aarch64); the must-show, 1.0 in every run, is not met (docs/fusion.md).
+    CHECK(sum.mean_causal <= 0.9);
+    CHECK(sum.worst_causal <= 1.3);
   }
 
   TEST_CASE("the suite's scoring: vision against itself, a model without errors") {

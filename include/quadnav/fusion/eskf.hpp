@@ -394,6 +394,7 @@ class eskf {
     rigid<S> pose{};
     bool has_cov = false;          ///< the pose came with its own covariance (map frame)
     bool vetoed = false;           ///< a dropout's return taken back (eskf_params::return_vetoes)
+    bool no_veto = false;          ///< its veto was tried and let it in no better: it asks no more
     mat6 pose_cov = mat6::Zero();  ///< see the covariance overload of push_pose
     S zero_sigma = S(0);           ///< sigma of a zero-velocity / zero-rate event
     filter_state post{};
@@ -423,6 +424,7 @@ class eskf {
           e.pose.p = map_p_cam;
           e.has_cov = cov != nullptr;
           e.vetoed = false;
+          e.no_veto = false;
           if (cov != nullptr) e.pose_cov = *cov;
         },
         outcome, "eskf::push_pose: older than the history");
@@ -444,6 +446,7 @@ class eskf {
           e.t_ns = t_ns;
           e.has_cov = false;
           e.vetoed = false;
+          e.no_veto = false;
           e.zero_sigma = sigma;
         },
         outcome, "eskf::push_zero_*: older than the history");
@@ -517,10 +520,11 @@ class eskf {
 
   /// The veto of a pose during a dropout's return's probation (eskf_params::return_vetoes): a
   /// later pose was gated out against it, so the vetoed pose is marked and the history replayed
-  /// from it; the gated-out pose then meets the estimate from before it (the coasted one when
-  /// the vetoed pose was the return itself). A replay that fails is undone (the veto is
-  /// dropped). Bounded: each veto is counted in the state, and a return whose vetoes are spent
-  /// is not on probation.
+  /// from it; the gated-out pose then meets the coasted estimate. When it is refused there too,
+  /// or its position jumps further from the coasted estimate than the return's did, the veto
+  /// is undone (the return stands, the pose is refused without asking again), as is a veto
+  /// whose replay fails. Bounded: each veto is counted in the state, and a return whose
+  /// vetoes are spent is not on probation.
   void carry_out_veto() noexcept {
     auto& h = history_;
     for (int k = 0; k <= params_.return_vetoes && last().post.veto_ns >= 0; ++k) {
@@ -528,10 +532,24 @@ class eskf {
       std::size_t i = h.size() - 1;
       while (i > 0 && !(h.at(i).kind == event_kind::pose && h.at(i).t_ns == t)) --i;
       if (i == 0 || h.at(i).vetoed) break;  // no longer in the history
+      std::size_t j = i + 1;  // the pose that asked: the first after the vetoed one
+      while (j < h.size() && h.at(j).kind != event_kind::pose) ++j;
+      if (j == h.size()) break;
+      const S return_jump = h.at(i).post.last_jump;  // the return's jump from the coasted estimate
       h.at(i).vetoed = true;
       if (!replay_from(i)) {
         h.at(i).vetoed = false;
         static_cast<void>(replay_from(i));  // bit-identical to before
+        break;
+      }
+      if (h.at(j).outcome == pose_outcome::rejected || !(h.at(j).post.last_jump < return_jump)) {
+        // Without the return the asking pose is refused too (the veto would leave the estimate
+        // coasting), or it jumps further from the coasted estimate than the return did (an
+        // outlier adds its offset to the coast's error: it is the likelier of the two to be
+        // wrong). Keep the return; the pose is refused without asking.
+        h.at(i).vetoed = false;
+        h.at(j).no_veto = true;
+        static_cast<void>(replay_from(i));
         break;
       }
     }
@@ -567,7 +585,7 @@ class eskf {
       return status::success();
     }
     if (ev.kind == event_kind::pose)
-      return update_pose(out, ev.pose, ev.has_cov ? &ev.pose_cov : nullptr, ev.vetoed, ev.outcome);
+      return update_pose(out, ev.pose, ev.has_cov ? &ev.pose_cov : nullptr, ev.vetoed, !ev.no_veto, ev.outcome);
     return detail::zero_update<S, Policy>(params_, gate3_, out, ev.kind == event_kind::zero_velocity, ev.zero_sigma,
                                           ev.outcome);
   }
@@ -609,7 +627,7 @@ class eskf {
   /// reset, re-anchor or recovery) and the correction. Transactional: nothing in `s` changes
   /// unless the pose is accepted, gated out (only the bookkeeping) or re-anchors; but for a
   /// non-finite P+, which is written in place (the callers discard it).
-  status update_pose(filter_state& s, const rigid<S>& map_T_cam, const mat6* map_cov, bool vetoed,
+  status update_pose(filter_state& s, const rigid<S>& map_T_cam, const mat6* map_cov, bool vetoed, bool may_veto,
                      pose_outcome& outcome) const noexcept {
     const rigid<S>& ic = params_.imu_T_cam;
     rigid<S> world_T_imu;
@@ -638,6 +656,7 @@ class eskf {
     const mat3 Ric = ic.q.toRotationMatrix();
     vec6 r;
     detail::pose_residual(world_T_cam, world_T_cam_hat, r);
+    s.last_jump = r.template head<3>().norm();
     const mat3 Hpt = -R * hat<S>(ic.p);  // d p_cam / d dtheta
     const mat3 Htt = Ric.transpose();    // d theta_cam / d dtheta
     mat6 Rm = mat6::Zero();
@@ -660,7 +679,7 @@ class eskf {
       const S nis = r.dot(ldlt.solve(r));
       s.last_nis = nis;
       if (nis <= gate_ || pass > 0) break;
-      if (s.return_probation > 0) {
+      if (s.return_probation > 0 && may_veto) {
         // A pose disagrees with the estimate of a return on probation: the last accepted pose
         // had only its own word (or the return's). Ask for its veto (carry_out_veto).
         s.veto_ns = s.last_accepted_ns;

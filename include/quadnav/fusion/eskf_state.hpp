@@ -86,6 +86,9 @@ struct eskf_book {
   /// The NIS of the newest update attempt (pose or zero-motion) up to this state: after a late
   /// pose's replay, that of the newest update in the history.
   S last_nis = S(0);
+  /// The position residual's norm [m] of the newest pose that reached the innovation (the
+  /// veto of a dropout's return compares two poses' jumps from the coasted estimate).
+  S last_jump = S(0);
   eskf_stats stats{};
 };
 

@@ -221,15 +221,16 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
       }
     }
   };
+  // Each IMU sample, then every pose that has arrived by its time, then the output: the sample
+  // at t holds every pose that arrived by t (a running system applies a pose as it arrives).
   for (std::size_t k = 0; k < imu.size(); ++k) {
-    if (k > 0) deliver_until(imu[k - 1].t_ns);
-    const bool was_started = f->started();
     const status s = f->push_imu(imu[k]);
     if (!s.ok()) {
       ++summary.imu_rejected;
       continue;
     }
-    if (was_started)
+    deliver_until(imu[k].t_ns);
+    if (f->started())
       record();
     else
       ++summary.imu_before_start;
