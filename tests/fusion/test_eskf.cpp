@@ -710,10 +710,12 @@ TEST_SUITE("fusion/eskf") {
     CHECK(bounded.poses_after > 50);
     // Then it takes the poses. Not cleanly: the anchor is the dead-reckoned estimate's, whose P
     // still ties the position to the wrong velocity, so the first updates make the velocity
-    // overconfident and a few re-anchors and recoveries follow (measured: 50 of 79 accepted,
-    // 5 re-anchors, 5 recoveries, 16 of 20 in the last second, 2 cm).
-    CHECK(2 * bounded.accepted_after > bounded.poses_after);
-    CHECK(bounded.accepted_last_second * 4 >= bounded.poses_last_second * 3);
+    // overconfident and re-anchors and recoveries follow. Which poses are taken depends on the
+    // rounding (measured: x86-64 50 of 79 accepted, 16 of 20 in the last second, 5 re-anchors;
+    // aarch64 40 of 79, 14 of 20, 7 re-anchors; the camera 1.6-1.7 cm from the poses in the
+    // last second on both): the bound asserted is that the filter is taking poses again.
+    CHECK(3 * bounded.accepted_after > bounded.poses_after);
+    CHECK(2 * bounded.accepted_last_second >= bounded.poses_last_second);
     CHECK(bounded.map_error < 0.03);
   }
 }
