@@ -279,17 +279,20 @@ TEST_SUITE("fusion/eskf returns") {
     CHECK(on.stats.return_vetoes == 1);
     CHECK(on.stats.reanchors == 0);
     CHECK(on.final_err < 0.03);
-    // The tie-break's blind side: an outlier offset towards the coasted estimate lands nearer
-    // to it than the good pose does, and the good pose's veto is undone (the filter cannot tell
-    // the two apart). The filter alone then stays off (0.28 m at the end: its velocity was
-    // pulled, so the refused poses never agree through it); fusion::estimator's restart rule
-    // (refused poses that align with the IMU for reinit_after) is the bound on that.
+    // An outlier offset towards the coasted estimate lands nearer to it than the next good
+    // pose does, so that pose's veto is undone (the filter cannot tell the two apart from one
+    // pose) and it is refused. The third pose asks again, and is the one judged: it lands
+    // nearer than the return, so its veto stands and the estimate is back on the poses.
     const veto_result toward = run_return_vetoes(2, {Eigen::Vector3d(0.2 * e.normalized() + 0.1 * e.cross(Eigen::Vector3d::UnitZ()).normalized()), none, none}, 0, ae);
     MESSAGE("outlier towards the coasted estimate: errors " << toward.err_after[0] << ", " << toward.err_after[1]
-                                                            << " m, final " << toward.final_err << " m, vetoes "
+                                                            << ", " << toward.err_after[2] << " m, final "
+                                                            << toward.final_err << " m, vetoes "
                                                             << toward.stats.return_vetoes);
-    CHECK(toward.stats.return_vetoes == 0);
     CHECK(toward.outcomes[1] == pose_outcome::rejected);
+    CHECK(toward.outcomes[2] == pose_outcome::accepted);
+    CHECK(toward.stats.return_vetoes == 1);
+    CHECK(toward.err_after[2] < 0.03);
+    CHECK(toward.final_err < 0.03);
   }
 
   TEST_CASE("return_vetoes: a good return is kept, and an outlier after it is refused, not let in") {

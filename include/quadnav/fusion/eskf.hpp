@@ -532,8 +532,10 @@ class eskf {
       std::size_t i = h.size() - 1;
       while (i > 0 && !(h.at(i).kind == event_kind::pose && h.at(i).t_ns == t)) --i;
       if (i == 0 || h.at(i).vetoed) break;  // no longer in the history
-      std::size_t j = i + 1;  // the pose that asked: the first after the vetoed one
-      while (j < h.size() && h.at(j).kind != event_kind::pose) ++j;
+      // The pose that asked: the first whose state carries the request (a pose refused earlier
+      // in the same probation without asking lies between the two).
+      std::size_t j = i + 1;
+      while (j < h.size() && !(h.at(j).kind == event_kind::pose && h.at(j).post.veto_ns == t)) ++j;
       if (j == h.size()) break;
       const S return_jump = h.at(i).post.last_jump;  // the return's jump from the coasted estimate
       h.at(i).vetoed = true;
