@@ -342,7 +342,7 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
   if (opt.fuse && file_exists(imu_path) &&
       imu::read_euroc_imu_csv(imu_path.c_str(), imu_samples).ok()) {
     fusion::eskf_params<double> params;
-    params.imu = imu::noise_densities<double>{}.scaled(6.0, 2.0);
+    params.imu = fusion::euroc_effective_noise();  // as `quadnav fuse` and `quadnav suite`
     const std::string imu_yaml = mav0 + "/imu0/sensor.yaml";
     if (opt.yaml_scale > 0 && file_exists(imu_yaml)) {
       auto d = imu::read_kalibr_imu_yaml(imu_yaml.c_str());
