@@ -354,7 +354,7 @@ struct image_loop_config {
   /// the recovery behaviour gets no guide, so the robot holds (and takes zero-velocity updates
   /// while it stands) until a visual pose arrives with which the sigma is back under the bound
   /// (latched: zero-velocity updates alone do not restore trust).
-  /// 0.1 m (the default since session 6): three sigma is then 0.3 m, half the 0.6 m clearance
+  /// 0.1 m (the default): three sigma is then 0.3 m, half the 0.6 m clearance
   /// between the patrol route and the hall's walls (and under the tracker's 0.35 m minimum
   /// look-ahead). Localisers without a sigma (vision_localiser) are not affected.
   /// docs/control.md has the measurements behind the default.

@@ -82,7 +82,7 @@ enum class position_rule : std::uint8_t {
 
 /// Extractor parameters; the defaults are ORB-SLAM's (EuRoC settings file: 1000 features) except
 /// the spread rule: 0.4 of each level's budget placed by ANMS among the strongest two budgets,
-/// the rest by score (quadnav's choice, session 9, docs/features.md; set `spread_by = quadtree,
+/// the rest by score (quadnav's choice, docs/features.md; set `spread_by = quadtree,
 /// spread = 1, oversample = 1` for ORB-SLAM's exact distribution rule).
 struct orb_params {
   int nfeatures = 1000;
@@ -106,7 +106,7 @@ struct orb_params {
   /// ANMS suppression radii (distance to the nearest corner whose FAST score times
   /// `anms_robust` exceeds theirs), among the strongest `anms_pool * budget` corners of the
   /// level (0: all); with `spread = 1` ANMS places the whole budget (`oversample` is not used).
-  /// `quadtree`: ORB-SLAM's quadtree (quadnav's default before session 9).
+  /// `quadtree`: ORB-SLAM's quadtree.
   spread_rule spread_by = spread_rule::anms;
   float anms_robust = 1.0f;  ///< Brown et al.'s c_robust, in (0, 1] (1: any stronger corner suppresses)
   float anms_pool = 2.0f;    ///< 0, or in [1, 64]: ANMS only among this many budgets of the strongest

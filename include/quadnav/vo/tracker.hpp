@@ -66,16 +66,16 @@ struct tracker_params {
   double search_radius = 12.0;        ///< guided-matching radius at octave 0 (pixels), see search_focal
   /// With a value > 0 the radius grows with the focal length above this one (pixels):
   /// search_radius * max(1, f / search_focal) (a prediction error is an angle; its image is f
-  /// times it). 0 (default): pixels as given. Measured in session 5 (docs/vo.md): on a
-  /// 1241x376 rig (f 757) it helped the session-4 tracker (ATE 2.40 -> 1.28 cm) but was worse
+  /// times it). 0 (default): pixels as given. Measured (docs/vo.md, 2026-12-14): on a
+  /// 1241x376 rig (f 757) it helps with retry_match_ratio 0 (ATE 2.40 -> 1.28 cm) but is worse
   /// than retry_match_ratio alone (0.73 against 0.54 cm; frame-skipped x2 2.24 against
-  /// 0.61 cm), so it stays off.
+  /// 0.61 cm), so it is off.
   double search_focal = 0.0;
   double wide_factor = 4.0;           ///< radius factor of the retry and of relocalisation
   /// The wide search is also retried (and kept when it gives at least as many inliers) when the
   /// first one matched fewer than this share of the previous frame's inliers: the
   /// constant-velocity model mispredicts the trot's periodic pitch and roll, the more so the
-  /// lower the frame rate (docs/vo.md, "Session 5"). 0: only below min_matches.
+  /// lower the frame rate (docs/vo.md, "Data it has never seen"). 0: only below min_matches.
   double retry_match_ratio = 0.5;
   int max_hamming = 64;               ///< ORB-SLAM's TH_LOW 50 .. TH_HIGH 100
   /// Guided matching predicts each map point's pyramid octave from its distance now against

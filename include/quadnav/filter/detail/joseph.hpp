@@ -39,7 +39,7 @@ inline Eigen::Matrix<Scalar, NX, NZ> gain(const Eigen::Matrix<Scalar, NX, NZ>& P
 /// The same gain K = PHt S^-1 by hand-written substitutions on the LDLT factors
 /// (S = P^T L D L^T P, Eigen's convention): for the small fixed sizes of the fusion filter
 /// Eigen's solve with a matrix right-hand side takes its blocked TRSM path, whose overhead
-/// dominates (perf, session 4). Works on X = PHt^T stored row-major, so every row operation is
+/// dominates (perf, 2026-12-14). Works on X = PHt^T stored row-major, so every row operation is
 /// one contiguous vector of NX. Precondition: `ldlt_positive_definite(ldlt)` (no zero pivot).
 template <class Scalar, int NX, int NZ>
 inline Eigen::Matrix<Scalar, NX, NZ> gain_small(const Eigen::Matrix<Scalar, NX, NZ>& PHt,
@@ -80,18 +80,18 @@ inline void joseph_finish(Eigen::Matrix<Scalar, NX, NX>& AP,
 /// form's guarantee that P+ stays symmetric positive semi-definite up to rounding). The cost is
 /// one NX x NZ x NX product; the textbook form needs three (with H dense, A = I - K H).
 /// `PHt` = P H^T and `S` = H P H^T + R are the caller's own (already exploiting a structured
-/// H), so H itself is never formed. Evaluated by hand (session 7; perf had the 15 x 6 x 15
-/// product at 23 % of a double pose update): X = K G^T column by column as NZ broadcast
+/// H), so H itself is never formed. Evaluated by hand (Eigen's lazy product of the 15 x 6 x 15
+/// product took 23 % of a double pose update under perf): X = K G^T column by column as NZ broadcast
 /// multiply-adds of K's columns, in a column length padded to a multiple of 4 (15 -> 16: two
 /// AVX-512 / four AVX2 / eight NEON double vectors, no scalar tail), then only the upper triangle
-/// of P + X + X^T is summed and written to both halves. 455 -> 180 ns at 15 x 6, double,
-/// AVX-512; Eigen's own choices (its blocked GEMM, its coefficient-based lazy product over 15
+/// of P + X + X^T is summed and written to both halves. 180 ns at 15 x 6, double, AVX-512
+/// (2026-12-23); Eigen's own choices (its blocked GEMM, its coefficient-based lazy product over 15
 /// rows) take 455-460 ns. `P_out` is exactly symmetric (each pair is one sum) and may alias `P`
 /// (every output pair is read from P before it is written). No allocation.
 /// Used by the pose and zero-motion updates of `fusion::eskf`. Always inlined: GCC contracts
 /// a * b + c into FMAs (-ffp-contract=fast, its default) after inlining, so a helper it may or
-/// may not inline can round differently from the code written out in place; measured in
-/// session 5, a plain `inline` version changed the float ZUPT's P in the last bits.
+/// may not inline can round differently from the code written out in place; a plain `inline`
+/// version changes the float ZUPT's P in the last bits (measured 2026-12-14).
 template <class Scalar, int NX, int NZ>
 EIGEN_ALWAYS_INLINE void joseph_expanded(const Eigen::Matrix<Scalar, NX, NX>& P,
                                          const Eigen::Matrix<Scalar, NX, NZ>& PHt,
