@@ -1,5 +1,5 @@
 /// @file
-/// The image-driven closed loop (issue 6, "end to end"): the path tracker steers the simulated
+/// The image-driven closed loop, end to end: the path tracker steers the simulated
 /// Go1 on poses that quadnav's own visual odometry measures from rendered stereo images.
 ///
 /// At each camera tick t_k (20 Hz):

@@ -1,5 +1,5 @@
 /// @file
-/// Recovery after a loss of the visual pose (issue 6): the robot's side of regaining a view
+/// Recovery after a loss of the visual pose: the robot's side of regaining a view
 /// the visual odometry can use.
 ///
 /// The hold rule of control/image_loop.hpp makes the robot stand when its pose is stale (no new

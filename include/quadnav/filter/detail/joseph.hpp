@@ -80,14 +80,14 @@ inline void joseph_finish(Eigen::Matrix<Scalar, NX, NX>& AP,
 /// form's guarantee that P+ stays symmetric positive semi-definite up to rounding). The cost is
 /// one NX x NZ x NX product; the textbook form needs three (with H dense, A = I - K H).
 /// `PHt` = P H^T and `S` = H P H^T + R are the caller's own (already exploiting a structured
-/// H), so H itself is never formed. Evaluated by hand (Eigen's lazy product of the 15 x 6 x 15
-/// product took 23 % of a double pose update under perf): X = K G^T column by column as NZ broadcast
-/// multiply-adds of K's columns, in a column length padded to a multiple of 4 (15 -> 16: two
-/// AVX-512 / four AVX2 / eight NEON double vectors, no scalar tail), then only the upper triangle
-/// of P + X + X^T is summed and written to both halves. 180 ns at 15 x 6, double, AVX-512
-/// (2026-12-23); Eigen's own choices (its blocked GEMM, its coefficient-based lazy product over 15
-/// rows) take 455-460 ns. `P_out` is exactly symmetric (each pair is one sum) and may alias `P`
-/// (every output pair is read from P before it is written). No allocation.
+/// H), so H itself is never formed. Evaluated by hand (with Eigen's lazy product the 15 x 6 x 15
+/// product took 23 % of a double pose update under perf): X = K G^T column by column as NZ
+/// broadcast multiply-adds of K's columns, in a column length padded to a multiple of 4 (15 ->
+/// 16: two AVX-512 / four AVX2 / eight NEON double vectors, no scalar tail), then only the upper
+/// triangle of P + X + X^T is summed and written to both halves. 180 ns at 15 x 6, double,
+/// AVX-512 (2026-12-23); Eigen's own choices (its blocked GEMM, its coefficient-based lazy
+/// product over 15 rows) take 455-460 ns. `P_out` is exactly symmetric (each pair is one sum)
+/// and may alias `P` (every output pair is read from P before it is written). No allocation.
 /// Used by the pose and zero-motion updates of `fusion::eskf`. Always inlined: GCC contracts
 /// a * b + c into FMAs (-ffp-contract=fast, its default) after inlining, so a helper it may or
 /// may not inline can round differently from the code written out in place; a plain `inline`
