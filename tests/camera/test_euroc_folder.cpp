@@ -1,4 +1,4 @@
-// EuRoC-format folders written by other tools (session 5, issue 6): data.csv variants (header or
+// EuRoC-format folders written by other tools: data.csv variants (header or
 // not, CRLF, spaces, whitespace separators, seconds, missing file names), cameras with different
 // row counts and absent files (matched by timestamp, everything left out counted), malformed rows
 // (file:line), and sensor.yaml variants (T_BS forms, comments, no distortion, equidistant, k3).

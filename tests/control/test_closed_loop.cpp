@@ -94,7 +94,7 @@ TEST_SUITE("control/closed_loop") {
     const double med_f = 0.5 * (all_f[9] + all_f[10]);
     MESSAGE("median vision " << med_v << " m, fused " << med_f << " m; worst max vision "
                              << worst_v << " m, fused " << worst_f << " m");
-    // The mean (what the issue asks), the median and the worst case all favour the fused pose,
+    // The mean (the target), the median and the worst case all favour the fused pose,
     // and so do most seeds one by one. (With corner stops off, pure pursuit's corner cutting
     // dominates the cross-track error and the camera's latency, which delays the turns,
     // partly cancels it: see docs/control.md.)

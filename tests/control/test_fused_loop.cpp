@@ -1,6 +1,6 @@
 // The closed loop on the simulator's Go1-like robot (sim::robot: measured trot, eq. 13 IMU) with
 // the tracker fed by quadnav's error-state EKF (control/fused_localiser.hpp) against the
-// vision-only pose (issue 7).
+// vision-only pose.
 #include <doctest/doctest.h>
 
 #include <algorithm>

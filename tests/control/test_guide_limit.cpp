@@ -1,4 +1,4 @@
-// control/image_loop.hpp: the staleness limit of the fused guide pose (issue 6). When vision
+// control/image_loop.hpp: the staleness limit of the fused guide pose. When vision
 // is gone, eskf_localiser coasts on the IMU and its position covariance grows; beyond
 // image_loop_config::max_guide_sigma the robot must stop walking on that pose (no following,
 // no backing or turning) and hold, and it must walk on once vision returns. The loop runs on
@@ -162,7 +162,7 @@ TEST_SUITE("control_guide_limit") {
   }
 
   TEST_CASE("the bound is on by default (0.1 m) and a default run is the 0.1-m run") {
-    // Session 6: the default of image_loop_config is the bound, not infinity.
+    // The default of image_loop_config is the bound, not infinity.
     const image_loop_config def;
     CHECK(def.max_guide_sigma == 0.1);
     CHECK(std::isfinite(def.max_guide_sigma));

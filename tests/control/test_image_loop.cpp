@@ -1,5 +1,5 @@
 // quadnav-test: imgcodecs labels=slow
-// The path tracker driven from images (issue 6, end to end): the simulated Go1 walks a 4.5 m
+// The path tracker driven from images, end to end: the simulated Go1 walks a 4.5 m
 // route with one stop-and-turn corner through the rendered patrol hall (376 x 240), steered on
 // the pose quadnav's own stereo VO measures from the frames its cameras see, alone or fused
 // with the robot's IMU by fusion::eskf (control/image_loop.hpp).
@@ -41,7 +41,7 @@ TEST_SUITE("control/image_loop") {
       CHECK(o->res.loop.tracker_refusals == 0);
     }
     // The VO tracks every frame of a lit walk and its pose is within 2 % of the route length
-    // (the issue's ATE bound, here without alignment: the map is anchored at the start).
+    // (the VO's ATE bound, here without alignment: the map is anchored at the start).
     CHECK(vision.res.tracked == vision.res.frames);
     CHECK(vision.res.vo_error.rmse() < 0.02 * 4.5);
     // Steering on VO: within 5 cm RMSE of the route (the corridor is 60 cm wide either side;
@@ -56,11 +56,11 @@ TEST_SUITE("control/image_loop") {
     CHECK(fused.allocations_after_warmup == 0);
   }
 
-  // With the quadtree spread (the ORB default until session 9). With session 9's default (ANMS
-  // among the strongest two budgets) this seed tracks 80 % of the frames and the route is not
-  // completed; at this light and size neither rule is reliable: over seeds 3-8 the quadtree
-  // share completes 2 of 6 routes and ANMS 1 of 6, at similar cross-track errors (means 17 and
-  // 16 cm; docs/control.md). The test is about AGC, so it keeps the rule it was written with.
+  // With the quadtree spread. With the ORB default (ANMS among the strongest two budgets) this
+  // seed tracks 80 % of the frames and the route is not completed; at this light and size
+  // neither rule is reliable: over seeds 3-8 the quadtree share completes 2 of 6 routes and ANMS
+  // 1 of 6, at similar cross-track errors (means 17 and 16 cm; docs/control.md). The test is
+  // about AGC, so it uses the quadtree share.
   TEST_CASE("night (light 0.01): with AGC the VO-driven robot completes the route, without it does not") {
     const auto quadtree = features::spread_rule::quadtree;
     const outcome agc = walk<image::truncated_agc>(source_kind::vision, 0.01, 2, 25.0, quadtree);

@@ -1,4 +1,4 @@
-// control/fused_localiser.hpp: zero-velocity updates while the robot stands blind (issue 6).
+// control/fused_localiser.hpp: zero-velocity updates while the robot stands blind.
 // sim::robot walks on perfect visual poses, then stands 30 s with none; the fused estimate
 // coasts on the IMU unless the controller tells the localiser that the robot stands.
 #include <doctest/doctest.h>

@@ -128,7 +128,7 @@ struct view_change {
 
 /// The view changes one night photo is matched under in the sweep: rotations of 0, 10, 20, 30
 /// and 45 degrees by scales of 1, 0.9 and 0.75, the identity left out (14 pairs). Fixed before
-/// it was first run (session 12), as a wider sample than the single warp.
+/// it was first run, as a wider sample than the single warp.
 inline std::vector<view_change> view_sweep() {
   std::vector<view_change> out;
   for (double degrees : {0.0, 10.0, 20.0, 30.0, 45.0})

@@ -54,7 +54,7 @@ TEST_SUITE("features.night") {
   // matches, and at equal recall (each extractor at the other's ratio-test recall) the better
   // precision, at every exposure. At the fixed ratio 0.8 its precision is the higher at 0.05,
   // 0.15 and 0.2, not at 0.1 (0.765 against 0.774; docs/features.md); pooled over the four
-  // exposures it is the higher (session 11's assertion, on 2 seeds and 2 exposures before).
+  // exposures it is the higher.
   TEST_CASE("darkened graf1 -> graf3: AGC gives more correct matches and, at equal recall, the better precision") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     const cv::Mat a = cv::imread(quadnav_test::opencv_doc_data("graf1.png"), cv::IMREAD_GRAYSCALE);

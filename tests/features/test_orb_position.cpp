@@ -1,7 +1,8 @@
 // quadnav-test: imgcodecs
-// orb_params::position (docs/features.md, "Issue 3"): the parabola vertex, the level-0 position
-// error against a synthetic image whose blob centres are known, graf1 -> graf3 correspondences,
-// every backend equal, no allocation per frame, descriptors unchanged across the rules.
+// orb_params::position (docs/features.md, "The keypoint position on levels > 0"): the parabola
+// vertex, the level-0 position error against a synthetic image whose blob centres are known,
+// graf1 -> graf3 correspondences, every backend equal, no allocation per frame, descriptors
+// unchanged across the rules.
 #include <doctest/doctest.h>
 
 #include <algorithm>

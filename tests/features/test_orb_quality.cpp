@@ -179,8 +179,8 @@ TEST_SUITE("features.quality") {
       p.nfeatures = n;
       features::orb_extractor<> ours(p);  // default: ANMS share 0.4 among the strongest 2 budgets
       p.spread_by = features::spread_rule::quadtree;
-      features::orb_extractor<> qt(p);    // the quadtree share 0.4 (the default before session 9)
-      p.spread = 1.0f;                    // the quadtree alone, oversampled twice (session 1)
+      features::orb_extractor<> qt(p);    // the quadtree share 0.4
+      p.spread = 1.0f;                    // the quadtree alone, oversampled twice
       features::orb_extractor<> tree2(p);
       p.oversample = 1.0f;  // ORB-SLAM2's rule: every quadtree node's strongest FAST corner
       features::orb_extractor<> slam(p);
@@ -211,11 +211,11 @@ TEST_SUITE("features.quality") {
     }
   }
 
-  // NOT FULLY MET (reported to the lead): the default's ratio-test precision reaches cv::ORB's
+  // NOT FULLY MET: the default's ratio-test precision reaches cv::ORB's
   // at n = 1200 but stays a little below it at n = 1000 (0.735 against 0.737, under one match
   // in a few hundred) and n = 2000 (0.765 against 0.773). Kept as an expected failure so that
   // the gap stays visible; the spread it comes with is what night VO needs (docs/features.md,
-  // "the spread that VO tracking needs" and "session 9: ANMS among the strongest").
+  // "the spread that VO tracking needs" and "the default spread rule").
   TEST_CASE("graf1 -> graf3: ratio-test precision at least cv::ORB's (n = 1000, 1200, 2000)" *
             doctest::may_fail()) {
     REQUIRE(prec_ours[0] >= 0.0);
@@ -267,7 +267,7 @@ TEST_SUITE("features.quality") {
       features::orb_params p;
       features::orb_extractor<> ours(p);
       p.spread_by = features::spread_rule::quadtree;
-      features::orb_extractor<> qt(p);  // the quadtree share 0.4 (the default before session 9)
+      features::orb_extractor<> qt(p);  // the quadtree share 0.4
       p.spread = 1.0f;
       features::orb_extractor<> tree2(p);
       p.oversample = 1.0f;
@@ -311,9 +311,9 @@ TEST_SUITE("features.quality") {
     CHECK(cq > cc);  // ... with more spread than cv::ORB
   }
 
-  // Session 4: ANMS as the spreading rule (orb_params::spread_by = anms, Brown et al. CVPR 2005),
-  // with the setting pre-registered on graf + the dev photos (share 0.4, c_robust 1, all corners;
-  // docs/features.md). Session 9's default keeps the share and c_robust and restricts ANMS to the
+  // ANMS as the spreading rule (orb_params::spread_by = anms, Brown et al. CVPR 2005), with the
+  // setting pre-registered on graf + the dev photos (share 0.4, c_robust 1, all corners;
+  // docs/features.md). The default keeps the share and c_robust and restricts ANMS to the
   // strongest two budgets (faster, more repeatable).
   TEST_CASE("ANMS spread rule: on graf and the photo pairs it repeats better than the quadtree spread at more coverage") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
@@ -331,7 +331,7 @@ TEST_SUITE("features.quality") {
       p.spread_by = features::spread_rule::quadtree;
       features::orb_extractor<> tree(p);  // the quadtree share 0.4
       p.spread_by = features::spread_rule::anms;
-      p.anms_pool = 0.0f;                 // session 4's rule: ANMS among all corners
+      p.anms_pool = 0.0f;                 // ANMS among all corners
       features::orb_extractor<> anms(p);
       auto with = [&](auto& ex) {
         return run_graf([&](const cv::Mat& im, auto& k, auto& d) {

@@ -27,7 +27,7 @@ struct figures {
 };
 
 struct scores {
-  // The three comparisons (session 3), each "estimate vs reference" at the visual frames:
+  // The three comparisons, each "estimate vs reference" at the visual frames:
   //   causal:   the filter's real-time output at t_k vs the visual pose exposed at t_k (which
   //             exists only t_k + latency later; the figures below, kept as they were);
   //   equal:    the filter's estimate at t_k given every pose exposed by t_k (eskf::state_at,

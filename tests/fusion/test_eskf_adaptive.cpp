@@ -3,7 +3,7 @@
 // settled prediction. A recovery's widened P, the first updates under a new anchor and the
 // first pose after a dark stretch carry an H P H^T far above r r^T; feeding them drove R to its
 // floor, the gate then refused good poses and, on one EuRoC run, the filter re-anchored on its
-// own coasted state after a dropout (2700x the visual error; docs/fusion.md, session 7).
+// own coasted state after a dropout (2700x the visual error; docs/fusion.md, adaptive R).
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif

@@ -1,4 +1,4 @@
-// Tests of the two session-3 additions to fusion::eskf: a pose delivered with its own 6x6
+// Tests of two parts of fusion::eskf: a pose delivered with its own 6x6
 // covariance (used as R and in the gate), and the read-only equal-latency query
 // state_at / pose_at on the filter's history.
 #if defined(__GNUC__) && !defined(__clang__)

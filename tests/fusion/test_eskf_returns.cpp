@@ -488,7 +488,7 @@ TEST_SUITE("fusion/eskf returns") {
     CHECK(so3_log<double>(fv->world_T_map().q).norm() < 0.03);
     CHECK(fv->world_T_map().p.norm() < 0.02);
     // The old rule anchors on the tilted pose: the anchor carries its 7 degrees (three
-    // rejections under the unconfirmed anchor then re-anchor it, the session-4 rule).
+    // rejections under the unconfirmed anchor then re-anchor it, as anchor_votes = 1 does).
     CHECK(old_rule[0] == pose_outcome::anchored);
     CHECK(fo->stats().poses_voting == 0);
     CHECK(so3_log<double>(a_old.q).norm() > 0.1);

@@ -1,9 +1,9 @@
 // Real data: the real EuRoC IMU streams (MH_01_easy, V1_02_medium) with visual poses made from
 // their ground truth by the sim's visual error model. Three comparisons are printed for every
-// run: the causal fused output vs the visual pose at its exposure time (session 2), the fused
+// run: the causal fused output vs the visual pose at its exposure time, the fused
 // estimate at EQUAL latency vs the same visual pose (eskf::state_at; the fair one), and the
 // causal output vs real-time vision (the last pose that has arrived: what a controller holds);
-// each as RMSE raw (in the VO's frame), ATE (after an SE(3) alignment) and jitter. Issue 4's
+// each as RMSE raw (in the VO's frame), ATE (after an SE(3) alignment) and jitter. The
 // targets (averaged, RMSE <= 0.7x and jitter <= 0.2x; per run 0.85x / 0.3x) are reported; the
 // assertions are ceilings that hold with margin (docs/fusion.md says why the RMSE target does
 // not: the real IMU's dead-reckoning error), plus one fused sample per IMU timestamp and no
@@ -128,7 +128,7 @@ mean_ratios check_runs(const sequence& seq, const char* name,
   for (double* x : {&m.causal_rmse, &m.causal_ate, &m.causal_jitter, &m.equal_rmse, &m.equal_ate,
                     &m.equal_jitter, &m.rt_rmse, &m.rt_ate, &m.rt_jitter})
     *x /= n;
-  MESSAGE(label << ": mean ratios (issue target RMSE 0.7, jitter 0.2) - causal vs exposure: RMSE "
+  MESSAGE(label << ": mean ratios (target RMSE 0.7, jitter 0.2) - causal vs exposure: RMSE "
                << m.causal_rmse << " raw, " << m.causal_ate << " ATE, jitter " << m.causal_jitter
                << " | equal latency vs exposure: RMSE " << m.equal_rmse << " raw, " << m.equal_ate
                << " ATE, jitter " << m.equal_jitter << " | causal vs real-time vision: RMSE "
@@ -139,23 +139,23 @@ mean_ratios check_runs(const sequence& seq, const char* name,
 }
 
 // What these runs establish (docs/fusion.md has the numbers): the causal output scored against
-// the visual pose at its exposure time (the session-2 comparison) is unfair to fusion after a
+// the visual pose at its exposure time (the causal comparison) is unfair to fusion after a
 // dropout: at t_k the filter has seen only the poses exposed up to t_k - latency, while the
 // visual pose of t_k exists only at t_k + latency; the first frames after vision returns carry
 // the whole coasted error (10-30 cm on this IMU). At EQUAL latency (eskf::state_at: the estimate
 // at t_k given every pose exposed by t_k, read when that pose arrives) the held-out runs of
-// session 3 gave mean RMSE ratios 0.85-0.96 raw (ATE 0.68-0.87) and jitter 0.07-0.21, per run
+// 2026-12-13 gave mean RMSE ratios 0.85-0.96 raw (ATE 0.68-0.87) and jitter 0.07-0.21, per run
 // up to 1.04 and 0.45 (a return from a dropout); against real-time vision 0.13-0.43 and
-// 0.08-0.15. The ceilings below hold those with margin; the causal ones are session 2's.
+// 0.08-0.15. The ceilings below hold those with margin, the causal ones too.
 const bounds k_no_dropouts{1.15, 0.4, 1.1, 0.35, 1.0, 0.25};
 const bounds k_dropouts{2.5, 3.0, 1.2, 0.7, 1.05, 0.35};
 
-// Issue 4's targets themselves, at equal latency: per run RMSE <= 0.85x and jitter <= 0.3x,
+// The targets themselves, at equal latency: per run RMSE <= 0.85x and jitter <= 0.3x,
 // averaged <= 0.7x and <= 0.2x. They are asserted where a filter can meet them: the visual
 // model's slow parts (OU drift, relocalisation steps) at a tenth of the default, i.e. 1.6 mm
 // stationary per axis and 2-mm steps, below the white noise (3 mm) and the gait vibration
 // (5 mm) that the IMU can remove. The fused error cannot go below the drift the IMU does not
-// observe, so the targets fail as the drift grows (docs/fusion.md, session 6: training seeds
+// observe, so the targets fail as the drift grows (docs/fusion.md, 2026-12-20: training seeds
 // 201-220 on the four sequences, mean / worst run RMSE ratio 0.40 / 0.69 without drift,
 // 0.42-0.46 / 0.70-0.78 at x0.1, 0.53-0.61 / 0.83-0.92 at x0.25, 0.86-0.91 / 0.98-1.01 at the
 // default). The causal ceilings are those above, except the causal RMSE with dropouts: the
@@ -164,7 +164,7 @@ const bounds k_dropouts{2.5, 3.0, 1.2, 0.7, 1.05, 0.35};
 // The mean equal-latency RMSE ceiling is 0.75 on this model: with the visual noise measured
 // from the poses (fusion::estimator), the V1_02 cut's three seeds average 0.714 (the gait-locked
 // jitter of sim::visual_pose_model is coloured; a white R from it smooths a little less).
-// The issue's 0.7 target is asserted on the independent error family (sim_test_fusion_suite).
+// The 0.7 target is asserted on the independent error family (sim_test_fusion_suite).
 const bounds k_issue_no_dropouts{1.15, 0.4, 0.85, 0.3, 0.75, 0.2};
 const bounds k_issue_dropouts{4.0, 3.0, 0.85, 0.3, 0.7, 0.2};
 constexpr double k_issue_drift = 0.1;
@@ -172,7 +172,7 @@ constexpr double k_issue_drift = 0.1;
 }  // namespace
 
 TEST_SUITE("fusion/euroc") {
-  TEST_CASE("issue 4's targets on the shipped cuts, visual drift x0.1 (held-out seeds 741-756)") {
+  TEST_CASE("the RMSE and jitter targets on the shipped cuts, visual drift x0.1 (held-out seeds 741-756)") {
     const auto mh = load(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv"),
                          quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"), true);
     check_runs(mh, "MH_01 cut", {741, 742, 743}, false, k_issue_no_dropouts, k_issue_drift);
@@ -182,7 +182,7 @@ TEST_SUITE("fusion/euroc") {
     check_runs(v1, "V1_02 cut", {751, 752, 753}, false, k_issue_no_dropouts, k_issue_drift);
     check_runs(v1, "V1_02 cut", {754, 755, 756}, true, k_issue_dropouts, k_issue_drift);
   }
-  TEST_CASE("issue 4's targets on the whole sequences from ../shared/data, visual drift x0.1 (seeds 761-776)") {
+  TEST_CASE("the RMSE and jitter targets on the whole sequences from ../shared/data, visual drift x0.1 (seeds 761-776)") {
     const std::string mh_imu = quadnav_test::shared_data("euroc/MH_01_easy/imu0.csv");
     const std::string v1_imu = quadnav_test::shared_data("euroc/V1_02_medium_chunk/imu0.csv");
     QUADNAV_REQUIRE_DATA(mh_imu);

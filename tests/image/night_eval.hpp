@@ -1,10 +1,10 @@
 // Night-frame quality evaluation of the enhancement policies with OpenCV ORB (1000 features).
 //
-// Used by tests/image/test_night_quality.cpp (asserting the issue's thresholds) and by the
+// Used by tests/image/test_night_quality.cpp (asserting the quality thresholds) and by the
 // `quadnav night` command (examples/desktop/cmd_night.cpp), which prints the tables recorded in
 // bench/RESULTS.md. Not part of the library: it needs OpenCV imgcodecs/imgproc.
 //
-// Measures (issue 2, "What it must show"):
+// Measures:
 // - darkened real frames (night sensor model): ORB keypoint count vs the clean frame, and the
 //   share of keypoints within 3 px of a clean-frame keypoint (structure, not noise);
 // - the darkened graf1 -> graf3 pair: share of cross-checked Hamming matches that agree with the
@@ -117,7 +117,7 @@ struct frame_result {
   double night_mean = 0.0;
   int clean_keypoints = 0;
   std::vector<policy_result> per_policy;  ///< same order as the policies
-  /// The issue's condition: ORB on the unenhanced night frame finds < 10 % of the clean count.
+  /// A hard frame: ORB on the unenhanced night frame finds < 10 % of the clean count.
   bool hard() const { return !per_policy.empty() && per_policy[0].count_ratio < 0.10; }
 };
 
@@ -305,7 +305,7 @@ struct policy_summary {
   double min_pair_vs_clean = 0.0;
   double mean_pair_vs_clean = 0.0;  ///< mean over all exposures
 
-  /// The smallest margin over the issue's three thresholds (negative: one is missed).
+  /// The smallest margin over the three quality thresholds (negative: one is missed).
   double margin() const {
     return std::min({min_count_ratio - 0.8, median_share_near - 0.70, min_pair_vs_clean - 0.9});
   }

@@ -155,7 +155,7 @@ TEST_SUITE("vo/rendered") {
 
   TEST_CASE("the reported covariance against the rendered truth (NEES, day, 4 s)") {
     // The same frames tracked with the map points' triangulation error ignored (pixel-only H^-1,
-    // the session-3 covariance), in the sandwich covariance (same poses) and fully weighted.
+    // point_noise = ignore), in the sandwich covariance (same poses) and fully weighted.
     // NEES of the camera pose against the renderer's truth, the map anchored at the true first
     // pose: the error includes the drift since the start, which no per-frame covariance holds.
     const rendered_sequence seq = render_patrol(4.0, 1.0, 1);
@@ -181,7 +181,7 @@ TEST_SUITE("vo/rendered") {
   }
 
   TEST_CASE("every 3rd frame (6.7 Hz, day, 4 s): the re-search runs on some frames and says so") {
-    // tracker_params::retry_match_ratio (session 5): at 3x the motion per frame the constant-
+    // tracker_params::retry_match_ratio: at 3x the motion per frame the constant-
     // velocity prediction misses the trot's pitch reversals; track_result::ratio_retry counts the
     // frames on which the wide search was retried, ratio_retry_kept those that kept it.
     const rendered_sequence seq = render_patrol(4.0, 1.0, 1);

@@ -1,6 +1,6 @@
 // quadnav-test: imgcodecs
 // The input side of `quadnav replay` (examples/desktop/replay_input.hpp) on folders converted by
-// other tools (session 5, issue 6): 16-bit PNGs (12-bit content stays bright, the depth is held
+// other tools: 16-bit PNGs (12-bit content stays bright, the depth is held
 // per sequence), RGB PNGs (luminance), undecodable files; ground truth from
 // state_groundtruth_estimate0, mocap0 / vicon0 (with their sensor.yaml T_BS) or leica0
 // (position only), with or without a header, and malformed ground truth named by file and line.

@@ -1,19 +1,19 @@
 // quadnav-test: imgcodecs labels=slow
 // `quadnav replay`'s pipeline (examples/desktop/experiment_images.hpp, run_replay_pipeline) on
-// data it has never seen (session 5, issue 6), rendered from the seeded renderer
+// data it has never seen, rendered from the seeded renderer
 // (vo/rendered_sequence.hpp, shared with test_rendered) and written here as EuRoC-format folders
 // the way other tools write them:
 //  - a frame-skipped copy (every 3rd frame of 20 Hz: 6.7 Hz, 3x the motion per frame) of a
-//    512x512 rig, the worst case of docs/vo.md's session-5 table (5.6 % of the path with the
-//    session-4 tracker at seed 34): tracked >= 95 % of the frames, ATE < 2 % of the path;
+//    512x512 rig, the worst case of docs/vo.md's table of rendered sequences (5.6 % of the path
+//    with retry_match_ratio 0 at seed 34): tracked >= 95 % of the frames, ATE < 2 % of the path;
 //  - a "converted" folder: 16-bit PNGs holding 12-bit values on cam0, RGB PNGs on cam1, cam1's
 //    data.csv without a header, with CRLF and spaces and two rows fewer, one cam0 image file
 //    absent, sensor.yaml without distortion keys and T_BS as Kalibr-style rows, and position-only
 //    ground truth of a prism 0.1 m off the body (leica0 with its sensor.yaml): every pair
 //    left out is counted, the rest tracks within the ATE bound (computed at the prism);
 //  - a copy whose first 1.5 s are black: the VO initialises late, on the first lit frame.
-// Seeds 37-39 (held out from all tuning: docs/vo.md, "Session 5"). About 20 s of CPU natively
-// (95 s wall on the loaded 2-core machine); labels=slow: not run under qemu.
+// Seeds 37-39 (held out from all tuning: docs/vo.md, "Data it has never seen"). About 20 s of CPU
+// natively (95 s wall on the loaded 2-core machine); labels=slow: not run under qemu.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #include <doctest/doctest.h>
 

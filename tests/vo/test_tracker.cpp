@@ -170,7 +170,7 @@ TEST_SUITE("vo/tracker") {
     // observe() draws 0.5 sigma of the camera's noise model (the model's sigma is 1 px per
     // octave), for the frame and for the map alike. The covariance now holds the map points'
     // triangulation error too (refine_params::point_noise), so a consistent covariance gives
-    // 6 / 2^2 = 1.5 here (measured 1.57; the pixel-only H^-1 of session 3 gave 3.2).
+    // 6 / 2^2 = 1.5 here (measured 1.57; the pixel-only H^-1, point_noise = ignore, gives 3.2).
     CHECK(nees > 1.0);
     CHECK(nees < 2.5);
   }
