@@ -76,7 +76,7 @@ void plain_histogram(const cv::Mat& m, std::uint32_t* h) {
   }
 }
 
-/// The baseline pipeline of the goal: plain histogram, the same LUT build, cv::LUT.
+/// The baseline pipeline of the speed goal: plain histogram, the same LUT build, cv::LUT.
 void baseline_agc(const cv::Mat& in, cv::Mat& out, cv::Mat& lut_mat, qi::histogram256& h) {
   plain_histogram(in, h.bins);
   h.count = static_cast<std::uint32_t>(in.total());

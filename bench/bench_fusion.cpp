@@ -159,7 +159,7 @@ void bm_ratio(benchmark::State& state) {
     for (int rep = 0; rep < 3; ++rep) {
       // Fresh filters per phase: after the propagation phase's 100 s without a pose the float
       // P is too ill-conditioned for a pose update (S not positive definite: every update would
-      // time the failure path, as bm_ratio<float> did until session 7).
+      // time the failure path).
       auto fs = make_filter<S, structured_covariance>();
       auto fd = make_filter<S, dense_covariance>();
       std::int64_t ts = fs->time_ns(), td = fd->time_ns();

@@ -158,9 +158,8 @@ void BM_ratio_quadnav_over_cv(benchmark::State& state) {
 }
 
 // The spread rules and cv::ORB in one loop, alternating, each timed by this thread's CPU clock:
-// the default (session 9: ANMS share 0.4, c_robust 1, among the strongest 2 budgets), the
-// quadtree share 0.4 (the default before) and ANMS among all corners (session 4's setting;
-// docs/features.md). Ratios of medians.
+// the default (ANMS share 0.4, c_robust 1, among the strongest 2 budgets), the quadtree share
+// 0.4 and ANMS among all corners (anms_pool 0; docs/features.md). Ratios of medians.
 void BM_ratio_spread_rules(benchmark::State& state) {
   cv::setNumThreads(1);
   const cv::Mat im = frame(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
@@ -168,10 +167,10 @@ void BM_ratio_spread_rules(benchmark::State& state) {
   p.nfeatures = static_cast<int>(state.range(2));
   features::orb_extractor<> def(p);  // the default: ANMS share 0.4 among the strongest 2 budgets
   p.spread_by = features::spread_rule::quadtree;
-  features::orb_extractor<> tree(p);  // the quadtree share 0.4 (the default before session 9)
+  features::orb_extractor<> tree(p);  // the quadtree share 0.4
   p.spread_by = features::spread_rule::anms;
   p.anms_pool = 0.0f;
-  features::orb_extractor<> all(p);   // ANMS among all corners (session 4)
+  features::orb_extractor<> all(p);   // ANMS among all corners
   auto cvorb = make_cv_orb(p.nfeatures, 0);
   std::vector<features::orb_keypoint> kps(features::orb_extractor<>::max_keypoints_for(p));
   std::vector<features::orb_descriptor> desc(kps.size());

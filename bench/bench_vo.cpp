@@ -341,8 +341,9 @@ const feature_sequence& euroc_features() {
 
 /// What `quadnav render --size 512x512 --seconds 15 --seed 34` renders (the hall dressed with
 /// seed 34, day, 4 sub-frames, 299 frames at 20 Hz), every 3rd frame kept (100 frames at 6.7 Hz):
-/// the 512x512 seed-34 6.7 Hz row of docs/vo.md's session-5 table, where the re-search helped
-/// most (ATE 5.59 -> 0.68 % of the path). Rendered once, about 10 s of CPU.
+/// the 512x512 seed-34 6.7 Hz row of docs/vo.md's table of rendered sequences, where the
+/// re-search matters most (ATE 0.68 % of the path with it, 5.59 % without). Rendered once,
+/// about 10 s of CPU.
 const feature_sequence& trot_x3_features() {
   static const feature_sequence f = [] {
     feature_sequence out;
@@ -389,8 +390,8 @@ const feature_sequence& trot_x3_features() {
   return f;
 }
 
-/// The tracker's re-search (tracker_params::retry_match_ratio, session 5) on (0.5, the
-/// default) against off (0.0, the session-4 tracker): two trackers fed the same features, frame
+/// The tracker's re-search (tracker_params::retry_match_ratio) on (0.5, the default) against
+/// off (0.0): two trackers fed the same features, frame
 /// by frame, the sequence looped (`reset_each_pass`: both trackers reset() at its first frame,
 /// else the loop jumps back as in the pipeline_* benchmarks). Each track() call alone is timed
 /// on thread CPU, the two trackers' order alternating per frame (which of them runs first on a

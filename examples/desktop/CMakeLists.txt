@@ -52,7 +52,7 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(track_images_json 0 "\"images\": true.*\"cross_track\": {\"rmse\": [0-9.]+"
                    track --images --route corner --seconds 1 --size 320x240
                    --textures ${PROJECT_SOURCE_DIR}/tests/data/render --json)
-  # the stale-guide bound: on by default (0.1 m, session 6), `--guide-sigma off` turns it off
+  # the stale-guide bound: on by default (0.1 m), `--guide-sigma off` turns it off
   quadnav_cli_test(track_help_guide_sigma 0 "--guide-sigma M\\|off.*default 0\\.1;.*off \\(or inf\\) turns the bound off"
                    track --help)
   # replay's --help takes the ORB spread defaults from features::orb_params (no literal copy).
@@ -105,7 +105,7 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(evaluate_missing_file 1 "error: .*no_such_file" evaluate no_such_file.txt no_such_file2.txt)
   set_tests_properties(cli_fuse_simulated cli_evaluate_simulated PROPERTIES DEPENDS cli_simulate_short)
   set_tests_properties(cli_evaluate_fused PROPERTIES DEPENDS cli_fuse_simulated)
-  # replay on folders it has never seen (session 5, issue 6): a malformed data.csv names its
+  # replay on folders it has never seen: a malformed data.csv names its
   # line and exits 2; a rendered odd-sized rig (751x479) replays end to end
   quadnav_cli_test(replay_malformed_csv 2 "error: .*cam0/data.csv:3: timestamp '10O0050000'"
                    replay ${PROJECT_SOURCE_DIR}/tests/data/vo/malformed_csv --out ${CMAKE_CURRENT_BINARY_DIR}/cli_replay_bad)
@@ -117,7 +117,7 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(replay_odd_size 0 "\"spread\":0\\.4,\"spread_by\":\"anms\",\"anms_pool\":2,.*\"width\":751,\"height\":479,.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"
                    replay ${_odd} --out ${_odd}/replay --no-fuse --json)
   set_tests_properties(cli_replay_odd_size PROPERTIES DEPENDS cli_render_odd_size)
-  # the ORB spread share (issue 3: docs/features.md measures the VO accuracy of each)
+  # the ORB spread share (docs/features.md measures the VO accuracy of each)
   quadnav_cli_test(replay_bad_spread 2 "error: --spread expects a share in \\(0, 1\\] or orbslam, got '0'"
                    replay ${_odd} --out ${_odd}/replay --spread 0)
   quadnav_cli_test(replay_spread_orbslam 0 "\"spread\":\"orbslam\",.*\"tracked_share\":(1\\.0000|0\\.9[5-9])"

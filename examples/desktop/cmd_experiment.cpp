@@ -49,7 +49,7 @@ const char* k_usage =
     "\n"
     "options:\n"
     "  --seeds N         simulated runs, seeds S..S+N-1 (default 20)\n"
-    "  --first-seed S    the first simulated seed (default 1; 101.. were held out in session 3)\n"
+    "  --first-seed S    the first simulated seed (default 1; seeds 101.. are held out)\n"
     "  --euroc-seeds N   visual-error seeds per EuRoC sequence in (b) (default 3)\n"
     "  --seconds S       length of each simulated run (default 120)\n"
     "  --euroc DIR       the EuRoC data folder (default ../shared/data/euroc beside the project;\n"
@@ -400,7 +400,7 @@ struct ratio_set {
   }
 };
 
-/// One claim-check line: mean, worst and the share of runs inside issue 5's 0.7x / 0.2x.
+/// One claim-check line: mean, worst and the share of runs inside the 0.7x / 0.2x targets.
 std::string ratio_line(const char* what, const ratio_set& r) {
   auto count_le = [](const std::vector<double>& v, double lim) {
     return static_cast<long>(std::count_if(v.begin(), v.end(), [&](double x) { return x <= lim; }));

@@ -2,7 +2,7 @@
 // on real images darkened by the night sensor model and on real night photos. Prints Markdown
 // tables (the ones in bench/RESULTS.md). The evaluation itself is tests/image/night_eval.hpp
 // (OpenCV ORB) and tests/features/night_matching.hpp (quadnav's extractor), shared with the
-// tests that assert the issues' thresholds.
+// tests that assert the quality thresholds.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>

@@ -29,9 +29,9 @@ inline std::string orb_spread_help() {
          "                  docs/features.md measures each rule\n"
          "  --spread-by R   the rule that places the spread share (default " + std::string(anms ? "anms" : "quadtree") + "): anms\n"
          "                  (adaptive non-maximal suppression, c_robust " + format_share(d.anms_robust) + "; Brown et al. 2005) or\n"
-         "                  quadtree (ORB-SLAM's; quadnav's default before session 9)\n"
+         "                  quadtree (ORB-SLAM's)\n"
          "  --anms-pool P   ANMS chooses among the strongest P budgets of each level's corners\n"
-         "                  (default " + format_share(d.anms_pool) + "; 0: among all corners, session 4's rule; or in [1, 64])\n";
+         "                  (default " + format_share(d.anms_pool) + "; 0: among all corners; or in [1, 64])\n";
 }
 
 /// `usage` with its "{ORB_SPREAD_HELP}" line replaced by orb_spread_help().
