@@ -9,7 +9,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <memory>
+#include <random>
 #include <vector>
 
 #include "quadnav/filter/chi_square.hpp"
@@ -337,6 +339,33 @@ TEST_SUITE("fusion/eskf") {
     CHECK(f->stats().recoveries >= 1);
     CHECK(f->stats().poses_rejected <= 8);
     CHECK(end_err < 0.01);  // follows the VO (the step is 8 cm)
+  }
+
+  TEST_CASE("so3_exp: the small-angle series equals the long-double reference to rounding, on both sides of its bound") {
+    // Rotation vectors of norm 0 .. 4x the series bound on random axes; the reference is the
+    // closed form in long double. Double within 4 ulp, float within 4 ulp of 1.
+    std::mt19937 rng(7);
+    std::normal_distribution<double> n01;
+    double worst_d = 0, worst_f = 0;
+    const double bound = so3_exp_series_max<double>;
+    for (int i = 0; i < 20000; ++i) {
+      Eigen::Vector3d axis(n01(rng), n01(rng), n01(rng));
+      axis.normalize();
+      const double theta = (i < 100) ? bound * (1.0 + (i - 50) * 1e-9) : 4.0 * bound * (i % 1000) / 1000.0;
+      const Eigen::Vector3d w = theta * axis;
+      const long double t = std::sqrt(static_cast<long double>(w.squaredNorm()));
+      const long double c = std::cos(t / 2), k = t > 0 ? std::sin(t / 2) / t : 0.5L;
+      const long double ref[4] = {k * w.x(), k * w.y(), k * w.z(), c};
+      const Eigen::Quaterniond qd = so3_exp<double>(w);
+      const Eigen::Quaternionf qf = so3_exp<float>(w.cast<float>());
+      for (int j = 0; j < 4; ++j) {
+        worst_d = std::max(worst_d, static_cast<double>(std::abs(static_cast<long double>(qd.coeffs()[j]) - ref[j])));
+        worst_f = std::max(worst_f, static_cast<double>(std::abs(static_cast<long double>(qf.coeffs()[j]) - ref[j])));
+      }
+    }
+    MESSAGE("so3_exp worst coefficient error: double " << worst_d << ", float " << worst_f);
+    CHECK(worst_d <= 4.0 * std::numeric_limits<double>::epsilon());
+    CHECK(worst_f <= 4.0 * static_cast<double>(std::numeric_limits<float>::epsilon()));
   }
 
   TEST_CASE("propagation: the midpoint attitude integrates a rotating body's specific force") {

@@ -1,6 +1,6 @@
 /// @file
 /// Minimal SO(3) helpers for the error-state filter: hat, exp and log on quaternions, with
-/// small-angle branches that are exact to rounding in float and double. No allocation.
+/// small-angle series that are exact to rounding in float and double. No allocation.
 #pragma once
 
 #include <Eigen/Core>
@@ -18,16 +18,25 @@ inline Eigen::Matrix<S, 3, 3> hat(const Eigen::Matrix<S, 3, 1>& w) noexcept {
 }
 
 /// Exp: rotation vector -> unit quaternion.
+///
+/// Below `so3_exp_series_max` (0.125 rad: an IMU step of 5 ms up to 50 rad/s) the half-angle
+/// cosine and sin(t/2)/t come from their Taylor series in t^2 to the t^8 term; the first term
+/// left out is below 1e-19 relative, under half an ulp in double, so the series is as accurate
+/// as std::sin / std::cos there and costs a few multiply-adds instead of two library calls
+/// (the propagation calls this once per IMU sample).
+template <class S>
+inline constexpr S so3_exp_series_max = S(0.125);
+
 template <class S>
 inline Eigen::Quaternion<S> so3_exp(const Eigen::Matrix<S, 3, 1>& w) noexcept {
-  const S theta2 = w.squaredNorm();
-  const S theta = std::sqrt(theta2);
+  const S x = w.squaredNorm();  // theta^2
   S real, k;
-  if (theta < S(1e-4)) {
-    // Taylor: cos(t/2) ~ 1 - t^2/8, sin(t/2)/t ~ 1/2 - t^2/48.
-    real = S(1) - theta2 / S(8);
-    k = S(0.5) - theta2 / S(48);
+  if (x < so3_exp_series_max<S> * so3_exp_series_max<S>) {
+    // cos(t/2) = sum (-1)^n t^2n / (4^n (2n)!), sin(t/2)/t = sum (-1)^n t^2n / (2 4^n (2n+1)!).
+    real = S(1) + x * (S(-1.0 / 8) + x * (S(1.0 / 384) + x * (S(-1.0 / 46080) + x * S(1.0 / 10321920))));
+    k = S(0.5) + x * (S(-1.0 / 48) + x * (S(1.0 / 3840) + x * (S(-1.0 / 645120) + x * S(1.0 / 185794560))));
   } else {
+    const S theta = std::sqrt(x);
     real = std::cos(S(0.5) * theta);
     k = std::sin(S(0.5) * theta) / theta;
   }

@@ -21,11 +21,31 @@ struct dense_covariance {};       ///< dense 15x15 F and 6x15 H (baseline, refer
 namespace detail {
 
 /// True when every coefficient is finite: x * 0 is 0 for a finite x and NaN otherwise, so the
-/// sum is 0 exactly when all are finite. A vectorised reduction without branches (Eigen's
-/// allFinite compiles to a scalar compare-and-branch loop: 17 % of a push_imu, perf).
+/// sum is 0 exactly when all are finite. A reduction without branches (Eigen's allFinite
+/// compiles to a compare-and-branch loop).
 template <class S, class Derived>
 inline bool finite(const Eigen::MatrixBase<Derived>& m) noexcept {
   return (m.array() * S(0)).sum() == S(0);
+}
+
+/// The same for a fixed-size plain matrix, over its storage in eight independent lanes: a
+/// 15x15 covariance is checked with a few vector operations (Eigen's sum of the 225
+/// coefficients of an odd-sized matrix is one dependent chain of adds; in double it was 16 %
+/// of a push_imu, perf, 2026-12-25).
+template <class S, int R, int C, int O, int MR, int MC>
+inline bool finite(const Eigen::Matrix<S, R, C, O, MR, MC>& m) noexcept {
+  if constexpr (R > 0 && C > 0) {
+    constexpr int n = R * C;
+    const S* d = m.data();
+    S acc[8] = {S(0), S(0), S(0), S(0), S(0), S(0), S(0), S(0)};
+    int i = 0;
+    for (; i + 8 <= n; i += 8)
+      for (int j = 0; j < 8; ++j) acc[j] += d[i + j] * S(0);
+    for (; i < n; ++i) acc[0] += d[i] * S(0);
+    return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) == S(0);
+  } else {
+    return (m.array() * S(0)).sum() == S(0);
+  }
 }
 
 /// Folds an error-state correction dx = [dp, dv, dtheta, dba, dbg] into the nominal state:
