@@ -1,8 +1,9 @@
 /// @file
 /// Calibration readers: EuRoC `sensor.yaml` (one camera) and Kalibr camchain files (a stereo
-/// pair). Set-up time only: these functions allocate and read files. They never throw; a bad
-/// file gives a `parse_error`/`io_error`/`invalid_argument` status and, through the optional
-/// `diagnostic`, a sentence of the form `"<file>:<line>: <what>"`.
+/// pair). `read_*` read a file, `parse_*` the same bytes held in memory. Set-up time only: these
+/// functions allocate and read files. They never throw; a bad file gives a
+/// `parse_error`/`io_error`/`invalid_argument` status and, through the optional `diagnostic`, a
+/// sentence of the form `"<file>:<line>: <what>"`.
 ///
 /// EuRoC (Burri et al., IJRR 2016): `T_BS` (`rows`, `cols`, `data`: the camera pose in the body
 /// frame, row-major 4x4), `resolution: [w, h]`, `camera_model: pinhole`, `intrinsics:
@@ -18,6 +19,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <string_view>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -49,16 +51,15 @@ inline status read_text(const reader_ctx& ctx, std::string& text) {
   std::ostringstream ss;
   ss << in.rdbuf();
   text = ss.str();
-  if (text.empty()) return ctx.fail(errc::empty_input, 0, "the file is empty", "the file is empty");
   return status::success();
 }
 
-inline status parse_file(const reader_ctx& ctx, yaml_node& root) {
-  std::string text;
-  QUADNAV_TRY(read_text(ctx, text));
+/// Parses the YAML text of a calibration file; the root must be a map.
+inline status parse_text(const reader_ctx& ctx, std::string_view text, yaml_node& root) {
+  if (text.empty()) return ctx.fail(errc::empty_input, 0, "the file is empty", "the file is empty");
   yaml_parser parser;
   yaml_error err;
-  if (!parser.parse(text, root, err).ok()) {
+  if (!parser.parse(std::string(text), root, err).ok()) {
     return ctx.fail(errc::parse_error, err.line, err.message, "malformed YAML in a calibration");
   }
   if (!root.is_map()) {
@@ -251,25 +252,28 @@ inline status get_T_BS(const reader_ctx& ctx, const yaml_node& root, Eigen::Isom
 
 }  // namespace detail
 
-/// Reads `T_BS` (the sensor's pose in the body frame) of any EuRoC `sensor.yaml` (camera, IMU,
-/// Vicon, Leica, ...). Allocates; `diagnostic` as `read_euroc_sensor_yaml`'s.
-inline expected<Eigen::Isometry3d> read_sensor_T_BS(const std::string& path,
-                                                    std::string* diagnostic = nullptr) {
+/// Parses `T_BS` (the sensor's pose in the body frame) of any EuRoC `sensor.yaml` (camera, IMU,
+/// Vicon, Leica, ...) held in memory; `path` is the file name the diagnostic gives. Allocates;
+/// `diagnostic` as `read_euroc_sensor_yaml`'s.
+inline expected<Eigen::Isometry3d> parse_sensor_T_BS(std::string_view text,
+                                                     const std::string& path = "<text>",
+                                                     std::string* diagnostic = nullptr) {
   const detail::reader_ctx ctx{path, diagnostic};
   detail::yaml_node root;
-  QUADNAV_TRY(detail::parse_file(ctx, root));
+  QUADNAV_TRY(detail::parse_text(ctx, text, root));
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   QUADNAV_TRY(detail::get_T_BS(ctx, root, T));
   return T;
 }
 
-/// Reads an EuRoC `sensor.yaml` of a camera. Allocates; `diagnostic` (optional) receives
-/// `"<path>:<line>: <what>"` on failure.
-inline expected<camera_calibration> read_euroc_sensor_yaml(const std::string& path,
-                                                           std::string* diagnostic = nullptr) {
+/// Parses an EuRoC `sensor.yaml` of a camera held in memory (`path` names it in the
+/// diagnostic). Allocates; `diagnostic` (optional) receives `"<path>:<line>: <what>"` on failure.
+inline expected<camera_calibration> parse_euroc_sensor_yaml(std::string_view text,
+                                                            const std::string& path = "<text>",
+                                                            std::string* diagnostic = nullptr) {
   const detail::reader_ctx ctx{path, diagnostic};
   detail::yaml_node root;
-  QUADNAV_TRY(detail::parse_file(ctx, root));
+  QUADNAV_TRY(detail::parse_text(ctx, text, root));
   camera_calibration cam;
   const detail::yaml_node* n = nullptr;
   if ((n = root.find("sensor_type")) != nullptr && n->is_scalar() && n->value != "camera") {
@@ -291,15 +295,17 @@ inline expected<camera_calibration> read_euroc_sensor_yaml(const std::string& pa
   return cam;
 }
 
-/// Reads cameras `cam0` and `cam1` of a Kalibr camchain (`camchain.yaml` or
-/// `camchain-imucam.yaml`). `cam1_T_cam0` comes from cam1's `T_cn_cnm1` when present, otherwise
-/// from the two cameras' IMU extrinsics. `body_T_cam` is the camera pose in the IMU frame
-/// (identity for cam0 and `cam0_T_cam1` for cam1 when the file has no IMU extrinsics).
-inline expected<stereo_calibration> read_kalibr_camchain(const std::string& path,
-                                                         std::string* diagnostic = nullptr) {
+/// Parses cameras `cam0` and `cam1` of a Kalibr camchain (`camchain.yaml` or
+/// `camchain-imucam.yaml`) held in memory (`path` names it in the diagnostic). `cam1_T_cam0`
+/// comes from cam1's `T_cn_cnm1` when present, otherwise from the two cameras' IMU extrinsics.
+/// `body_T_cam` is the camera pose in the IMU frame (identity for cam0 and `cam0_T_cam1` for cam1
+/// when the file has no IMU extrinsics).
+inline expected<stereo_calibration> parse_kalibr_camchain(std::string_view text,
+                                                          const std::string& path = "<text>",
+                                                          std::string* diagnostic = nullptr) {
   const detail::reader_ctx ctx{path, diagnostic};
   detail::yaml_node root;
-  QUADNAV_TRY(detail::parse_file(ctx, root));
+  QUADNAV_TRY(detail::parse_text(ctx, text, root));
   stereo_calibration out;
   bool has_imu[2] = {false, false};
   bool has_cn = false;
@@ -344,6 +350,30 @@ inline expected<stereo_calibration> read_kalibr_camchain(const std::string& path
                     "the stereo extrinsics are missing");
   }
   return out;
+}
+
+/// Reads `T_BS` of a `sensor.yaml` file (see `parse_sensor_T_BS`).
+inline expected<Eigen::Isometry3d> read_sensor_T_BS(const std::string& path,
+                                                    std::string* diagnostic = nullptr) {
+  std::string text;
+  QUADNAV_TRY(detail::read_text(detail::reader_ctx{path, diagnostic}, text));
+  return parse_sensor_T_BS(text, path, diagnostic);
+}
+
+/// Reads an EuRoC camera `sensor.yaml` file (see `parse_euroc_sensor_yaml`).
+inline expected<camera_calibration> read_euroc_sensor_yaml(const std::string& path,
+                                                           std::string* diagnostic = nullptr) {
+  std::string text;
+  QUADNAV_TRY(detail::read_text(detail::reader_ctx{path, diagnostic}, text));
+  return parse_euroc_sensor_yaml(text, path, diagnostic);
+}
+
+/// Reads a Kalibr camchain file (see `parse_kalibr_camchain`).
+inline expected<stereo_calibration> read_kalibr_camchain(const std::string& path,
+                                                         std::string* diagnostic = nullptr) {
+  std::string text;
+  QUADNAV_TRY(detail::read_text(detail::reader_ctx{path, diagnostic}, text));
+  return parse_kalibr_camchain(text, path, diagnostic);
 }
 
 /// The stereo calibration of an EuRoC folder's `cam0`/`cam1` `sensor.yaml` files (`mav0_dir`

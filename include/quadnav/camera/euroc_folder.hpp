@@ -18,8 +18,10 @@
 #include <cstdint>
 #include <cstdlib>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <string>
+#include <string_view>
 #include <sys/stat.h>
 #include <vector>
 
@@ -77,20 +79,20 @@ inline bool parse_stamp_ns(const std::string& f, std::int64_t& ns) {
   return true;
 }
 
-/// timestamp -> file name of one camera's data.csv. `io_error` when the file cannot be read,
-/// `parse_error` (diagnostic "<csv>:<line>: <what>") on a malformed row.
-inline status read_image_list(const std::string& csv, std::map<std::int64_t, std::string>& out,
-                              std::size_t& rows, std::size_t& duplicates,
-                              std::string* diagnostic) {
-  std::ifstream in(csv, std::ios::binary);
-  if (!in) {
-    if (diagnostic != nullptr) *diagnostic = csv + ": cannot open the file";
-    return status(errc::io_error, "cannot read a camera's data.csv");
-  }
+/// timestamp -> file name of the text of one camera's data.csv (`csv` names it in the
+/// diagnostic). `parse_error` (diagnostic "<csv>:<line>: <what>") on a malformed row.
+inline status parse_image_list(std::string_view text, const std::string& csv,
+                               std::map<std::int64_t, std::string>& out, std::size_t& rows,
+                               std::size_t& duplicates, std::string* diagnostic) {
   std::string line;
   int line_no = 0;
   bool seen_data = false;
-  while (std::getline(in, line)) {
+  std::size_t pos = 0;
+  while (pos < text.size()) {
+    std::size_t end = text.find('\n', pos);
+    if (end == std::string_view::npos) end = text.size();
+    line.assign(text.data() + pos, end - pos);
+    pos = end + 1;
     ++line_no;
     if (line_no == 1 && line.size() >= 3 && static_cast<unsigned char>(line[0]) == 0xEF &&
         static_cast<unsigned char>(line[1]) == 0xBB && static_cast<unsigned char>(line[2]) == 0xBF)
@@ -119,6 +121,20 @@ inline status read_image_list(const std::string& csv, std::map<std::int64_t, std
     if (!out.emplace(ns, name).second) ++duplicates;
   }
   return status::success();
+}
+
+/// timestamp -> file name of one camera's data.csv (see `parse_image_list`). `io_error` when the
+/// file cannot be read.
+inline status read_image_list(const std::string& csv, std::map<std::int64_t, std::string>& out,
+                              std::size_t& rows, std::size_t& duplicates,
+                              std::string* diagnostic) {
+  std::ifstream in(csv, std::ios::binary);
+  if (!in) {
+    if (diagnostic != nullptr) *diagnostic = csv + ": cannot open the file";
+    return status(errc::io_error, "cannot read a camera's data.csv");
+  }
+  const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  return parse_image_list(text, csv, out, rows, duplicates, diagnostic);
 }
 }  // namespace detail
 

@@ -10,6 +10,7 @@
 /// fraction of a ns is rounded to nearest). Rules for a data line: exactly 7 comma-separated
 /// fields, a positive timestamp, six finite numbers, and a time later than the previous
 /// accepted line; anything else is reported and skipped. Lines starting with '#' are comments.
+/// `read_euroc_imu_csv` reads a file, `parse_euroc_imu_csv` the same bytes held in memory.
 /// Allocates (std::vector); meant for loading, not for a per-sample path.
 #pragma once
 
@@ -18,8 +19,11 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <string>
+#include <string_view>
 #include <vector>
 
+#include "quadnav/core/detail/text_input.hpp"
 #include "quadnav/core/status.hpp"
 #include "quadnav/imu/imu_model.hpp"
 
@@ -141,35 +145,39 @@ inline const char* parse_euroc_imu_line(const char* line, imu_sample<double>& sa
   return nullptr;
 }
 
-/// Reads an EuRoC/ASL IMU csv. Appends the accepted samples to `out` (time-increasing) and,
-/// when `issues` is given, one entry per rejected non-comment line. Fails with `io_error`
-/// (cannot open) or `empty_input` (no data line at all); in both cases `out` is unchanged.
-inline status read_euroc_imu_csv(const char* path, std::vector<imu_sample<double>>& out,
-                                 std::vector<csv_issue>* issues = nullptr) {
-  std::FILE* f = std::fopen(path, "r");
-  if (f == nullptr) return status(errc::io_error, "euroc imu csv: cannot open the file");
+/// Parses the bytes of an EuRoC/ASL IMU csv held in memory, with the rules of
+/// `read_euroc_imu_csv` (lines end at '\n'; a last line without one counts). Appends the
+/// accepted samples to `out` (time-increasing) and, when `issues` is given, one entry per
+/// rejected non-comment line: a line longer than 4095 characters or holding a NUL byte is
+/// reported and skipped like any other line that is not data. Fails with `empty_input` (no data
+/// line at all), leaving `out` unchanged.
+inline status parse_euroc_imu_csv(std::string_view text, std::vector<imu_sample<double>>& out,
+                                  std::vector<csv_issue>* issues = nullptr) {
   std::vector<imu_sample<double>> got;
   char line[4096];
   std::size_t lineno = 0;
+  std::size_t pos = 0;
   std::int64_t last_t = 0;
-  bool partial = false;
-  while (std::fgets(line, sizeof line, f) != nullptr) {
-    const std::size_t len = std::strlen(line);
-    const bool complete = len > 0 && line[len - 1] == '\n';
-    if (partial) {  // the rest of an over-long line
-      partial = !complete;
-      continue;
-    }
+  while (pos < text.size()) {
+    std::size_t end = text.find('\n', pos);
+    if (end == std::string_view::npos) end = text.size();
+    const std::string_view raw = text.substr(pos, end - pos);
+    pos = end + 1;
     ++lineno;
-    if (!complete && !std::feof(f)) {
-      partial = true;
+    if (raw.size() >= sizeof line) {
       if (issues != nullptr) issues->push_back({lineno, "line longer than 4095 characters"});
       continue;
     }
+    if (raw.find('\0') != std::string_view::npos) {
+      if (issues != nullptr) issues->push_back({lineno, "line holds a NUL byte"});
+      continue;
+    }
+    std::memcpy(line, raw.data(), raw.size());
+    line[raw.size()] = '\0';
     const char* p = line;
     while (*p == ' ' || *p == '\t') ++p;
     if (*p == '#') continue;
-    if (*p == '\0' || *p == '\n' || *p == '\r') {
+    if (*p == '\0' || *p == '\r') {
       if (issues != nullptr) issues->push_back({lineno, "empty line"});
       continue;
     }
@@ -183,10 +191,21 @@ inline status read_euroc_imu_csv(const char* path, std::vector<imu_sample<double
     last_t = s.t_ns;
     got.push_back(s);
   }
-  std::fclose(f);
   if (got.empty()) return status(errc::empty_input, "euroc imu csv: no data line");
   out.insert(out.end(), got.begin(), got.end());
   return status::success();
+}
+
+/// Reads an EuRoC/ASL IMU csv (see `parse_euroc_imu_csv`). Appends the accepted samples to `out`
+/// (time-increasing) and, when `issues` is given, one entry per rejected non-comment line. Fails
+/// with `io_error` (cannot open or read) or `empty_input` (no data line at all); in both cases
+/// `out` is unchanged.
+inline status read_euroc_imu_csv(const char* path, std::vector<imu_sample<double>>& out,
+                                 std::vector<csv_issue>* issues = nullptr) {
+  std::string text;
+  if (!quadnav::detail::read_whole_file(path, text))
+    return status(errc::io_error, "euroc imu csv: cannot open or read the file");
+  return parse_euroc_imu_csv(text, out, issues);
 }
 
 }  // namespace quadnav::imu

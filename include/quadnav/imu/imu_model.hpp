@@ -28,7 +28,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <random>
+#include <string_view>
 
+#include "quadnav/core/detail/text_input.hpp"
 #include "quadnav/core/status.hpp"
 
 namespace quadnav::imu {
@@ -155,20 +157,17 @@ class noise_generator {
   vec3 bg_ = vec3::Zero();
 };
 
-/// Reads the four noise densities from a Kalibr `imu.yaml` (e.g. EuRoC's
-/// `kalibr_imu_chain.yaml`): keys `accelerometer_noise_density`, `accelerometer_random_walk`,
-/// `gyroscope_noise_density`, `gyroscope_random_walk` (the first occurrence of each, so the first
-/// IMU of a chain). Fails with `io_error` (cannot open), `parse_error` (a key is missing or its
-/// value is not a positive number). Reads the file with stdio; allocates nothing else.
-inline expected<noise_densities<double>> read_kalibr_imu_yaml(const char* path) noexcept {
-  std::FILE* f = std::fopen(path, "r");
-  if (f == nullptr) return status(errc::io_error, "kalibr imu yaml: cannot open the file");
+namespace detail {
+
+/// The reader of `read_kalibr_imu_yaml` over any fgets-style line source.
+template <class Lines>
+expected<noise_densities<double>> parse_kalibr_imu_yaml_lines(Lines& lines) noexcept {
   static constexpr const char* keys[4] = {"accelerometer_noise_density", "accelerometer_random_walk",
                                           "gyroscope_noise_density", "gyroscope_random_walk"};
   double values[4] = {0, 0, 0, 0};
   bool found[4] = {false, false, false, false};
   char line[1024];
-  while (std::fgets(line, sizeof line, f) != nullptr) {
+  while (lines.gets(line, sizeof line)) {
     const char* p = line;
     while (*p == ' ' || *p == '\t') ++p;
     for (int k = 0; k < 4; ++k) {
@@ -177,7 +176,6 @@ inline expected<noise_densities<double>> read_kalibr_imu_yaml(const char* path) 
         char* end = nullptr;
         const double v = std::strtod(p + n + 1, &end);
         if (end == p + n + 1 || !(v > 0.0) || !std::isfinite(v)) {
-          std::fclose(f);
           return status(errc::parse_error, "kalibr imu yaml: a noise value is not a positive number");
         }
         values[k] = v;
@@ -185,7 +183,6 @@ inline expected<noise_densities<double>> read_kalibr_imu_yaml(const char* path) 
       }
     }
   }
-  std::fclose(f);
   for (bool b : found)
     if (!b) return status(errc::parse_error, "kalibr imu yaml: a noise density key is missing");
   noise_densities<double> d;
@@ -194,6 +191,28 @@ inline expected<noise_densities<double>> read_kalibr_imu_yaml(const char* path) 
   d.gyro_noise_density = values[2];
   d.gyro_random_walk = values[3];
   return d;
+}
+
+}  // namespace detail
+
+/// The noise densities of a Kalibr `imu.yaml` held in memory (see `read_kalibr_imu_yaml`).
+inline expected<noise_densities<double>> parse_kalibr_imu_yaml(std::string_view text) noexcept {
+  quadnav::detail::memory_lines lines(text);
+  return detail::parse_kalibr_imu_yaml_lines(lines);
+}
+
+/// Reads the four noise densities from a Kalibr `imu.yaml` (e.g. EuRoC's
+/// `kalibr_imu_chain.yaml`): keys `accelerometer_noise_density`, `accelerometer_random_walk`,
+/// `gyroscope_noise_density`, `gyroscope_random_walk` (the first occurrence of each, so the first
+/// IMU of a chain). Fails with `io_error` (cannot open), `parse_error` (a key is missing or its
+/// value is not a positive number). Reads the file with stdio; allocates nothing else.
+inline expected<noise_densities<double>> read_kalibr_imu_yaml(const char* path) noexcept {
+  std::FILE* f = std::fopen(path, "r");
+  if (f == nullptr) return status(errc::io_error, "kalibr imu yaml: cannot open the file");
+  quadnav::detail::file_lines lines(f);
+  auto r = detail::parse_kalibr_imu_yaml_lines(lines);
+  std::fclose(f);
+  return r;
 }
 
 }  // namespace quadnav::imu

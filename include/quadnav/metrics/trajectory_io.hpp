@@ -21,7 +21,9 @@
 /// written into an `error_text` buffer (the caller's, or a thread-local one when none is given);
 /// it stays valid until that buffer is reused.
 ///
-/// These functions read and write whole files and allocate (they are not per-frame code).
+/// `read_*` read a file; `parse_*` read the same bytes held in memory (the file readers call them).
+/// A line holding a NUL byte is a parse_error. These functions read and write whole files and
+/// allocate (they are not per-frame code).
 #pragma once
 
 #include <cerrno>
@@ -31,11 +33,14 @@
 #include <cstdlib>
 #include <cstring>
 #include <string>
+#include <string_view>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "quadnav/core/detail/text_input.hpp"
 #include "quadnav/core/status.hpp"
 
 namespace quadnav::metrics {
@@ -125,30 +130,46 @@ inline int parse_numbers(const char* line, double* out, int cap) noexcept {
   return n;
 }
 
+/// Calls `fn(line_number, text)` on every line of `text` (lines end at '\n'; a last line without
+/// one counts); `fn` returns an error to stop. A line holding a NUL byte is a parse_error naming
+/// `name` and the line (a text reader would silently see only its start).
+template <class Fn>
+status for_each_line_in(std::string_view text, const std::string& name, error_text& err, Fn&& fn) {
+  std::string line;
+  int line_no = 0;
+  std::size_t pos = 0;
+  while (pos < text.size()) {
+    std::size_t end = text.find('\n', pos);
+    if (end == std::string_view::npos) end = text.size();
+    line.assign(text.data() + pos, end - pos);
+    pos = end + 1;
+    ++line_no;
+    if (line.find('\0') != std::string::npos) {
+      return status(errc::parse_error,
+                    err.format("%s:%d: the line holds a NUL byte", base_name(name), line_no));
+    }
+    status result = fn(line_no, line.c_str());
+    if (!result.ok()) return result;
+  }
+  return status::success();
+}
+
+/// Reads the whole file `path` into `text`; an io_error naming the path when it cannot.
+inline status read_text_file(const std::string& path, error_text& err, std::string& text) {
+  errno = 0;
+  if (!quadnav::detail::read_whole_file(path.c_str(), text)) {
+    return status(errc::io_error, err.format("%s: cannot open or read the file: %s", path.c_str(),
+                                             std::strerror(errno)));
+  }
+  return status::success();
+}
+
 /// Reads every line of a file; `fn(line_number, text)` returns false to stop (an error).
 template <class Fn>
 status for_each_line(const std::string& path, error_text& err, Fn&& fn) {
-  std::FILE* f = std::fopen(path.c_str(), "rb");
-  if (f == nullptr) {
-    return status(errc::io_error, err.format("%s: cannot open the file: %s", path.c_str(),
-                                             std::strerror(errno)));
-  }
-  std::string line;
-  int line_no = 0;
-  status result = status::success();
-  int c = 0;
-  bool more = true;
-  while (more) {
-    line.clear();
-    while ((c = std::fgetc(f)) != EOF && c != '\n') line.push_back(static_cast<char>(c));
-    more = c != EOF;
-    if (!more && line.empty()) break;
-    ++line_no;
-    result = fn(line_no, line.c_str());
-    if (!result.ok()) break;
-  }
-  std::fclose(f);
-  return result;
+  std::string text;
+  QUADNAV_TRY(read_text_file(path, err, text));
+  return for_each_line_in(text, path, err, std::forward<Fn>(fn));
 }
 
 inline bool is_blank_or_comment(const char* s) noexcept {
@@ -194,12 +215,14 @@ inline status empty_error(const std::string& path, error_text& err) {
 
 }  // namespace detail
 
-/// Reads a TUM trajectory (`t tx ty tz qx qy qz qw`). Allocates. On error the message names the
-/// file and line (written into `*err`, or a thread-local buffer when `err` is null).
-inline expected<trajectory> read_tum(const std::string& path, error_text* err = nullptr) {
+/// Parses a TUM trajectory (`t tx ty tz qx qy qz qw`) held in memory; `path` is the file name
+/// the messages give. Allocates. On error the message names the file and line (written into
+/// `*err`, or a thread-local buffer when `err` is null).
+inline expected<trajectory> parse_tum(std::string_view text, const std::string& path = "<text>",
+                                      error_text* err = nullptr) {
   error_text& e = detail::pick(err);
   trajectory traj;
-  status s = detail::for_each_line(path, e, [&](int line_no, const char* line) -> status {
+  status s = detail::for_each_line_in(text, path, e, [&](int line_no, const char* line) -> status {
     if (detail::is_blank_or_comment(line)) return status::success();
     double v[8];
     const int n = detail::parse_numbers(line, v, 8);
@@ -224,13 +247,24 @@ inline expected<trajectory> read_tum(const std::string& path, error_text* err = 
   return traj;
 }
 
-/// Reads an EuRoC/ASL ground-truth csv (`t_ns, p, q(w x y z)[, v, bw, ba]`); 8 or 17 columns,
-/// the same count on every line. Time is converted as evo does, t = double(t_ns) / 1e9. Allocates.
-inline expected<trajectory> read_euroc_csv(const std::string& path, error_text* err = nullptr) {
+/// Reads the file `path` with `parse_tum` (messages name the file without its folders; a file
+/// that cannot be opened is an io_error naming the whole path).
+inline expected<trajectory> read_tum(const std::string& path, error_text* err = nullptr) {
+  error_text& e = detail::pick(err);
+  std::string text;
+  QUADNAV_TRY(detail::read_text_file(path, e, text));
+  return parse_tum(text, path, &e);
+}
+
+/// Parses an EuRoC/ASL ground-truth csv (`t_ns, p, q(w x y z)[, v, bw, ba]`) held in memory; 8
+/// or 17 columns, the same count on every line. Time is converted as evo does,
+/// t = double(t_ns) / 1e9. `path` as `parse_tum`'s. Allocates.
+inline expected<trajectory> parse_euroc_csv(std::string_view text, const std::string& path = "<text>",
+                                            error_text* err = nullptr) {
   error_text& e = detail::pick(err);
   trajectory traj;
   int columns = 0;
-  status s = detail::for_each_line(path, e, [&](int line_no, const char* line) -> status {
+  status s = detail::for_each_line_in(text, path, e, [&](int line_no, const char* line) -> status {
     if (detail::is_blank_or_comment(line)) return status::success();
     double v[17];
     const int n = detail::parse_numbers(line, v, 17);
@@ -269,13 +303,23 @@ inline expected<trajectory> read_euroc_csv(const std::string& path, error_text* 
   return traj;
 }
 
-/// Reads KITTI poses (12 numbers a line, the 3 x 4 [R | t] row by row); pose i gets t = i. The
-/// rotation must be orthonormal within 1e-3 (it is re-orthonormalised through the quaternion).
-/// Allocates.
-inline expected<trajectory> read_kitti(const std::string& path, error_text* err = nullptr) {
+/// Reads the file `path` with `parse_euroc_csv` (messages name the file without its folders; a
+/// file that cannot be opened is an io_error naming the whole path).
+inline expected<trajectory> read_euroc_csv(const std::string& path, error_text* err = nullptr) {
+  error_text& e = detail::pick(err);
+  std::string text;
+  QUADNAV_TRY(detail::read_text_file(path, e, text));
+  return parse_euroc_csv(text, path, &e);
+}
+
+/// Parses KITTI poses held in memory (12 numbers a line, the 3 x 4 [R | t] row by row); pose i
+/// gets t = i. The rotation must be orthonormal within 1e-3 (it is re-orthonormalised through the
+/// quaternion). `path` as `parse_tum`'s. Allocates.
+inline expected<trajectory> parse_kitti(std::string_view text, const std::string& path = "<text>",
+                                        error_text* err = nullptr) {
   error_text& e = detail::pick(err);
   trajectory traj;
-  status s = detail::for_each_line(path, e, [&](int line_no, const char* line) -> status {
+  status s = detail::for_each_line_in(text, path, e, [&](int line_no, const char* line) -> status {
     if (detail::is_blank_or_comment(line)) return status::success();
     double v[12];
     const int n = detail::parse_numbers(line, v, 12);
@@ -308,6 +352,27 @@ inline expected<trajectory> read_kitti(const std::string& path, error_text* err 
   if (!s.ok()) return s;
   if (traj.empty()) return detail::empty_error(path, e);
   return traj;
+}
+
+/// Reads the file `path` with `parse_kitti` (messages name the file without its folders; a file
+/// that cannot be opened is an io_error naming the whole path).
+inline expected<trajectory> read_kitti(const std::string& path, error_text* err = nullptr) {
+  error_text& e = detail::pick(err);
+  std::string text;
+  QUADNAV_TRY(detail::read_text_file(path, e, text));
+  return parse_kitti(text, path, &e);
+}
+
+/// Parses a trajectory held in memory in the given format (`path` names it in messages).
+inline expected<trajectory> parse_trajectory(std::string_view text, trajectory_format format,
+                                             const std::string& path = "<text>",
+                                             error_text* err = nullptr) {
+  switch (format) {
+    case trajectory_format::tum: return parse_tum(text, path, err);
+    case trajectory_format::euroc: return parse_euroc_csv(text, path, err);
+    case trajectory_format::kitti: return parse_kitti(text, path, err);
+  }
+  return parse_tum(text, path, err);
 }
 
 /// Reads a trajectory in the given format.

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "quadnav/core/status.hpp"
@@ -75,13 +76,13 @@ inline status write_visual_csv(const std::string& path,
   return status::success();
 }
 
-/// Reads a file written by `write_visual_csv`. Errors name the line in `err` (or a thread-local
-/// buffer).
-inline expected<std::vector<visual_pose_measurement>> read_visual_csv(
-    const std::string& path, metrics::error_text* err = nullptr) {
+/// Parses the bytes of a file written by `write_visual_csv` held in memory (`path` is the name
+/// the messages give). Errors name the line in `err` (or a thread-local buffer).
+inline expected<std::vector<visual_pose_measurement>> parse_visual_csv(
+    std::string_view text, const std::string& path = "<text>", metrics::error_text* err = nullptr) {
   metrics::error_text& e = metrics::detail::pick(err);
   std::vector<visual_pose_measurement> out;
-  const status s = metrics::detail::for_each_line(path, e, [&](int line_no, const char* line) -> status {
+  const status s = metrics::detail::for_each_line_in(text, path, e, [&](int line_no, const char* line) -> status {
     if (metrics::detail::is_blank_or_comment(line)) return status::success();
     double v[12];
     const int n = metrics::detail::parse_numbers(line, v, 12);
@@ -104,6 +105,15 @@ inline expected<std::vector<visual_pose_measurement>> read_visual_csv(
   });
   if (!s.ok()) return s;
   return out;
+}
+
+/// Reads a file written by `write_visual_csv` (see `parse_visual_csv`).
+inline expected<std::vector<visual_pose_measurement>> read_visual_csv(
+    const std::string& path, metrics::error_text* err = nullptr) {
+  metrics::error_text& e = metrics::detail::pick(err);
+  std::string text;
+  QUADNAV_TRY(metrics::detail::read_text_file(path, e, text));
+  return parse_visual_csv(text, path, &e);
 }
 
 }  // namespace quadnav::sim
