@@ -1,6 +1,7 @@
 // The patrol simulator: a C2 route, analytic derivatives that agree with finite differences, an
 // IMU that integrates back to the ground truth (exactly without noise, within its noise with
-// it), the configured gait peak in the simulated IMU spectrum, and reproducibility per seed.
+// it), the configured gait peak in the simulated IMU spectrum, and reproducibility per seed;
+// the reader of the visual_poses.csv files it writes.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -8,6 +9,7 @@
 #include <vector>
 
 #include "quadnav/sim/patrol.hpp"
+#include "quadnav/sim/patrol_io.hpp"
 #include "test_support.hpp"
 
 using namespace quadnav;
@@ -251,5 +253,38 @@ TEST_SUITE("sim/patrol") {
     bad = patrol_config{};
     bad.imu_rate = 10.0;
     CHECK(simulate_patrol(bad, 1).error() == errc::invalid_argument);
+  }
+
+  TEST_CASE("visual_poses.csv reader: a valid row, and rows the fuzzer found that name their line") {
+    const std::string head = "#t_meas [ns],t_arrival [ns],valid,flags,p_x,p_y,p_z,q_w,q_x,q_y,q_z,camera_z\n";
+    metrics::error_text err;
+    auto ok = parse_visual_csv(head + "1000,31000,1,2,0.5,1,0.9,1,0,0,0,nan\n", "v.csv", &err);
+    REQUIRE(ok.has_value());
+    REQUIRE(ok->size() == 1);
+    CHECK((*ok)[0].flags == 2);
+    CHECK((*ok)[0].t_arrival == doctest::Approx(31e-6));
+    struct bad_case {
+      const char* row;
+      errc code;
+      const char* what;
+    };
+    const bad_case cases[] = {
+        // tests/fuzz/regressions/visual_csv/flags_out_of_uint8_range.csv: was a float-to-uint8
+        // conversion out of range (undefined behaviour)
+        {"1000,31000,1,5015,0.5,1,0.9,1,0,0,0,nan", errc::parse_error, "flags"},
+        {"1000,31000,1,1.5,0.5,1,0.9,1,0,0,0,nan", errc::parse_error, "flags"},
+        // tests/fuzz/regressions/visual_csv/time_not_finite.csv: an infinite time was accepted
+        {"1403715525e+18172140000,31000,1,0,0.5,1,0.9,1,0,0,0,nan", errc::not_finite, "NaN or infinite"},
+        // a quaternion too long to normalise (its norm overflows) was accepted as a zero one
+        {"1000,31000,1,0,0.5,1,0.9,1e200,0,0,0,nan", errc::invalid_argument, "norm"},
+    };
+    for (const auto& c : cases) {
+      CAPTURE(c.row);
+      auto r = parse_visual_csv(head + c.row + "\n", "v.csv", &err);
+      REQUIRE_FALSE(r.has_value());
+      CHECK(r.error().code() == c.code);
+      CHECK(std::strstr(err.c_str(), "v.csv:2: ") == err.c_str());
+      CHECK(std::strstr(err.c_str(), c.what) != nullptr);
+    }
   }
 }

@@ -77,7 +77,9 @@ inline status write_visual_csv(const std::string& path,
 }
 
 /// Parses the bytes of a file written by `write_visual_csv` held in memory (`path` is the name
-/// the messages give). Errors name the line in `err` (or a thread-local buffer).
+/// the messages give). 11 or 12 numbers a row (camera_z is not read); a NaN or infinite value,
+/// flags that are not an integer in [0, 255] or a quaternion whose norm is not within (0.5, 2)
+/// is an error naming the line in `err` (or a thread-local buffer).
 inline expected<std::vector<visual_pose_measurement>> parse_visual_csv(
     std::string_view text, const std::string& path = "<text>", metrics::error_text* err = nullptr) {
   metrics::error_text& e = metrics::detail::pick(err);
@@ -89,6 +91,14 @@ inline expected<std::vector<visual_pose_measurement>> parse_visual_csv(
     if (n != 12 && n != 11) {
       return status(errc::parse_error, e.format("%s:%d: expected 12 fields", metrics::detail::base_name(path), line_no));
     }
+    if (!metrics::detail::all_finite(v, 11)) {
+      return status(errc::not_finite, e.format("%s:%d: a value is NaN or infinite",
+                                               metrics::detail::base_name(path), line_no));
+    }
+    if (!(v[3] >= 0.0 && v[3] <= 255.0) || v[3] != std::floor(v[3])) {
+      return status(errc::parse_error, e.format("%s:%d: flags (field 4) must be an integer in [0, 255]",
+                                                metrics::detail::base_name(path), line_no));
+    }
     visual_pose_measurement m;
     m.t_meas = v[0] * 1e-9;
     m.t_arrival = v[1] * 1e-9;
@@ -96,8 +106,11 @@ inline expected<std::vector<visual_pose_measurement>> parse_visual_csv(
     m.flags = static_cast<std::uint8_t>(v[3]);
     m.p = Eigen::Vector3d(v[4], v[5], v[6]);
     m.q = Eigen::Quaterniond(v[7], v[8], v[9], v[10]);
-    if (!m.p.allFinite() || !m.q.coeffs().allFinite() || !(m.q.norm() > 0.5)) {
-      return status(errc::not_finite, e.format("%s:%d: the pose is not finite", metrics::detail::base_name(path), line_no));
+    const double qn = m.q.norm();
+    if (!(qn > 0.5 && qn < 2.0)) {
+      return status(errc::invalid_argument,
+                    e.format("%s:%d: the quaternion's norm %g is not a rotation's (1)",
+                             metrics::detail::base_name(path), line_no, qn));
     }
     m.q.normalize();
     out.push_back(m);
