@@ -186,6 +186,22 @@ TEST_SUITE("metrics/trajectory_io") {
     CHECK(message_has(notrot.error(), (name + ":2:").c_str()));
     std::remove(path.c_str());
 
+    // Found by fuzz_trajectory_tum / fuzz_trajectory_euroc (tests/fuzz/regressions): a
+    // coefficient beyond ~1e154 overflowed the squared norm and normalised to a zero quaternion.
+    auto big = parse_tum("1 0 0 0 0 0 0 1e200\n2 0 0 0 1e308 0 0 1e308\n", "big.txt");
+    REQUIRE(big.has_value());
+    CHECK(big->poses[0].q.isApprox(Eigen::Quaterniond::Identity()));
+    CHECK(std::abs(big->poses[1].q.norm() - 1.0) < 1e-12);
+    CHECK(std::abs(big->poses[1].q.x() - std::sqrt(0.5)) < 1e-12);
+    auto big_euroc = parse_euroc_csv("1,0,0,0,0.55,0.14,-1e308,0.8\n");
+    REQUIRE(big_euroc.has_value());
+    CHECK(std::abs(big_euroc->poses[0].q.y() + 1.0) < 1e-12);
+    // A NUL byte in a line is an error naming the line (the text after it was ignored).
+    const char with_nul[] = "1 0 0 0 0 0 0 1\n2 0 0 0 0 0 0 1\0 junk\n";
+    auto nul = parse_tum(std::string_view(with_nul, sizeof with_nul - 1), "nul.txt");
+    REQUIRE_FALSE(nul.has_value());
+    CHECK(message_has(nul.error(), "nul.txt:2: the line holds a NUL byte"));
+
     auto missing = read_tum("/nonexistent/dir/est.txt");
     CHECK(missing.error().code() == errc::io_error);
     CHECK(message_has(missing.error(), "/nonexistent/dir/est.txt"));

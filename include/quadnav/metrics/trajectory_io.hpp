@@ -14,9 +14,9 @@
 ///   row. KITTI files carry no time: the reader stamps pose i with t = i (association then works
 ///   by index).
 ///
-/// Quaternions are normalised on reading (as evo and rpg_trajectory_evaluation do when they build
-/// rotation matrices); a zero or non-finite quaternion, a non-finite number, a wrong field count
-/// or a time that goes backwards is an error. The error's message names the file and the line,
+/// Quaternions of any finite length are normalised on reading (as evo and
+/// rpg_trajectory_evaluation do when they build rotation matrices); a zero or non-finite
+/// quaternion, a non-finite number, a wrong field count or a time that goes backwards is an error. The error's message names the file and the line,
 /// e.g. `est.txt:17: expected 8 numbers (t tx ty tz qx qy qz qw), found 5`. The message is
 /// written into an `error_text` buffer (the caller's, or a thread-local one when none is given);
 /// it stays valid until that buffer is reused.
@@ -200,6 +200,9 @@ inline status finish_pose(const std::string& path, int line_no, double t, const 
   out.t = t;
   out.p = p;
   out.q = Eigen::Quaterniond(qw, qx, qy, qz);
+  // A length whose square overflows (a coefficient beyond ~1e154): scale first, or normalize()
+  // would divide by infinity and give a zero quaternion.
+  if (!std::isfinite(n2)) out.q.coeffs() /= out.q.coeffs().cwiseAbs().maxCoeff();
   out.q.normalize();
   return status::success();
 }
