@@ -143,6 +143,33 @@ TEST_SUITE("camera/calibration") {
     CHECK(root.find("f")->find("rows")->value == "1");
   }
 
+  TEST_CASE("YAML subset: nesting deeper than 64 levels is an error, not a stack overflow") {
+    // tests/fuzz/regressions/yaml_lite/flow_nested_10000_levels_stack_overflow.yaml: the
+    // recursive descent exhausted the stack (AddressSanitizer: stack-overflow).
+    camera::detail::yaml_parser p;
+    camera::detail::yaml_node root;
+    camera::detail::yaml_error err;
+    const int n = camera::detail::yaml_parser::k_max_depth;
+    auto flow = [](int depth) {
+      return "a: " + std::string(static_cast<std::size_t>(depth), '[') +
+             std::string(static_cast<std::size_t>(depth), ']') + "\n";
+    };
+    CHECK(p.parse(flow(n), root, err).ok());
+    CHECK_FALSE(p.parse(flow(n + 1), root, err).ok());
+    CHECK(err.line == 1);
+    CHECK(err.message.find("nested deeper than 64") != std::string::npos);
+    CHECK_FALSE(p.parse(flow(100000), root, err).ok());
+    std::string blocks;
+    for (int i = 0; i <= n; ++i) blocks += std::string(static_cast<std::size_t>(i), ' ') + "a:\n";
+    CHECK_FALSE(p.parse(blocks, root, err).ok());
+    CHECK(err.line == n + 1);
+    CHECK(err.message.find("nested deeper than 64") != std::string::npos);
+    std::string diag;
+    auto cam = parse_euroc_sensor_yaml(flow(100000), "deep.yaml", &diag);
+    CHECK(cam.error() == errc::parse_error);
+    CHECK(diag.find("deep.yaml:1: flow sequences nested deeper than 64 levels") == 0);
+  }
+
   TEST_CASE("malformed files give a status and a file:line diagnostic") {
     struct bad_case {
       const char* name;

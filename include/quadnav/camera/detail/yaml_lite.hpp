@@ -5,8 +5,9 @@
 /// directive and `---`, `#` comments, block maps nested by indentation, block sequences
 /// (`- item`), flow sequences (`[a, b, [c, d]]`, also spread over several lines), plain and
 /// quoted scalars, and `!!tags` (ignored). Anchors, aliases, multi-line strings and flow maps are
-/// not supported and are reported as errors. Every node keeps its 1-based source line so that
-/// readers can name the line of a bad value.
+/// not supported and are reported as errors, and so is nesting deeper than 64 levels (block or
+/// flow; calibration files nest 3, and the parser recurses). Every node keeps its 1-based source
+/// line so that readers can name the line of a bad value.
 #pragma once
 
 #include <cstddef>
@@ -47,6 +48,9 @@ struct yaml_error {
 
 class yaml_parser {
  public:
+  /// The deepest nesting of blocks, and of flow sequences within one value, that parses.
+  static constexpr int k_max_depth = 64;
+
   /// Parses `text`; on failure returns parse_error and fills `err`.
   status parse(const std::string& text, yaml_node& root, yaml_error& err) {
     lines_.clear();
@@ -221,8 +225,12 @@ class yaml_parser {
   }
 
   static status parse_flow(const std::string& t, std::size_t& pos, int line, yaml_node& out,
-                           yaml_error& err) {
+                           yaml_error& err, int depth = 1) {
     // t[pos] == '['
+    if (depth > k_max_depth) {
+      return fail(err, line, "flow sequences nested deeper than " + std::to_string(k_max_depth) +
+                                 " levels");
+    }
     out.kind = yaml_node::kind_t::sequence;
     out.line = line;
     ++pos;
@@ -244,7 +252,7 @@ class yaml_parser {
       }
       yaml_node item;
       if (c == '[') {
-        QUADNAV_TRY(parse_flow(t, pos, line, item, err));
+        QUADNAV_TRY(parse_flow(t, pos, line, item, err, depth + 1));
       } else if (c == ',') {
         return fail(err, line, "empty item in a flow sequence");
       } else if (c == '{') {
@@ -271,8 +279,12 @@ class yaml_parser {
   }
 
   /// Parses the block starting at lines_[i] whose lines have indentation `indent`.
-  status parse_block(std::size_t& i, int indent, yaml_node& out, yaml_error& err) {
+  status parse_block(std::size_t& i, int indent, yaml_node& out, yaml_error& err, int depth = 1) {
     out.line = lines_[i].number;
+    if (depth > k_max_depth) {
+      return fail(err, lines_[i].number,
+                  "blocks nested deeper than " + std::to_string(k_max_depth) + " levels");
+    }
     if (is_seq_item(lines_[i].text)) {
       out.kind = yaml_node::kind_t::sequence;
       while (i < lines_.size() && lines_[i].indent == indent && is_seq_item(lines_[i].text)) {
@@ -282,7 +294,7 @@ class yaml_parser {
         ++i;
         if (rest.empty()) {
           if (i < lines_.size() && lines_[i].indent > indent) {
-            QUADNAV_TRY(parse_block(i, lines_[i].indent, item, err));
+            QUADNAV_TRY(parse_block(i, lines_[i].indent, item, err, depth + 1));
           } else {
             item.kind = yaml_node::kind_t::null;
             item.line = l.number;
@@ -316,7 +328,7 @@ class yaml_parser {
         if (i < lines_.size() &&
             (lines_[i].indent > indent ||
              (lines_[i].indent == indent && is_seq_item(lines_[i].text)))) {
-          QUADNAV_TRY(parse_block(i, lines_[i].indent, value, err));
+          QUADNAV_TRY(parse_block(i, lines_[i].indent, value, err, depth + 1));
         } else {
           value.kind = yaml_node::kind_t::null;
           value.line = number;
