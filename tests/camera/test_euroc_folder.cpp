@@ -154,6 +154,8 @@ TEST_SUITE("camera/euroc_folder") {
         {"negative", "100,100.png\n-5,-5.png\n", "timestamp '-5'", 2},
         {"nofield", "100,100.png\n,200.png\n", "timestamp ''", 2},
         {"two_headers", "timestamp,filename\nstamp,file\n", "timestamp 'stamp'", 2},
+        // beyond int64 ns: was read as INT64_MAX (strtoll's saturation) and accepted
+        {"overflow", "100,100.png\n99999999999999999999,a.png\n", "timestamp '99999999999999999999'", 2},
     };
     for (const auto& c : cases) {
       const std::string name = c.name;

@@ -14,6 +14,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -63,13 +64,14 @@ inline std::string trim(const std::string& s) {
 }
 
 /// Parses a timestamp field: integer nanoseconds, or seconds when it holds a '.' or an
-/// exponent. False when it is not a finite non-negative number.
+/// exponent. False when it is not a finite non-negative number or does not fit in int64 ns.
 inline bool parse_stamp_ns(const std::string& f, std::int64_t& ns) {
   if (f.empty()) return false;
   char* end = nullptr;
   if (f.find_first_of(".eE") == std::string::npos) {
+    errno = 0;
     const long long t = std::strtoll(f.c_str(), &end, 10);
-    if (end != f.c_str() + f.size() || t < 0) return false;
+    if (end != f.c_str() + f.size() || t < 0 || errno == ERANGE) return false;  // beyond int64
     ns = static_cast<std::int64_t>(t);
     return true;
   }
