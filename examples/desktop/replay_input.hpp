@@ -17,7 +17,9 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <iterator>
 #include <string>
+#include <string_view>
 #include <sys/stat.h>
 #include <vector>
 
@@ -79,17 +81,19 @@ struct ground_truth {
 
 namespace replay_input_detail {
 /// EuRoC ground-truth csv with 4 (t, p: leica0), 8 (t, p, q_wxyz: mocap0, vicon0) or 17
-/// columns (state estimate); a header with or without '#'; t in ns.
-inline bool read_gt_csv(const std::string& path, ground_truth& gt, std::string& err) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    err = path + ": cannot open the file";
-    return false;
-  }
+/// columns (state estimate); a header with or without '#'; t in ns. `text` is the file's
+/// content, `path` names it in `err`.
+inline bool parse_gt_csv(std::string_view text, const std::string& path, ground_truth& gt,
+                         std::string& err) {
   std::string line;
   int line_no = 0, columns = 0;
   bool seen = false;
-  while (std::getline(in, line)) {
+  std::size_t pos = 0;
+  while (pos < text.size()) {
+    std::size_t end = text.find('\n', pos);
+    if (end == std::string_view::npos) end = text.size();
+    line.assign(text.data() + pos, end - pos);
+    pos = end + 1;
     ++line_no;
     std::size_t a = 0;
     while (a < line.size() && (line[a] == ' ' || line[a] == '\t' || line[a] == '\r')) ++a;
@@ -146,6 +150,17 @@ inline bool read_gt_csv(const std::string& path, ground_truth& gt, std::string& 
   }
   gt.position_only = columns == 4;
   return true;
+}
+
+/// The file `path` through `parse_gt_csv`.
+inline bool read_gt_csv(const std::string& path, ground_truth& gt, std::string& err) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    err = path + ": cannot open the file";
+    return false;
+  }
+  const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  return parse_gt_csv(text, path, gt, err);
 }
 }  // namespace replay_input_detail
 
