@@ -132,7 +132,7 @@ inline bool parse_gt_csv(std::string_view text, const std::string& path, ground_
     p.p = Eigen::Vector3d(v[1], v[2], v[3]);
     if (n >= 8) {
       const Eigen::Quaterniond q(v[4], v[5], v[6], v[7]);
-      if (!(q.norm() > 0.5)) {
+      if (!(q.norm() > 0.5 && q.norm() < 2.0)) {  // a unit quaternion, as printed
         err = path + ":" + std::to_string(line_no) + ": the quaternion is not a rotation";
         return false;
       }

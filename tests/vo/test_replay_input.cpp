@@ -169,6 +169,9 @@ TEST_SUITE("vo/replay_input") {
         {"five", "100,1,2,3,4\n", 1, "5 fields"},
         {"order", "200,1,2,3\n100,1,2,3\n", 2, "do not increase"},
         {"quat", "100,1,2,3,0,0,0,0\n", 1, "not a rotation"},
+        // tests/fuzz/regressions/replay_ground_truth: a norm of 1e189 passed 'norm > 0.5' and
+        // normalised to a zero quaternion
+        {"quat_long", "100,1,2,3,0.09678e+189,0.81,-0.11,0.56\n", 1, "not a rotation"},
         {"empty", "#only a header\n", 0, "no ground-truth rows"},
     };
     for (const auto& c : cases) {
