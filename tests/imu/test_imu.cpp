@@ -197,4 +197,30 @@ TEST_SUITE("imu/euroc_reader") {
           errc::empty_input);
     CHECK(keep.size() == 2);
   }
+
+  TEST_CASE("in memory: a NUL byte or an over-long line is reported, the next line still read") {
+    // Through fgets a NUL byte made its line look over-long, and the line after it was skipped
+    // as the over-long line's rest, silently.
+    const char raw[] = "1000000000,0.1,0.2,0.3,1,2,9.8\n1005000000,0.1\0,0.2,0.3,1,2,9.8\n"
+                       "1010000000,0.1,0.2,0.3,1,2,9.8\n";
+    std::vector<imu_sample<double>> s;
+    std::vector<csv_issue> issues;
+    REQUIRE(parse_euroc_imu_csv(std::string_view(raw, sizeof raw - 1), s, &issues).ok());
+    REQUIRE(s.size() == 2);
+    CHECK(s[1].t_ns == 1010000000);
+    REQUIRE(issues.size() == 1);
+    CHECK(issues[0].line == 2);
+    CHECK(std::string(issues[0].reason) == "line holds a NUL byte");
+    // 4095 characters is the longest line read (4096 and more are reported)
+    const std::string row = "1015000000,0.1,0.2,0.3,1,2,9.8";
+    std::string text = row + std::string(4095 - row.size(), ' ') + "\n" + "1020000000,0.1,0.2,0.3,1,2,9.8" +
+                       std::string(4096 - row.size(), ' ') + "\n";
+    s.clear();
+    issues.clear();
+    REQUIRE(parse_euroc_imu_csv(text, s, &issues).ok());
+    REQUIRE(s.size() == 1);
+    REQUIRE(issues.size() == 1);
+    CHECK(issues[0].line == 2);
+    CHECK(std::string(issues[0].reason) == "line longer than 4095 characters");
+  }
 }
