@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "quadnav/core/status.hpp"
@@ -75,18 +76,28 @@ inline status write_visual_csv(const std::string& path,
   return status::success();
 }
 
-/// Reads a file written by `write_visual_csv`. Errors name the line in `err` (or a thread-local
-/// buffer).
-inline expected<std::vector<visual_pose_measurement>> read_visual_csv(
-    const std::string& path, metrics::error_text* err = nullptr) {
+/// Parses the bytes of a file written by `write_visual_csv` held in memory (`path` is the name
+/// the messages give). 11 or 12 numbers a row (camera_z is not read); a NaN or infinite value,
+/// flags that are not an integer in [0, 255] or a quaternion whose norm is not within (0.5, 2)
+/// is an error naming the line in `err` (or a thread-local buffer).
+inline expected<std::vector<visual_pose_measurement>> parse_visual_csv(
+    std::string_view text, const std::string& path = "<text>", metrics::error_text* err = nullptr) {
   metrics::error_text& e = metrics::detail::pick(err);
   std::vector<visual_pose_measurement> out;
-  const status s = metrics::detail::for_each_line(path, e, [&](int line_no, const char* line) -> status {
+  const status s = metrics::detail::for_each_line_in(text, path, e, [&](int line_no, const char* line) -> status {
     if (metrics::detail::is_blank_or_comment(line)) return status::success();
     double v[12];
     const int n = metrics::detail::parse_numbers(line, v, 12);
     if (n != 12 && n != 11) {
       return status(errc::parse_error, e.format("%s:%d: expected 12 fields", metrics::detail::base_name(path), line_no));
+    }
+    if (!metrics::detail::all_finite(v, 11)) {
+      return status(errc::not_finite, e.format("%s:%d: a value is NaN or infinite",
+                                               metrics::detail::base_name(path), line_no));
+    }
+    if (!(v[3] >= 0.0 && v[3] <= 255.0) || v[3] != std::floor(v[3])) {
+      return status(errc::parse_error, e.format("%s:%d: flags (field 4) must be an integer in [0, 255]",
+                                                metrics::detail::base_name(path), line_no));
     }
     visual_pose_measurement m;
     m.t_meas = v[0] * 1e-9;
@@ -95,8 +106,11 @@ inline expected<std::vector<visual_pose_measurement>> read_visual_csv(
     m.flags = static_cast<std::uint8_t>(v[3]);
     m.p = Eigen::Vector3d(v[4], v[5], v[6]);
     m.q = Eigen::Quaterniond(v[7], v[8], v[9], v[10]);
-    if (!m.p.allFinite() || !m.q.coeffs().allFinite() || !(m.q.norm() > 0.5)) {
-      return status(errc::not_finite, e.format("%s:%d: the pose is not finite", metrics::detail::base_name(path), line_no));
+    const double qn = m.q.norm();
+    if (!(qn > 0.5 && qn < 2.0)) {
+      return status(errc::invalid_argument,
+                    e.format("%s:%d: the quaternion's norm %g is not a rotation's (1)",
+                             metrics::detail::base_name(path), line_no, qn));
     }
     m.q.normalize();
     out.push_back(m);
@@ -104,6 +118,15 @@ inline expected<std::vector<visual_pose_measurement>> read_visual_csv(
   });
   if (!s.ok()) return s;
   return out;
+}
+
+/// Reads a file written by `write_visual_csv` (see `parse_visual_csv`).
+inline expected<std::vector<visual_pose_measurement>> read_visual_csv(
+    const std::string& path, metrics::error_text* err = nullptr) {
+  metrics::error_text& e = metrics::detail::pick(err);
+  std::string text;
+  QUADNAV_TRY(metrics::detail::read_text_file(path, e, text));
+  return parse_visual_csv(text, path, &e);
 }
 
 }  // namespace quadnav::sim
