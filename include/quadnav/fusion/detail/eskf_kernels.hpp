@@ -28,13 +28,13 @@ inline bool finite(const Eigen::MatrixBase<Derived>& m) noexcept {
   return (m.array() * S(0)).sum() == S(0);
 }
 
-/// The same for a fixed-size plain matrix, over its storage in eight independent lanes: a
-/// 15x15 covariance is checked with a few vector operations (Eigen's sum of the 225
-/// coefficients of an odd-sized matrix is one dependent chain of adds; in double it was 16 %
-/// of a push_imu, perf, 2026-12-25).
+/// The same for a fixed-size plain double matrix, over its storage in eight independent lanes
+/// (one 512-bit or two 256-bit vectors). Eigen's sum of the 225 coefficients of a 15x15 double
+/// covariance was 16 % of a double push_imu (perf, 2026-12-25); in float, Eigen's reduction
+/// measured the faster of the two and is kept (bench/RESULTS.md, "Fusion").
 template <class S, int R, int C, int O, int MR, int MC>
 inline bool finite(const Eigen::Matrix<S, R, C, O, MR, MC>& m) noexcept {
-  if constexpr (R > 0 && C > 0) {
+  if constexpr (R > 0 && C > 0 && sizeof(S) == 8) {
     constexpr int n = R * C;
     const S* d = m.data();
     S acc[8] = {S(0), S(0), S(0), S(0), S(0), S(0), S(0), S(0)};
