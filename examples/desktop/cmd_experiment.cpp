@@ -468,8 +468,8 @@ int run_experiment(int argc, char** argv) {
   const bool drift = drift_scale > 0.0;
   std::string euroc = a.get("euroc", "");
   if (euroc.empty()) {
-    // beside the project: <exe>/../../../shared/data/euroc is fragile; use the working tree's
-    for (const char* c : {"../shared/data/euroc", "../../shared/data/euroc", "/work/shared/data/euroc"})
+    // The data set beside the project, seen from the project root or from build/.
+    for (const char* c : {"../shared/data/euroc", "../../shared/data/euroc"})
       if (file_exists(c)) {
         euroc = c;
         break;

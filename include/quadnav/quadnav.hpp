@@ -1,6 +1,8 @@
 /// @file
-/// Umbrella header: includes every public module. Convenient for tools and tests; firmware
-/// should include only the headers it uses.
+/// The base every module builds on: configuration, version, core types (status, span,
+/// static_vector, assertions), the image view and enhancement, and the SIMD backend query.
+/// The other modules (features, vo, fusion, control, metrics, ...) are included on their own,
+/// header by header (docs/ARCHITECTURE.md), so a firmware build pulls in only what it uses.
 #pragma once
 
 #include "quadnav/config.hpp"

@@ -10,7 +10,7 @@
 /// a `[[nodiscard]] quadnav::status` and leaves the filter untouched when it fails.
 ///
 /// Naming: the paper's eq. 16 calls the process noise R_bar and the measurement noise Q_bar; here
-/// they are Q (process) and R (measurement), the common convention (see /work/shared NOTES).
+/// they are Q (process) and R (measurement), the common convention.
 ///
 /// Allocation: none, ever (fixed-size Eigen types only). Not thread-safe per object.
 #pragma once
