@@ -156,6 +156,7 @@ class eskf {
     s.adaptive_var_p = params_.pose_position_sigma * params_.pose_position_sigma;
     s.adaptive_var_r = params_.pose_rotation_sigma * params_.pose_rotation_sigma;
     s.stats.imu_samples = 1;
+    for (int i = 0; i < 6; ++i) bias_var0_[i] = Ps(9 + i, 9 + i);
     history_.clear();
     event& e = history_.spare();
     e.kind = event_kind::imu;
@@ -194,7 +195,10 @@ class eskf {
   S zero_update_gate_threshold() const noexcept { return gate3_; }
 
   /// Fixes the anchor world_T_map (a known map alignment) instead of taking it from the first
-  /// pose. Not replayed into the past. Fails with `not_initialized` / `not_finite`.
+  /// pose. Not replayed into the past: the events before the call leave the history, so a
+  /// later event older than the newest one is refused as `too_old` (a replay from before the
+  /// call would recompute the newest state without the anchor), and `state_at` answers from the
+  /// newest event's time on. Fails with `not_initialized` / `not_finite`.
   status set_anchor(const rigid<S>& world_T_map) noexcept {
     if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
     if (!world_T_map.q.coeffs().allFinite() || !world_T_map.p.allFinite())
@@ -206,15 +210,19 @@ class eskf {
     s.have_confirmed_anchor = true;  // a known alignment
     s.confirmed_anchor = s.world_T_map;
     s.accepted_since_anchor = params_.reanchor_after;  // confirmed: a rejection does not re-anchor at once
-    s.return_probation = 0;  // a veto never replays across the new anchor
+    s.return_probation = 0;
+    history_.keep_newest();
     return status::success();
   }
 
-  /// Declares that the VO has reset its map: the next pose re-anchors.
+  /// Declares that the VO has reset its map: the next pose re-anchors. As with `set_anchor`,
+  /// the events before the call leave the history (a pose measured in the old map can no
+  /// longer be inserted after the request, and no replay loses the request).
   void reset_map() noexcept {
     if (initialized_) {
       last().post.reset_requested = true;
-      last().post.return_probation = 0;  // a veto never replays across the request
+      last().post.return_probation = 0;
+      history_.keep_newest();
     }
   }
 
@@ -709,7 +717,14 @@ class eskf {
         outcome = pose_outcome::rejected;
         return status(errc::rejected_by_gate, "eskf: pose outside the gate");
       }
-      outcome = act == detail::gate_action::reset ? pose_outcome::reset : pose_outcome::reanchored;
+      if (act == detail::gate_action::reset) {
+        // The run-away estimate may have dragged the biases along: their uncertainty goes back
+        // to at least what it was at `initialize`, so the poses can pull them in again.
+        for (int i = 0; i < 6; ++i) s.P(9 + i, 9 + i) = std::max(s.P(9 + i, 9 + i), bias_var0_[i]);
+        outcome = pose_outcome::reset;
+      } else {
+        outcome = pose_outcome::reanchored;
+      }
       return status::success();
     }
     // Apply: the correction, the adaptive R, the nominal state and the bookkeeping.
@@ -741,6 +756,7 @@ class eskf {
   S gate3_ = S(0);
   detail::event_history<event, History> history_;
   bool initialized_ = false;
+  Eigen::Matrix<S, 6, 1> bias_var0_ = Eigen::Matrix<S, 6, 1>::Zero();  ///< P0's bias variances (a divergence reset's floor)
 };
 
 }  // namespace quadnav::fusion

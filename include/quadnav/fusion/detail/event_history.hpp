@@ -37,6 +37,13 @@ class event_history {
     count_ = 0;
   }
 
+  /// Drops every event but the newest (size() > 0): what follows starts from it, and nothing
+  /// older can be inserted before it.
+  void keep_newest() noexcept {
+    head_ = (head_ + count_ - 1) % slots;
+    count_ = 1;
+  }
+
   /// Makes the event in the spare slot part of the history, dropping the oldest event when the
   /// history is full.
   void commit_append() noexcept {
