@@ -26,6 +26,7 @@
 #include <Eigen/Geometry>
 
 #include "quadnav/camera/calibration.hpp"
+#include "quadnav/core/detail/text_input.hpp"
 #include "quadnav/metrics/trajectory_io.hpp"
 
 namespace quadnav_cli {
@@ -89,11 +90,7 @@ inline bool parse_gt_csv(std::string_view text, const std::string& path, ground_
   int line_no = 0, columns = 0;
   bool seen = false;
   std::size_t pos = 0;
-  while (pos < text.size()) {
-    std::size_t end = text.find('\n', pos);
-    if (end == std::string_view::npos) end = text.size();
-    line.assign(text.data() + pos, end - pos);
-    pos = end + 1;
+  while (quadnav::detail::next_line(text, pos, line)) {
     ++line_no;
     std::size_t a = 0;
     while (a < line.size() && (line[a] == ' ' || line[a] == '\t' || line[a] == '\r')) ++a;

@@ -26,6 +26,7 @@
 #include <sys/stat.h>
 #include <vector>
 
+#include "quadnav/core/detail/text_input.hpp"
 #include "quadnav/core/status.hpp"
 
 namespace quadnav::camera {
@@ -90,11 +91,7 @@ inline status parse_image_list(std::string_view text, const std::string& csv,
   int line_no = 0;
   bool seen_data = false;
   std::size_t pos = 0;
-  while (pos < text.size()) {
-    std::size_t end = text.find('\n', pos);
-    if (end == std::string_view::npos) end = text.size();
-    line.assign(text.data() + pos, end - pos);
-    pos = end + 1;
+  while (quadnav::detail::next_line(text, pos, line)) {
     ++line_no;
     if (line_no == 1 && line.size() >= 3 && static_cast<unsigned char>(line[0]) == 0xEF &&
         static_cast<unsigned char>(line[1]) == 0xBB && static_cast<unsigned char>(line[2]) == 0xBF)

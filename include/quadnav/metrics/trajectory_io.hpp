@@ -138,11 +138,7 @@ status for_each_line_in(std::string_view text, const std::string& name, error_te
   std::string line;
   int line_no = 0;
   std::size_t pos = 0;
-  while (pos < text.size()) {
-    std::size_t end = text.find('\n', pos);
-    if (end == std::string_view::npos) end = text.size();
-    line.assign(text.data() + pos, end - pos);
-    pos = end + 1;
+  while (quadnav::detail::next_line(text, pos, line)) {
     ++line_no;
     if (line.find('\0') != std::string::npos) {
       return status(errc::parse_error,

@@ -5,7 +5,9 @@
 /// - `read_whole_file`: a file's bytes into a string (the readers that allocate anyway);
 /// - `file_lines` / `memory_lines`: `gets(buf, n)` with the exact semantics of `std::fgets`
 ///   (at most n - 1 bytes, up to and including a '\n', then a '\0'), for the readers that work
-///   in a fixed buffer and allocate nothing.
+///   in a fixed buffer and allocate nothing;
+/// - `next_line`: the '\n'-separated lines of bytes in memory into a string (the readers that
+///   parse a `std::string_view`).
 #pragma once
 
 #include <cstddef>
@@ -15,6 +17,17 @@
 #include <string_view>
 
 namespace quadnav::detail {
+
+/// The line of `text` that starts at `pos` into `line`, without its '\n' (embedded '\0' bytes
+/// are copied too), and `pos` past it. False, changing nothing, when `pos` is at the end.
+inline bool next_line(std::string_view text, std::size_t& pos, std::string& line) {
+  if (pos >= text.size()) return false;
+  std::size_t end = text.find('\n', pos);
+  if (end == std::string_view::npos) end = text.size();
+  line.assign(text.data() + pos, end - pos);
+  pos = end + 1;
+  return true;
+}
 
 /// Reads all of `path` into `out` (binary). False when it cannot be opened or read; `out` is
 /// then unspecified.
