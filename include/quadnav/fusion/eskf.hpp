@@ -377,6 +377,19 @@ class eskf {
     return status::success();
   }
 
+  /// `out` = `in` propagated to `t_ns` (>= in.t_ns) on its held input, the covariance with it
+  /// (F P F^T + Q): the filter's own prediction step, with no event applied (what
+  /// `fusion::rts_smooth` compares a smoothed state against). Fails, leaving `out` unchanged,
+  /// with `out_of_order` (t_ns before in.t_ns) or `not_finite`. No allocation.
+  status predict_state(const filter_state& in, std::int64_t t_ns, filter_state& out) const noexcept {
+    if (t_ns < in.t_ns) return status(errc::out_of_order, "eskf::predict_state: time before the state's");
+    filter_state tmp;
+    const status st = predict(in, tmp, t_ns);
+    if (!st.ok()) return st;
+    out = tmp;
+    return status::success();
+  }
+
   /// The error-state Jacobian F and the process noise Q of one propagation step from `s` over
   /// `dt` (for tests and the dense policy).
   void transition(const filter_state& s, S dt, cov_t& F, cov_t& Q) const noexcept {
