@@ -139,12 +139,13 @@ if(QUADNAV_BUILD_TESTS)
   # replay on a real moving EuRoC sequence with IMU (MH_01_handheld_150 from the optional
   # ../shared/data; absent: the test is registered disabled, i.e. skipped): >= 100 of the 150
   # frames tracked, the fusion ran, and both ATEs are objects with >= 100 pairs and an RMSE
-  # under 0.1 m (not null, not nan). fused < VO is not asserted: docs/vo.md measures it.
+  # under 0.1 m (not null, not nan), and the smoothed VO + IMU trajectory's ATE below VO's over
+  # the same frames (smoothed_over_vo < 1). docs/vo.md measures them.
   if(NOT DEFINED QUADNAV_SHARED_DATA_DIR)
     set(QUADNAV_SHARED_DATA_DIR ${PROJECT_SOURCE_DIR}/../shared/data)
   endif()
   set(_hh ${QUADNAV_SHARED_DATA_DIR}/euroc/MH_01_handheld_150)
-  quadnav_cli_test(replay_euroc_handheld 0 "\"tracked\":1[0-9][0-9],.*\"fusion\":\"fused[^\"]*\",.*\"vo_ate\":{\"pairs\":1[0-9][0-9],\"rmse\":0\\.0[0-9]+,.*\"fused_ate\":{\"pairs\":1[0-9][0-9],\"rmse\":0\\.0[0-9]+,"
+  quadnav_cli_test(replay_euroc_handheld 0 "\"tracked\":1[0-9][0-9],.*\"fusion\":\"fused[^\"]*\",.*\"vo_ate\":{\"pairs\":1[0-9][0-9],\"rmse\":0\\.0[0-9]+,.*\"fused_ate\":{\"pairs\":1[0-9][0-9],\"rmse\":0\\.0[0-9]+,.*\"smoothed_over_vo\":0\\.[0-9]+,"
                    replay ${_hh} --out ${CMAKE_CURRENT_BINARY_DIR}/cli_replay_handheld --json)
   # about 4 s natively (150 stereo pairs); not repeated under qemu
   set_tests_properties(cli_replay_euroc_handheld PROPERTIES LABELS "cli;slow")

@@ -1,6 +1,6 @@
 // quadnav replay: enhance -> extract -> stereo VO (-> fusion with imu0) on an EuRoC-format folder
 // (real or rendered). Writes DIR/vo_tum.txt (camera-0 poses), DIR/vo_body_tum.txt (body poses),
-// DIR/fused_tum.txt and DIR/fused_exposure_tum.txt with an IMU, prints a per-stage timing table
+// DIR/fused_tum.txt, DIR/fused_exposure_tum.txt and DIR/fused_smoothed_tum.txt with an IMU, prints a per-stage timing table
 // and, when the folder has ground truth, the ATE of VO and of the fused poses.
 #include <cstdio>
 #include <cstdlib>
@@ -27,15 +27,16 @@ const char* const k_usage =
     "Writes DIR/vo_tum.txt (raw camera-0 pose per tracked frame, TUM: t tx ty tz qx qy qz qw,\n"
     "the first keyframe is the origin) and DIR/vo_body_tum.txt (the same as body poses, through\n"
     "cam0's T_BS). With FOLDER/mav0/imu0/data.csv it also runs the error-state EKF\n"
-    "(fusion/offline.hpp; the module's default densities inflated 6x white / 2x walk, where\n"
-    "`quadnav fuse` uses 12x/4x; T_imu_cam from cam0/sensor.yaml) on the VO poses and writes\n"
-    "DIR/fused_tum.txt (map_T_imu per IMU sample, causal) and DIR/fused_exposure_tum.txt\n"
-    "(map_T_imu at each VO pose's exposure given the poses up to it: equal latency with VO).\n"
+    "(fusion/offline.hpp; the densities of --imu-scale; T_imu_cam from cam0/sensor.yaml) on\n"
+    "the VO poses and writes DIR/fused_tum.txt (map_T_imu per IMU sample, causal),\n"
+    "DIR/fused_exposure_tum.txt (map_T_imu at each VO pose's exposure given the poses up to\n"
+    "it: equal latency with VO) and DIR/fused_smoothed_tum.txt (map_T_imu per IMU sample,\n"
+    "smoothed over the whole recording by fusion::rts_smooth: offline, every pose used).\n"
     "With ground truth (the first of FOLDER/groundtruth_tum.txt, mav0/state_groundtruth_estimate0,\n"
     "mocap0, vicon0, leica0 /data.csv; leica0 position only; a tracker's sensor.yaml T_BS places\n"
     "its marker) it prints the ATE (SE(3) alignment) of VO (tracked frames) and of the fused\n"
     "poses (every frame: at exposure where VO has a pose, the causal stream elsewhere; also the\n"
-    "causal stream alone, and VO over the fused frames). Stereo pairs are matched by timestamp\n"
+    "causal stream alone, the smoothed trajectory, and VO over the fused frames). Stereo pairs are matched by timestamp\n"
     "(data.csv: header optional, CRLF, spaces, ns or seconds); grey, RGB and 16-bit PNGs are\n"
     "read; rows of one camera only or with an absent image file are left out and counted in the\n"
     "output.\n\n"
@@ -151,6 +152,13 @@ int run_replay(int argc, char** argv) {
     std::fprintf(stderr, "error: cannot write %s/fused_exposure_tum.txt\n", out_dir.c_str());
     return 2;
   }
+  if (!r.fused_smoothed.poses.empty() &&
+      !quadnav::metrics::write_tum(out_dir + "/fused_smoothed_tum.txt", r.fused_smoothed,
+                                   "t tx ty tz qx qy qz qw (quadnav replay: map_T_imu smoothed over "
+                                   "the whole recording)", &et).ok()) {
+    std::fprintf(stderr, "error: cannot write %s/fused_smoothed_tum.txt\n", out_dir.c_str());
+    return 2;
+  }
   const char* method = quadnav::vo::to_string(o.stereo);
   const quadnav_cli::orb_spread_text sp = quadnav_cli::describe_orb_spread(o.orb);
   if (json) {
@@ -175,6 +183,12 @@ int run_replay(int argc, char** argv) {
     print_ate_json("fused_ate", r.fused_ate);
     print_ate_json("fused_ate_causal", r.fused_ate_causal);
     print_ate_json("vo_ate_fused_frames", r.vo_ate_fused_frames);
+    print_ate_json("fused_ate_smoothed", r.fused_ate_smoothed);
+    // smoothed over VO on the same frames: below 1 when the IMU improves on the VO's trajectory
+    if (r.fused_ate_smoothed.valid && r.vo_ate_fused_frames.valid && r.vo_ate_fused_frames.rmse > 0.0)
+      std::printf(",\"smoothed_over_vo\":%.4f", r.fused_ate_smoothed.rmse / r.vo_ate_fused_frames.rmse);
+    else
+      std::printf(",\"smoothed_over_vo\":null");
     if (r.fusion.ran) {
       const auto& c = r.fusion;
       std::printf(",\"fusion_counts\":{\"still_start\":%s,\"poses\":%zu,\"accepted\":%zu,\"rejected\":%zu,"
@@ -223,6 +237,8 @@ int run_replay(int argc, char** argv) {
       std::printf(", wrote %s/fused_tum.txt (%zu poses)", out_dir.c_str(), r.fused.poses.size());
     if (!r.fused_exposure.poses.empty())
       std::printf(" and fused_exposure_tum.txt (%zu)", r.fused_exposure.poses.size());
+    if (!r.fused_smoothed.poses.empty())
+      std::printf(" and fused_smoothed_tum.txt (%zu)", r.fused_smoothed.poses.size());
     std::printf("\n");
     if (r.fusion.ran) {
       const auto& c = r.fusion;
@@ -237,6 +253,7 @@ int run_replay(int argc, char** argv) {
       print_ate_row("VO", r.vo_ate);
       print_ate_row("fused", r.fused_ate);
       print_ate_row("causal", r.fused_ate_causal);
+      print_ate_row("smoothed", r.fused_ate_smoothed);
       if (r.vo_ate_fused_frames.valid && r.fused_ate.valid && r.vo_ate_fused_frames.pairs != r.vo_ate.pairs)
         print_ate_row("VO@fused", r.vo_ate_fused_frames);
     }

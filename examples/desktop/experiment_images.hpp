@@ -124,6 +124,9 @@ struct replay_result {
   /// arrived (fusion::run_offline's `at_exposure`): the estimate at equal latency with the VO.
   /// One per pose the filter gave an estimate for (none before its start).
   quadnav::metrics::trajectory fused_exposure;
+  /// map_T_imu per IMU sample, smoothed over the whole recording (fusion::run_offline's
+  /// `smoothed`: each sample uses the poses after it too; an offline estimate).
+  quadnav::metrics::trajectory fused_smoothed;
   std::string fusion_state = "not run";
   /// The filter's counters (fusion::offline_summary) of the run, when it ran.
   struct fusion_counts {
@@ -140,8 +143,9 @@ struct replay_result {
   /// causal stream's sample at every frame time (at a tracked frame, the prediction from the
   /// previous poses: that frame's own pose reaches the filter just after it).
   /// vo_ate_fused_frames: VO over the frames fused_ate has that VO tracked (the like-for-like
-  /// comparison when the fusion starts late).
-  ate_summary vo_ate, fused_ate, fused_ate_causal, vo_ate_fused_frames;
+  /// comparison when the fusion starts late). fused_ate_smoothed: the smoothed trajectory at
+  /// the frame times fused_ate_causal has.
+  ate_summary vo_ate, fused_ate, fused_ate_causal, vo_ate_fused_frames, fused_ate_smoothed;
   double tracked_share() const {
     return frames ? static_cast<double>(tracked) / static_cast<double>(frames) : 0.0;
   }
@@ -358,12 +362,13 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
       z.p = sp.p;
       poses.push_back(z);
     }
-    std::vector<fusion::fused_sample> fused, at_exposure;
+    std::vector<fusion::fused_sample> fused, at_exposure, smoothed;
     fusion::offline_summary sum;
     fusion::offline_options oo;
     oo.init_window = opt.init_window;
     if (!poses.empty() &&
-        fusion::run_offline(imu_samples, poses, params, oo, fused, sum, &at_exposure).ok()) {
+        fusion::run_offline(imu_samples, poses, params, oo, fused, sum, &at_exposure, nullptr,
+                            &smoothed).ok()) {
       // only the span the camera covered (the IMU may start earlier)
       const double t_first = poses.front().t_meas, t_last = res.vo_cam0.poses.back().t;
       for (const auto& s : fused) {
@@ -373,6 +378,14 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
         sp.p = s.p;
         sp.q = s.q;
         res.fused.poses.push_back(sp);
+      }
+      for (const auto& s : smoothed) {
+        metrics::stamped_pose sp;
+        sp.t = static_cast<double>(s.t_ns) * 1e-9;
+        if (sp.t < t_first || sp.t > t_last + 0.05) continue;
+        sp.p = s.p;
+        sp.q = s.q;
+        res.fused_smoothed.poses.push_back(sp);
       }
       // at_exposure[i] belongs to poses[i] (= vo_cam0.poses[i]); t_ns < 0: no estimate
       for (std::size_t i = 0; i < at_exposure.size() && i < res.vo_cam0.poses.size(); ++i) {
@@ -429,13 +442,14 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
       if (!res.fused.poses.empty() || !res.fused_exposure.poses.empty()) {
         const metrics::trajectory fused_s = to_sensor(res.fused);
         const metrics::trajectory exposure_s = to_sensor(res.fused_exposure);
+        const metrics::trajectory smoothed_s = to_sensor(res.fused_smoothed);
         // Both fused errors are sampled at every camera frame time (also those VO lost).
         // The causal stream's sample nearest a tracked frame's stamp is recorded before that
         // frame's pose is applied (the pose is delivered when the IMU passes its stamp), so it
         // is the filter's prediction, not its estimate with the pose: fused_ate takes the
         // estimate at the pose's exposure instead (equal latency with the VO, whose pose of
         // that frame also exists only from then on) and the causal sample where no pose is.
-        metrics::trajectory at_cam, causal_at_cam, vo_common;
+        metrics::trajectory at_cam, causal_at_cam, vo_common, smoothed_at_cam;
         std::size_t j = 0, e = 0, v = 0;
         for (const double t : res.frame_times) {
           const metrics::stamped_pose* causal = nullptr;
@@ -445,7 +459,12 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
               ++j;
             if (std::abs(fused_s.poses[j].t - t) < 0.003) causal = &fused_s.poses[j];
           }
-          if (causal != nullptr) causal_at_cam.poses.push_back(*causal);
+          if (causal != nullptr) {
+            causal_at_cam.poses.push_back(*causal);
+            // the smoothed trajectory has the causal stream's timestamps
+            if (j < smoothed_s.poses.size() && smoothed_s.poses[j].t == causal->t)
+              smoothed_at_cam.poses.push_back(smoothed_s.poses[j]);
+          }
           while (e < exposure_s.poses.size() && exposure_s.poses[e].t < t) ++e;
           const bool has_exposure = e < exposure_s.poses.size() && exposure_s.poses[e].t == t;
           if (has_exposure)
@@ -459,6 +478,7 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
         res.fused_ate = ate_of(at_cam, gt);
         res.fused_ate_causal = ate_of(causal_at_cam, gt);
         res.vo_ate_fused_frames = ate_of(vo_common, gt);
+        res.fused_ate_smoothed = ate_of(smoothed_at_cam, gt);
       }
     }
   }

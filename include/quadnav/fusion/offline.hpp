@@ -22,6 +22,7 @@
 #include "quadnav/fusion/alignment.hpp"
 #include "quadnav/fusion/eskf.hpp"
 #include "quadnav/fusion/estimator.hpp"
+#include "quadnav/fusion/smoother.hpp"
 #include "quadnav/imu/imu_model.hpp"
 
 namespace quadnav::fusion {
@@ -73,6 +74,7 @@ struct offline_summary {
   std::size_t recoveries = 0;       ///< consistent disagreements taken after widening P
   std::size_t return_vetoes = 0;    ///< dropout returns taken back by the next pose (eskf_params::return_vetoes)
   std::size_t dropouts = 0;
+  std::size_t smoother_restarts = 0;  ///< with a smoothed output: where its pass restarted (rts_smooth)
   bool static_init = false;         ///< the first window was still (its spread measured the noise)
   double start_time = -1.0;         ///< s: time of the first start's state (-1: never started)
   double pose_sigma_position = 0.0;  ///< visual noise in use at the end [m] (estimated or fixed)
@@ -104,11 +106,16 @@ inline imu::noise_densities<double> euroc_effective_noise() noexcept {
 /// with the VO). A pose with no such estimate (before the start, refused input) gets t_ns = -1
 /// and a NaN position. With `outcomes` non-null it receives each pose's outcome (same index;
 /// `voting` before the start, `anchored` for the pose that started it, `reset` for a restart).
+/// With `smoothed` non-null it also receives the fixed-interval smoothed trajectory (same
+/// timestamps as `out`; `fusion::rts_smooth` over the filter's state at every output, each
+/// state holding every pose with exposure at or before its time): an offline estimate that
+/// uses the poses after each time too. It keeps one filter state (about 2.3 KB) per IMU sample.
 inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
                           const std::vector<timed_pose>& poses, eskf_params<double> params,
                           const offline_options& opt, std::vector<fused_sample>& out,
                           offline_summary& summary, std::vector<fused_sample>* at_exposure = nullptr,
-                          std::vector<pose_outcome>* outcomes = nullptr) {
+                          std::vector<pose_outcome>* outcomes = nullptr,
+                          std::vector<fused_sample>* smoothed = nullptr) {
   summary = offline_summary{};
   if (at_exposure != nullptr) {
     fused_sample none;
@@ -171,6 +178,11 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   });
   out.clear();
   out.reserve(imu.size());
+  std::vector<eskf_state<double>> states;  // with `smoothed`: the state behind each output
+  if (smoothed != nullptr) {
+    smoothed->clear();
+    states.reserve(imu.size());
+  }
   auto to_map = [&](const rigid<double>& anchor, fused_sample& o) {
     rigid<double> w;
     w.q = o.q;
@@ -187,6 +199,11 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
     o.position_sigma = std::sqrt(f->filter().covariance().topLeftCorner<3, 3>().trace() / 3.0);
     to_map(f->world_T_map(), o);
     out.push_back(o);
+    if (smoothed != nullptr) {
+      eskf_state<double> x;
+      if (!f->filter().state_at(o.t_ns, x).ok()) x = eskf_state<double>{};  // never: the newest
+      states.push_back(x);
+    }
   };
   std::size_t next = 0;
   double last_pose_t = -1.0;
@@ -194,6 +211,7 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   // is delivered once the IMU sample at or after its arrival has been pushed.
   auto ns_of = [](double t) { return static_cast<std::int64_t>(std::llround(t * 1e9)); };
   auto deliver_until = [&](std::int64_t t_now_ns) {
+    std::int64_t oldest_delivered = t_now_ns + 1;
     while (next < order.size() && std::max(ns_of(poses[order[next]].t_arrival), ns_of(poses[order[next]].t_meas)) <= t_now_ns) {
       const std::size_t index = order[next++];
       const timed_pose& z = poses[index];
@@ -207,6 +225,7 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
         ++summary.poses_refused;
         continue;
       }
+      oldest_delivered = std::min(oldest_delivered, t_ns);
       if (outcomes != nullptr) (*outcomes)[index] = oc;
       if (at_exposure != nullptr && f->started()) {
         eskf_state<double> x;
@@ -220,6 +239,13 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
         }
       }
     }
+    // A late pose changed the states from its exposure on: read them again (those the history
+    // still holds; a restart's states before it fail and are kept).
+    if (smoothed != nullptr && f->started())
+      for (std::size_t j = states.size(); j-- > 0 && states[j].t_ns >= oldest_delivered;) {
+        eskf_state<double> x;
+        if (f->filter().state_at(states[j].t_ns, x).ok()) states[j] = x;
+      }
   };
   // Each IMU sample, then every pose that has arrived by its time, then the output: the sample
   // at t holds every pose that arrived by t (a running system applies a pose as it arrives).
@@ -254,6 +280,21 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   summary.pose_sigma_position = f->pose_position_sigma();
   summary.pose_sigma_rotation = f->pose_rotation_sigma();
   summary.imu_samples = out.size();
+  if (smoothed != nullptr) {
+    smoother_stats sst;
+    QUADNAV_TRY(rts_smooth(f->filter(), states, &sst));
+    summary.smoother_restarts = sst.restarts;
+    smoothed->resize(out.size());
+    for (std::size_t k = 0; k < out.size(); ++k) {
+      fused_sample o;
+      o.t_ns = out[k].t_ns;
+      o.p = states[k].x.p;
+      o.q = states[k].x.q;
+      o.position_sigma = std::sqrt(states[k].P.topLeftCorner<3, 3>().trace() / 3.0);
+      to_map(states[k].world_T_map, o);
+      (*smoothed)[k] = o;
+    }
+  }
   return status::success();
 }
 
