@@ -157,6 +157,7 @@ inline void patch_moments_simd(const std::uint8_t* center, std::ptrdiff_t stride
     return;
   }
 #endif
+  static_cast<void>(w);  // the scalar sums weigh by position, not by the table
   patch_moments(center, stride, umax, 15, m10, m01);
 }
 
