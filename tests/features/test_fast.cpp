@@ -2,7 +2,9 @@
 // quadnav-test: imgcodecs
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cstdint>
+#include <random>
 #include <vector>
 
 #include <opencv2/features2d.hpp>
@@ -60,9 +62,91 @@ void fill_blocky(quadnav_test::guarded_image& g, std::uint32_t seed) {
     }
 }
 
+// The 16-arc score of every pixel with no early exit: for each start s of an arc of 9 and each
+// polarity, the smallest difference to the centre clipped at 0, and the largest of those minima
+// over arcs; output rule as the library's (score when it exceeds `threshold`, minus 1, else 0).
+void full_arc_row(const std::uint8_t* c, std::ptrdiff_t stride, int n, int threshold,
+                  std::uint8_t* out) {
+  std::ptrdiff_t off[16];
+  features::detail::fast_offsets(stride, off);
+  for (int x = 0; x < n; ++x) {
+    const int v = c[x];
+    int best = 0;
+    for (int s = 0; s < 16; ++s) {
+      int bright = 255, dark = 255;
+      for (int j = 0; j < 9; ++j) {
+        const int diff = static_cast<int>(c[x + off[(s + j) % 16]]) - v;
+        bright = std::min(bright, std::max(diff, 0));
+        dark = std::min(dark, std::max(-diff, 0));
+      }
+      best = std::max({best, bright, dark});
+    }
+    out[x] = static_cast<std::uint8_t>(best > threshold ? best - 1 : 0);
+  }
+}
+
 }  // namespace
 
 TEST_SUITE("features.fast") {
+  TEST_CASE("scalar row with cardinal rejection equals the full 16-arc score") {
+    const int w = 83, h = 37;
+    std::vector<quadnav_test::guarded_image> images;
+    auto add = [&]() -> quadnav_test::guarded_image& {
+      images.emplace_back(w, h);
+      return images.back();
+    };
+    add().fill_random(11);
+    add().fill_random(12);
+    fill_blocky(add(), 13);
+    for (const int value : {0, 1, 128, 254, 255}) add().fill(static_cast<std::uint8_t>(value));
+    // Saturated patterns: values only at the ends of the range, where v +- threshold leaves it.
+    std::mt19937 rng(5);
+    const std::uint8_t ends[] = {0, 1, 254, 255};
+    for (int pattern = 0; pattern < 4; ++pattern) {
+      auto v = add().view();
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          std::uint8_t q = 0;
+          switch (pattern) {
+            case 0: q = rng() % 2u != 0 ? 255 : 0; break;             // random black and white
+            case 1: q = ends[rng() % 4u]; break;                      // random among 0, 1, 254, 255
+            case 2: q = ((x / 2 + y / 2) % 2) != 0 ? 255 : 0; break;  // 2x2 checkerboard
+            default: q = (x % 7 == 3 && y % 7 == 3) ? 0 : 255;        // isolated dark dots
+          }
+          v(x, y) = q;
+        }
+    }
+    {
+      // Lone bright and dark centres on saturated backgrounds, and half-planes at every angle
+      // step: corners of score 254 (output 253 or 0 near the top threshold).
+      auto v = add().view();
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          const bool dot = x % 9 == 4 && y % 9 == 4;
+          v(x, y) = static_cast<std::uint8_t>(x < w / 2 ? (dot ? 255 : 0) : (dot ? 0 : 255));
+        }
+      auto u = add().view();
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) u(x, y) = static_cast<std::uint8_t>((x * 3 + y * (x / 20)) % 23 < 11 ? 0 : 255);
+    }
+    int nonzero_at_1 = 0;
+    for (const auto& img : images) {
+      for (const int threshold : {1, 2, 7, 20, 100, 254}) {
+        const auto v = img.cview();
+        std::vector<std::uint8_t> want(static_cast<std::size_t>(w)), got(static_cast<std::size_t>(w));
+        for (int y = 3; y < h - 3; ++y) {
+          full_arc_row(v.row(y) + 3, v.stride(), w - 6, threshold, want.data());
+          features::detail::fast9_row_scalar(v.row(y) + 3, v.stride(), 0, w - 6, threshold, got.data());
+          REQUIRE(got == want);
+          if (threshold == 1)
+            for (const std::uint8_t g : got) nonzero_at_1 += g != 0;
+        }
+      }
+    }
+    CHECK(nonzero_at_1 > 500);  // the images do have corners
+  }
+
+
   TEST_CASE("scalar FAST-9 score equals the brute-force definition") {
     quadnav_test::guarded_image img(64, 40);
     fill_blocky(img, 7);

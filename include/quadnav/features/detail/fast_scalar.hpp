@@ -21,6 +21,13 @@ inline void fast_offsets(std::ptrdiff_t stride, std::ptrdiff_t off[16]) noexcept
 /// circle pixels and both polarities, of the smallest saturated difference to the centre, the
 /// pixel is a corner for every threshold t < d (all 9 differ by more than t), so its score is
 /// d - 1, the largest such t. `out[x]` is that score when it is >= `threshold`, else 0.
+///
+/// Early rejection. The output is nonzero exactly when d > threshold, that is when some arc of 9
+/// has all its pixels q > v + threshold (or all q < v - threshold; v the centre). An arc of 9
+/// contiguous positions holds two cardinal positions k and k + 4 (mod 16) of {0, 4, 8, 12}, so
+/// the output is 0 unless, for some adjacent cardinal pair, both pixels are > v + threshold or
+/// both are < v - threshold. Pixels that fail this test are written 0 without the 16-arc score;
+/// the others get the full score, so the output is the same as scoring every pixel.
 inline void fast9_row_scalar(const std::uint8_t* c, std::ptrdiff_t stride, int begin, int end,
                              int threshold, std::uint8_t* out) noexcept {
   std::ptrdiff_t off[16];
@@ -28,6 +35,21 @@ inline void fast9_row_scalar(const std::uint8_t* c, std::ptrdiff_t stride, int b
   for (int x = begin; x < end; ++x) {
     const std::uint8_t* p = c + x;
     const int v = p[0];
+    {
+      const int hi = v + threshold, lo = v - threshold;
+      const int n = p[off[0]], e = p[off[4]], s = p[off[8]], w = p[off[12]];
+      // Bit j: cardinal 4j is brighter (low nibble) or darker (high nibble) than the band.
+      const unsigned m = static_cast<unsigned>(n > hi) | static_cast<unsigned>(e > hi) << 1 |
+                         static_cast<unsigned>(s > hi) << 2 | static_cast<unsigned>(w > hi) << 3 |
+                         static_cast<unsigned>(n < lo) << 4 | static_cast<unsigned>(e < lo) << 5 |
+                         static_cast<unsigned>(s < lo) << 6 | static_cast<unsigned>(w < lo) << 7;
+      // Each nibble rotated by one cardinal: bit j of `r` is cardinal j + 1 (mod 4).
+      const unsigned r = ((m >> 1) & 0x77u) | ((m << 3) & 0x88u);
+      if ((m & r) == 0) {
+        out[x] = 0;
+        continue;
+      }
+    }
     int b[16], d[16];
     for (int k = 0; k < 16; ++k) {
       const int q = p[off[k]];
