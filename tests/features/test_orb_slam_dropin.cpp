@@ -1,11 +1,14 @@
 // quadnav-test: imgcodecs
 // The ORB-SLAM2 / ORB-SLAM3 drop-in (features/opencv.hpp, `features::ORBextractor`): ORB-SLAM's
-// scale tables, the same keypoints and descriptors as quadnav's own extractor, ORB-SLAM3's
-// lapping-area split, the published pyramid, and bad input that clears the outputs.
+// scale tables, by default the keypoints and descriptors of quadnav's own extractor run with
+// ORB-SLAM's spread rule (and ORB-SLAM's whole-number sizes), quadnav's spread on request,
+// ORB-SLAM3's lapping-area split, the published pyramid, and bad input that clears the outputs.
 #include <doctest/doctest.h>
 
+#include <array>
 #include <cmath>
 #include <cstring>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -20,9 +23,51 @@ using namespace quadnav;
 
 namespace {
 
-cv::Mat euroc_frame() {
-  return cv::imread(quadnav_test::test_data("euroc/V1_01_easy_mini/mav0/cam0/data/1403715274312143104.png"),
+cv::Mat euroc_frame(const char* name = "1403715274312143104.png") {
+  return cv::imread(quadnav_test::test_data(std::string("euroc/V1_01_easy_mini/mav0/cam0/data/") + name),
                     cv::IMREAD_GRAYSCALE);
+}
+
+/// ORB-SLAM's EuRoC settings through the native API; `orbslam_rule`: its spread rule too.
+features::orb_params euroc_params(bool orbslam_rule) {
+  features::orb_params p;
+  p.nfeatures = 1000;
+  p.scale_factor = 1.2f;
+  p.nlevels = 8;
+  p.ini_threshold = 20;
+  p.min_threshold = 7;
+  if (orbslam_rule) {
+    p.spread_by = features::spread_rule::quadtree;
+    p.spread = 1.0f;
+    p.oversample = 1.0f;
+  }
+  return p;
+}
+
+/// The native extractor's output through extract_cv, with sizes as ORB-SLAM stores them
+/// (int(31 * scale^octave), the scales from the drop-in's table).
+void native_cv(const features::orb_params& p, const cv::Mat& im, const std::vector<float>& scales,
+               std::vector<cv::KeyPoint>& k, cv::Mat& d) {
+  features::orb_extractor<> own(p);
+  std::vector<features::orb_keypoint> kb;
+  std::vector<features::orb_descriptor> db;
+  REQUIRE(features::extract_cv(own, im, cv::Mat(), k, d, kb, db).ok());
+  for (auto& kp : k) kp.size = static_cast<float>(static_cast<int>(31.0f * scales[static_cast<std::size_t>(kp.octave)]));
+}
+
+/// The share of the 16x16-pixel cells of a `w` x `h` frame that hold at least one keypoint.
+double coverage(const std::vector<cv::KeyPoint>& k, int w, int h) {
+  std::set<int> cells;
+  const int cols = (w + 15) / 16, rows = (h + 15) / 16;
+  for (const auto& kp : k)
+    cells.insert(static_cast<int>(kp.pt.y) / 16 * cols + static_cast<int>(kp.pt.x) / 16);
+  return static_cast<double>(cells.size()) / static_cast<double>(cols * rows);
+}
+
+std::array<int, 8> per_level(const std::vector<cv::KeyPoint>& k) {
+  std::array<int, 8> n{};
+  for (const auto& kp : k) ++n[static_cast<std::size_t>(kp.octave)];
+  return n;
 }
 
 bool same_keypoint(const cv::KeyPoint& a, const cv::KeyPoint& b) {
@@ -54,6 +99,8 @@ struct first_frame {
     if (!im.empty()) ex(im, cv::Mat(), k, d);
   }
   bool ok() const { return !im.empty() && ex.last_status().ok(); }
+  std::vector<features::orb_keypoint> kb_;
+  std::vector<features::orb_descriptor> db_;
 };
 
 }  // namespace
@@ -81,27 +128,32 @@ TEST_SUITE("features.orbslam_dropin") {
     }
   }
 
-  TEST_CASE_FIXTURE(first_frame, "ORB-SLAM2 call: the extractor's own keypoints and descriptors, and its pyramid") {
+  TEST_CASE_FIXTURE(first_frame, "ORB-SLAM2 call: the extractor's own keypoints and descriptors under ORB-SLAM's rule, and its pyramid") {
     REQUIRE(ok());
-    REQUIRE(k.size() == 1000);
-    REQUIRE(d.rows == 1000);
+    CHECK(ex.spread() == features::dropin_spread::orbslam);
+    // ORB-SLAM's rule keeps one keypoint per quadtree node: the budget, give or take the last
+    // split's overshoot (at most 3 a level) and the levels with fewer corners than their budget.
+    CHECK(k.size() >= 900);
+    CHECK(k.size() <= 1000 + 3 * 8);
+    REQUIRE(d.rows == static_cast<int>(k.size()));
     CHECK(d.cols == 32);
     CHECK(d.type() == CV_8U);
 
-    features::orb_params p;  // the same settings through the native API
-    p.nfeatures = 1000;
-    p.scale_factor = 1.2f;
-    p.nlevels = 8;
-    p.ini_threshold = 20;
-    p.min_threshold = 7;
+    // Sizes as ORB-SLAM2/3 store them: PATCH_SIZE * mvScaleFactor[level] truncated to an int.
+    const int sizes[8] = {31, 37, 44, 53, 64, 77, 92, 111};
+    int wrong_size = 0;
+    for (const auto& kp : k) wrong_size += kp.size != static_cast<float>(sizes[kp.octave]);
+    CHECK(wrong_size == 0);
+
+    // The same settings and rule through the native API.
+    const features::orb_params p = euroc_params(true);
     features::orb_extractor<> own(p);
     std::vector<cv::KeyPoint> k2;
     cv::Mat d2;
-    std::vector<features::orb_keypoint> kb;
-    std::vector<features::orb_descriptor> db;
-    REQUIRE(features::extract_cv(own, im, cv::Mat(), k2, d2, kb, db).ok());
+    native_cv(p, im, ex.GetScaleFactors(), k2, d2);
     REQUIRE(k2.size() == k.size());
     CHECK(differences(k, d, k2, d2) == 0);
+    REQUIRE(features::extract_cv(own, im, cv::Mat(), k2, d2, kb_, db_).ok());  // for its levels
 
     // mvImagePyramid: level 0 is the frame itself (no enhancement), every level the size of
     // the extractor's, and levels shrink by the scale factor.
@@ -150,6 +202,50 @@ TEST_SUITE("features.orbslam_dropin") {
     int moved = 0;
     for (std::size_t i = 0; i < all.size(); ++i) moved += !same_keypoint(all[i], k[i]);
     CHECK(moved == 0);
+  }
+
+  TEST_CASE("default drop-in on the shipped EuRoC frames: coverage and per-level counts of ORB-SLAM's rule") {
+    const char* names[] = {"1403715274312143104.png", "1403715274612143104.png", "1403715275062142976.png"};
+    features::ORBextractor<> ex(1000, 1.2f, 8, 20, 7);
+    for (const char* name : names) {
+      CAPTURE(name);
+      const cv::Mat im = euroc_frame(name);
+      REQUIRE(!im.empty());
+      std::vector<cv::KeyPoint> k, k2;
+      cv::Mat d, d2;
+      ex(im, cv::Mat(), k, d);
+      REQUIRE(ex.last_status().ok());
+      native_cv(euroc_params(true), im, ex.GetScaleFactors(), k2, d2);
+      const double c = coverage(k, im.cols, im.rows), c2 = coverage(k2, im.cols, im.rows);
+      MESSAGE(k.size() << " keypoints; coverage of 16-px cells: drop-in " << c << ", native with ORB-SLAM's rule " << c2);
+      CHECK(c > 0.2);
+      CHECK(std::abs(c - c2) <= 0.1 * c2);
+      CHECK(per_level(k) == per_level(k2));
+    }
+  }
+
+  TEST_CASE("dropin_spread::quadnav selects quadnav's spread (ANMS share): the native default's output") {
+    const cv::Mat im = euroc_frame();
+    REQUIRE(!im.empty());
+    features::ORBextractor<> ex(1000, 1.2f, 8, 20, 7, features::dropin_spread::quadnav);
+    CHECK(ex.spread() == features::dropin_spread::quadnav);
+    std::vector<cv::KeyPoint> k, k2;
+    cv::Mat d, d2;
+    ex(im, cv::Mat(), k, d);
+    REQUIRE(ex.last_status().ok());
+    CHECK(k.size() == 1000);  // ANMS plus the strongest remaining corners fill every budget
+    const features::orb_params p = euroc_params(false);
+    CHECK(p.spread_by == features::spread_rule::anms);
+    native_cv(p, im, ex.GetScaleFactors(), k2, d2);
+    REQUIRE(k2.size() == k.size());
+    CHECK(differences(k, d, k2, d2) == 0);
+    // and not ORB-SLAM's rule's output
+    features::ORBextractor<> def(1000, 1.2f, 8, 20, 7);
+    std::vector<cv::KeyPoint> k3;
+    cv::Mat d3;
+    def(im, cv::Mat(), k3, d3);
+    REQUIRE(def.last_status().ok());
+    CHECK((k3.size() != k.size() || differences(k, d, k3, d3) > 100));
   }
 
   TEST_CASE("with AGC as the enhancement policy, level 0 of the pyramid is the enhanced frame") {

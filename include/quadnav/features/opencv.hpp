@@ -5,6 +5,7 @@
 /// These allocate (OpenCV containers); the embedded API in orb.hpp does not.
 #pragma once
 
+#include <cstdint>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -49,17 +50,33 @@ status extract_cv(Extractor& orb, const cv::Mat& image, const cv::Mat& mask,
   return status::success();
 }
 
+/// The keypoint spread of the ORB-SLAM drop-in (`ORBextractor`'s last constructor argument).
+enum class dropin_spread : std::uint8_t {
+  /// ORB-SLAM2/3's rule (the default): the quadtree over each level's whole budget, one keypoint
+  /// per node, after the per-cell FAST threshold fallback (`spread_by = quadtree, spread = 1,
+  /// oversample = 1` in orb_params).
+  orbslam,
+  /// quadnav's default spread (`orb_params{}`: 0.4 of each level's budget placed by ANMS among the
+  /// strongest two budgets, the rest by FAST score; docs/features.md compares the two).
+  quadnav,
+};
+
 /// A drop-in for ORB-SLAM2's `ORB_SLAM2::ORBextractor` and ORB-SLAM3's `ORB_SLAM3::ORBextractor`:
 /// the same constructor, accessors, `mvImagePyramid` and call operators (docs/features.md shows
-/// the few lines to change in ORB-SLAM). On bad input the outputs are cleared and
-/// `last_status()` says why (ORB-SLAM's own class asserts).
+/// the few lines to change in ORB-SLAM). By default it distributes keypoints by ORB-SLAM's rule
+/// and reports `KeyPoint::size` as ORB-SLAM does (`int(31 * scale^octave)`, a whole number);
+/// `dropin_spread::quadnav` selects quadnav's spread instead. On bad input the outputs are
+/// cleared and `last_status()` says why (ORB-SLAM's own class asserts).
 template <class Enhancement = image::no_enhancement>
 class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
  public:
-  /// Invalid values (say nlevels 0) leave the scale vectors and `mvImagePyramid` empty, and every
-  /// call fails with invalid_argument (`last_status()`).
-  ORBextractor(int nfeatures, float scaleFactor, int nlevels, int iniThFAST, int minThFAST)
-      : orb_(make_params(nfeatures, scaleFactor, nlevels, iniThFAST, minThFAST)) {
+  /// ORB-SLAM's five arguments, plus the spread rule (ORB-SLAM's by default). Invalid values (say
+  /// nlevels 0) leave the scale vectors and `mvImagePyramid` empty, and every call fails with
+  /// invalid_argument (`last_status()`).
+  ORBextractor(int nfeatures, float scaleFactor, int nlevels, int iniThFAST, int minThFAST,
+               dropin_spread spread = dropin_spread::orbslam)
+      : orb_(make_params(nfeatures, scaleFactor, nlevels, iniThFAST, minThFAST, spread)),
+        spread_(spread) {
     if (!orb_extractor<Enhancement>::check_params(orb_.params()).ok()) nlevels = 0;
     float s = 1.0f;
     for (int l = 0; l < nlevels; ++l) {
@@ -85,6 +102,7 @@ class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
       clear_pyramid();
       return;
     }
+    orbslam_sizes(keypoints);
     d.copyTo(descriptors);
     publish_pyramid();
   }
@@ -103,6 +121,7 @@ class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
       clear_pyramid();
       return 0;
     }
+    orbslam_sizes(all);
     const int n = static_cast<int>(all.size());
     keypoints.assign(all.size(), cv::KeyPoint());
     cv::Mat out(n, 32, CV_8U);
@@ -132,20 +151,36 @@ class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
   std::vector<cv::Mat> mvImagePyramid;
 
   status last_status() const noexcept { return status_; }
+  /// The spread rule chosen at construction.
+  dropin_spread spread() const noexcept { return spread_; }
   orb_extractor<Enhancement>& extractor() noexcept { return orb_; }
 
  protected:
   std::vector<float> mvScaleFactor, mvInvScaleFactor, mvLevelSigma2, mvInvLevelSigma2;
 
  private:
-  static orb_params make_params(int n, float s, int l, int ini, int min) {
+  static orb_params make_params(int n, float s, int l, int ini, int min, dropin_spread spread) {
     orb_params p;
+    if (spread == dropin_spread::orbslam) {
+      p.spread_by = spread_rule::quadtree;
+      p.spread = 1.0f;
+      p.oversample = 1.0f;
+    }
     p.nfeatures = n;
     p.scale_factor = s;
     p.nlevels = l;
     p.ini_threshold = ini;
     p.min_threshold = min;
     return p;
+  }
+  // ORB-SLAM2/3 store PATCH_SIZE * mvScaleFactor[level] in an int before it becomes the
+  // keypoint's size: 31, 37, 44, 53, 64, 77, 92, 111 for 8 levels of 1.2.
+  void orbslam_sizes(std::vector<cv::KeyPoint>& kps) const {
+    for (cv::KeyPoint& k : kps) {
+      const int scaled = static_cast<int>(static_cast<float>(detail::orb_patch) *
+                                          mvScaleFactor[static_cast<std::size_t>(k.octave)]);
+      k.size = static_cast<float>(scaled);
+    }
   }
   void clear_pyramid() {
     for (auto& m : mvImagePyramid) m = cv::Mat();
@@ -162,6 +197,7 @@ class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
   orb_extractor<Enhancement> orb_;
   std::vector<orb_keypoint> kp_buf_;
   std::vector<orb_descriptor> desc_buf_;
+  dropin_spread spread_;
   status status_{};
 };
 

@@ -15,7 +15,8 @@
 /// the windows that rBRIEF reads are blurred (7x7, sigma 2) and rBRIEF computed on them. Each
 /// pyramid level is built right before it is processed.
 /// Keypoints are reported in level-0 pixels (level coordinates times `scale^l`) with octave,
-/// size `31 scale^l`, angle in degrees and the FAST score as response, as ORB-SLAM reports them.
+/// size `31 scale^l`, angle in degrees and the FAST score as response, as ORB-SLAM reports them
+/// (except that ORB-SLAM truncates the size to an integer, as the drop-in in opencv.hpp does).
 ///
 /// Deliberate differences from ORB-SLAM2's ORBextractor (docs/features.md measures them):
 /// non-maximum suppression runs over the whole level rather than inside each cell (no duplicate
