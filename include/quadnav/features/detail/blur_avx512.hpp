@@ -57,6 +57,12 @@ inline void blur_h_avx512(const std::int16_t* v, std::uint8_t* dst, int width) n
   const __m512i kd = _mm512_set1_epi32(gauss7_q7[3]);
   const __m512i round = _mm512_set1_epi32(1 << 13);
   const __m512i order = _mm512_set_epi64(7, 5, 3, 1, 6, 4, 2, 0);
+  // The shift and the permutation take the zero-masking forms with every lane selected: GCC 12
+  // implements the unmasked forms with an `_mm512_undefined_epi32()` pass-through operand, which
+  // -Wall -O3 reports as -Wmaybe-uninitialized (GCC bug 105593) once inlined here; with a full
+  // mask both compile to the same unmasked vpsrad / vpermq.
+  constexpr __mmask16 all16 = 0xFFFF;
+  constexpr __mmask8 all8 = 0xFF;
   auto ld = [](const std::int16_t* p) { return _mm512_loadu_si512(static_cast<const void*>(p)); };
   for (int x = 0; x < width; x += 64) {
     __m512i out[2];
@@ -72,12 +78,13 @@ inline void blur_h_avx512(const std::int16_t* v, std::uint8_t* dst, int width) n
       hi = _mm512_add_epi32(hi, _mm512_madd_epi16(_mm512_unpackhi_epi16(c, d), kb));
       hi = _mm512_add_epi32(hi, _mm512_madd_epi16(_mm512_unpackhi_epi16(e, f), kc));
       hi = _mm512_add_epi32(hi, _mm512_madd_epi16(_mm512_unpackhi_epi16(g, h), kd));
-      lo = _mm512_srai_epi32(_mm512_add_epi32(lo, round), 14);
-      hi = _mm512_srai_epi32(_mm512_add_epi32(hi, round), 14);
+      lo = _mm512_maskz_srai_epi32(all16, _mm512_add_epi32(lo, round), 14);
+      hi = _mm512_maskz_srai_epi32(all16, _mm512_add_epi32(hi, round), 14);
       out[k] = _mm512_packs_epi32(lo, hi);  // in-lane packing restores x order per 128-bit lane
     }
     // packus interleaves the two inputs per 128-bit lane; the 64-bit permutation undoes it.
-    const __m512i bytes = _mm512_permutexvar_epi64(order, _mm512_packus_epi16(out[0], out[1]));
+    const __m512i bytes =
+        _mm512_maskz_permutexvar_epi64(all8, order, _mm512_packus_epi16(out[0], out[1]));
     const int left = width - x;
     const __mmask64 m = left >= 64 ? ~__mmask64{0} : (__mmask64{1} << left) - 1u;
     _mm512_mask_storeu_epi8(dst + x, m, bytes);
