@@ -52,6 +52,25 @@ foreach(src IN LISTS QUADNAV_TEST_SOURCES)
   endif()
 endforeach()
 
+# An ORB-SLAM2-shaped consumer of the drop-in (tests/orbslam2: Frame's two extraction threads
+# and its reads of mvImagePyramid), compiled the way ORB-SLAM2's CMakeLists.txt compiles its
+# sources: -Wall -O3 -march=native, with -std=c++17 in place of its -std=c++11, plus -Werror;
+# quadnav's headers on a plain -I path (as ORB-SLAM2's include_directories would put them) and
+# none of quadnav's own warning options.
+if(NOT CMAKE_CROSSCOMPILING AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  find_package(Threads REQUIRED)
+  add_executable(features_orbslam2_consumer orbslam2/consumer.cpp)
+  target_include_directories(features_orbslam2_consumer PRIVATE
+    ${CMAKE_CURRENT_SOURCE_DIR}/orbslam2/include ${PROJECT_SOURCE_DIR}/include)
+  target_compile_options(features_orbslam2_consumer PRIVATE -Wall -O3 -march=native -std=c++17 -Werror)
+  target_compile_definitions(features_orbslam2_consumer PRIVATE
+    QUADNAV_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  target_link_libraries(features_orbslam2_consumer PRIVATE opencv_core opencv_features2d
+                        opencv_imgcodecs Threads::Threads)
+  add_test(NAME features_orbslam2_consumer COMMAND features_orbslam2_consumer)
+  set_tests_properties(features_orbslam2_consumer PROPERTIES LABELS "package")
+endif()
+
 # Every public header compiles on its own, with -fno-exceptions and the strict warnings.
 # Native builds only: the cross build compiles the same code (and every NEON path) through the
 # tests, and one TU per header costs minutes on a 2-core machine.
