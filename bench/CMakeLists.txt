@@ -16,3 +16,7 @@ foreach(src IN LISTS QUADNAV_BENCH_SOURCES)
     QUADNAV_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data"
     QUADNAV_OPENCV_DOC_DATA_DIR="/usr/share/doc/opencv-doc/examples/data")
 endforeach()
+
+# The soak: a long simulated patrol through the fusion filter (a plain main; see bench/RESULTS.md).
+add_executable(soak ${CMAKE_CURRENT_SOURCE_DIR}/soak.cpp)
+target_link_libraries(soak PRIVATE quadnav::quadnav quadnav_project_options)
