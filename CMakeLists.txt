@@ -55,6 +55,10 @@ if(QUADNAV_SANITIZE)
   target_compile_options(quadnav_project_options INTERFACE -fsanitize=${QUADNAV_SANITIZE}
                          -fno-omit-frame-pointer)
   target_link_options(quadnav_project_options INTERFACE -fsanitize=${QUADNAV_SANITIZE})
+  if(QUADNAV_SANITIZE MATCHES "undefined")
+    # a UBSan report fails the test instead of printing and going on
+    target_compile_options(quadnav_project_options INTERFACE -fno-sanitize-recover=undefined)
+  endif()
 endif()
 
 if(QUADNAV_BUILD_TESTS)

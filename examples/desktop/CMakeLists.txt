@@ -97,14 +97,17 @@ if(QUADNAV_BUILD_TESTS)
   set(_sim ${CMAKE_CURRENT_BINARY_DIR}/cli_sim)
   quadnav_cli_test(simulate_short 0 "" simulate --seconds 8 --seed 2 --out ${_sim})
   quadnav_cli_test(fuse_simulated 0 "\"fused_samples\": [1-9][0-9]+"
-                   fuse --imu ${_sim}/imu0.csv --poses ${_sim}/visual_poses_tum.txt --out ${_sim}/fused.txt --json)
+                   fuse --imu ${_sim}/imu0.csv --poses ${_sim}/visual_poses_tum.txt --out ${_sim}/fused.txt
+                   --out-smoothed ${_sim}/fused_smoothed.txt --json)
   quadnav_cli_test(evaluate_simulated 0 "\"pairs\": [1-9][0-9]+"
                    evaluate ${_sim}/visual_poses_tum.txt ${_sim}/groundtruth_tum.txt --align se3 --json)
   quadnav_cli_test(evaluate_fused 0 "\"pairs\": [1-9][0-9]+"
                    evaluate ${_sim}/fused.txt ${_sim}/groundtruth_tum.txt --align se3 --json)
+  quadnav_cli_test(evaluate_smoothed 0 "\"pairs\": [1-9][0-9]+"
+                   evaluate ${_sim}/fused_smoothed.txt ${_sim}/groundtruth_tum.txt --align se3 --json)
   quadnav_cli_test(evaluate_missing_file 1 "error: .*no_such_file" evaluate no_such_file.txt no_such_file2.txt)
   set_tests_properties(cli_fuse_simulated cli_evaluate_simulated PROPERTIES DEPENDS cli_simulate_short)
-  set_tests_properties(cli_evaluate_fused PROPERTIES DEPENDS cli_fuse_simulated)
+  set_tests_properties(cli_evaluate_fused cli_evaluate_smoothed PROPERTIES DEPENDS cli_fuse_simulated)
   # replay on folders it has never seen: a malformed data.csv names its
   # line and exits 2; a rendered odd-sized rig (751x479) replays end to end
   quadnav_cli_test(replay_malformed_csv 2 "error: .*cam0/data.csv:3: timestamp '10O0050000'"
@@ -157,5 +160,8 @@ if(QUADNAV_BUILD_TESTS)
   # the fusion robustness suite on one shipped cut, two held-out seeds: both runs scored
   quadnav_cli_test(suite_cut 0 "\"runs\": 2, \"failed\": 0, \"mean_rmse_ratio\": 0\\.[0-9]+"
                    suite --tests ${PROJECT_SOURCE_DIR}/tests/data --streams cut_v102 --seeds 2000:2002 --json)
+  # the same with --smooth: the smoothed trajectory scored on both runs
+  quadnav_cli_test(suite_cut_smooth 0 "\"runs\": 2, \"failed\": 0, .*\"smoothed_runs\": 2, \"mean_smoothed_ratio\": 0\\.[0-9]+"
+                   suite --tests ${PROJECT_SOURCE_DIR}/tests/data --streams cut_v102 --seeds 2000:2002 --smooth --json)
   quadnav_cli_test(suite_bad_seeds 2 "error: --seeds expects A:B" suite --seeds 5)
 endif()

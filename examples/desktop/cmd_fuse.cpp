@@ -38,6 +38,10 @@ const char* k_usage =
     "                        every pose up to it, read when it arrived (equal latency with the\n"
     "                        VO: compare this, not --out, with the poses at their timestamps);\n"
     "                        map_T_imu, TUM, one line per pose the filter took\n"
+    "  --out-smoothed FILE   also write the trajectory smoothed over the whole recording\n"
+    "                        (fusion::rts_smooth: every pose used, also those after each time;\n"
+    "                        an offline estimate), map_T_imu, TUM, one line per IMU sample as\n"
+    "                        --out\n"
     "  --json                print a JSON summary on stdout\n\n"
     "The filter starts from a visual-inertial alignment of the first second of poses with the\n"
     "IMU (any start: still, carried, flying); the output begins there, one line per IMU sample.\n"
@@ -47,7 +51,7 @@ int run_fuse(int argc, char** argv) {
   quadnav_cli::args a(argc, argv,
                       {"imu", "poses", "out", "calib", "imu-calib", "noise-inflation",
                        "walk-inflation", "pose-sigma-p", "pose-sigma-r", "latency", "gate", "out-exposure",
-                       "pose-noise-inflation"},
+                       "out-smoothed", "pose-noise-inflation"},
                       {"json", "adaptive", "fixed-noise"});
   quadnav::fusion::offline_options opt;
   opt.noise_inflation = a.get_double("pose-noise-inflation", opt.noise_inflation, 0.1, 100.0);
@@ -119,10 +123,12 @@ int run_fuse(int argc, char** argv) {
     z.p = p.p;
     poses.push_back(z);
   }
-  std::vector<quadnav::fusion::fused_sample> fused, at_exposure;
+  std::vector<quadnav::fusion::fused_sample> fused, at_exposure, smoothed;
   quadnav::fusion::offline_summary sum;
   const bool want_exposure = a.has("out-exposure");
-  s = quadnav::fusion::run_offline(imu, poses, params, opt, fused, sum, want_exposure ? &at_exposure : nullptr);
+  const bool want_smoothed = a.has("out-smoothed");
+  s = quadnav::fusion::run_offline(imu, poses, params, opt, fused, sum, want_exposure ? &at_exposure : nullptr,
+                                   nullptr, want_smoothed ? &smoothed : nullptr);
   if (!s.ok()) {
     std::fprintf(stderr, "error: fusion: %s\n", s.message());
     return 1;
@@ -159,6 +165,24 @@ int run_fuse(int argc, char** argv) {
       return 1;
     }
   }
+  if (want_smoothed) {
+    quadnav::metrics::trajectory sm;
+    sm.poses.reserve(smoothed.size());
+    for (const auto& f : smoothed) {
+      quadnav::metrics::stamped_pose p;
+      p.t = static_cast<double>(f.t_ns) * 1e-9;
+      p.p = f.p;
+      p.q = f.q;
+      sm.poses.push_back(p);
+    }
+    s = quadnav::metrics::write_tum(a.get("out-smoothed"), sm,
+                                    "t tx ty tz qx qy qz qw (quadnav fuse: map_T_imu smoothed over the recording)",
+                                    &err);
+    if (!s.ok()) {
+      std::fprintf(stderr, "error: %s\n", err.c_str());
+      return 1;
+    }
+  }
   if (a.flag("json")) {
     std::printf(
         "{\"imu_samples\": %zu, \"imu_lines_skipped\": %zu, \"imu_rejected\": %zu, "
@@ -168,12 +192,13 @@ int run_fuse(int argc, char** argv) {
         "\"accel_noise_density\": %.6g, \"gyro_noise_density\": %.6g, \"start_time\": %.6f, "
         "\"imu_before_start\": %zu, \"poses_waiting\": %zu, \"poses_aligned\": %zu, "
         "\"reinitialisations\": %zu, \"divergence_resets\": %zu, \"recoveries\": %zu, \"return_vetoes\": %zu, "
-        "\"pose_sigma_position\": %.6g, \"pose_sigma_rotation\": %.6g}\n",
+        "\"pose_sigma_position\": %.6g, \"pose_sigma_rotation\": %.6g, \"smoother_restarts\": %zu}\n",
         imu.size(), issues.size(), sum.imu_rejected, sum.imu_gaps_bridged, sum.imu_samples,
         sum.poses, sum.poses_accepted, sum.poses_rejected, sum.poses_voting, sum.poses_refused, sum.reanchors,
         sum.dropouts, sum.static_init ? "true" : "false", sum.accel_density, sum.gyro_density, sum.start_time,
         sum.imu_before_start, sum.poses_waiting, sum.poses_aligned, sum.reinitialisations, sum.divergence_resets,
-        sum.recoveries, sum.return_vetoes, sum.pose_sigma_position, sum.pose_sigma_rotation);
+        sum.recoveries, sum.return_vetoes, sum.pose_sigma_position, sum.pose_sigma_rotation,
+        sum.smoother_restarts);
   } else {
     std::fprintf(stderr, "fused %zu IMU samples with %zu poses (started at %.3f s; %zu accepted, %zu aligned, %zu rejected, %zu re-anchors, %zu restarts) -> %s\n",
                  sum.imu_samples, sum.poses, sum.start_time, sum.poses_accepted, sum.poses_aligned, sum.poses_rejected,

@@ -1,6 +1,7 @@
 // quadnav suite: the fusion robustness suite (sim/fusion_suite.hpp) over real EuRoC IMU
 // streams, with visual pose streams drawn from an error family; prints one row per run and the
 // summary the docs quote.
+#include <cmath>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -12,14 +13,15 @@ namespace {
 
 const char* k_usage =
     "usage: quadnav suite [--data DIR] [--tests DIR] [--seeds A:B] [--streams LIST]\n"
-    "                     [--max-drift D] [--noise-inflation K] [--rows] [--json]\n\n"
+    "                     [--max-drift D] [--noise-inflation K] [--smooth] [--rows] [--json]\n\n"
     "Runs the fusion robustness suite: for each sequence and seed, a visual pose stream is made\n"
     "from the real ground truth by one draw of the error family (white 2-10 mm / 0.1-0.5 deg,\n"
     "vibration 1-8 Hz of 1-8 mm / 0.1-0.6 deg, drift up to --max-drift, 0-3 % outliers of\n"
     "5-50 cm, 0-3 dropouts of 0.5-3 s, latency 0-100 ms, IMU or cam0 frame), started at a\n"
     "random time, fused with `quadnav fuse`'s defaults and scored (docs/fusion.md, Robustness\n"
     "suite): equal-latency RMSE and jitter against vision's, the causal IMU-rate RMSE, the share\n"
-    "of poses taken and the start delay.\n\n"
+    "of poses taken and the start delay; with --smooth also the RMSE and jitter of the smoothed\n"
+    "trajectory (fusion::rts_smooth over the whole recording: offline) at the same poses.\n\n"
     "options:\n"
     "  --data DIR            the real data folder (default ../shared/data): euroc/MH_01_easy,\n"
     "                        euroc/V1_02_medium_chunk, euroc/MH_01_handheld_150\n"
@@ -30,6 +32,8 @@ const char* k_usage =
     "                        (default all)\n"
     "  --max-drift D         the family's largest drift density, m/sqrt(s) (default 0.0005)\n"
     "  --noise-inflation K   estimator_params::noise_inflation (default: the library's)\n"
+    "  --smooth              also score the smoothed trajectory (keeps one filter state per IMU\n"
+    "                        sample: about 85 MB for the whole MH_01)\n"
     "  --rows                print one row per run\n"
     "  --json                print the summary as JSON\n\n"
     "Exit status: 0 when every run was scored, 1 when a sequence could not be read, 2 on bad\n"
@@ -37,7 +41,7 @@ const char* k_usage =
 
 int run_fuse_suite(int argc, char** argv) {
   quadnav_cli::args a(argc, argv, {"data", "tests", "seeds", "streams", "max-drift", "noise-inflation"},
-                      {"rows", "json"});
+                      {"rows", "json", "smooth"});
   const std::string data = a.get("data", "../shared/data");
   const std::string tests = a.get("tests", "tests/data");
   const std::string seeds = a.get("seeds", "2000:2020");
@@ -86,14 +90,14 @@ int run_fuse_suite(int argc, char** argv) {
   if (inflation > 0) opt.noise_inflation = inflation;
   quadnav::sim::suite_summary sum;
   if (a.flag("rows"))
-    std::printf("%-9s %5s %7s %6s %6s %6s %6s %5s %5s | %6s %6s | %8s %7s %7s %7s | %s\n", "stream", "seed", "start_s",
-                "wp_mm", "vib_hz", "vib_mm", "drift", "out%", "drops", "taken", "delay", "vis_mm", "rmse_x", "jit_x",
-                "causal_x", "restarts");
+    std::printf("%-9s %5s %7s %6s %6s %6s %6s %5s %5s | %6s %6s | %8s %7s %7s %7s %7s | %s\n", "stream", "seed",
+                "start_s", "wp_mm", "vib_hz", "vib_mm", "drift", "out%", "drops", "taken", "delay", "vis_mm", "rmse_x",
+                "jit_x", "causal_x", "smooth_x", "restarts");
   for (const auto& q : seqs) {
     for (long seed = s0; seed < s1; ++seed) {
       const auto m = quadnav::sim::suite_model(q, family, static_cast<std::uint64_t>(seed));
       const auto r = quadnav::sim::run_fusion_suite(q.imu, q.truth, m, q.imu_T_cam, static_cast<std::uint64_t>(seed),
-                                                   params, opt);
+                                                   params, opt, a.flag("smooth"));
       if (!r.has_value()) {
         ++sum.failed;
         std::fprintf(stderr, "warning: %s seed %ld not scored: %s\n", q.name, seed, r.error().message());
@@ -101,11 +105,11 @@ int run_fuse_suite(int argc, char** argv) {
       }
       sum.add(*r);
       if (a.flag("rows"))
-        std::printf("%-9s %5ld %7.1f %6.1f %6.1f %6.1f %6.2f %5.1f %5d | %6.3f %6.2f | %8.2f %7.3f %7.3f %7.3f | %zu\n",
+        std::printf("%-9s %5ld %7.1f %6.1f %6.1f %6.1f %6.2f %5.1f %5d | %6.3f %6.2f | %8.2f %7.3f %7.3f %7.3f %7.3f | %zu\n",
                     q.name, seed, m.start, m.white_position * 1e3, m.vibration_hz, m.vibration_position * 1e3,
                     m.drift_density * 1e3, m.outlier_share * 100, m.dropouts, r->taken_share(), r->start_delay,
                     r->vision.rmse * 1e3, r->rmse_ratio(), r->jitter_ratio(), r->causal_ratio(),
-                    r->summary.reinitialisations);
+                    r->has_smoothed ? r->smoothed_ratio() : std::nan(""), r->summary.reinitialisations);
     }
   }
   sum.finish();
@@ -113,10 +117,16 @@ int run_fuse_suite(int argc, char** argv) {
     std::printf("{\"runs\": %zu, \"failed\": %zu, \"mean_rmse_ratio\": %.4f, \"mean_jitter_ratio\": %.4f, "
                 "\"mean_causal_ratio\": %.4f, \"worst_rmse_ratio\": %.4f, \"worst_jitter_ratio\": %.4f, "
                 "\"worst_causal_ratio\": %.4f, \"worst_taken_share\": %.4f, \"worst_start_delay\": %.3f, "
-                "\"non_finite\": %zu, \"not_one_per_imu\": %zu, \"restarts\": %zu}\n",
+                "\"non_finite\": %zu, \"not_one_per_imu\": %zu, \"restarts\": %zu",
                 sum.runs, sum.failed, sum.mean_rmse, sum.mean_jitter, sum.mean_causal, sum.worst_rmse, sum.worst_jitter,
                 sum.worst_causal, sum.worst_taken, sum.worst_start_delay, sum.non_finite, sum.not_one_per_imu,
                 sum.restarts);
+    if (sum.smoothed_runs > 0)
+      std::printf(", \"smoothed_runs\": %zu, \"mean_smoothed_ratio\": %.4f, \"mean_smoothed_jitter_ratio\": %.4f, "
+                  "\"worst_smoothed_ratio\": %.4f}\n",
+                  sum.smoothed_runs, sum.mean_smoothed, sum.mean_smoothed_jitter, sum.worst_smoothed);
+    else
+      std::printf("}\n");
   } else {
     std::printf("runs %zu (not scored %zu): equal latency mean RMSE x%.3f, jitter x%.3f (worst x%.3f, x%.3f); "
                 "causal mean x%.3f (worst x%.3f); poses taken >= %.3f; start <= %.2f s after the first pose; "
@@ -124,6 +134,9 @@ int run_fuse_suite(int argc, char** argv) {
                 sum.runs, sum.failed, sum.mean_rmse, sum.mean_jitter, sum.worst_rmse, sum.worst_jitter,
                 sum.mean_causal, sum.worst_causal, sum.worst_taken, sum.worst_start_delay, sum.non_finite,
                 sum.not_one_per_imu, sum.restarts);
+    if (sum.smoothed_runs > 0)
+      std::printf("smoothed (%zu runs): mean RMSE x%.3f, jitter x%.3f (worst RMSE x%.3f)\n", sum.smoothed_runs,
+                  sum.mean_smoothed, sum.mean_smoothed_jitter, sum.worst_smoothed);
   }
   return sum.failed == 0 ? 0 : 1;
 }

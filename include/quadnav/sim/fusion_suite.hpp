@@ -14,6 +14,9 @@
 ///    dropout lies between the newest pose that has arrived and the sample (the filter is not
 ///    coasting through a dark stretch), SE(3)-aligned the same way: what a tracker steers on,
 ///    sampled anywhere between poses.
+///  - smoothed (with `smooth`): `run_offline`'s smoothed trajectory (every pose of the
+///    recording used), interpolated at the vision's scored times and aligned the same way: the
+///    offline estimate a recording supports.
 ///  - acceptance: the share of non-outlier poses the filter took (accepted, or used by the
 ///    start's alignment); the start delay from the first pose; non-finite outputs; whether the
 ///    causal output has exactly one sample per IMU timestamp from the start on.
@@ -50,6 +53,8 @@ struct suite_result {
   bool one_per_imu = false;         ///< one causal output per IMU timestamp from the start on
   metrics::stream_figures vision{}, fused{};  ///< equal latency, at the same poses
   metrics::stream_figures causal{};           ///< IMU-rate, between poses
+  metrics::stream_figures smoothed{};         ///< with `smooth`: at the vision's scored times
+  bool has_smoothed = false;
   fusion::offline_summary summary{};
   /// Per scored pose: exposure time and the aligned error norms of vision and of the fused
   /// estimate at equal latency [m] (for plots and diagnosis).
@@ -63,17 +68,20 @@ struct suite_result {
   double rmse_ratio() const noexcept { return fused.rmse / vision.rmse; }
   double jitter_ratio() const noexcept { return fused.jitter / vision.jitter; }
   double causal_ratio() const noexcept { return causal.rmse / vision.rmse; }
+  double smoothed_ratio() const noexcept { return smoothed.rmse / vision.rmse; }
 };
 
 /// One run: `imu` and `truth` (world_T_imu) of one real sequence, the error model `m` (its
 /// start and duration say which part of the sequence), `imu_T_cam` (used when the model's poses
 /// are of cam0), the stream's `seed`, and the fusion settings. Fails when the stream cannot be
-/// made or the fusion refuses its settings.
+/// made or the fusion refuses its settings. With `smooth`, the smoothed trajectory is scored too
+/// (it keeps one filter state per IMU sample while it runs).
 inline expected<suite_result> run_fusion_suite(const std::vector<imu::imu_sample<double>>& imu,
                                                const metrics::trajectory& truth, const pose_error_model& m,
                                                const Eigen::Isometry3d& imu_T_cam, std::uint64_t seed,
                                                fusion::eskf_params<double> params,
-                                               const fusion::offline_options& opt = {}) {
+                                               const fusion::offline_options& opt = {},
+                                               bool smooth = false) {
   auto stream = make_pose_stream(truth, m, imu_T_cam, seed);
   if (!stream.has_value()) return stream.error();
   suite_result r;
@@ -95,9 +103,10 @@ inline expected<suite_result> run_fusion_suite(const std::vector<imu::imu_sample
     z.p = s.p;
     poses.push_back(z);
   }
-  std::vector<fusion::fused_sample> out, at_exposure;
+  std::vector<fusion::fused_sample> out, at_exposure, smoothed;
   std::vector<fusion::pose_outcome> outcomes;
-  QUADNAV_TRY(fusion::run_offline(imu, poses, params, opt, out, r.summary, &at_exposure, &outcomes));
+  QUADNAV_TRY(fusion::run_offline(imu, poses, params, opt, out, r.summary, &at_exposure, &outcomes,
+                                  smooth ? &smoothed : nullptr));
   r.poses = poses.size();
   r.outcomes = outcomes;
   for (const auto& sp : stream->poses) {
@@ -150,6 +159,30 @@ inline expected<suite_result> run_fusion_suite(const std::vector<imu::imu_sample
   for (std::size_t i = 0; i < t_eq.size(); ++i) {
     r.vision_error.push_back((v->alignment.apply(p_vis[i]) - p_true[i]).norm());
     r.fused_error.push_back((f->alignment.apply(p_eq[i]) - p_true[i]).norm());
+  }
+
+  // The smoothed trajectory at the same times, linear between its IMU-rate samples.
+  if (smooth && !smoothed.empty()) {
+    std::vector<double> t_s;
+    std::vector<Eigen::Vector3d> p_s, p_st;
+    std::size_t j = 0;
+    for (std::size_t i = 0; i < t_eq.size(); ++i) {
+      const auto t_ns = static_cast<std::int64_t>(std::llround(t_eq[i] * 1e9));
+      while (j + 1 < smoothed.size() && smoothed[j + 1].t_ns <= t_ns) ++j;
+      if (smoothed[j].t_ns > t_ns || j + 1 >= smoothed.size()) continue;
+      const double w = static_cast<double>(t_ns - smoothed[j].t_ns) /
+                       static_cast<double>(smoothed[j + 1].t_ns - smoothed[j].t_ns);
+      const Eigen::Vector3d p = (1.0 - w) * smoothed[j].p + w * smoothed[j + 1].p;
+      if (!p.allFinite()) continue;
+      t_s.push_back(t_eq[i]);
+      p_s.push_back(p);
+      p_st.push_back(p_true[i]);
+    }
+    auto sm = metrics::aligned_error(t_s, p_s, p_st);
+    if (sm.has_value()) {
+      r.smoothed = *sm;
+      r.has_smoothed = true;
+    }
   }
 
   // Causal output: one per IMU timestamp from the start on, finite, scored between poses.
@@ -217,8 +250,17 @@ struct suite_summary {
   double worst_rmse = 0, worst_jitter = 0, worst_causal = 0;
   double worst_taken = 1, worst_start_delay = 0;
   std::size_t non_finite = 0, not_one_per_imu = 0, restarts = 0;
+  /// Runs scored with `smooth`, and their smoothed RMSE and jitter ratios (to vision).
+  std::size_t smoothed_runs = 0;
+  double mean_smoothed = 0, mean_smoothed_jitter = 0, worst_smoothed = 0;
   void add(const suite_result& x) noexcept {
     ++runs;
+    if (x.has_smoothed) {
+      ++smoothed_runs;
+      mean_smoothed += x.smoothed_ratio();
+      mean_smoothed_jitter += x.smoothed.jitter / x.vision.jitter;
+      worst_smoothed = std::max(worst_smoothed, x.smoothed_ratio());
+    }
     mean_rmse += x.rmse_ratio();
     mean_jitter += x.jitter_ratio();
     mean_causal += x.causal_ratio();
@@ -237,6 +279,10 @@ struct suite_summary {
     mean_rmse /= n;
     mean_jitter /= n;
     mean_causal /= n;
+    if (smoothed_runs > 0) {
+      mean_smoothed /= static_cast<double>(smoothed_runs);
+      mean_smoothed_jitter /= static_cast<double>(smoothed_runs);
+    }
   }
 };
 
