@@ -88,7 +88,7 @@ void full_arc_row(const std::uint8_t* c, std::ptrdiff_t stride, int n, int thres
 }  // namespace
 
 TEST_SUITE("features.fast") {
-  TEST_CASE("scalar row with cardinal rejection equals the full 16-arc score") {
+  TEST_CASE("scalar row equals the full 16-arc score on patterned images") {
     const int w = 83, h = 37;
     std::vector<quadnav_test::guarded_image> images;
     auto add = [&]() -> quadnav_test::guarded_image& {
@@ -146,6 +146,75 @@ TEST_SUITE("features.fast") {
     CHECK(nonzero_at_1 > 500);  // the images do have corners
   }
 
+
+  TEST_CASE("scalar row equals the full 16-arc score at every threshold, from any start") {
+    // Widths whose scored rows (width - 6) are not multiples of 16 or 32 and cross the row's
+    // 64-pixel blocks; rows start at several offsets (begin > 0); thresholds 1..254.
+    int nonzero = 0;
+    for (const int w : {29, 77, 139}) {
+      const int h = 13;
+      std::vector<quadnav_test::guarded_image> images;
+      auto add = [&]() -> quadnav_test::guarded_image& {
+        images.emplace_back(w, h);
+        return images.back();
+      };
+      add().fill_random(static_cast<std::uint32_t>(w));
+      fill_blocky(add(), static_cast<std::uint32_t>(w + 1));
+      add().fill(77);
+      {
+        auto g = add().view();  // gradients: a ramp, a steep diagonal and a wrapping ramp
+        auto d = add().view();
+        auto r = add().view();
+        for (int y = 0; y < h; ++y)
+          for (int x = 0; x < w; ++x) {
+            g(x, y) = static_cast<std::uint8_t>(std::min(255, x * 2 + y));
+            d(x, y) = static_cast<std::uint8_t>(std::clamp((x - y) * 40 + 128, 0, 255));
+            r(x, y) = static_cast<std::uint8_t>((x * 37 + y * 11) & 0xFF);
+          }
+      }
+      {
+        std::mt19937 rng(static_cast<std::uint32_t>(w * 7));
+        auto s = add().view();  // saturated: 0 and 255 only
+        auto k = add().view();  // 1x1 checkerboard of 0 and 255 with random dots
+        for (int y = 0; y < h; ++y)
+          for (int x = 0; x < w; ++x) {
+            s(x, y) = rng() % 3u == 0 ? 0 : 255;
+            k(x, y) = static_cast<std::uint8_t>(((x + y) % 2 != 0) != (rng() % 11u == 0) ? 255 : 0);
+          }
+      }
+      const int n = w - 6;
+      std::vector<std::uint8_t> want(static_cast<std::size_t>(n)), got(static_cast<std::size_t>(n));
+      for (const auto& img : images) {
+        const auto v = img.cview();
+        for (int threshold = 1; threshold <= 254; ++threshold)
+          for (int y = 3; y < h - 3; ++y) {
+            full_arc_row(v.row(y) + 3, v.stride(), n, threshold, want.data());
+            for (const int begin : {0, 1, 5}) {
+              std::fill(got.begin(), got.end(), std::uint8_t{0xA5});
+              features::detail::fast9_row_scalar(v.row(y) + 3, v.stride(), begin, n, threshold,
+                                                 got.data());
+              for (int x = 0; x < begin; ++x) REQUIRE(got[static_cast<std::size_t>(x)] == 0xA5);
+              for (int x = begin; x < n; ++x)
+                REQUIRE(got[static_cast<std::size_t>(x)] == want[static_cast<std::size_t>(x)]);
+            }
+            for (const std::uint8_t g : want) nonzero += g != 0;
+          }
+      }
+    }
+    CHECK(nonzero > 1000);
+  }
+
+  TEST_CASE("arc-of-9 starts on the 16-bit ring equal a direct search") {
+    for (unsigned m = 0; m < 65536u; ++m) {
+      unsigned want = 0;
+      for (int i = 0; i < 16; ++i) {
+        bool all = true;
+        for (int j = 0; j < 9; ++j) all = all && ((m >> ((i + j) % 16)) & 1u) != 0;
+        want |= static_cast<unsigned>(all) << i;
+      }
+      REQUIRE(features::detail::fast_arc9_starts(m) == want);
+    }
+  }
 
   TEST_CASE("scalar FAST-9 score equals the brute-force definition") {
     quadnav_test::guarded_image img(64, 40);
