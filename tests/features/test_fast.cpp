@@ -271,23 +271,31 @@ TEST_SUITE("features.fast") {
       REQUIRE(features::fast9_score_map<simd::scalar_t>(img.cview(), 7, sc.view()).ok());
       // Also plateaus (equal neighbours are not maxima) and isolated values next to zeros.
       if (s.w > 20) sc.view()(10, 4) = sc.view()(11, 4) = 200;
-      const auto v = sc.cview();
-      for (int y = 1; y + 1 < s.h; ++y) {
-        for (int x0 : {1, 2}) {
-          for (int x1 : {s.w - 1, s.w - 2}) {
-            if (x1 <= x0) continue;
-            std::vector<int> got, want;
-            features::detail::scan_maxima_row<B>(v.row(y - 1), v.row(y), v.row(y + 1), x0, x1,
-                                                  [&](int x) { got.push_back(x); });
-            for (int x = x0; x < x1; ++x) {
-              const int c = v(x, y);
-              bool m = c != 0;
-              for (int dy = -1; dy <= 1; ++dy)
-                for (int dx = -1; dx <= 1; ++dx)
-                  if ((dx != 0 || dy != 0) && v(x + dx, y + dy) >= c) m = false;
-              if (m) want.push_back(x);
+      for (const bool sparse : {false, true}) {
+        if (sparse) {  // mostly zero rows with isolated scores, as at higher thresholds
+          auto sv = sc.view();
+          for (int y = 0; y < s.h; ++y)
+            for (int x = 0; x < s.w; ++x)
+              if ((x * 7 + y * 3) % 11 != 0) sv(x, y) = 0;
+        }
+        const auto v = sc.cview();
+        for (int y = 1; y + 1 < s.h; ++y) {
+          for (int x0 : {1, 2}) {
+            for (int x1 : {s.w - 1, s.w - 2}) {
+              if (x1 <= x0) continue;
+              std::vector<int> got, want;
+              features::detail::scan_maxima_row<B>(v.row(y - 1), v.row(y), v.row(y + 1), x0, x1,
+                                                    [&](int x) { got.push_back(x); });
+              for (int x = x0; x < x1; ++x) {
+                const int c = v(x, y);
+                bool m = c != 0;
+                for (int dy = -1; dy <= 1; ++dy)
+                  for (int dx = -1; dx <= 1; ++dx)
+                    if ((dx != 0 || dy != 0) && v(x + dx, y + dy) >= c) m = false;
+                if (m) want.push_back(x);
+              }
+              REQUIRE(got == want);
             }
-            REQUIRE(got == want);
           }
         }
       }

@@ -155,16 +155,35 @@ inline void scan_maxima_row(const std::uint8_t* up, const std::uint8_t* row,
     }
   }
 #endif
-  for (; x < x1; ++x) {
-    if (x + 8 <= x1) {
-      std::uint64_t word;
-      std::memcpy(&word, row + x, 8);
-      if (word == 0) {
-        x += 7;
-        continue;
-      }
+  // Blocks of 64 pixels: a branch-free pass (the largest neighbour m of each pixel, and the
+  // byte min(max(s, m) - m, 1), which is 1 exactly when s > m; compilers vectorise it), then
+  // the emits in increasing x. s > m implies s != 0.
+  constexpr int block = 64;
+  std::uint8_t is_max[block];
+  for (; x < x1; x += block) {
+    const int n = x1 - x < block ? x1 - x : block;
+    const std::uint8_t* const u = up + x;
+    const std::uint8_t* const r = row + x;
+    const std::uint8_t* const d = dn + x;
+    for (int i = 0; i < n; ++i) {
+      auto mx = [](std::uint8_t a, std::uint8_t b) { return a > b ? a : b; };
+      const std::uint8_t m = mx(mx(mx(r[i - 1], r[i + 1]), mx(u[i - 1], u[i])),
+                                mx(mx(u[i + 1], d[i - 1]), mx(d[i], d[i + 1])));
+      const std::uint8_t s = r[i];
+      const auto gt = static_cast<std::uint8_t>(mx(s, m) - m);
+      is_max[i] = gt < 1 ? gt : std::uint8_t{1};
     }
-    if (is_strict_max3x3(up, row, dn, x)) emit(x);
+    for (int i = 0; i < n; ++i) {
+      if (i + 8 <= n) {
+        std::uint64_t word;
+        std::memcpy(&word, is_max + i, 8);
+        if (word == 0) {
+          i += 7;
+          continue;
+        }
+      }
+      if (is_max[i] != 0) emit(x + i);
+    }
   }
 }
 
