@@ -85,7 +85,7 @@ struct moment_weights {
 /// bytes [x - 15, x + 17) of each of the 31 rows.
 template <class Backend>
 inline void patch_moments_simd(const std::uint8_t* center, std::ptrdiff_t stride,
-                               const moment_weights& w, const int* umax, int& m10,
+                               [[maybe_unused]] const moment_weights& w, const int* umax, int& m10,
                                int& m01) noexcept {
 #if QUADNAV_HAS_AVX2 && QUADNAV_HAS_SSE
   if constexpr (std::is_same_v<Backend, simd::avx2_t>) {
