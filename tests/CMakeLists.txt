@@ -14,10 +14,14 @@ target_include_directories(quadnav_test_main PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 
 # Where the shipped fixtures and the optional larger data live.
 set(QUADNAV_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
-    "Optional larger real data set (tests that need it say so and skip without it)")
+    "Optional larger real data set (tests that need it skip without it; the same-named environment variable overrides it)")
 set(QUADNAV_OPENCV_DOC_DATA_DIR "/usr/share/doc/opencv-doc/examples/data" CACHE PATH
     "Debian opencv-doc sample images")
+# A test binary whose cases all passed but at least one stopped early for missing optional data
+# (QUADNAV_REQUIRE_DATA) exits with this code; ctest then reports it "Not Run (Skipped)".
+set(QUADNAV_TEST_SKIP_EXIT_CODE 77)
 target_compile_definitions(quadnav_test_main PUBLIC
+  QUADNAV_TEST_SKIP_EXIT_CODE=${QUADNAV_TEST_SKIP_EXIT_CODE}
   QUADNAV_ENABLE_ASSERTS=1
   QUADNAV_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
   QUADNAV_SHARED_DATA_DIR="${QUADNAV_SHARED_DATA_DIR}"
@@ -35,7 +39,8 @@ function(quadnav_add_test_binary name source)
     string(REPLACE "," ";" _labels "${CMAKE_MATCH_1}")
   endif()
   add_test(NAME ${name} COMMAND ${name})
-  set_tests_properties(${name} PROPERTIES LABELS "${_labels};${ARGN}" TIMEOUT 1200)
+  set_tests_properties(${name} PROPERTIES LABELS "${_labels};${ARGN}" TIMEOUT 1200
+                       SKIP_RETURN_CODE ${QUADNAV_TEST_SKIP_EXIT_CODE})
   set(_qn_last_markers "${_markers}" PARENT_SCOPE)
 endfunction()
 

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <random>
 #include <string>
 #include <sys/stat.h>
@@ -99,21 +100,34 @@ inline bool file_exists(const std::string& path) {
   struct stat st {};
   return ::stat(path.c_str(), &st) == 0;
 }
+/// A data root: the environment variable `env` when it is set and not empty, else the folder
+/// the build configured.
+inline std::string data_root(const char* env, const char* configured) {
+  const char* v = std::getenv(env);
+  return std::string(v != nullptr && *v != '\0' ? v : configured);
+}
 inline std::string test_data(const std::string& name) { return std::string(QUADNAV_TEST_DATA_DIR) + "/" + name; }
 inline std::string shared_data(const std::string& name) {
-  return std::string(QUADNAV_SHARED_DATA_DIR) + "/" + name;
+  return data_root("QUADNAV_SHARED_DATA_DIR", QUADNAV_SHARED_DATA_DIR) + "/" + name;
 }
 inline std::string opencv_doc_data(const std::string& name) {
-  return std::string(QUADNAV_OPENCV_DOC_DATA_DIR) + "/" + name;
+  return data_root("QUADNAV_OPENCV_DOC_DATA_DIR", QUADNAV_OPENCV_DOC_DATA_DIR) + "/" + name;
 }
+
+/// Records that the running test case stopped early because `missing` is not there. When a run
+/// has no failure and at least one such case, the test binary exits with
+/// QUADNAV_TEST_SKIP_EXIT_CODE, which ctest reports as "Not Run (Skipped)" (test_main.cpp).
+void note_skipped(const std::string& missing);
 
 }  // namespace quadnav_test
 
-/// Skips the rest of a test case, saying why, when an optional data file is missing.
+/// Skips the rest of a test case, saying why, when an optional data file is missing; the binary
+/// then reports itself skipped rather than passed (see note_skipped).
 #define QUADNAV_REQUIRE_DATA(path)                                                   \
   do {                                                                               \
     if (!quadnav_test::file_exists(path)) {                                          \
       MESSAGE("skipped: optional data not found: " << (path));                       \
+      quadnav_test::note_skipped(path);                                              \
       return;                                                                        \
     }                                                                                \
   } while (false)
