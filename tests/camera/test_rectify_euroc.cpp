@@ -1,9 +1,8 @@
-// quadnav-test: imgcodecs
+// quadnav-test: imgcodecs, labels=slow
 // Rectification on the real EuRoC stereo pairs: quadnav's tables and remap, then OpenCV ORB +
 // BFMatcher (cross-check) between the rectified left and right images; matched features must
 // lie on the same row (median |row offset| < 0.5 px, each match refined to sub-pixel rows).
-// Not labelled slow: 5.2 s natively (ctest, 2026-12-25, AMD EPYC, load about 6 on 2 cores);
-// minutes under qemu-aarch64.
+// Marked slow: it takes minutes under qemu (a couple of seconds natively).
 #include <doctest/doctest.h>
 
 #include <algorithm>

@@ -1,4 +1,5 @@
 // quadnav-test: imgcodecs
+// quadnav-test: labels=slow
 // With and without AGC on night frames: darkened graf1 -> graf3 (the night sensor model of
 // image/sensor_model.hpp) and real low-light photos (LOL samples) matched against a warped copy.
 // The matcher and the two precision figures are in night_matching.hpp (shared with

@@ -1,4 +1,5 @@
 // quadnav-test: imgcodecs
+// quadnav-test: labels=slow
 // Quality on real images: graf1 -> graf3 (Oxford affine set, ground-truth homography) against
 // cv::ORB with the same parameters, and left-right consistency on real EuRoC stereo frames.
 #include <doctest/doctest.h>

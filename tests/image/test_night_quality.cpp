@@ -1,4 +1,5 @@
 // quadnav-test: imgcodecs
+// quadnav-test: labels=slow
 // The night-frame quality thresholds for the default policy (truncated_agc with its default
 // parameters), measured with OpenCV ORB (1000 features):
 // - on every darkened frame where ORB finds < 10 % of the clean frame's keypoints, the enhanced

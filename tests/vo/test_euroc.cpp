@@ -1,4 +1,4 @@
-// quadnav-test: imgcodecs
+// quadnav-test: imgcodecs labels=slow
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 // The whole stereo VO pipeline (ORB on both raw images, keypoint rectification, row matching,
 // tracking) on real EuRoC V1_01_easy frames: the platform is almost static, so the VO motion

@@ -1,7 +1,7 @@
-// quadnav-test: imgcodecs
+// quadnav-test: imgcodecs, labels=slow
 // Stereo matching on real EuRoC pairs rectified by quadnav, against an independent 2-D SSD
-// refinement; no allocation per frame. Not labelled slow: 0.5 s natively (ctest, 2026-12-25,
-// AMD EPYC, load about 6 on 2 cores); about a minute under qemu-aarch64.
+// refinement; no allocation per frame. Marked slow: a minute under qemu (well under a second
+// natively).
 #include <doctest/doctest.h>
 
 #include <algorithm>
