@@ -224,7 +224,7 @@ TEST_SUITE("camera/kitti_folder") {
     bad = parse_kitti_ground_truth(pose_line(0, 0, 0) + "1 0 0 0 0 1 0 0 0 0 1\n", *times,
                                    "poses/07.txt", &diag);
     CHECK_FALSE(bad.has_value());
-    CHECK(diag.find("07.txt:2: expected 12 numbers") == 0);
+    CHECK(diag.find("poses/07.txt:2: expected 12 numbers") == 0);
 
     // a malformed times.txt stops the frame list with its line
     const std::string bad_root = make_kitti("bad_times", "00", 3, "0\n0.1\nzero\n", "");

@@ -368,7 +368,13 @@ inline expected<metrics::trajectory> parse_kitti_ground_truth(std::string_view t
   metrics::error_text et;
   auto traj = metrics::parse_kitti(text, path, &et);
   if (!traj) {
-    if (diagnostic != nullptr) *diagnostic = et.c_str();
+    if (diagnostic != nullptr) {
+      // metrics names the file without its folders; the diagnostic gives the whole path
+      std::string m = et.c_str();
+      const std::string base = kitti_detail::base_name(path);
+      if (m.compare(0, base.size(), base) == 0) m = path + m.substr(base.size());
+      *diagnostic = m;
+    }
     return traj.error();
   }
   if (traj->poses.size() != times.size()) {
