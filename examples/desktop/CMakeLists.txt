@@ -155,6 +155,22 @@ if(QUADNAV_BUILD_TESTS)
   if(NOT EXISTS ${_hh}/mav0/cam0/data.csv OR NOT EXISTS ${_hh}/mav0/imu0/data.csv)
     set_tests_properties(cli_replay_euroc_handheld PROPERTIES DISABLED TRUE)
   endif()
+  # replay on a real KITTI odometry folder in its own layout (KITTI 00, first 100 frames, from
+  # the optional ../shared/data; absent: registered disabled): given the data set root, every
+  # frame tracked, no fusion (KITTI has no IMU) and an ATE RMSE under 1 % of the 84 m path
+  # (0.84 m); given sequences/00 with --max-frames 20, the same layout and 20 frames scored
+  # against poses/00.txt. docs/vo.md measures them. A malformed calib.txt names its line.
+  set(_kitti ${QUADNAV_SHARED_DATA_DIR}/kitti/odometry_00_first100)
+  quadnav_cli_test(replay_kitti_root 0 "\"layout\":\"kitti\",.*\"row_aligned\":true,\"remapped\":false,.*\"tracked\":100,.*\"fusion\":\"no imu[^\"]*\",.*\"vo_ate\":{\"pairs\":100,\"rmse\":0\\.([0-7][0-9]*|8[0-3][0-9]*),"
+                   replay ${_kitti} --out ${CMAKE_CURRENT_BINARY_DIR}/cli_replay_kitti --json)
+  quadnav_cli_test(replay_kitti_sequence 0 "\"layout\":\"kitti\",.*\"frames\":20,\"tracked\":20,.*\"vo_ate\":{\"pairs\":20,\"rmse\":0\\.[0-9]+,"
+                   replay ${_kitti}/sequences/00 --out ${CMAKE_CURRENT_BINARY_DIR}/cli_replay_kitti_seq --json
+                   --max-frames 20)
+  if(NOT EXISTS ${_kitti}/sequences/00/calib.txt OR NOT EXISTS ${_kitti}/poses/00.txt)
+    set_tests_properties(cli_replay_kitti_root cli_replay_kitti_sequence PROPERTIES DISABLED TRUE)
+  endif()
+  quadnav_cli_test(replay_kitti_malformed_calib 2 "error: .*sequences/00/calib\\.txt:2: P1 needs 12 numbers"
+                   replay ${PROJECT_SOURCE_DIR}/tests/data/kitti/malformed_calib --out ${CMAKE_CURRENT_BINARY_DIR}/cli_replay_bad)
 endif()
 if(QUADNAV_BUILD_TESTS)
   # the fusion robustness suite on one shipped cut, two held-out seeds: both runs scored

@@ -1,5 +1,5 @@
 // quadnav replay: enhance -> extract -> stereo VO (-> fusion with imu0) on an EuRoC-format folder
-// (real or rendered). Writes DIR/vo_tum.txt (camera-0 poses), DIR/vo_body_tum.txt (body poses),
+// (real or rendered) or a KITTI odometry folder. Writes DIR/vo_tum.txt (camera-0 poses), DIR/vo_body_tum.txt (body poses),
 // DIR/fused_tum.txt, DIR/fused_exposure_tum.txt and DIR/fused_smoothed_tum.txt with an IMU, prints a per-stage timing table
 // and, when the folder has ground truth, the ATE of VO and of the fused poses.
 #include <cstdio>
@@ -24,6 +24,11 @@ const char* const k_usage =
     "distortion allowed): enhance -> ORB on both images -> stereo matching -> tracking.\n"
     "Rigs that are already row-aligned (rendered, rectified data sets) are matched on the raw\n"
     "images; others are rectified (image remap) first on the sub-pixel path.\n"
+    "FOLDER may also be a KITTI odometry folder, the data set root (one sequences/NN) or\n"
+    "sequences/NN itself: image_0/ (left) and image_1/ (right) %06d.png, calib.txt (P0, P1 of\n"
+    "the rectified cameras: a row-aligned rig, body = cam0), times.txt (s) and, as ground\n"
+    "truth, ROOT/poses/NN.txt (cam0 poses); it has no IMU, so no fusion. The JSON's \"layout\"\n"
+    "says which (euroc or kitti).\n"
     "Writes DIR/vo_tum.txt (raw camera-0 pose per tracked frame, TUM: t tx ty tz qx qy qz qw,\n"
     "the first keyframe is the origin) and DIR/vo_body_tum.txt (the same as body poses, through\n"
     "cam0's T_BS). With FOLDER/mav0/imu0/data.csv it also runs the error-state EKF\n"
@@ -162,7 +167,7 @@ int run_replay(int argc, char** argv) {
   const char* method = quadnav::vo::to_string(o.stereo);
   const quadnav_cli::orb_spread_text sp = quadnav_cli::describe_orb_spread(o.orb);
   if (json) {
-    std::printf("{\"folder\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"stereo\":\"%s\",\"spread\":%s,\"spread_by\":\"%s\","
+    std::printf("{\"folder\":\"%s\",\"layout\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"stereo\":\"%s\",\"spread\":%s,\"spread_by\":\"%s\","
                 "\"anms_pool\":%s,\"row_aligned\":%s,\"remapped\":%s,\"backend\":\"%s\","
                 "\"width\":%d,\"height\":%d,\"frames\":%zu,\"tracked\":%zu,\"tracked_share\":%.4f,"
                 "\"lost\":%zu,\"skipped\":%zu,\"keyframes_inserted\":%zu,\"relocalized\":%zu,"
@@ -171,7 +176,7 @@ int run_replay(int argc, char** argv) {
                 "\"only_cam1\":%zu,\"missing_files\":%zu,\"duplicates\":%zu,\"unreadable\":%zu,"
                 "\"bad_size\":%zu},\"before_init\":%zu,\"tracked_share_after_init\":%.4f,"
                 "\"gt_position_only\":%s",
-                o.folder.c_str(), vo_path.c_str(), o.enhance.c_str(), method, sp.share_json.c_str(),
+                o.folder.c_str(), r.layout.c_str(), vo_path.c_str(), o.enhance.c_str(), method, sp.share_json.c_str(),
                 sp.rule, sp.pool.c_str(), r.row_aligned ? "true" : "false", r.remapped ? "true" : "false",
                 quadnav::simd::best_backend_name(), r.width, r.height, r.frames, r.tracked,
                 r.tracked_share(), r.lost, r.skipped, r.keyframes, r.relocalized, r.reinitialized,
@@ -219,11 +224,16 @@ int run_replay(int argc, char** argv) {
     if (r.before_init > 0)
       std::printf("%zu frames before the first map (counted as lost); %.1f %% tracked from it on\n",
                   r.before_init, 100.0 * r.tracked_share_after_init());
-    std::printf("input: cam0/data.csv %zu rows, cam1/data.csv %zu rows, %zu stereo pairs; left out: "
-                "%zu cam0-only, %zu cam1-only, %zu with an absent file%s%s, %zu duplicate stamps, "
-                "%zu undecodable, %zu of another size\n",
-                r.input.cam0_rows, r.input.cam1_rows, r.input.pairs, r.input.only_cam0,
-                r.input.only_cam1, r.input.missing_files,
+    if (r.layout == "kitti")
+      std::printf("input (kitti layout): times.txt %zu frames, %zu stereo pairs; left out: ", r.input.cam0_rows,
+                  r.input.pairs);
+    else
+      std::printf("input: cam0/data.csv %zu rows, cam1/data.csv %zu rows, %zu stereo pairs; left out: "
+                  "%zu cam0-only, %zu cam1-only, ",
+                  r.input.cam0_rows, r.input.cam1_rows, r.input.pairs, r.input.only_cam0,
+                  r.input.only_cam1);
+    std::printf("%zu with an absent file%s%s, %zu duplicate stamps, %zu undecodable, %zu of another size\n",
+                r.input.missing_files,
                 r.input.first_missing.empty() ? "" : " (first: ",
                 r.input.first_missing.empty() ? "" : (r.input.first_missing + ")").c_str(),
                 r.input.duplicates, r.unreadable, r.bad_size);
@@ -263,5 +273,5 @@ int run_replay(int argc, char** argv) {
 
 }  // namespace
 
-QUADNAV_COMMAND("replay", "stereo visual odometry (+ IMU fusion) on an EuRoC-format folder; TUM poses, ATE",
+QUADNAV_COMMAND("replay", "stereo visual odometry (+ IMU fusion) on an EuRoC or KITTI folder; TUM poses, ATE",
                 run_replay);

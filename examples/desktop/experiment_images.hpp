@@ -34,6 +34,7 @@
 #include "replay_input.hpp"
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/camera/euroc_folder.hpp"
+#include "quadnav/camera/kitti_folder.hpp"
 #include "quadnav/control/fused_localiser.hpp"
 #include "quadnav/control/image_loop.hpp"
 #include "quadnav/render/scene.hpp"
@@ -137,6 +138,7 @@ struct replay_result {
   std::vector<stage_stats> stages;
   std::vector<double> frame_times;  ///< every processed frame (tracked or not)
   std::string ground_truth;  ///< the file used for the evaluation ("" when none)
+  std::string layout;        ///< "euroc" (mav0/) or "kitti" (sequences/NN/image_0, calib.txt)
   /// vo_ate: VO body poses, tracked frames. fused_ate: the fused estimate at every frame time
   /// it exists, at equal latency with the VO (`fused_exposure` at the frames with a VO pose,
   /// the causal stream's sample at the others, e.g. frames VO lost). fused_ate_causal: the
@@ -163,10 +165,6 @@ inline bool file_exists(const std::string& p) {
   return ::stat(p.c_str(), &st) == 0;
 }
 
-struct frame_entry {
-  std::string stamp;
-  double t;
-};
 
 inline ate_summary ate_of(const quadnav::metrics::trajectory& est,
                           const quadnav::metrics::trajectory& gt) {
@@ -211,8 +209,25 @@ inline bool read_ground_truth(const std::string& folder, quadnav::metrics::traje
   return false;
 }
 
-template <class Enhancement>
-bool replay_with(const replay_options& opt, replay_result& res, std::string& err) {
+/// One stereo frame of the replay's input, whatever the layout.
+struct stereo_frame {
+  double t = 0.0;  ///< s
+  std::string left, right;
+};
+
+/// The input of a replay: the raw stereo calibration, the frames in time order, the ground
+/// truth (when evaluated) and where the image size comes from (for the messages).
+struct replay_source {
+  quadnav::camera::stereo_calibration calib;
+  std::vector<stereo_frame> frames;
+  ground_truth gt;
+  std::string size_source = "sensor.yaml's resolution";
+};
+
+/// An EuRoC-format folder: mav0/cam0, cam1 sensor.yaml, data.csv; the ground truth of
+/// read_any_ground_truth.
+inline bool open_euroc(const replay_options& opt, replay_source& src, replay_result& res,
+                       std::string& err) {
   using namespace quadnav;
   const std::string mav0 = opt.folder + "/mav0";
   std::string diag;
@@ -228,25 +243,83 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
           " (the stereo front end needs one image size)";
     return false;
   }
-  auto rect = camera::stereo_rectify(*calib);
-  if (!rect) {
-    err = std::string("rectification: ") + rect.error().message();
-    return false;
-  }
+  src.calib = *calib;
   std::string list_diag;
   auto listed = camera::list_euroc_stereo_pairs(mav0, &res.input, &list_diag);
   if (!listed) {
     err = list_diag.empty() ? mav0 + ": " + listed.error().message() : list_diag;
     return false;
   }
+  for (const camera::euroc_stereo_pair& p : *listed)
+    src.frames.push_back({static_cast<double>(p.timestamp_ns) * 1e-9, p.left, p.right});
   // A malformed ground truth is an input error too (found before the long run).
-  ground_truth gt_in;
-  if (opt.evaluate && !read_any_ground_truth(opt.folder, gt_in, err)) return false;
+  return !opt.evaluate || read_any_ground_truth(opt.folder, src.gt, err);
+}
+
+/// A KITTI odometry folder (camera/kitti_folder.hpp): the data set root or sequences/NN. The
+/// image size is the first left image's; the ground truth poses/NN.txt is of cam0 (the body).
+inline bool open_kitti(const replay_options& opt, replay_source& src, replay_result& res,
+                       std::string& err) {
+  using namespace quadnav;
+  std::string diag;
+  const auto fail = [&](const std::string& fallback) {
+    err = diag.empty() ? fallback : diag;
+    return false;
+  };
+  auto seq = camera::find_kitti_sequence(opt.folder, &diag);
+  if (!seq) return fail(opt.folder + ": " + seq.error().message());
+  camera::kitti_frame_report rep;
+  auto frames = camera::list_kitti_frames(seq->sequence_dir, &rep, &diag);
+  if (!frames) return fail(seq->sequence_dir + ": " + frames.error().message());
+  res.input.cam0_rows = res.input.cam1_rows = rep.times;
+  res.input.pairs = rep.frames;
+  res.input.missing_files = rep.missing_files;
+  res.input.first_missing = rep.first_missing;
+  for (const camera::kitti_frame& f : *frames) src.frames.push_back({f.t, f.left, f.right});
+  cv::Mat first;
+  depth_state ds;
+  std::string why;
+  if (!load_gray8(frames->front().left, first, ds, why)) {
+    err = why;
+    return false;
+  }
+  auto calib = camera::read_kitti_calib(seq->sequence_dir + "/calib.txt", first.cols, first.rows, &diag);
+  if (!calib) return fail(seq->sequence_dir + "/calib.txt: " + calib.error().message());
+  src.calib = *calib;
+  src.size_source = "the first image's size";
+  if (opt.evaluate && !seq->poses.empty()) {
+    auto times = camera::read_kitti_times(seq->sequence_dir + "/times.txt", &diag);
+    if (!times) return fail(seq->sequence_dir + "/times.txt: " + times.error().message());
+    auto gt = camera::read_kitti_ground_truth(seq->poses, *times, &diag);
+    if (!gt) return fail(seq->poses + ": " + gt.error().message());
+    src.gt.traj = std::move(*gt);
+    src.gt.file = seq->poses;
+  }
+  return true;
+}
+
+template <class Enhancement>
+bool replay_with(const replay_options& opt, replay_result& res, std::string& err) {
+  using namespace quadnav;
+  const std::string mav0 = opt.folder + "/mav0";
+  // KITTI's layout when the folder has it and no mav0/; EuRoC's otherwise (its messages name
+  // what is missing).
+  const bool kitti = !file_exists(mav0) && camera::is_kitti_folder(opt.folder);
+  res.layout = kitti ? "kitti" : "euroc";
+  replay_source src;
+  if (!(kitti ? open_kitti(opt, src, res, err) : open_euroc(opt, src, res, err))) return false;
+  const camera::stereo_calibration& calib = src.calib;
+  const ground_truth& gt_in = src.gt;
+  auto rect = camera::stereo_rectify(calib);
+  if (!rect) {
+    err = std::string("rectification: ") + rect.error().message();
+    return false;
+  }
   vo::frontend_params fp;
   fp.orb = opt.orb;
   fp.method = opt.stereo;
-  vo::stereo_frontend<Enhancement> fe(*calib, *rect, fp);
-  const int raw_w = calib->cam0.width, raw_h = calib->cam0.height;
+  vo::stereo_frontend<Enhancement> fe(calib, *rect, fp);
+  const int raw_w = calib.cam0.width, raw_h = calib.cam0.height;
   if (!fe.prepare(raw_w, raw_h).ok()) {
     err = "bad frame size or ORB settings";
     return false;
@@ -270,13 +343,13 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
   for (const char* n : names) res.stages.push_back({n, {}});
   double inl = 0;
   const Eigen::Matrix3d rect_R_cam0 = rect->rect0_R_cam0;  // world_T_cam0 = world_T_rect * rect_R_cam0
-  const Eigen::Isometry3d cam0_T_body = calib->cam0.body_T_cam.inverse();
+  const Eigen::Isometry3d cam0_T_body = calib.cam0.body_T_cam.inverse();
   depth_state depth_l, depth_r;
   cv::Mat l, r;
   bool first_image = true;
-  for (const camera::euroc_stereo_pair& pair : *listed) {
+  for (const stereo_frame& pair : src.frames) {
     if (opt.max_frames > 0 && static_cast<long>(res.frames) >= opt.max_frames) break;
-    const frame_entry f{std::to_string(pair.timestamp_ns), static_cast<double>(pair.timestamp_ns) * 1e-9};
+    const stereo_frame& f = pair;
     std::string why;
     if (!load_gray8(pair.left, l, depth_l, why) || !load_gray8(pair.right, r, depth_r, why)) {
       ++res.unreadable;
@@ -289,7 +362,7 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
         err = (l.cols != raw_w || l.rows != raw_h ? pair.left : pair.right) + ": the image is " +
               std::to_string(l.cols != raw_w || l.rows != raw_h ? l.cols : r.cols) + "x" +
               std::to_string(l.cols != raw_w || l.rows != raw_h ? l.rows : r.rows) +
-              ", sensor.yaml's resolution is " + std::to_string(raw_w) + "x" + std::to_string(raw_h);
+              ", " + src.size_source + " is " + std::to_string(raw_w) + "x" + std::to_string(raw_h);
         return false;
       }
       ++res.bad_size;
@@ -340,7 +413,7 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
   res.mean_inliers = res.tracked ? inl / static_cast<double>(res.tracked) : 0.0;
 
 #if QUADNAV_IMAGES_HAS_FUSION
-  res.fusion_state = "no imu0";
+  res.fusion_state = kitti ? "no imu (the kitti layout has none)" : "no imu0";
   const std::string imu_path = mav0 + "/imu0/data.csv";
   std::vector<imu::imu_sample<double>> imu_samples;
   if (opt.fuse && file_exists(imu_path) &&
@@ -352,8 +425,8 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
       auto d = imu::read_kalibr_imu_yaml(imu_yaml.c_str());
       if (d) params.imu = d->scaled(opt.yaml_scale, opt.yaml_scale);
     }
-    params.imu_T_cam.q = Eigen::Quaterniond(calib->cam0.body_T_cam.linear()).normalized();
-    params.imu_T_cam.p = calib->cam0.body_T_cam.translation();
+    params.imu_T_cam.q = Eigen::Quaterniond(calib.cam0.body_T_cam.linear()).normalized();
+    params.imu_T_cam.p = calib.cam0.body_T_cam.translation();
     std::vector<fusion::timed_pose> poses;
     for (const auto& sp : res.vo_cam0.poses) {
       fusion::timed_pose z;
