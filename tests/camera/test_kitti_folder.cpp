@@ -195,6 +195,22 @@ TEST_SUITE("camera/kitti_folder") {
       CHECK(s->poses == root + "/poses/07.txt");
     }
     CHECK_FALSE(is_kitti_folder(temp_root()));
+    // a relative sequence folder without folders in its name still finds ../../poses
+    {
+      char cwd[4096];
+      REQUIRE(::getcwd(cwd, sizeof cwd) != nullptr);
+      REQUIRE(::chdir((root + "/sequences").c_str()) == 0);
+      auto rel = find_kitti_sequence("07", &diag);
+      auto dot = find_kitti_sequence("./07/", &diag);
+      REQUIRE(::chdir(cwd) == 0);
+      REQUIRE_MESSAGE(rel.has_value(), diag);
+      CHECK(rel->sequence_dir == "07");
+      CHECK(rel->name == "07");
+      CHECK(rel->poses == root + "/poses/07.txt");
+      REQUIRE(dot.has_value());
+      CHECK(dot->name == "07");
+      CHECK(dot->poses == root + "/poses/07.txt");
+    }
 
     kitti_frame_report rep;
     auto f = list_kitti_frames(root + "/sequences/07", &rep, &diag);

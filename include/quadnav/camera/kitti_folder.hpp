@@ -24,8 +24,10 @@
 /// optional `diagnostic` receives `"<file>:<line>: <what>"` (or `"<file>: <what>"`).
 #pragma once
 
+#include <climits>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <string_view>
 #include <sys/stat.h>
@@ -265,8 +267,12 @@ inline expected<kitti_sequence_paths> find_kitti_sequence(const std::string& fol
   std::string root;
   if (kitti_detail::is_dir(f + "/image_0")) {
     out.sequence_dir = f;
-    out.name = kitti_detail::base_name(f);
-    root = kitti_detail::parent(kitti_detail::parent(f));
+    // The root two levels up, from the resolved path (a relative "00" or "./00" has no
+    // folders to strip in its text).
+    char resolved[PATH_MAX];
+    const std::string abs = ::realpath(f.c_str(), resolved) != nullptr ? std::string(resolved) : f;
+    out.name = kitti_detail::base_name(abs);
+    root = kitti_detail::parent(kitti_detail::parent(abs));
   } else if (kitti_detail::is_dir(f + "/sequences")) {
     std::vector<std::string> found;
     // KITTI numbers its sequences 00 to 21; other names are looked for as NN too.
