@@ -133,56 +133,32 @@ int run_fuse(int argc, char** argv) {
     std::fprintf(stderr, "error: fusion: %s\n", s.message());
     return 1;
   }
-  quadnav::metrics::trajectory out;
-  out.poses.reserve(fused.size());
-  for (const auto& f : fused) {
-    quadnav::metrics::stamped_pose p;
-    p.t = static_cast<double>(f.t_ns) * 1e-9;
-    p.p = f.p;
-    p.q = f.q;
-    out.poses.push_back(p);
-  }
-  s = quadnav::metrics::write_tum(a.get("out"), out, "t tx ty tz qx qy qz qw (quadnav fuse: map_T_imu)", &err);
-  if (!s.ok()) {
-    std::fprintf(stderr, "error: %s\n", err.c_str());
+  // One TUM file of fused samples (those with t_ns < 0, poses the filter refused, left out).
+  auto write = [&](const std::string& path, const std::vector<quadnav::fusion::fused_sample>& samples,
+                   const char* header) {
+    quadnav::metrics::trajectory t;
+    t.poses.reserve(samples.size());
+    for (const auto& f : samples) {
+      if (f.t_ns < 0) continue;
+      quadnav::metrics::stamped_pose p;
+      p.t = static_cast<double>(f.t_ns) * 1e-9;
+      p.p = f.p;
+      p.q = f.q;
+      t.poses.push_back(p);
+    }
+    const quadnav::status ws = quadnav::metrics::write_tum(path, t, header, &err);
+    if (!ws.ok()) std::fprintf(stderr, "error: %s\n", err.c_str());
+    return ws.ok();
+  };
+  if (!write(a.get("out"), fused, "t tx ty tz qx qy qz qw (quadnav fuse: map_T_imu)")) return 1;
+  if (want_exposure &&
+      !write(a.get("out-exposure"), at_exposure,
+             "t tx ty tz qx qy qz qw (quadnav fuse: map_T_imu at each pose's time, equal latency)"))
     return 1;
-  }
-  if (want_exposure) {
-    quadnav::metrics::trajectory ex;
-    for (const auto& f : at_exposure) {
-      if (f.t_ns < 0) continue;  // refused by the filter
-      quadnav::metrics::stamped_pose p;
-      p.t = static_cast<double>(f.t_ns) * 1e-9;
-      p.p = f.p;
-      p.q = f.q;
-      ex.poses.push_back(p);
-    }
-    s = quadnav::metrics::write_tum(a.get("out-exposure"), ex,
-                                    "t tx ty tz qx qy qz qw (quadnav fuse: map_T_imu at each pose's time, equal latency)",
-                                    &err);
-    if (!s.ok()) {
-      std::fprintf(stderr, "error: %s\n", err.c_str());
-      return 1;
-    }
-  }
-  if (want_smoothed) {
-    quadnav::metrics::trajectory sm;
-    sm.poses.reserve(smoothed.size());
-    for (const auto& f : smoothed) {
-      quadnav::metrics::stamped_pose p;
-      p.t = static_cast<double>(f.t_ns) * 1e-9;
-      p.p = f.p;
-      p.q = f.q;
-      sm.poses.push_back(p);
-    }
-    s = quadnav::metrics::write_tum(a.get("out-smoothed"), sm,
-                                    "t tx ty tz qx qy qz qw (quadnav fuse: map_T_imu smoothed over the recording)",
-                                    &err);
-    if (!s.ok()) {
-      std::fprintf(stderr, "error: %s\n", err.c_str());
-      return 1;
-    }
-  }
+  if (want_smoothed &&
+      !write(a.get("out-smoothed"), smoothed,
+             "t tx ty tz qx qy qz qw (quadnav fuse: map_T_imu smoothed over the recording)"))
+    return 1;
   if (a.flag("json")) {
     std::printf(
         "{\"imu_samples\": %zu, \"imu_lines_skipped\": %zu, \"imu_rejected\": %zu, "
