@@ -444,22 +444,18 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
                             &smoothed).ok()) {
       // only the span the camera covered (the IMU may start earlier)
       const double t_first = poses.front().t_meas, t_last = res.vo_cam0.poses.back().t;
-      for (const auto& s : fused) {
-        metrics::stamped_pose sp;
-        sp.t = static_cast<double>(s.t_ns) * 1e-9;
-        if (sp.t < t_first || sp.t > t_last + 0.05) continue;
-        sp.p = s.p;
-        sp.q = s.q;
-        res.fused.poses.push_back(sp);
-      }
-      for (const auto& s : smoothed) {
-        metrics::stamped_pose sp;
-        sp.t = static_cast<double>(s.t_ns) * 1e-9;
-        if (sp.t < t_first || sp.t > t_last + 0.05) continue;
-        sp.p = s.p;
-        sp.q = s.q;
-        res.fused_smoothed.poses.push_back(sp);
-      }
+      auto camera_span = [&](const std::vector<fusion::fused_sample>& in, metrics::trajectory& out) {
+        for (const auto& s : in) {
+          metrics::stamped_pose sp;
+          sp.t = static_cast<double>(s.t_ns) * 1e-9;
+          if (sp.t < t_first || sp.t > t_last + 0.05) continue;
+          sp.p = s.p;
+          sp.q = s.q;
+          out.poses.push_back(sp);
+        }
+      };
+      camera_span(fused, res.fused);
+      camera_span(smoothed, res.fused_smoothed);
       // at_exposure[i] belongs to poses[i] (= vo_cam0.poses[i]); t_ns < 0: no estimate
       for (std::size_t i = 0; i < at_exposure.size() && i < res.vo_cam0.poses.size(); ++i) {
         const auto& s = at_exposure[i];
