@@ -22,6 +22,7 @@
 #include "quadnav/fusion/offline.hpp"
 #include "quadnav/imu/euroc_reader.hpp"
 #include "quadnav/metrics/trajectory_error.hpp"
+#include "quadnav/metrics/stream_error.hpp"
 #include "quadnav/plot/svg.hpp"
 #include "quadnav/sim/patrol.hpp"
 #include "quadnav/sim/visual_pose_model.hpp"
@@ -122,20 +123,12 @@ struct run_result {
   std::uint32_t rejected = 0, reanchors = 0;
 };
 
-/// Jitter: the 3-D rms of the error's second difference over consecutive frames, divided by
-/// sqrt(6) per axis so that white error of sigma per axis gives sigma sqrt(3) (its 3-D rms) and a
-/// slowly varying error (drift, offset) gives almost nothing.
+/// Jitter as these tables print it: metrics::error_jitter (the RMS norm of the error's second
+/// difference over consecutive frames) divided by sqrt(6), so that white error of sigma per axis
+/// gives sigma sqrt(3) (its 3-D rms) and a slowly varying error (drift, offset) almost nothing.
 double jitter_of(const std::vector<double>& t, const std::vector<Eigen::Vector3d>& e, double period) {
-  double sum = 0.0;
-  std::size_t n = 0;
-  for (std::size_t k = 1; k + 1 < e.size(); ++k) {
-    if (std::abs((t[k] - t[k - 1]) - period) > 0.25 * period ||
-        std::abs((t[k + 1] - t[k]) - period) > 0.25 * period)
-      continue;
-    sum += (e[k + 1] - 2.0 * e[k] + e[k - 1]).squaredNorm();
-    ++n;
-  }
-  return n > 0 ? std::sqrt(sum / (6.0 * static_cast<double>(n))) : std::nan("");
+  const metrics::jitter_figures j = metrics::error_jitter(t, e, 1.25 * period);
+  return j.terms > 0 ? j.jitter / std::sqrt(6.0) : std::nan("");
 }
 
 method_result evaluate(const estimate_track& est, const std::vector<stamped_pose>& truth_at_frames,

@@ -13,6 +13,7 @@
 #include "quadnav/fusion/offline.hpp"
 #include "quadnav/imu/euroc_reader.hpp"
 #include "quadnav/metrics/alignment.hpp"
+#include "quadnav/metrics/stream_error.hpp"
 #include "quadnav/metrics/trajectory_io.hpp"
 #include "quadnav/sim/visual_pose_model.hpp"
 
@@ -54,23 +55,18 @@ struct scores {
   double realtime_jitter_ratio() const { return fused_realtime.jitter / visual_realtime.jitter; }
 };
 
-/// RMSE raw, ATE and jitter of estimates `est` against `truth` at times `t` (jitter over
-/// frames whose neighbours are at most 0.12 s apart in all: consecutive 20-Hz frames).
+/// RMSE raw, ATE and jitter of estimates `est` against `truth` at times `t` (jitter:
+/// metrics::error_jitter of the raw errors over consecutive 20-Hz frames, spacings <= 75 ms).
 inline figures figures_of(const std::vector<double>& t, const std::vector<Eigen::Vector3d>& est,
                           const std::vector<Eigen::Vector3d>& truth) {
   figures f;
   if (est.size() < 3) return f;
-  double s2 = 0, j2 = 0;
-  std::size_t nj = 0;
-  for (std::size_t i = 0; i < est.size(); ++i) {
-    s2 += (est[i] - truth[i]).squaredNorm();
-    if (i >= 2 && t[i] - t[i - 2] < 0.12) {
-      j2 += ((est[i] - truth[i]) - 2 * (est[i - 1] - truth[i - 1]) + (est[i - 2] - truth[i - 2])).squaredNorm();
-      ++nj;
-    }
-  }
+  double s2 = 0;
+  for (std::size_t i = 0; i < est.size(); ++i) s2 += (est[i] - truth[i]).squaredNorm();
   f.rmse = std::sqrt(s2 / static_cast<double>(est.size()));
-  f.jitter = nj > 0 ? std::sqrt(j2 / static_cast<double>(nj)) : std::nan("");
+  const auto j = quadnav::metrics::error_jitter(
+      t, [&](std::size_t i) -> Eigen::Vector3d { return est[i] - truth[i]; }, 0.075);
+  f.jitter = j.terms > 0 ? j.jitter : std::nan("");
   const auto a = quadnav::metrics::align(est, truth, {}, {}, quadnav::metrics::alignment_method::se3);
   if (a.has_value()) {
     double a2 = 0;

@@ -260,4 +260,35 @@ TEST_SUITE("metrics/stream_error") {
     CHECK(aligned_error(t, est, truth, -1.0).error() == errc::invalid_argument);
     CHECK(aligned_error(t, est, truth).has_value());
   }
+
+  TEST_CASE("error_jitter: a stored series, the spacing rule, and aligned_error's own figure") {
+    std::vector<double> t;
+    std::vector<Eigen::Vector3d> truth;
+    curve(300, 20.0, t, truth);
+    // Alternating +-d on x: each second difference is 4 d (the double reference below).
+    const double d = 0.003;
+    std::vector<Eigen::Vector3d> e(t.size(), Eigen::Vector3d::Zero());
+    for (std::size_t i = 0; i < e.size(); ++i) e[i].x() = i % 2 == 0 ? d : -d;
+    const jitter_figures j = error_jitter(t, e, 0.075);
+    CHECK(j.terms == 298);
+    CHECK(j.jitter == rel(4.0 * d, 1e-12));
+    // A step of the spacing above max_step leaves out the two triples that span it.
+    std::vector<double> gap = t;
+    for (std::size_t i = 150; i < gap.size(); ++i) gap[i] += 0.5;
+    CHECK(error_jitter(gap, e, 0.075).terms == 296);
+    // Lengths that differ give no terms; fewer than 3 samples give none either.
+    CHECK(error_jitter(t, std::vector<Eigen::Vector3d>(3, Eigen::Vector3d::Ones()), 0.075).terms == 0);
+    CHECK(error_jitter(std::vector<double>(t.begin(), t.begin() + 2),
+                       std::vector<Eigen::Vector3d>(e.begin(), e.begin() + 2), 0.075).terms == 0);
+    // aligned_error reports error_jitter of its aligned errors.
+    std::vector<Eigen::Vector3d> est = truth;
+    for (std::size_t i = 0; i < est.size(); ++i) est[i] += e[i];
+    auto f = aligned_error(t, est, truth);
+    REQUIRE(f.has_value());
+    std::vector<Eigen::Vector3d> aligned(t.size());
+    for (std::size_t i = 0; i < t.size(); ++i) aligned[i] = f->alignment.apply(est[i]) - truth[i];
+    const jitter_figures k = error_jitter(t, aligned, 0.075);
+    CHECK(f->jitter == k.jitter);
+    CHECK(f->jitter_terms == k.terms);
+  }
 }

@@ -80,6 +80,40 @@ inline expected<stamped_pose> interpolate(const trajectory& traj, double t, doub
   return out;
 }
 
+/// The jitter of an error series (see the file comment): the RMS norm of e_i - 2 e_{i-1} + e_{i-2}
+/// over the triples whose two spacings are each at most `max_step` [s].
+struct jitter_figures {
+  double jitter = 0;        ///< m (0 when no triple qualifies)
+  std::size_t terms = 0;    ///< triples that met the spacing rule
+};
+
+/// The jitter of the errors `error_at(i)` (an Eigen 3-vector for i in [0, t.size())) at the
+/// sorted times `t`. The one definition every quadnav figure of jitter uses. No allocation.
+template <class ErrorAt>
+jitter_figures error_jitter(const std::vector<double>& t, const ErrorAt& error_at, double max_step) {
+  jitter_figures out;
+  double jsse = 0.0;
+  Eigen::Vector3d e1 = Eigen::Vector3d::Zero(), e2 = Eigen::Vector3d::Zero();  // e[i-1], e[i-2]
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    const Eigen::Vector3d e = error_at(i);
+    if (i >= 2 && t[i] - t[i - 1] <= max_step && t[i - 1] - t[i - 2] <= max_step) {
+      jsse += (e - 2.0 * e1 + e2).squaredNorm();
+      ++out.terms;
+    }
+    e2 = e1;
+    e1 = e;
+  }
+  out.jitter = out.terms > 0 ? std::sqrt(jsse / static_cast<double>(out.terms)) : 0.0;
+  return out;
+}
+
+/// The same over a stored error series `errors`; lengths that differ give no terms.
+inline jitter_figures error_jitter(const std::vector<double>& t, const std::vector<Eigen::Vector3d>& errors,
+                                   double max_step) {
+  if (errors.size() != t.size()) return jitter_figures{};
+  return error_jitter(t, [&](std::size_t i) -> Eigen::Vector3d { return errors[i]; }, max_step);
+}
+
 /// The figures of one scored stream (`aligned_error`).
 struct stream_figures {
   std::size_t samples = 0;       ///< pairs scored
@@ -124,23 +158,17 @@ inline expected<stream_figures> aligned_error(const std::vector<double>& t,
   out.samples = t.size();
   out.alignment = *fit;
   const similarity& a = out.alignment;
-  double sse = 0.0, jsse = 0.0;
-  Eigen::Vector3d e1 = Eigen::Vector3d::Zero(), e2 = Eigen::Vector3d::Zero();  // e[i-1], e[i-2]
+  const auto error_at = [&](std::size_t i) -> Eigen::Vector3d { return a.apply(est[i]) - truth[i]; };
+  double sse = 0.0;
   for (std::size_t i = 0; i < t.size(); ++i) {
-    const Eigen::Vector3d e = a.apply(est[i]) - truth[i];
-    const double n2 = e.squaredNorm();
+    const double n2 = error_at(i).squaredNorm();
     sse += n2;
     out.max_error = std::max(out.max_error, std::sqrt(n2));
-    if (i >= 2 && t[i] - t[i - 1] <= max_step && t[i - 1] - t[i - 2] <= max_step) {
-      jsse += (e - 2.0 * e1 + e2).squaredNorm();
-      ++out.jitter_terms;
-    }
-    e2 = e1;
-    e1 = e;
   }
   out.rmse = std::sqrt(sse / static_cast<double>(t.size()));
-  out.jitter =
-      out.jitter_terms > 0 ? std::sqrt(jsse / static_cast<double>(out.jitter_terms)) : 0.0;
+  const jitter_figures j = error_jitter(t, error_at, max_step);
+  out.jitter = j.jitter;
+  out.jitter_terms = j.terms;
   return out;
 }
 

@@ -59,6 +59,8 @@ struct suite_result {
   /// Per scored pose: exposure time and the aligned error norms of vision and of the fused
   /// estimate at equal latency [m] (for plots and diagnosis).
   std::vector<double> t, vision_error, fused_error;
+  /// Per scored causal sample: its time and aligned error norm [m].
+  std::vector<double> causal_t, causal_error;
   /// Per stream pose (the stream's order): its outcome and whether it was an outlier.
   std::vector<fusion::pose_outcome> outcomes;
   std::vector<bool> outlier;
@@ -212,6 +214,10 @@ inline expected<suite_result> run_fusion_suite(const std::vector<imu::imu_sample
   auto c = metrics::aligned_error(t_c, p_c, p_ct, 0.0075);
   if (!c.has_value()) return c.error();
   r.causal = *c;
+  for (std::size_t i = 0; i < t_c.size(); ++i) {
+    r.causal_t.push_back(t_c[i]);
+    r.causal_error.push_back((c->alignment.apply(p_c[i]) - p_ct[i]).norm());
+  }
   return r;
 }
 
