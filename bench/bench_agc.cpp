@@ -50,8 +50,9 @@ const cv::Mat& night_frame(int w, int h) {
   cv::Mat clean, dark(h, w, CV_8UC1);
   cv::resize(src, clean, cv::Size(w, h), 0, 0, cv::INTER_LINEAR);
   qi::night_sensor sensor;
-  (void)sensor.render(quadnav::const_gray8_view(clean.data, w, h, static_cast<std::ptrdiff_t>(clean.step)),
-                      quadnav::gray8_view(dark.data, w, h, static_cast<std::ptrdiff_t>(dark.step)));
+  (void)sensor.render(
+      quadnav::const_gray8_view(clean.data, w, h, static_cast<std::ptrdiff_t>(clean.step)),
+      quadnav::gray8_view(dark.data, w, h, static_cast<std::ptrdiff_t>(dark.step)));
   return cache.emplace(std::make_pair(w, h), dark).first->second;
 }
 
@@ -161,7 +162,8 @@ void apply_method(benchmark::State& st) {
   cv::Mat out(in.size(), CV_8UC1);
   const qi::lut8 t = some_lut();
   for (auto _ : st) {
-    for (int y = 0; y < in.rows; ++y) F(in.ptr<std::uint8_t>(y), out.ptr<std::uint8_t>(y), in.cols, t.v);
+    for (int y = 0; y < in.rows; ++y)
+      F(in.ptr<std::uint8_t>(y), out.ptr<std::uint8_t>(y), in.cols, t.v);
     benchmark::ClobberMemory();
   }
   set_bytes(st, in);
@@ -227,7 +229,10 @@ void ratio_full_agc_vs_plain_hist_cv_lut(benchmark::State& st) {
   qi::truncated_agc agc(p);
   qi::histogram256 h{};
   quadnav_bench::paired(
-      st, [&] { benchmark::DoNotOptimize(agc.apply(quadnav::view_of(in), quadnav::view_of(out)).ok()); },
+      st,
+      [&] {
+        benchmark::DoNotOptimize(agc.apply(quadnav::view_of(in), quadnav::view_of(out)).ok());
+      },
       [&] { baseline_agc(in, out2, lut_mat, h); });
 }
 
@@ -238,7 +243,11 @@ void ratio_apply_vs_cv_lut(benchmark::State& st) {
   const qi::lut8 t = some_lut();
   std::memcpy(lut_mat.data, t.v, 256);
   quadnav_bench::paired(
-      st, [&] { benchmark::DoNotOptimize(qi::apply_lut(quadnav::view_of(in), quadnav::view_of(out), t).ok()); },
+      st,
+      [&] {
+        benchmark::DoNotOptimize(
+            qi::apply_lut(quadnav::view_of(in), quadnav::view_of(out), t).ok());
+      },
       [&] { cv::LUT(in, lut_mat, out2); });
 }
 
@@ -271,12 +280,20 @@ BENCHMARK(lut_build);
 
 BENCHMARK_TEMPLATE(apply_lut_backend, qs::scalar_t)->Apply(sizes);
 #if QUADNAV_HAS_SSE
-BENCHMARK_TEMPLATE(apply_method, qi::detail::lut_row_sse_blend)->Name("apply_sse_blend_tree")->Apply(sizes);
-BENCHMARK_TEMPLATE(apply_method, qi::detail::lut_row_sse_satoff)->Name("apply_sse_saturating_offset")->Apply(sizes);
+BENCHMARK_TEMPLATE(apply_method, qi::detail::lut_row_sse_blend)
+    ->Name("apply_sse_blend_tree")
+    ->Apply(sizes);
+BENCHMARK_TEMPLATE(apply_method, qi::detail::lut_row_sse_satoff)
+    ->Name("apply_sse_saturating_offset")
+    ->Apply(sizes);
 #endif
 #if QUADNAV_HAS_AVX2
-BENCHMARK_TEMPLATE(apply_method, qi::detail::lut_row_avx2_blend)->Name("apply_avx2_blend_tree")->Apply(sizes);
-BENCHMARK_TEMPLATE(apply_method, qi::detail::lut_row_avx2_satoff)->Name("apply_avx2_saturating_offset")->Apply(sizes);
+BENCHMARK_TEMPLATE(apply_method, qi::detail::lut_row_avx2_blend)
+    ->Name("apply_avx2_blend_tree")
+    ->Apply(sizes);
+BENCHMARK_TEMPLATE(apply_method, qi::detail::lut_row_avx2_satoff)
+    ->Name("apply_avx2_saturating_offset")
+    ->Apply(sizes);
 #endif
 #if QUADNAV_HAS_NEON
 BENCHMARK_TEMPLATE(apply_lut_backend, qs::neon_t)->Apply(sizes);

@@ -41,10 +41,10 @@ namespace {
 const std::string k_mav0 = std::string(QUADNAV_TEST_DATA_DIR) + "/euroc/V1_01_easy_mini/mav0";
 
 struct fixture {
-  cv::Mat frame;                // raw cam0 frame
-  qi::remap_table table;        // quadnav table
-  std::vector<float> mx, my;    // float maps (naive baseline)
-  cv::Mat cv_map1, cv_map2;     // OpenCV fixed-point maps
+  cv::Mat frame;              // raw cam0 frame
+  qi::remap_table table;      // quadnav table
+  std::vector<float> mx, my;  // float maps (naive baseline)
+  cv::Mat cv_map1, cv_map2;   // OpenCV fixed-point maps
   cv::Mat out;
 };
 
@@ -95,7 +95,8 @@ void naive_remap(const cv::Mat& src, const std::vector<float>& mx, const std::ve
         o[u] = 0;
         continue;
       }
-      const int x0 = std::min(static_cast<int>(x), sw - 2), y0 = std::min(static_cast<int>(y), sh - 2);
+      const int x0 = std::min(static_cast<int>(x), sw - 2),
+                y0 = std::min(static_cast<int>(y), sh - 2);
       const float ax = x - static_cast<float>(x0), ay = y - static_cast<float>(y0);
       const std::uint8_t* p = src.ptr<std::uint8_t>(y0) + x0;
       const std::uint8_t* q = p + src.step;
@@ -143,13 +144,13 @@ void bm_remap_opencv(benchmark::State& st) {
   st.SetItemsProcessed(static_cast<std::int64_t>(st.iterations()) * out.cols * out.rows);
 }
 
-
 template <class B>
 void bm_ratio_remap_vs_naive(benchmark::State& st) {
   const fixture& f = get();
   cv::Mat a = f.out.clone(), b = f.out.clone();
-  quadnav_bench::paired(st, [&] { (void)qi::remap<B>(f.table, quadnav::view_of(f.frame), quadnav::view_of(a)); },
-         [&] { naive_remap(f.frame, f.mx, f.my, b); });
+  quadnav_bench::paired(
+      st, [&] { (void)qi::remap<B>(f.table, quadnav::view_of(f.frame), quadnav::view_of(a)); },
+      [&] { naive_remap(f.frame, f.mx, f.my, b); });
   st.SetLabel(B::name);
 }
 
@@ -157,8 +158,9 @@ template <class B>
 void bm_ratio_remap_vs_opencv(benchmark::State& st) {
   const fixture& f = get();
   cv::Mat a = f.out.clone(), b = f.out.clone();
-  quadnav_bench::paired(st, [&] { (void)qi::remap<B>(f.table, quadnav::view_of(f.frame), quadnav::view_of(a)); },
-         [&] { cv_remap(f, b); });
+  quadnav_bench::paired(
+      st, [&] { (void)qi::remap<B>(f.table, quadnav::view_of(f.frame), quadnav::view_of(a)); },
+      [&] { cv_remap(f, b); });
   st.SetLabel(B::name);
 }
 
@@ -167,9 +169,9 @@ std::vector<typename Cam::vec3> bench_points() {
   std::mt19937 rng(1);
   std::uniform_real_distribution<double> U(-0.7, 0.7);
   std::vector<typename Cam::vec3> p(1024);
-  for (auto& x : p) x = typename Cam::vec3(static_cast<typename Cam::scalar>(U(rng)),
-                                           static_cast<typename Cam::scalar>(U(rng)),
-                                           typename Cam::scalar(1));
+  for (auto& x : p)
+    x = typename Cam::vec3(static_cast<typename Cam::scalar>(U(rng)),
+                           static_cast<typename Cam::scalar>(U(rng)), typename Cam::scalar(1));
   return p;
 }
 
@@ -236,8 +238,10 @@ stereo_fixture& get_stereo() {
     auto rect = qc::stereo_rectify(*calib);
     auto t0 = qc::make_rectify_table(*rect, calib->cam0, 0);
     auto t1 = qc::make_rectify_table(*rect, calib->cam1, 1);
-    const cv::Mat l = cv::imread(k_mav0 + "/cam0/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
-    const cv::Mat r = cv::imread(k_mav0 + "/cam1/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
+    const cv::Mat l =
+        cv::imread(k_mav0 + "/cam0/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
+    const cv::Mat r =
+        cv::imread(k_mav0 + "/cam1/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
     x->left = cv::Mat(rect->height, rect->width, CV_8UC1);
     x->right = cv::Mat(rect->height, rect->width, CV_8UC1);
     (void)qi::remap(*t0, quadnav::view_of(l), quadnav::view_of(x->left));
@@ -249,9 +253,9 @@ stereo_fixture& get_stereo() {
     x->dr.resize(cap);
     x->nl = x->orb_l.extract(quadnav::view_of(x->left), x->kl, x->dl).value_or(0);
     x->nr = x->orb_r.extract(quadnav::view_of(x->right), x->kr, x->dr).value_or(0);
-    x->rig = quadnav::vo::stereo_rig{static_cast<float>(rect->f), static_cast<float>(rect->cx),
-                                     static_cast<float>(rect->cy),
-                                     static_cast<float>(rect->baseline)};
+    x->rig =
+        quadnav::vo::stereo_rig{static_cast<float>(rect->f), static_cast<float>(rect->cx),
+                                static_cast<float>(rect->cy), static_cast<float>(rect->baseline)};
     x->cv_dl = cv::Mat(static_cast<int>(x->nl), 32, CV_8UC1, x->dl.data());
     x->cv_dr = cv::Mat(static_cast<int>(x->nr), 32, CV_8UC1, x->dr.data());
     return x;
@@ -305,7 +309,8 @@ void bm_ratio_stereo_vs_naive(benchmark::State& st) {
   stereo_fixture& f = get_stereo();
   quadnav::vo::stereo_matcher m(f.kl.size());
   std::vector<quadnav::vo::stereo_match> out(f.kl.size());
-  quadnav_bench::paired(st, [&] { run_matcher(f, m, out); }, [&] { benchmark::DoNotOptimize(naive_stereo(f)); });
+  quadnav_bench::paired(
+      st, [&] { run_matcher(f, m, out); }, [&] { benchmark::DoNotOptimize(naive_stereo(f)); });
 }
 
 void bm_ratio_stereo_vs_bfmatcher(benchmark::State& st) {
@@ -314,7 +319,8 @@ void bm_ratio_stereo_vs_bfmatcher(benchmark::State& st) {
   std::vector<quadnav::vo::stereo_match> out(f.kl.size());
   cv::BFMatcher bf(cv::NORM_HAMMING, true);
   std::vector<cv::DMatch> dm;
-  quadnav_bench::paired(st, [&] { run_matcher(f, m, out); }, [&] { bf.match(f.cv_dl, f.cv_dr, dm); });
+  quadnav_bench::paired(
+      st, [&] { run_matcher(f, m, out); }, [&] { bf.match(f.cv_dl, f.cv_dr, dm); });
 }
 
 }  // namespace

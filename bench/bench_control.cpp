@@ -68,8 +68,8 @@ class naive_pursuit {
 
   body_command step(const pose2d& pose, double dt) {
     const route_projection proj = route_.project(pose);
-    const double look = std::fmin(std::fmax(std::fabs(last_.vx) * p_.lookahead_time,
-                                            p_.lookahead_min), p_.lookahead_max);
+    const double look = std::fmin(
+        std::fmax(std::fabs(last_.vx) * p_.lookahead_time, p_.lookahead_min), p_.lookahead_max);
     // Every intersection of the circle with every segment; keep the one least far ahead.
     double best_ahead = 1e300, cx = 0.0, cy = 0.0;
     for (std::size_t i = 0; i < route_.segment_count(); ++i) {
@@ -101,7 +101,8 @@ class naive_pursuit {
     const double d2 = bx * bx + by * by;
     const double kappa = d2 > 1e-12 ? 2.0 * by / d2 : 0.0;
     double v = std::fmin(route_.sample(proj.s).speed, p_.limits.vx_max);
-    if (std::fabs(kappa) * p_.regulate_min_radius > 1.0) v /= std::fabs(kappa) * p_.regulate_min_radius;
+    if (std::fabs(kappa) * p_.regulate_min_radius > 1.0)
+      v /= std::fabs(kappa) * p_.regulate_min_radius;
     v = std::fmax(v, p_.min_speed);
     body_command u;
     u.vx = v;

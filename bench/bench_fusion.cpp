@@ -3,7 +3,8 @@
 // (`dense_covariance`) in the same binary. Single-threaded. The `ratio` benchmarks time both
 // variants back to back in one run and report structured/dense as counters.
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <benchmark/benchmark.h>
 
@@ -24,7 +25,8 @@ std::unique_ptr<eskf<S, 64, Policy>> make_filter() {
   p.imu = imu::noise_densities<S>{}.scaled(S(6), S(2));
   p.gate_probability = S(1);
   p.imu_T_cam.p = Eigen::Matrix<S, 3, 1>(S(-0.02), S(-0.06), S(0.01));
-  p.imu_T_cam.q = Eigen::Quaternion<S>(Eigen::AngleAxis<S>(S(1.55), Eigen::Matrix<S, 3, 1>::UnitZ()));
+  p.imu_T_cam.q =
+      Eigen::Quaternion<S>(Eigen::AngleAxis<S>(S(1.55), Eigen::Matrix<S, 3, 1>::UnitZ()));
   auto f = std::make_unique<eskf<S, 64, Policy>>(p);
   imu::imu_sample<S> s;
   s.t_ns = 1000000000LL;
@@ -56,7 +58,8 @@ template <class F>
 void update_one(F& f, int* failed = nullptr) {
   using S = typename F::vec3::Scalar;
   using v3 = typename F::vec3;
-  const auto st = f.push_pose(f.time_ns(), Eigen::Quaternion<S>::Identity(), v3(S(0.01), S(0), S(0)));
+  const auto st =
+      f.push_pose(f.time_ns(), Eigen::Quaternion<S>::Identity(), v3(S(0.01), S(0), S(0)));
   if (failed != nullptr && !st.ok()) ++*failed;
   benchmark::DoNotOptimize(st);
 }
@@ -67,7 +70,8 @@ void update_one_cov(F& f, int* failed = nullptr) {
   using v3 = typename F::vec3;
   Eigen::Matrix<S, 6, 6> C = Eigen::Matrix<S, 6, 6>::Identity() * S(2.5e-5);
   C(0, 1) = C(1, 0) = S(5e-6);
-  const auto st = f.push_pose(f.time_ns(), Eigen::Quaternion<S>::Identity(), v3(S(0.01), S(0), S(0)), C);
+  const auto st =
+      f.push_pose(f.time_ns(), Eigen::Quaternion<S>::Identity(), v3(S(0.01), S(0), S(0)), C);
   if (failed != nullptr && !st.ok()) ++*failed;
   benchmark::DoNotOptimize(st);
 }
@@ -179,8 +183,18 @@ void bm_ratio(benchmark::State& state) {
       dv += time_ns([&] { update_one_cov(*fd, &failed); }, n / 4);
       auto s = fs->current();
       auto P1 = s.P, P2 = s.P;
-      sc += time_ns([&] { fs->propagate_covariance(s, S(0.005), P1); benchmark::DoNotOptimize(P1.data()); }, n);
-      dc += time_ns([&] { fd->propagate_covariance(s, S(0.005), P2); benchmark::DoNotOptimize(P2.data()); }, n);
+      sc += time_ns(
+          [&] {
+            fs->propagate_covariance(s, S(0.005), P1);
+            benchmark::DoNotOptimize(P1.data());
+          },
+          n);
+      dc += time_ns(
+          [&] {
+            fd->propagate_covariance(s, S(0.005), P2);
+            benchmark::DoNotOptimize(P2.data());
+          },
+          n);
     }
   }
   if (failed > 0) state.SkipWithError("bm_ratio: a timed pose update did not succeed");

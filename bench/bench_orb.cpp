@@ -170,7 +170,7 @@ void BM_ratio_spread_rules(benchmark::State& state) {
   features::orb_extractor<> tree(p);  // the quadtree share 0.4
   p.spread_by = features::spread_rule::anms;
   p.anms_pool = 0.0f;
-  features::orb_extractor<> all(p);   // ANMS among all corners
+  features::orb_extractor<> all(p);  // ANMS among all corners
   auto cvorb = make_cv_orb(p.nfeatures, 0);
   std::vector<features::orb_keypoint> kps(features::orb_extractor<>::max_keypoints_for(p));
   std::vector<features::orb_descriptor> desc(kps.size());
@@ -253,17 +253,35 @@ void BM_stereo_pair_sequential(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_quadnav_orb)->Args({752, 480, 1000})->Args({752, 480, 1200})->Args({640, 480, 1000})
-    ->Args({640, 480, 1200})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_quadnav_orb)
+    ->Args({752, 480, 1000})
+    ->Args({752, 480, 1200})
+    ->Args({640, 480, 1000})
+    ->Args({640, 480, 1200})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_quadnav_orb_agc)->Args({752, 480, 1000})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_cv_orb)->ArgNames({"w", "h", "n", "harris"})->Args({752, 480, 1000, 0})
-    ->Args({752, 480, 1000, 1})->Args({752, 480, 1200, 0})->Args({640, 480, 1000, 0})
-    ->Args({640, 480, 1200, 0})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_ratio_quadnav_over_cv)->ArgNames({"w", "h", "n", "harris"})
-    ->Args({752, 480, 1000, 0})->Args({752, 480, 1000, 1})->Args({752, 480, 1200, 0})
-    ->Args({640, 480, 1000, 0})->Args({640, 480, 1200, 0})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_ratio_spread_rules)->ArgNames({"w", "h", "n"})->Args({752, 480, 1000})
-    ->Args({752, 480, 2000})->Args({640, 480, 1000})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_cv_orb)
+    ->ArgNames({"w", "h", "n", "harris"})
+    ->Args({752, 480, 1000, 0})
+    ->Args({752, 480, 1000, 1})
+    ->Args({752, 480, 1200, 0})
+    ->Args({640, 480, 1000, 0})
+    ->Args({640, 480, 1200, 0})
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ratio_quadnav_over_cv)
+    ->ArgNames({"w", "h", "n", "harris"})
+    ->Args({752, 480, 1000, 0})
+    ->Args({752, 480, 1000, 1})
+    ->Args({752, 480, 1200, 0})
+    ->Args({640, 480, 1000, 0})
+    ->Args({640, 480, 1200, 0})
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ratio_spread_rules)
+    ->ArgNames({"w", "h", "n"})
+    ->Args({752, 480, 1000})
+    ->Args({752, 480, 2000})
+    ->Args({640, 480, 1000})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_stereo_pair_concurrent)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_stereo_pair_sequential)->Unit(benchmark::kMillisecond)->UseRealTime();
 

@@ -54,8 +54,7 @@ fixture& shared() {
                              cv::IMREAD_GRAYSCALE);
       if (m.empty()) std::abort();
       fx->photos.push_back(m);
-      auto t = quadnav::render::mip_texture::make(
-          quadnav::view_of(m));
+      auto t = quadnav::render::mip_texture::make(quadnav::view_of(m));
       const int idx = fx->sc.add_texture(std::move(t.value()));
       if (i < 7) d.wall_textures.push_back(idx);
       if (i == 7) d.floor_texture = idx;
@@ -128,14 +127,15 @@ void cv_warp_render(const fixture& fx, const quadnav::camera::any_camera<double>
     bool front = true;
     double depth = 0.0;
     for (int i = 0; i < 4; ++i) {
-      const Eigen::Vector3d p = cam_T_world * q.point(i == 1 || i == 2 ? q.size_u : 0.0,
-                                                      i >= 2 ? q.size_v : 0.0);
+      const Eigen::Vector3d p =
+          cam_T_world * q.point(i == 1 || i == 2 ? q.size_u : 0.0, i >= 2 ? q.size_v : 0.0);
       front = front && p.z() > 0.05;
       depth += 0.25 * p.z();
     }
     if (front) order.push_back({depth, k});
   }
-  std::sort(order.begin(), order.end(), [](const item& a, const item& b) { return a.depth > b.depth; });
+  std::sort(order.begin(), order.end(),
+            [](const item& a, const item& b) { return a.depth > b.depth; });
   for (const item& it : order) {
     const auto& q = fx.sc.quads[it.k];
     // texel (s, t) -> world origin + (s texel - off_u) u + (t texel - off_v) v -> image
@@ -193,13 +193,16 @@ void capture_night_stereo(benchmark::State& st) {
 void ratio_render_vs_naive(benchmark::State& st) {
   const int w = static_cast<int>(st.range(0));
   const auto rig = rig_for(w);
-  auto r = quadnav::render::renderer::make(shared().sc, rig.cam0.model, rig.cam0.width,
-                                           rig.cam0.height);
+  auto r =
+      quadnav::render::renderer::make(shared().sc, rig.cam0.model, rig.cam0.width, rig.cam0.height);
   quadnav::gray8_image img(rig.cam0.width, rig.cam0.height);
   cv::Mat base(rig.cam0.height, rig.cam0.width, CV_8UC1);
   const Eigen::Isometry3d T = body_pose(9.3) * rig.cam0.body_T_cam;
   quadnav_bench::paired(
-      st, [&] { static_cast<void>(r->render(quadnav::span<const Eigen::Isometry3d>(&T, 1), img.view())); },
+      st,
+      [&] {
+        static_cast<void>(r->render(quadnav::span<const Eigen::Isometry3d>(&T, 1), img.view()));
+      },
       [&] { naive_render(shared().sc, rig.cam0.model, T, base); });
 }
 
@@ -207,13 +210,16 @@ void ratio_render_vs_cv_warp(benchmark::State& st) {
   cv::setNumThreads(1);
   const int w = static_cast<int>(st.range(0));
   const auto rig = rig_for(w);
-  auto r = quadnav::render::renderer::make(shared().sc, rig.cam0.model, rig.cam0.width,
-                                           rig.cam0.height);
+  auto r =
+      quadnav::render::renderer::make(shared().sc, rig.cam0.model, rig.cam0.width, rig.cam0.height);
   quadnav::gray8_image img(rig.cam0.width, rig.cam0.height);
   cv::Mat base(rig.cam0.height, rig.cam0.width, CV_8UC1);
   const Eigen::Isometry3d T = body_pose(9.3) * rig.cam0.body_T_cam;
   quadnav_bench::paired(
-      st, [&] { static_cast<void>(r->render(quadnav::span<const Eigen::Isometry3d>(&T, 1), img.view())); },
+      st,
+      [&] {
+        static_cast<void>(r->render(quadnav::span<const Eigen::Isometry3d>(&T, 1), img.view()));
+      },
       [&] { cv_warp_render(shared(), rig.cam0.model, T, base); });
 }
 

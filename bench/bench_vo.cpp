@@ -11,7 +11,8 @@
 // Single core: cv::setNumThreads(1). The `ratio_*` benchmarks alternate candidate and baseline
 // inside one benchmark on thread CPU time (so other load on a shared machine biases neither) and
 // report `ratio` = candidate / baseline.
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #include <benchmark/benchmark.h>
 
 #include <opencv2/core.hpp>
@@ -272,9 +273,11 @@ void ratio_stereo_rows_vs_all_pairs(benchmark::State& s) {
     fp.method = vo::stereo_method::rows;
     vo::stereo_frontend<> fe(data().calib, data().rect, fp);
     (void)fe.prepare(data().calib.cam0.width, data().calib.cam0.height);
-    auto f = fe.process(quadnav::view_of(data().pairs[0].left), quadnav::view_of(data().pairs[0].right));
+    auto f =
+        fe.process(quadnav::view_of(data().pairs[0].left), quadnav::view_of(data().pairs[0].right));
     if (f) left.assign(f->begin(), f->end());
-    auto g = fe.process(quadnav::view_of(data().pairs[0].right), quadnav::view_of(data().pairs[0].right));
+    auto g = fe.process(quadnav::view_of(data().pairs[0].right),
+                        quadnav::view_of(data().pairs[0].right));
     if (g) right.assign(g->begin(), g->end());
   }
   vo::detail::stereo_row_matcher m;
@@ -352,7 +355,8 @@ const feature_sequence& trot_x3_features() {
     render::scene sc;
     render::dressing d;
     std::string err;
-    if (!quadnav_cli::load_hall_textures(std::string(QUADNAV_TEST_DATA_DIR) + "/render", sc, d, err) ||
+    if (!quadnav_cli::load_hall_textures(std::string(QUADNAV_TEST_DATA_DIR) + "/render", sc, d,
+                                         err) ||
         !render::build_patrol_hall(sc, d, render::hall_params{}, seed).ok())
       return out;
     sim::patrol_config pc;
@@ -378,7 +382,8 @@ const feature_sequence& trot_x3_features() {
     const long frames = static_cast<long>(std::floor((pc.duration - 0.5 * ex.max_exposure) / 0.05));
     gray8_image l(w, h), r(w, h);
     for (long k = 0; k < frames; k += 3) {
-      const double t = static_cast<double>(std::llround(static_cast<double>(k + 1) * 0.05 * 1e9)) * 1e-9;
+      const double t =
+          static_cast<double>(std::llround(static_cast<double>(k + 1) * 0.05 * 1e9)) * 1e-9;
       const auto frame = static_cast<std::uint64_t>(k);
       if (!cams->capture(world_T_body, t, 1.0, frame, 0, l.view()).ok() ||
           !cams->capture(world_T_body, t, 1.0, frame, 1, r.view()).ok())
@@ -455,10 +460,14 @@ void track_retry_on_vs_off(benchmark::State& s, const feature_sequence& seq, boo
 }
 
 /// On the 20 EuRoC pairs, looped like pipeline_truncated_agc.
-void ratio_track_retry_euroc(benchmark::State& s) { track_retry_on_vs_off(s, euroc_features(), false); }
+void ratio_track_retry_euroc(benchmark::State& s) {
+  track_retry_on_vs_off(s, euroc_features(), false);
+}
 
 /// On the rendered trot, 512x512 at 6.7 Hz, each pass from a new map.
-void ratio_track_retry_trot_x3(benchmark::State& s) { track_retry_on_vs_off(s, trot_x3_features(), true); }
+void ratio_track_retry_trot_x3(benchmark::State& s) {
+  track_retry_on_vs_off(s, trot_x3_features(), true);
+}
 
 }  // namespace
 

@@ -34,7 +34,9 @@ class guarded_image {
   static constexpr std::uint8_t k_guard_byte = 0xA5;
 
   guarded_image(int width, int height, int extra_stride = 13)
-      : width_(width), height_(height), stride_(width + extra_stride + 2 * k_guard),
+      : width_(width),
+        height_(height),
+        stride_(width + extra_stride + 2 * k_guard),
         bytes_(static_cast<std::size_t>(stride_) * static_cast<std::size_t>(height + 2 * k_guard),
                k_guard_byte) {}
 
@@ -90,8 +92,8 @@ struct size2 {
   int w, h;
 };
 inline const std::vector<size2>& awkward_sizes() {
-  static const std::vector<size2> sizes = {{1, 1},   {15, 2},  {16, 1},  {17, 5},   {31, 3},
-                                           {32, 4},  {33, 3},  {63, 2},  {64, 3},   {65, 7},
+  static const std::vector<size2> sizes = {{1, 1},   {15, 2},  {16, 1},    {17, 5},   {31, 3},
+                                           {32, 4},  {33, 3},  {63, 2},    {64, 3},   {65, 7},
                                            {127, 2}, {129, 3}, {320, 240}, {329, 231}};
   return sizes;
 }
@@ -106,7 +108,9 @@ inline std::string data_root(const char* env, const char* configured) {
   const char* v = std::getenv(env);
   return std::string(v != nullptr && *v != '\0' ? v : configured);
 }
-inline std::string test_data(const std::string& name) { return std::string(QUADNAV_TEST_DATA_DIR) + "/" + name; }
+inline std::string test_data(const std::string& name) {
+  return std::string(QUADNAV_TEST_DATA_DIR) + "/" + name;
+}
 inline std::string shared_data(const std::string& name) {
   return data_root("QUADNAV_SHARED_DATA_DIR", QUADNAV_SHARED_DATA_DIR) + "/" + name;
 }
@@ -123,11 +127,11 @@ void note_skipped(const std::string& missing);
 
 /// Skips the rest of a test case, saying why, when an optional data file is missing; the binary
 /// then reports itself skipped rather than passed (see note_skipped).
-#define QUADNAV_REQUIRE_DATA(path)                                                   \
-  do {                                                                               \
-    if (!quadnav_test::file_exists(path)) {                                          \
-      MESSAGE("skipped: optional data not found: " << (path));                       \
-      quadnav_test::note_skipped(path);                                              \
-      return;                                                                        \
-    }                                                                                \
+#define QUADNAV_REQUIRE_DATA(path)                             \
+  do {                                                         \
+    if (!quadnav_test::file_exists(path)) {                    \
+      MESSAGE("skipped: optional data not found: " << (path)); \
+      quadnav_test::note_skipped(path);                        \
+      return;                                                  \
+    }                                                          \
   } while (false)

@@ -142,5 +142,6 @@ inline int handle_help_and_errors(const args& a, const char* usage) {
 #define QUADNAV_CLI_CONCAT2(a, b) a##b
 #define QUADNAV_CLI_CONCAT(a, b) QUADNAV_CLI_CONCAT2(a, b)
 /// Registers `fn` as the subcommand `name`.
-#define QUADNAV_COMMAND(name, summary, fn) \
-  static const ::quadnav_cli::registrar QUADNAV_CLI_CONCAT(quadnav_cmd_, __LINE__)(name, summary, fn)
+#define QUADNAV_COMMAND(name, summary, fn)                                                        \
+  static const ::quadnav_cli::registrar QUADNAV_CLI_CONCAT(quadnav_cmd_, __LINE__)(name, summary, \
+                                                                                   fn)

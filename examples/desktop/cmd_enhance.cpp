@@ -26,7 +26,8 @@ const char* const k_usage =
     "                iagcwd (Cao et al. 2018) or none (identity)\n"
     "  --tau T       truncation of gamma for 'truncated' (eq. 8), in [0, 1]\n"
     "  --alpha A     weighting exponent (eq. 3) for 'truncated' and 'agcwd'\n"
-    "  --gate M      dim gate on the mean gray level for 'truncated'/'agcwd' (eq. 7), 256 = always\n"
+    "  --gate M      dim gate on the mean gray level for 'truncated'/'agcwd' (eq. 7), 256 = "
+    "always\n"
     "  --row-step S  histogram of every S-th row only (1 = all rows)\n"
     "  --repeat N    run the enhancement N times and report the median time (default 1)\n"
     "  --json        print one JSON object: mean, std, contrast class, applied, gamma range, ms\n"
@@ -102,7 +103,8 @@ int run_enhance(int argc, char** argv) {
     return 2;
   }
   if (raw.depth() != CV_8U) {
-    std::fprintf(stderr, "error: '%s' is not an 8-bit image (depth %d); quadnav enhances 8-bit gray\n",
+    std::fprintf(stderr,
+                 "error: '%s' is not an 8-bit image (depth %d); quadnav enhances 8-bit gray\n",
                  in_path.c_str(), raw.depth());
     return 2;
   }
@@ -173,7 +175,7 @@ int run_enhance(int argc, char** argv) {
     return 2;
   }
   std::sort(ms.begin(), ms.end());
-  const double median = ms.empty() ? 0.0
+  const double median = ms.empty()      ? 0.0
                         : ms.size() % 2 ? ms[ms.size() / 2]
                                         : 0.5 * (ms[ms.size() / 2 - 1] + ms[ms.size() / 2]);
   const auto& r = o.report;
@@ -189,14 +191,13 @@ int run_enhance(int argc, char** argv) {
         r.negative ? "true" : "false", policy == "none" ? 1.0 : r.gamma_min,
         policy == "none" ? 1.0 : r.gamma_max, repeat, median);
   } else {
-    std::printf("%s -> %s: policy %s (%s), %dx%d, mean %.2f, std %.2f (%s contrast), %s, "
-                "gamma in [%.3f, %.3f], median %.4f ms over %ld run(s)\n",
-                in_path.c_str(), out_path.c_str(), policy.c_str(),
-                quadnav::simd::best_backend_name(), gray.cols, gray.rows, r.mean, r.stddev,
-                quadnav::image::to_string(r.contrast),
-                r.applied && policy != "none" ? "enhanced" : "passed through (gate closed)",
-                policy == "none" ? 1.0 : r.gamma_min, policy == "none" ? 1.0 : r.gamma_max,
-                median, repeat);
+    std::printf(
+        "%s -> %s: policy %s (%s), %dx%d, mean %.2f, std %.2f (%s contrast), %s, "
+        "gamma in [%.3f, %.3f], median %.4f ms over %ld run(s)\n",
+        in_path.c_str(), out_path.c_str(), policy.c_str(), quadnav::simd::best_backend_name(),
+        gray.cols, gray.rows, r.mean, r.stddev, quadnav::image::to_string(r.contrast),
+        r.applied && policy != "none" ? "enhanced" : "passed through (gate closed)",
+        policy == "none" ? 1.0 : r.gamma_min, policy == "none" ? 1.0 : r.gamma_max, median, repeat);
   }
   return 0;
 }

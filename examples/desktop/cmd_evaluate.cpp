@@ -35,21 +35,31 @@ const char* k_usage =
 
 bool parse_format(const std::string& s, quadnav::metrics::trajectory_format& f) {
   using quadnav::metrics::trajectory_format;
-  if (s == "tum") f = trajectory_format::tum;
-  else if (s == "euroc") f = trajectory_format::euroc;
-  else if (s == "kitti") f = trajectory_format::kitti;
-  else return false;
+  if (s == "tum")
+    f = trajectory_format::tum;
+  else if (s == "euroc")
+    f = trajectory_format::euroc;
+  else if (s == "kitti")
+    f = trajectory_format::kitti;
+  else
+    return false;
   return true;
 }
 
 bool parse_align(const std::string& s, quadnav::metrics::alignment_method& m) {
   using quadnav::metrics::alignment_method;
-  if (s == "se3") m = alignment_method::se3;
-  else if (s == "sim3") m = alignment_method::sim3;
-  else if (s == "posyaw") m = alignment_method::posyaw;
-  else if (s == "origin") m = alignment_method::origin;
-  else if (s == "none") m = alignment_method::none;
-  else return false;
+  if (s == "se3")
+    m = alignment_method::se3;
+  else if (s == "sim3")
+    m = alignment_method::sim3;
+  else if (s == "posyaw")
+    m = alignment_method::posyaw;
+  else if (s == "origin")
+    m = alignment_method::origin;
+  else if (s == "none")
+    m = alignment_method::none;
+  else
+    return false;
   return true;
 }
 
@@ -60,7 +70,8 @@ void print_stats_json(const char* name, const quadnav::metrics::error_statistics
       name, s.rmse, s.mean, s.median, s.std, s.min, s.max, s.sse, comma ? "," : "");
 }
 
-void print_stats_row(const char* name, const char* unit, const quadnav::metrics::error_statistics& s) {
+void print_stats_row(const char* name, const char* unit,
+                     const quadnav::metrics::error_statistics& s) {
   std::printf("  %-22s %-4s %12.6f %12.6f %12.6f %12.6f %12.6f %12.6f\n", name, unit, s.rmse,
               s.mean, s.median, s.std, s.min, s.max);
 }
@@ -92,9 +103,12 @@ int run_evaluate(int argc, char** argv) {
     a.fail("--align must be se3, sim3, posyaw, origin or none");
   o.align_frames = a.get_int("align-frames", -1, -1, 1000000000);
   const std::string assoc = a.get("assoc", "greedy");
-  if (assoc == "greedy") o.association.method = association_method::greedy_unique;
-  else if (assoc == "nearest") o.association.method = association_method::nearest;
-  else a.fail("--assoc must be greedy or nearest");
+  if (assoc == "greedy")
+    o.association.method = association_method::greedy_unique;
+  else if (assoc == "nearest")
+    o.association.method = association_method::nearest;
+  else
+    a.fail("--assoc must be greedy or nearest");
   o.association.max_dt = a.get_double("max-dt", 0.02, 1e-9, 1e9);
   o.association.time_offset = a.get_double("t-offset", 0.0, -1e9, 1e9);
   const bool kitti = fmt == trajectory_format::kitti || gt_fmt == trajectory_format::kitti;
@@ -102,14 +116,20 @@ int run_evaluate(int argc, char** argv) {
   const double rpe_delta = a.get_double("rpe-delta", 0.0, 0.0, 1e9);
   delta_unit unit = delta_unit::meters;
   const std::string us = a.get("rpe-unit", "m");
-  if (us == "frames") unit = delta_unit::frames;
-  else if (us == "m") unit = delta_unit::meters;
-  else if (us == "s") unit = delta_unit::seconds;
-  else a.fail("--rpe-unit must be frames, m or s");
+  if (us == "frames")
+    unit = delta_unit::frames;
+  else if (us == "m")
+    unit = delta_unit::meters;
+  else if (us == "s")
+    unit = delta_unit::seconds;
+  else
+    a.fail("--rpe-unit must be frames, m or s");
   const std::string rp = a.get("rpe-pairs", "est");
   rpe_pair_source pairs_from = rpe_pair_source::estimate;
-  if (rp == "gt") pairs_from = rpe_pair_source::reference;
-  else if (rp != "est") a.fail("--rpe-pairs must be est or gt");
+  if (rp == "gt")
+    pairs_from = rpe_pair_source::reference;
+  else if (rp != "est")
+    a.fail("--rpe-pairs must be est or gt");
   if (const int rc = quadnav_cli::handle_help_and_errors(a, k_usage); rc >= 0) return rc;
 
   error_text err;
@@ -132,8 +152,8 @@ int run_evaluate(int argc, char** argv) {
   if (rpe_delta > 0.0) {
     rpe_options ro;
     ro.association = o.association;
-    ro.alignment = o.alignment == alignment_method::sim3 ? alignment_method::sim3
-                                                         : alignment_method::none;
+    ro.alignment =
+        o.alignment == alignment_method::sim3 ? alignment_method::sim3 : alignment_method::none;
     ro.delta = rpe_delta;
     ro.unit = unit;
     ro.pairs_from = pairs_from;
@@ -162,9 +182,11 @@ int run_evaluate(int argc, char** argv) {
       print_stats_json("rotation_deg", rpe->rotation_deg, false);
       std::printf("  },\n");
     }
-    std::printf("  \"association\": {\"method\": \"%s\", \"max_dt\": %.17g, \"t_offset\": %.17g},\n",
-                kitti ? "index" : assoc.c_str(), o.association.max_dt, o.association.time_offset);
-    std::printf("  \"alignment\": {\"method\": \"%s\", \"scale\": %.17g, \"rotation\": [", to_string(o.alignment), tf.s);
+    std::printf(
+        "  \"association\": {\"method\": \"%s\", \"max_dt\": %.17g, \"t_offset\": %.17g},\n",
+        kitti ? "index" : assoc.c_str(), o.association.max_dt, o.association.time_offset);
+    std::printf("  \"alignment\": {\"method\": \"%s\", \"scale\": %.17g, \"rotation\": [",
+                to_string(o.alignment), tf.s);
     for (int i = 0; i < 3; ++i)
       std::printf("[%.17g, %.17g, %.17g]%s", tf.R(i, 0), tf.R(i, 1), tf.R(i, 2), i < 2 ? ", " : "");
     std::printf("], \"translation\": [%.17g, %.17g, %.17g]},\n", tf.t.x(), tf.t.y(), tf.t.z());
@@ -172,9 +194,10 @@ int run_evaluate(int argc, char** argv) {
   } else {
     std::printf("quadnav evaluate: %s against %s\n", a.positional()[0].c_str(),
                 a.positional()[1].c_str());
-    std::printf("  %zu pairs (%zu estimated, %zu ground-truth poses), association %s, max |dt| %g s\n",
-                r->translation.n, est->size(), gt->size(), kitti ? "by index" : assoc.c_str(),
-                o.association.max_dt);
+    std::printf(
+        "  %zu pairs (%zu estimated, %zu ground-truth poses), association %s, max |dt| %g s\n",
+        r->translation.n, est->size(), gt->size(), kitti ? "by index" : assoc.c_str(),
+        o.association.max_dt);
     std::printf("  alignment %s, scale %.9f, translation (%.4f, %.4f, %.4f) m\n",
                 to_string(o.alignment), tf.s, tf.t.x(), tf.t.y(), tf.t.z());
     std::printf("\n  %-22s %-4s %12s %12s %12s %12s %12s %12s\n", "", "", "rmse", "mean", "median",

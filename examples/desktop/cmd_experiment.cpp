@@ -43,7 +43,8 @@ const char* k_usage =
     "alignment (and raw, in the VO's frame). 'vision (exposure)' is the SLAM trajectory as it\n"
     "would be logged: each published pose at its own exposure time, dark frames left out; it\n"
     "exists only a latency later. 'fusion (equal latency)' is the filter's estimate at the same\n"
-    "exposure time given every pose exposed by then, read when that pose arrives (eskf::state_at):\n"
+    "exposure time given every pose exposed by then, read when that pose arrives "
+    "(eskf::state_at):\n"
     "the fair comparison with it. 'vision (real time)' and 'fusion (causal)' are what a\n"
     "controller has at each camera tick: the last pose that has ARRIVED (latency, dark stretches\n"
     "held) and the filter's causal estimate.\n"
@@ -96,10 +97,10 @@ struct estimate_track {
 struct run_input {
   std::string name;
   std::vector<imu::imu_sample<double>> imu;
-  std::vector<std::size_t> frame_imu_index;       ///< IMU sample of each camera frame
-  std::vector<stamped_pose> frame_truth;          ///< ground truth at each frame
+  std::vector<std::size_t> frame_imu_index;          ///< IMU sample of each camera frame
+  std::vector<stamped_pose> frame_truth;             ///< ground truth at each frame
   std::vector<sim::visual_pose_measurement> visual;  ///< one per frame
-  std::vector<double> camera_height;              ///< (sim only) for fig. 3
+  std::vector<double> camera_height;                 ///< (sim only) for fig. 3
   imu::noise_densities<double> filter_noise;
   double gravity = 9.81;
   bool starts_at_rest = true;
@@ -126,7 +127,8 @@ struct run_result {
 /// Jitter as these tables print it: metrics::error_jitter (the RMS norm of the error's second
 /// difference over consecutive frames) divided by sqrt(6), so that white error of sigma per axis
 /// gives sigma sqrt(3) (its 3-D rms) and a slowly varying error (drift, offset) almost nothing.
-double jitter_of(const std::vector<double>& t, const std::vector<Eigen::Vector3d>& e, double period) {
+double jitter_of(const std::vector<double>& t, const std::vector<Eigen::Vector3d>& e,
+                 double period) {
   const metrics::jitter_figures j = metrics::error_jitter(t, e, 1.25 * period);
   return j.terms > 0 ? j.jitter / std::sqrt(6.0) : std::nan("");
 }
@@ -176,7 +178,8 @@ run_result run_methods(const run_input& in, double pose_sigma_p, double pose_sig
   const std::size_t nf = in.visual.size();
   std::vector<double> frame_t(nf);
   for (std::size_t k = 0; k < nf; ++k) frame_t[k] = in.imu[in.frame_imu_index[k]].t();
-  const double period = nf > 1 ? (frame_t.back() - frame_t.front()) / static_cast<double>(nf - 1) : 0.05;
+  const double period =
+      nf > 1 ? (frame_t.back() - frame_t.front()) / static_cast<double>(nf - 1) : 0.05;
 
   // vision (exposure): the published poses at their exposure times
   estimate_track ve;
@@ -283,8 +286,8 @@ bool truth_at(const trajectory& gt, double t, std::size_t& hint, stamped_pose& o
 
 /// (b): a real EuRoC IMU stream with camera frames every `stride` IMU samples.
 bool euroc_input(const std::string& name, const std::string& imu_path, const std::string& gt_path,
-                 bool gt_is_tum, std::uint64_t seed, const sim::visual_pose_params& vis, run_input& in,
-                 std::string& err) {
+                 bool gt_is_tum, std::uint64_t seed, const sim::visual_pose_params& vis,
+                 run_input& in, std::string& err) {
   in.name = name;
   std::vector<imu::imu_sample<double>> imu;
   const status s = imu::read_euroc_imu_csv(imu_path.c_str(), imu);
@@ -306,7 +309,8 @@ bool euroc_input(const std::string& name, const std::string& imu_path, const std
     err = name + ": the IMU and the ground truth barely overlap";
     return false;
   }
-  const double rate = static_cast<double>(in.imu.size() - 1) / (in.imu.back().t() - in.imu.front().t());
+  const double rate =
+      static_cast<double>(in.imu.size() - 1) / (in.imu.back().t() - in.imu.front().t());
   const auto stride = static_cast<std::size_t>(std::max(1.0, std::round(rate / 20.0)));
   sim::visual_pose_model model(vis, seed);
   std::size_t hint = 0;
@@ -353,15 +357,18 @@ double sd_of(const std::vector<double>& v) {
 std::string row(const char* name, const summary& s) {
   char buf[400];
   std::snprintf(buf, sizeof buf,
-                "| %-22s | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %5.2f ± %4.2f | %6.2f ± %5.2f |",
+                "| %-22s | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± %5.2f | %6.2f ± "
+                "%5.2f | %5.2f ± %4.2f | %6.2f ± %5.2f |",
                 name, 100 * mean_of(s.max), 100 * sd_of(s.max), 100 * mean_of(s.mean),
-                100 * sd_of(s.mean), 100 * mean_of(s.rmse), 100 * sd_of(s.rmse), 100 * mean_of(s.std),
-                100 * sd_of(s.std), 1000 * mean_of(s.jitter), 1000 * sd_of(s.jitter),
-                mean_of(s.rot), sd_of(s.rot), 100 * mean_of(s.raw), 100 * sd_of(s.raw));
+                100 * sd_of(s.mean), 100 * mean_of(s.rmse), 100 * sd_of(s.rmse),
+                100 * mean_of(s.std), 100 * sd_of(s.std), 1000 * mean_of(s.jitter),
+                1000 * sd_of(s.jitter), mean_of(s.rot), sd_of(s.rot), 100 * mean_of(s.raw),
+                100 * sd_of(s.raw));
   return buf;
 }
 
-void figure5(const std::string& path, const char* title, const run_result& r, const method_result& m) {
+void figure5(const std::string& path, const char* title, const run_result& r,
+             const method_result& m) {
   std::vector<double> gx, gy, ex, ey, ec;
   for (const auto& g : r.truth) {
     gx.push_back(g.p.x());
@@ -373,7 +380,8 @@ void figure5(const std::string& path, const char* title, const run_result& r, co
     ec.push_back(100.0 * m.err[k]);
   }
   char sub[200];
-  std::snprintf(sub, sizeof sub, "RMSE %.2f cm, max %.2f cm, jitter %.2f mm (SE(3)-aligned, camera ticks)",
+  std::snprintf(sub, sizeof sub,
+                "RMSE %.2f cm, max %.2f cm, jitter %.2f mm (SE(3)-aligned, camera ticks)",
                 100 * m.trans.rmse, 100 * m.trans.max, 1000 * m.jitter);
   plot::figure f(title, "x [m]", "y [m]");
   f.equal_aspect(true).subtitle(sub);
@@ -403,10 +411,12 @@ std::string ratio_line(const char* what, const ratio_set& r) {
   };
   char buf[600];
   std::snprintf(buf, sizeof buf,
-                "- %s: RMSE (ATE) ratio mean %.3f, worst %.3f, %ld/%zu runs <= 0.7; raw RMSE ratio mean %.3f, "
+                "- %s: RMSE (ATE) ratio mean %.3f, worst %.3f, %ld/%zu runs <= 0.7; raw RMSE ratio "
+                "mean %.3f, "
                 "worst %.3f; jitter ratio mean %.3f, worst %.3f, %ld/%zu runs <= 0.2\n",
-                what, mean_of(r.ate), worst(r.ate), count_le(r.ate, 0.7), r.ate.size(), mean_of(r.raw),
-                worst(r.raw), mean_of(r.jitter), worst(r.jitter), count_le(r.jitter, 0.2), r.jitter.size());
+                what, mean_of(r.ate), worst(r.ate), count_le(r.ate, 0.7), r.ate.size(),
+                mean_of(r.raw), worst(r.raw), mean_of(r.jitter), worst(r.jitter),
+                count_le(r.jitter, 0.2), r.jitter.size());
   return buf;
 }
 
@@ -419,19 +429,24 @@ struct comparisons {
     causal_realtime.add(r.fusion, r.vision_realtime);
   }
   std::string lines() const {
-    return ratio_line("fusion at equal latency vs vision at exposure time (equal information: the fair one)",
-                      equal_exposure) +
-           ratio_line("causal fusion vs vision at exposure time (fusion has 60 ms less information)",
-                      causal_exposure) +
-           ratio_line("causal fusion vs real-time vision (what a controller holds)", causal_realtime);
+    return ratio_line(
+               "fusion at equal latency vs vision at exposure time (equal information: the fair "
+               "one)",
+               equal_exposure) +
+           ratio_line(
+               "causal fusion vs vision at exposure time (fusion has 60 ms less information)",
+               causal_exposure) +
+           ratio_line("causal fusion vs real-time vision (what a controller holds)",
+                      causal_realtime);
   }
 };
 
 int run_experiment(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv,
-                      {"seeds", "first-seed", "euroc-seeds", "seconds", "euroc", "cuts", "out", "visual-drift", "images-folder",
-                       "images-size", "images-seconds", "images-light"},
-                      {"images"});
+  quadnav_cli::args a(
+      argc, argv,
+      {"seeds", "first-seed", "euroc-seeds", "seconds", "euroc", "cuts", "out", "visual-drift",
+       "images-folder", "images-size", "images-seconds", "images-light"},
+      {"images"});
   const long seeds = a.get_int("seeds", 20, 1, 1000);
   const long first_seed = a.get_int("first-seed", 1, 1, 1000000);
   const long euroc_seeds = a.get_int("euroc-seeds", 3, 1, 100);
@@ -454,7 +469,8 @@ int run_experiment(int argc, char** argv) {
     char* end = nullptr;
     drift_scale = std::strtod(drift_opt.c_str(), &end);
     if (end == drift_opt.c_str() || *end != '\0' || !(drift_scale >= 0.0 && drift_scale <= 10.0)) {
-      std::fprintf(stderr, "error: --visual-drift takes on, off or a scale in [0, 10], not '%s'\n", drift_opt.c_str());
+      std::fprintf(stderr, "error: --visual-drift takes on, off or a scale in [0, 10], not '%s'\n",
+                   drift_opt.c_str());
       return 2;
     }
   }
@@ -485,28 +501,40 @@ int run_experiment(int argc, char** argv) {
     // The sweep: the slow parts scaled (densities and relocalisation step sizes; their rate kept).
     vp.scale_drift(drift_scale);
   }
-  const double sig_p = std::sqrt(vp.position_noise * vp.position_noise + 0.5 * vp.vibration_position * vp.vibration_position);
-  const double sig_r = std::sqrt(vp.rotation_noise * vp.rotation_noise + 0.5 * vp.vibration_rotation * vp.vibration_rotation);
+  const double sig_p = std::sqrt(vp.position_noise * vp.position_noise +
+                                 0.5 * vp.vibration_position * vp.vibration_position);
+  const double sig_r = std::sqrt(vp.rotation_noise * vp.rotation_noise +
+                                 0.5 * vp.vibration_rotation * vp.vibration_rotation);
 
   std::string md;
   char buf[600];
-  std::snprintf(buf, sizeof buf,
-                "# quadnav experiment\n\nSimulated Go1 patrol of the 3 x 3 m square, %ld seeds (%ld..%ld), %.0f s each, "
-                "0.4 m/s, IMU 400 Hz (Go1 densities), visual poses 20 Hz with the default error model "
-                "(docs/simulator.md). Fusion: fusion::eskf, visual noise %.1f mm / %.1f mrad, IMU densities "
-                "as simulated, gate chi2(6) 0.999. All figures after an SE(3) alignment (the last column: raw, "
-                "without alignment), at the camera ticks; mean ± sd over the runs; jitter and the methods: see "
-                "`quadnav experiment --help`.\n\n",
-                seeds, first_seed, first_seed + seeds - 1, seconds, 1000 * sig_p, 1000 * sig_r);
+  std::snprintf(
+      buf, sizeof buf,
+      "# quadnav experiment\n\nSimulated Go1 patrol of the 3 x 3 m square, %ld seeds (%ld..%ld), "
+      "%.0f s each, "
+      "0.4 m/s, IMU 400 Hz (Go1 densities), visual poses 20 Hz with the default error model "
+      "(docs/simulator.md). Fusion: fusion::eskf, visual noise %.1f mm / %.1f mrad, IMU densities "
+      "as simulated, gate chi2(6) 0.999. All figures after an SE(3) alignment (the last column: "
+      "raw, "
+      "without alignment), at the camera ticks; mean ± sd over the runs; jitter and the methods: "
+      "see "
+      "`quadnav experiment --help`.\n\n",
+      seeds, first_seed, first_seed + seeds - 1, seconds, 1000 * sig_p, 1000 * sig_r);
   md += buf;
-  if (!drift) md += "**Ablation (`--visual-drift off`): the visual model's drift and relocalisation steps are OFF.**\n\n";
+  if (!drift)
+    md +=
+        "**Ablation (`--visual-drift off`): the visual model's drift and relocalisation steps are "
+        "OFF.**\n\n";
   if (drift && drift_scale != 1.0) {
-    std::snprintf(buf, sizeof buf, "**Sweep (`--visual-drift %g`): the visual model's drift and relocalisation steps are scaled by %g.**\n\n",
+    std::snprintf(buf, sizeof buf,
+                  "**Sweep (`--visual-drift %g`): the visual model's drift and relocalisation "
+                  "steps are scaled by %g.**\n\n",
                   drift_scale, drift_scale);
     md += buf;
   }
   const char* header =
-      "| method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE [deg] | RMSE raw [cm] |\n"
+      "| method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE [deg] | "
+      "RMSE raw [cm] |\n"
       "|---|---|---|---|---|---|---|---|\n";
 
   summary sve, svr, sfu, sfe;
@@ -541,12 +569,13 @@ int run_experiment(int argc, char** argv) {
     add(sfu, r.fusion);
     add(sfe, r.fusion_equal);
     cmp_sim.add(r);
-    std::printf("  seed %3ld: RMSE vision %.2f cm (exposure) %.2f cm (real time), fusion %.2f cm (causal) "
-                "%.2f cm (equal latency); jitter %.2f / %.2f / %.2f / %.2f mm; gated %u, re-anchored %u\n",
-                seed, 100 * r.vision_exposure.trans.rmse, 100 * r.vision_realtime.trans.rmse,
-                100 * r.fusion.trans.rmse, 100 * r.fusion_equal.trans.rmse, 1000 * r.vision_exposure.jitter,
-                1000 * r.vision_realtime.jitter, 1000 * r.fusion.jitter, 1000 * r.fusion_equal.jitter,
-                r.rejected, r.reanchors);
+    std::printf(
+        "  seed %3ld: RMSE vision %.2f cm (exposure) %.2f cm (real time), fusion %.2f cm (causal) "
+        "%.2f cm (equal latency); jitter %.2f / %.2f / %.2f / %.2f mm; gated %u, re-anchored %u\n",
+        seed, 100 * r.vision_exposure.trans.rmse, 100 * r.vision_realtime.trans.rmse,
+        100 * r.fusion.trans.rmse, 100 * r.fusion_equal.trans.rmse, 1000 * r.vision_exposure.jitter,
+        1000 * r.vision_realtime.jitter, 1000 * r.fusion.jitter, 1000 * r.fusion_equal.jitter,
+        r.rejected, r.reanchors);
     if (seed == first_seed) {
       first_run = r;
       for (const auto& g : d->ground_truth.poses) {
@@ -560,24 +589,32 @@ int run_experiment(int argc, char** argv) {
   md += header;
   md += row("vision (exposure)", sve) + "\n" + row("fusion (equal latency)", sfe) + "\n" +
         row("vision (real time)", svr) + "\n" + row("fusion (causal)", sfu) + "\n\n";
-  md += "Claim check (issue 5: fusion RMSE <= 0.7x vision, jitter <= 0.2x, >= 20 seeds):\n\n" + cmp_sim.lines() + "\n";  md += "## Table 1 side by side (cm)\n\n"
-        "| | max | mean | RMSE | std |\n|---|---|---|---|---|\n"
-        "| paper, visual | 2.6431 | 2.4663 | 2.4668 | 1194.7314 (sic) |\n"
-        "| paper, fusion | 2.6534 | 2.4725 | 2.4727 | 262.9235 (sic) |\n";
+  md += "Claim check (issue 5: fusion RMSE <= 0.7x vision, jitter <= 0.2x, >= 20 seeds):\n\n" +
+        cmp_sim.lines() + "\n";
+  md +=
+      "## Table 1 side by side (cm)\n\n"
+      "| | max | mean | RMSE | std |\n|---|---|---|---|---|\n"
+      "| paper, visual | 2.6431 | 2.4663 | 2.4668 | 1194.7314 (sic) |\n"
+      "| paper, fusion | 2.6534 | 2.4725 | 2.4727 | 262.9235 (sic) |\n";
   std::snprintf(buf, sizeof buf,
                 "| quadnav, vision (exposure) | %.4f | %.4f | %.4f | %.4f |\n"
                 "| quadnav, fusion (equal latency) | %.4f | %.4f | %.4f | %.4f |\n"
                 "| quadnav, vision (real time) | %.4f | %.4f | %.4f | %.4f |\n"
                 "| quadnav, fusion (causal) | %.4f | %.4f | %.4f | %.4f |\n\n",
-                100 * mean_of(sve.max), 100 * mean_of(sve.mean), 100 * mean_of(sve.rmse), 100 * mean_of(sve.std),
-                100 * mean_of(sfe.max), 100 * mean_of(sfe.mean), 100 * mean_of(sfe.rmse), 100 * mean_of(sfe.std),
-                100 * mean_of(svr.max), 100 * mean_of(svr.mean), 100 * mean_of(svr.rmse), 100 * mean_of(svr.std),
-                100 * mean_of(sfu.max), 100 * mean_of(sfu.mean), 100 * mean_of(sfu.rmse), 100 * mean_of(sfu.std));
+                100 * mean_of(sve.max), 100 * mean_of(sve.mean), 100 * mean_of(sve.rmse),
+                100 * mean_of(sve.std), 100 * mean_of(sfe.max), 100 * mean_of(sfe.mean),
+                100 * mean_of(sfe.rmse), 100 * mean_of(sfe.std), 100 * mean_of(svr.max),
+                100 * mean_of(svr.mean), 100 * mean_of(svr.rmse), 100 * mean_of(svr.std),
+                100 * mean_of(sfu.max), 100 * mean_of(sfu.mean), 100 * mean_of(sfu.rmse),
+                100 * mean_of(sfu.std));
   md += buf;
-  md += "The paper's std column cannot be in cm (NOTES.md): its own max, mean and RMSE imply a std of "
-        "sqrt(RMSE^2 - mean^2) = 0.050 cm (visual) and 0.054 cm (fusion); and its fusion RMSE is not lower "
-        "than its visual RMSE. Its max is only 7 % above its mean, which suggests an almost constant "
-        "offset (no alignment) rather than a scattered error.\n\n";
+  md +=
+      "The paper's std column cannot be in cm (NOTES.md): its own max, mean and RMSE imply a std "
+      "of "
+      "sqrt(RMSE^2 - mean^2) = 0.050 cm (visual) and 0.054 cm (fusion); and its fusion RMSE is not "
+      "lower "
+      "than its visual RMSE. Its max is only 7 % above its mean, which suggests an almost constant "
+      "offset (no alignment) rather than a scattered error.\n\n";
 
   // (b) EuRoC
   struct seq {
@@ -588,24 +625,34 @@ int run_experiment(int argc, char** argv) {
   std::string source;
   if (euroc != "none" && !euroc.empty() && file_exists(euroc + "/V1_02_medium_chunk/imu0.csv") &&
       file_exists(euroc + "/MH_01_easy/imu0.csv")) {
-    seqs = {{"V1_02_medium (40 s chunk)", euroc + "/V1_02_medium_chunk/imu0.csv", euroc + "/V1_02_medium_chunk/groundtruth.csv", false},
-            {"MH_01_easy", euroc + "/MH_01_easy/imu0.csv", euroc + "/MH_01_easy/groundtruth_tum.txt", true}};
+    seqs = {{"V1_02_medium (40 s chunk)", euroc + "/V1_02_medium_chunk/imu0.csv",
+             euroc + "/V1_02_medium_chunk/groundtruth.csv", false},
+            {"MH_01_easy", euroc + "/MH_01_easy/imu0.csv",
+             euroc + "/MH_01_easy/groundtruth_tum.txt", true}};
     source = "the whole sequences in " + euroc;
   } else if (euroc != "none" && file_exists(cuts + "/v102_imu0_first30s.csv")) {
     // A clean clone: the 30-s cuts shipped with the tests (ground truth at 20 Hz).
-    seqs = {{"V1_02_medium (cut, first 30 s)", cuts + "/v102_imu0_first30s.csv", cuts + "/v102_groundtruth_first30s_20hz.csv", false},
-            {"MH_01_easy (cut, 41-71 s)", cuts + "/mh01_imu0_41s_71s.csv", cuts + "/mh01_groundtruth_41s_71s_20hz.txt", true}};
+    seqs = {{"V1_02_medium (cut, first 30 s)", cuts + "/v102_imu0_first30s.csv",
+             cuts + "/v102_groundtruth_first30s_20hz.csv", false},
+            {"MH_01_easy (cut, 41-71 s)", cuts + "/mh01_imu0_41s_71s.csv",
+             cuts + "/mh01_groundtruth_41s_71s_20hz.txt", true}};
     source = "the shipped 30-s cuts in " + cuts + " (the whole sequences were not found)";
   }
   if (!seqs.empty()) {
     std::printf("  (b) EuRoC from %s, %ld visual-error seeds each\n", source.c_str(), euroc_seeds);
-    std::snprintf(buf, sizeof buf,
-                  "## (b) Real EuRoC IMU, modelled visual poses (seeds 1..%ld per sequence)\n\nData: ", euroc_seeds);
+    std::snprintf(
+        buf, sizeof buf,
+        "## (b) Real EuRoC IMU, modelled visual poses (seeds 1..%ld per sequence)\n\nData: ",
+        euroc_seeds);
     md += buf;
-    md += source + ". Filter IMU densities: EuRoC Kalibr x12 white, x4 walks (fusion::euroc_effective_noise). "
-          "Mean over the seeds.\n\n";
-    md += "| sequence, method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE [deg] | RMSE raw [cm] |\n"
-          "|---|---|---|---|---|---|---|---|\n";
+    md +=
+        source +
+        ". Filter IMU densities: EuRoC Kalibr x12 white, x4 walks (fusion::euroc_effective_noise). "
+        "Mean over the seeds.\n\n";
+    md +=
+        "| sequence, method | max [cm] | mean [cm] | RMSE [cm] | std [cm] | jitter [mm] | rot RMSE "
+        "[deg] | RMSE raw [cm] |\n"
+        "|---|---|---|---|---|---|---|---|\n";
     std::string ratio_md;
     comparisons cmp_all;
     for (const auto& sq : seqs) {
@@ -615,7 +662,9 @@ int run_experiment(int argc, char** argv) {
       bool any = false;
       for (long seed = 1; seed <= euroc_seeds; ++seed) {
         run_input in;
-        if (!euroc_input(sq.name, sq.imu, sq.gt, sq.tum, static_cast<std::uint64_t>(seed), vp, in, err)) break;
+        if (!euroc_input(sq.name, sq.imu, sq.gt, sq.tum, static_cast<std::uint64_t>(seed), vp, in,
+                         err))
+          break;
         in.dark_wait = vp.latency + 3.0 * vp.latency_jitter;
         const run_result r = run_methods(in, sig_p, sig_r);
         add(m[0], r.vision_exposure);
@@ -625,37 +674,44 @@ int run_experiment(int argc, char** argv) {
         cmp.add(r);
         cmp_all.add(r);
         any = true;
-        std::printf("  EuRoC %s seed %ld: RMSE vision %.2f cm (exposure) %.2f cm (real time), fusion %.2f cm "
-                    "(causal) %.2f cm (equal latency); jitter %.2f / %.2f / %.2f / %.2f mm\n",
-                    sq.name.c_str(), seed, 100 * r.vision_exposure.trans.rmse, 100 * r.vision_realtime.trans.rmse,
-                    100 * r.fusion.trans.rmse, 100 * r.fusion_equal.trans.rmse, 1000 * r.vision_exposure.jitter,
-                    1000 * r.vision_realtime.jitter, 1000 * r.fusion.jitter, 1000 * r.fusion_equal.jitter);
+        std::printf(
+            "  EuRoC %s seed %ld: RMSE vision %.2f cm (exposure) %.2f cm (real time), fusion %.2f "
+            "cm "
+            "(causal) %.2f cm (equal latency); jitter %.2f / %.2f / %.2f / %.2f mm\n",
+            sq.name.c_str(), seed, 100 * r.vision_exposure.trans.rmse,
+            100 * r.vision_realtime.trans.rmse, 100 * r.fusion.trans.rmse,
+            100 * r.fusion_equal.trans.rmse, 1000 * r.vision_exposure.jitter,
+            1000 * r.vision_realtime.jitter, 1000 * r.fusion.jitter, 1000 * r.fusion_equal.jitter);
       }
       if (!any) {
         std::printf("  EuRoC %s skipped: %s\n", sq.name.c_str(), err.c_str());
         md += "| " + sq.name + ": skipped (" + err + ") | | | | | | | |\n";
         continue;
       }
-      const char* names[4] = {"vision (exposure)", "fusion (equal latency)", "vision (real time)", "fusion (causal)"};
+      const char* names[4] = {"vision (exposure)", "fusion (equal latency)", "vision (real time)",
+                              "fusion (causal)"};
       for (int i = 0; i < 4; ++i) {
-        std::snprintf(buf, sizeof buf, "| %s, %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |\n",
+        std::snprintf(buf, sizeof buf,
+                      "| %s, %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |\n",
                       sq.name.c_str(), names[i], 100 * mean_of(m[i].max), 100 * mean_of(m[i].mean),
-                      100 * mean_of(m[i].rmse), 100 * mean_of(m[i].std), 1000 * mean_of(m[i].jitter),
-                      mean_of(m[i].rot), 100 * mean_of(m[i].raw));
+                      100 * mean_of(m[i].rmse), 100 * mean_of(m[i].std),
+                      1000 * mean_of(m[i].jitter), mean_of(m[i].rot), 100 * mean_of(m[i].raw));
         md += buf;
       }
       ratio_md += "\n" + sq.name + ":\n\n" + cmp.lines();
     }
-    md += "\nRatios per run (fusion / vision):\n" + ratio_md + "\nAll EuRoC runs together:\n\n" + cmp_all.lines();
+    md += "\nRatios per run (fusion / vision):\n" + ratio_md + "\nAll EuRoC runs together:\n\n" +
+          cmp_all.lines();
     md += "\n";
   } else {
     md += "## (b) Real EuRoC IMU\n\nskipped (no EuRoC folder and no shipped cuts)\n\n";
   }
 
   // figures (seed 1)
-  figure5(out_dir + "/fig5_vision.svg", "Vision only (real time), first seed (cf. paper fig. 5)", first_run,
-          first_run.vision_realtime);
-  figure5(out_dir + "/fig5_fusion.svg", "Fusion (causal), first seed (cf. paper fig. 5)", first_run, first_run.fusion);
+  figure5(out_dir + "/fig5_vision.svg", "Vision only (real time), first seed (cf. paper fig. 5)",
+          first_run, first_run.vision_realtime);
+  figure5(out_dir + "/fig5_fusion.svg", "Fusion (causal), first seed (cf. paper fig. 5)", first_run,
+          first_run.fusion);
   {
     plot::figure f("Position error over time, first seed", "t [s]", "error [cm]");
     auto cm = [](const std::vector<double>& v) {
@@ -665,11 +721,13 @@ int run_experiment(int argc, char** argv) {
     };
     f.subtitle("SE(3)-aligned, at the camera ticks");
     f.line(first_run.vision_realtime.t, cm(first_run.vision_realtime.err), "vision (real time)");
-    f.line(first_run.vision_exposure.t, cm(first_run.vision_exposure.err), "vision (exposure)", "", 1.0, true);
+    f.line(first_run.vision_exposure.t, cm(first_run.vision_exposure.err), "vision (exposure)", "",
+           1.0, true);
     f.line(first_run.fusion.t, cm(first_run.fusion.err), "fusion (causal)");
     f.line(first_run.fusion_equal.t, cm(first_run.fusion_equal.err), "fusion (equal latency)");
     static_cast<void>(f.save(out_dir + "/error_over_time.svg"));
-    plot::figure h("Camera height while walking, first seed (cf. paper fig. 3)", "t [s]", "camera height [cm]");
+    plot::figure h("Camera height while walking, first seed (cf. paper fig. 3)", "t [s]",
+                   "camera height [cm]");
     h.subtitle("ground truth of the simulated Go1, gait measured on the real Go1 log");
     h.line(first_height_t, first_height, "camera z");
     static_cast<void>(h.save(out_dir + "/fig3_camera_height.svg"));
@@ -688,9 +746,11 @@ int run_experiment(int argc, char** argv) {
     md += section;
     md += "\n";
   }
-  md += "## Figures\n\n- `fig5_vision.svg`, `fig5_fusion.svg`: trajectories over the ground truth coloured by error (first seed)\n"
-        "- `error_over_time.svg`: the position error of each method over time (first seed)\n"
-        "- `fig3_camera_height.svg`: camera height over six seconds of walking (first seed)\n";
+  md +=
+      "## Figures\n\n- `fig5_vision.svg`, `fig5_fusion.svg`: trajectories over the ground truth "
+      "coloured by error (first seed)\n"
+      "- `error_over_time.svg`: the position error of each method over time (first seed)\n"
+      "- `fig3_camera_height.svg`: camera height over six seconds of walking (first seed)\n";
   const std::string md_path = out_dir + "/experiment.md";
   if (std::FILE* f = std::fopen(md_path.c_str(), "wb")) {
     std::fputs(md.c_str(), f);
@@ -702,4 +762,5 @@ int run_experiment(int argc, char** argv) {
 
 }  // namespace
 
-QUADNAV_COMMAND("experiment", "the paper's Table 1 and figs. 3/5: vision only vs fusion", run_experiment);
+QUADNAV_COMMAND("experiment", "the paper's Table 1 and figs. 3/5: vision only vs fusion",
+                run_experiment);

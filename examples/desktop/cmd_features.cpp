@@ -39,7 +39,8 @@ int run_with(const cv::Mat& im, const quadnav::features::orb_params& p, int repe
              const std::string& out, const char* policy) {
   const int nfeatures = p.nfeatures;
   quadnav::features::orb_extractor<Enhancement> orb(p);
-  const quadnav::const_gray8_view v(im.data, im.cols, im.rows, static_cast<std::ptrdiff_t>(im.step));
+  const quadnav::const_gray8_view v(im.data, im.cols, im.rows,
+                                    static_cast<std::ptrdiff_t>(im.step));
   std::vector<quadnav::features::orb_keypoint> kps(orb.max_keypoints_for(p));
   std::vector<quadnav::features::orb_descriptor> desc(kps.size());
   auto first = orb.extract(v, kps, desc);  // warm-up (allocates the buffers)
@@ -74,14 +75,16 @@ int run_with(const cv::Mat& im, const quadnav::features::orb_params& p, int repe
   std::vector<int> per_level(static_cast<std::size_t>(orb.levels()), 0);
   for (std::size_t i = 0; i < n; ++i) ++per_level[static_cast<std::size_t>(kps[i].octave)];
   if (json) {
-    std::printf("{\"image\": {\"width\": %d, \"height\": %d}, \"agc\": \"%s\", \"nfeatures\": %d, "
-                "\"keypoints\": %zu, \"per_level\": [",
-                im.cols, im.rows, policy, nfeatures, n);
+    std::printf(
+        "{\"image\": {\"width\": %d, \"height\": %d}, \"agc\": \"%s\", \"nfeatures\": %d, "
+        "\"keypoints\": %zu, \"per_level\": [",
+        im.cols, im.rows, policy, nfeatures, n);
     for (std::size_t l = 0; l < per_level.size(); ++l)
       std::printf("%s%d", l ? ", " : "", per_level[l]);
-    std::printf("], \"spread\": %s, \"spread_by\": \"%s\", \"anms_pool\": %s, \"repeat\": %d, "
-                "\"median_ms\": %.4f, \"stages_median_ms\": {",
-                sp.share_json.c_str(), sp.rule, sp.pool.c_str(), repeat, median);
+    std::printf(
+        "], \"spread\": %s, \"spread_by\": \"%s\", \"anms_pool\": %s, \"repeat\": %d, "
+        "\"median_ms\": %.4f, \"stages_median_ms\": {",
+        sp.share_json.c_str(), sp.rule, sp.pool.c_str(), repeat, median);
     for (int s = 0; s < 6; ++s)
       std::printf("%s\"%s\": %.4f", s ? ", " : "", stage_names[s], stage_median[s]);
     std::printf("}, \"backend\": \"%s\"}\n", quadnav::features::best_backend_name());
@@ -114,14 +117,16 @@ int run_with(const cv::Mat& im, const quadnav::features::orb_params& p, int repe
       r[5] = kps[i].size;
       std::memcpy(d.ptr<std::uint8_t>(static_cast<int>(i)), desc[i].bytes, 32);
     }
-    fs << "columns" << "x y octave angle response size";
+    fs << "columns"
+       << "x y octave angle response size";
     fs << "keypoints" << k << "descriptors" << d;
   }
   return 0;
 }
 
 int run_features(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv, {"agc", "nfeatures", "repeat", "out", "spread", "spread-by", "anms-pool"},
+  quadnav_cli::args a(argc, argv,
+                      {"agc", "nfeatures", "repeat", "out", "spread", "spread-by", "anms-pool"},
                       {"json"});
   const long nfeatures = a.get_int("nfeatures", 1000, 1, 100000);
   quadnav::features::orb_params p;
@@ -142,7 +147,8 @@ int run_features(int argc, char** argv) {
   const int r = static_cast<int>(repeat);
   const bool json = a.flag("json");
   const std::string out = a.get("out");
-  if (agc == "truncated") return run_with<quadnav::image::truncated_agc>(im, p, r, json, out, "truncated");
+  if (agc == "truncated")
+    return run_with<quadnav::image::truncated_agc>(im, p, r, json, out, "truncated");
   if (agc == "agcwd") return run_with<quadnav::image::agcwd>(im, p, r, json, out, "agcwd");
   if (agc == "iagcwd") return run_with<quadnav::image::iagcwd>(im, p, r, json, out, "iagcwd");
   return run_with<quadnav::image::no_enhancement>(im, p, r, json, out, "none");

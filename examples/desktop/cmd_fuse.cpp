@@ -50,8 +50,8 @@ const char* k_usage =
 int run_fuse(int argc, char** argv) {
   quadnav_cli::args a(argc, argv,
                       {"imu", "poses", "out", "calib", "imu-calib", "noise-inflation",
-                       "walk-inflation", "pose-sigma-p", "pose-sigma-r", "latency", "gate", "out-exposure",
-                       "out-smoothed", "pose-noise-inflation"},
+                       "walk-inflation", "pose-sigma-p", "pose-sigma-r", "latency", "gate",
+                       "out-exposure", "out-smoothed", "pose-noise-inflation"},
                       {"json", "adaptive", "fixed-noise"});
   quadnav::fusion::offline_options opt;
   opt.noise_inflation = a.get_double("pose-noise-inflation", opt.noise_inflation, 0.1, 100.0);
@@ -78,13 +78,17 @@ int run_fuse(int argc, char** argv) {
   for (std::size_t i = 0; i < issues.size() && i < 10; ++i)
     std::fprintf(stderr, "warning: %s:%zu: skipped: %s\n", imu_path.c_str(), issues[i].line,
                  issues[i].reason);
-  if (issues.size() > 10) std::fprintf(stderr, "warning: %zu more lines skipped\n", issues.size() - 10);
+  if (issues.size() > 10)
+    std::fprintf(stderr, "warning: %zu more lines skipped\n", issues.size() - 10);
 
   const std::string poses_path = a.get("poses");
-  const bool csv = poses_path.size() > 4 && poses_path.compare(poses_path.size() - 4, 4, ".csv") == 0;
+  const bool csv =
+      poses_path.size() > 4 && poses_path.compare(poses_path.size() - 4, 4, ".csv") == 0;
   quadnav::metrics::error_text err;
   auto traj = quadnav::metrics::read_trajectory(
-      poses_path, csv ? quadnav::metrics::trajectory_format::euroc : quadnav::metrics::trajectory_format::tum, &err);
+      poses_path,
+      csv ? quadnav::metrics::trajectory_format::euroc : quadnav::metrics::trajectory_format::tum,
+      &err);
   if (!traj.has_value()) {
     std::fprintf(stderr, "error: %s\n", err.c_str());
     return 1;
@@ -127,15 +131,16 @@ int run_fuse(int argc, char** argv) {
   quadnav::fusion::offline_summary sum;
   const bool want_exposure = a.has("out-exposure");
   const bool want_smoothed = a.has("out-smoothed");
-  s = quadnav::fusion::run_offline(imu, poses, params, opt, fused, sum, want_exposure ? &at_exposure : nullptr,
-                                   nullptr, want_smoothed ? &smoothed : nullptr);
+  s = quadnav::fusion::run_offline(imu, poses, params, opt, fused, sum,
+                                   want_exposure ? &at_exposure : nullptr, nullptr,
+                                   want_smoothed ? &smoothed : nullptr);
   if (!s.ok()) {
     std::fprintf(stderr, "error: fusion: %s\n", s.message());
     return 1;
   }
   // One TUM file of fused samples (those with t_ns < 0, poses the filter refused, left out).
-  auto write = [&](const std::string& path, const std::vector<quadnav::fusion::fused_sample>& samples,
-                   const char* header) {
+  auto write = [&](const std::string& path,
+                   const std::vector<quadnav::fusion::fused_sample>& samples, const char* header) {
     quadnav::metrics::trajectory t;
     t.poses.reserve(samples.size());
     for (const auto& f : samples) {
@@ -163,26 +168,32 @@ int run_fuse(int argc, char** argv) {
     std::printf(
         "{\"imu_samples\": %zu, \"imu_lines_skipped\": %zu, \"imu_rejected\": %zu, "
         "\"imu_gaps_bridged\": %zu, \"fused_samples\": %zu, \"poses\": %zu, "
-        "\"updates_accepted\": %zu, \"updates_rejected\": %zu, \"updates_voting\": %zu, \"poses_refused\": %zu, "
+        "\"updates_accepted\": %zu, \"updates_rejected\": %zu, \"updates_voting\": %zu, "
+        "\"poses_refused\": %zu, "
         "\"reanchors\": %zu, \"dropouts\": %zu, \"static_init\": %s, "
         "\"accel_noise_density\": %.6g, \"gyro_noise_density\": %.6g, \"start_time\": %.6f, "
         "\"imu_before_start\": %zu, \"poses_waiting\": %zu, \"poses_aligned\": %zu, "
-        "\"reinitialisations\": %zu, \"divergence_resets\": %zu, \"recoveries\": %zu, \"return_vetoes\": %zu, "
-        "\"pose_sigma_position\": %.6g, \"pose_sigma_rotation\": %.6g, \"smoother_restarts\": %zu}\n",
+        "\"reinitialisations\": %zu, \"divergence_resets\": %zu, \"recoveries\": %zu, "
+        "\"return_vetoes\": %zu, "
+        "\"pose_sigma_position\": %.6g, \"pose_sigma_rotation\": %.6g, \"smoother_restarts\": "
+        "%zu}\n",
         imu.size(), issues.size(), sum.imu_rejected, sum.imu_gaps_bridged, sum.imu_samples,
-        sum.poses, sum.poses_accepted, sum.poses_rejected, sum.poses_voting, sum.poses_refused, sum.reanchors,
-        sum.dropouts, sum.static_init ? "true" : "false", sum.accel_density, sum.gyro_density, sum.start_time,
-        sum.imu_before_start, sum.poses_waiting, sum.poses_aligned, sum.reinitialisations, sum.divergence_resets,
-        sum.recoveries, sum.return_vetoes, sum.pose_sigma_position, sum.pose_sigma_rotation,
-        sum.smoother_restarts);
+        sum.poses, sum.poses_accepted, sum.poses_rejected, sum.poses_voting, sum.poses_refused,
+        sum.reanchors, sum.dropouts, sum.static_init ? "true" : "false", sum.accel_density,
+        sum.gyro_density, sum.start_time, sum.imu_before_start, sum.poses_waiting,
+        sum.poses_aligned, sum.reinitialisations, sum.divergence_resets, sum.recoveries,
+        sum.return_vetoes, sum.pose_sigma_position, sum.pose_sigma_rotation, sum.smoother_restarts);
   } else {
-    std::fprintf(stderr, "fused %zu IMU samples with %zu poses (started at %.3f s; %zu accepted, %zu aligned, %zu rejected, %zu re-anchors, %zu restarts) -> %s\n",
-                 sum.imu_samples, sum.poses, sum.start_time, sum.poses_accepted, sum.poses_aligned, sum.poses_rejected,
-                 sum.reanchors, sum.reinitialisations, a.get("out").c_str());
+    std::fprintf(stderr,
+                 "fused %zu IMU samples with %zu poses (started at %.3f s; %zu accepted, %zu "
+                 "aligned, %zu rejected, %zu re-anchors, %zu restarts) -> %s\n",
+                 sum.imu_samples, sum.poses, sum.start_time, sum.poses_accepted, sum.poses_aligned,
+                 sum.poses_rejected, sum.reanchors, sum.reinitialisations, a.get("out").c_str());
   }
   return 0;
 }
 
 }  // namespace
 
-QUADNAV_COMMAND("fuse", "fuse IMU samples with visual poses (error-state EKF) at IMU rate", run_fuse);
+QUADNAV_COMMAND("fuse", "fuse IMU samples with visual poses (error-state EKF) at IMU rate",
+                run_fuse);

@@ -38,7 +38,8 @@ const char* const k_usage =
     "                  .png/.jpg/.jpeg/.pgm/.bmp/.tif file of --lowlight\n"
     "  --lowlight D    folder of real night photos (default <data>/lowlight: three LOL photos)\n"
     "  --exposures L   comma-separated irradiance scales (default 0.03,0.06,0.1,0.15)\n"
-    "  --opencv-doc D  opencv-doc examples/data folder (default /usr/share/doc/opencv-doc/examples/data)\n"
+    "  --opencv-doc D  opencv-doc examples/data folder (default "
+    "/usr/share/doc/opencv-doc/examples/data)\n"
     "  --data D        the project's tests/data folder (default tests/data)\n"
     "  --seed S        first noise seed (default 1)\n"
     "  --brief         only the summary tables\n";
@@ -83,7 +84,8 @@ extractor_row rank_pairs(const std::string& name, const std::vector<view_pair>& 
   extractor_row r;
   r.name = name;
   for (const auto& p : pairs) {
-    const quadnav::status st = quadnav_eval::rank_and_pool(plain, agc, p.a, p.b, p.h, r.plain, r.agc);
+    const quadnav::status st =
+        quadnav_eval::rank_and_pool(plain, agc, p.a, p.b, p.h, r.plain, r.agc);
     if (!st.ok()) {
       r.error = st.message();
       r.plain = r.agc = quadnav_eval::match_ranking{};
@@ -94,7 +96,8 @@ extractor_row rank_pairs(const std::string& name, const std::vector<view_pair>& 
 }
 
 /// `im` against its copy under `views`.
-std::vector<view_pair> warped_pairs(const cv::Mat& im, const std::vector<quadnav_eval::view_change>& views) {
+std::vector<view_pair> warped_pairs(const cv::Mat& im,
+                                    const std::vector<quadnav_eval::view_change>& views) {
   std::vector<view_pair> out;
   for (const auto& v : views) {
     view_pair p;
@@ -140,9 +143,11 @@ std::vector<double> parse_list(const std::string& s, bool& ok) {
 }
 
 int run_night(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv, {"exposures", "opencv-doc", "data", "lowlight", "seed"}, {"brief"});
+  quadnav_cli::args a(argc, argv, {"exposures", "opencv-doc", "data", "lowlight", "seed"},
+                      {"brief"});
   bool list_ok = true;
-  const std::vector<double> exposures = parse_list(a.get("exposures", "0.03,0.06,0.1,0.15"), list_ok);
+  const std::vector<double> exposures =
+      parse_list(a.get("exposures", "0.03,0.06,0.1,0.15"), list_ok);
   if (a.ok() && !list_ok) a.fail("--exposures expects numbers in (0, 1] separated by commas");
   const long seed0 = a.get_int("seed", 1, 1, 1000000);
   if (int rc = quadnav_cli::handle_help_and_errors(a, k_usage); rc >= 0) return rc;
@@ -197,10 +202,13 @@ int run_night(int argc, char** argv) {
   }
   const bool have_pair = !g1.empty() && !g3.empty() && h.rows == 3 && h.cols == 3;
   if (have_pair)
-    for (double e : exposures) pairs.push_back(quadnav_eval::evaluate_pair(g1, g3, h, e, policies, 3, static_cast<std::uint32_t>(seed0)));
+    for (double e : exposures)
+      pairs.push_back(quadnav_eval::evaluate_pair(g1, g3, h, e, policies, 3,
+                                                  static_cast<std::uint32_t>(seed0)));
 
   std::vector<quadnav_eval::real_result> reals;
-  for (const auto& ph : photos) reals.push_back(quadnav_eval::evaluate_real(ph.first, ph.second, policies));
+  for (const auto& ph : photos)
+    reals.push_back(quadnav_eval::evaluate_real(ph.first, ph.second, policies));
 
   // quadnav's extractor with and without AGC: the darkened graf pair at each exposure (noise
   // seeds 1-10, five pairs, as tests/features/test_orb_night.cpp), each photo against its
@@ -210,7 +218,8 @@ int run_night(int argc, char** argv) {
     for (double e : exposures) {
       std::vector<view_pair> graf;
       for (std::uint32_t s = 1; s <= 5; ++s)
-        graf.push_back({quadnav_eval::darken(g1, e, 2 * s - 1), quadnav_eval::darken(g3, e, 2 * s), h});
+        graf.push_back(
+            {quadnav_eval::darken(g1, e, 2 * s - 1), quadnav_eval::darken(g3, e, 2 * s), h});
       char label[64];
       std::snprintf(label, sizeof label, "graf1 -> graf3 at exposure %.2f, 5 noise seeds", e);
       extractor_rows.push_back(rank_pairs(label, graf));
@@ -225,15 +234,17 @@ int run_night(int argc, char** argv) {
   const auto sum = quadnav_eval::summarise(policies, frames, pairs);
   int hard = 0;
   for (const auto& f : frames) hard += f.hard();
-  std::printf("Night-frame quality, OpenCV %s ORB (1000 features), SIMD backend %s.\n",
-              CV_VERSION, quadnav::simd::best_backend_name());
-  std::printf("%zu darkened frames (%zu images x %zu exposures), %d hard (unenhanced ORB finds "
-              "< 10 %% of the clean count); graf pair %s; %zu real night photos.\n\n",
-              frames.size(), clean.size(), exposures.size(), hard,
-              have_pair ? "at every exposure, mean of 3 noise seeds" : "not found", reals.size());
-  std::printf("| policy | hard frames >= 80 %% count | min count ratio | median count ratio | "
-              "median share within 3 px | graf share / clean: min (reachable exposures), mean | "
-              "margin |\n|---|---|---|---|---|---|---|\n");
+  std::printf("Night-frame quality, OpenCV %s ORB (1000 features), SIMD backend %s.\n", CV_VERSION,
+              quadnav::simd::best_backend_name());
+  std::printf(
+      "%zu darkened frames (%zu images x %zu exposures), %d hard (unenhanced ORB finds "
+      "< 10 %% of the clean count); graf pair %s; %zu real night photos.\n\n",
+      frames.size(), clean.size(), exposures.size(), hard,
+      have_pair ? "at every exposure, mean of 3 noise seeds" : "not found", reals.size());
+  std::printf(
+      "| policy | hard frames >= 80 %% count | min count ratio | median count ratio | "
+      "median share within 3 px | graf share / clean: min (reachable exposures), mean | "
+      "margin |\n|---|---|---|---|---|---|---|\n");
   std::size_t best = 0;
   for (std::size_t i = 0; i < sum.size(); ++i) {
     const auto& s = sum[i];
@@ -242,9 +253,10 @@ int run_night(int argc, char** argv) {
                 s.median_share_near, s.min_pair_vs_clean, s.mean_pair_vs_clean, s.margin());
     if (i >= 2 && s.margin() > sum[best].margin()) best = i;  // skip none and the default row
   }
-  std::printf("\nmargin = min(min count ratio - 0.8, median share - 0.70, graf min - 0.9); "
-              "best margin: %s (%+.3f); the default: %+.3f\n",
-              sum[best].label.c_str(), sum[best].margin(), sum[1].margin());
+  std::printf(
+      "\nmargin = min(min count ratio - 0.8, median share - 0.70, graf min - 0.9); "
+      "best margin: %s (%+.3f); the default: %+.3f\n",
+      sum[best].label.c_str(), sum[best].margin(), sum[1].margin());
 
   // Prints `rows` and, over rows[first_pooled..] without a failed extraction, a pooled row.
   const auto print_table = [](const std::vector<extractor_row>& rows, std::size_t first_pooled,
@@ -274,16 +286,20 @@ int run_night(int argc, char** argv) {
       "| pair | without AGC: correct / matches, precision | with AGC | AGC at the unenhanced "
       "recall | unenhanced at AGC's recall |\n|---|---|---|---|---|\n";
   if (!extractor_rows.empty()) {
-    std::printf("\nquadnav ORB extractor (1000 features) without / with truncated AGC: ratio-test "
-                "(0.8) matches, correct (5 px), precision; each one's precision at the other's "
-                "ratio-test recall (not reached: its ranking never holds that many correct "
-                "matches)\n\n%s", columns);
+    std::printf(
+        "\nquadnav ORB extractor (1000 features) without / with truncated AGC: ratio-test "
+        "(0.8) matches, correct (5 px), precision; each one's precision at the other's "
+        "ratio-test recall (not reached: its ranking never holds that many correct "
+        "matches)\n\n%s",
+        columns);
     print_table(extractor_rows, first_photo_row, "night photos");
   }
   if (!sweep_rows.empty()) {
-    std::printf("\nThe same extractor on each night photo under %zu view changes (rotations 0, 10, "
-                "20, 30, 45 degrees x scales 1, 0.9, 0.75), the pairs pooled under one ratio "
-                "threshold\n\n%s", quadnav_eval::view_sweep().size(), columns);
+    std::printf(
+        "\nThe same extractor on each night photo under %zu view changes (rotations 0, 10, "
+        "20, 30, 45 degrees x scales 1, 0.9, 0.75), the pairs pooled under one ratio "
+        "threshold\n\n%s",
+        quadnav_eval::view_sweep().size(), columns);
     print_table(sweep_rows, 0, "photos x 14 views");
   }
   if (a.flag("brief")) return 0;
@@ -303,8 +319,9 @@ int run_night(int argc, char** argv) {
     }
   }
   if (!reals.empty()) {
-    std::printf("\nReal night photos (LOL, no clean counterpart shipped): keypoints, and share "
-                "within 3 px of the keypoints of a denoised + equalised reference\n\n| policy |");
+    std::printf(
+        "\nReal night photos (LOL, no clean counterpart shipped): keypoints, and share "
+        "within 3 px of the keypoints of a denoised + equalised reference\n\n| policy |");
     for (const auto& r : reals)
       std::printf(" %s (mean %.1f, ref %d kp) |", r.name.c_str(), r.mean, r.reference_keypoints);
     std::printf("\n|---|");
@@ -317,10 +334,11 @@ int run_night(int argc, char** argv) {
       std::printf("\n");
     }
   }
-  std::printf("\nLUT error of the row-subsampled histogram (default policy, all darkened frames): "
-              "largest LUT difference over the levels present / mean absolute pixel difference\n\n"
-              "| row step | max level diff (worst frame) | mean pixel diff (mean over frames) |\n"
-              "|---|---|---|\n");
+  std::printf(
+      "\nLUT error of the row-subsampled histogram (default policy, all darkened frames): "
+      "largest LUT difference over the levels present / mean absolute pixel difference\n\n"
+      "| row step | max level diff (worst frame) | mean pixel diff (mean over frames) |\n"
+      "|---|---|---|\n");
   for (int step : {2, 4, 8}) {
     int worst = 0;
     double mean = 0.0;
@@ -328,17 +346,18 @@ int run_night(int argc, char** argv) {
     int n = 0;
     for (double e : exposures)
       for (const auto& c : clean) {
-        const auto err = quadnav_eval::lut_error_of_subsampling(
-            quadnav_eval::darken(c.gray, e, sseed++), step);
+        const auto err =
+            quadnav_eval::lut_error_of_subsampling(quadnav_eval::darken(c.gray, e, sseed++), step);
         worst = std::max(worst, err.max_level_diff);
         mean += err.mean_pixel_diff;
         ++n;
       }
     std::printf("| %d | %d | %.3f |\n", step, worst, n ? mean / n : 0.0);
   }
-  std::printf("\nPer frame (count ratio / share within 3 px) for: none, default, agcwd, iagcwd\n\n"
-              "| frame | exposure | night mean | clean kp | none | default | agcwd | iagcwd |\n"
-              "|---|---|---|---|---|---|---|---|\n");
+  std::printf(
+      "\nPer frame (count ratio / share within 3 px) for: none, default, agcwd, iagcwd\n\n"
+      "| frame | exposure | night mean | clean kp | none | default | agcwd | iagcwd |\n"
+      "|---|---|---|---|---|---|---|---|\n");
   const std::size_t cols[] = {0, 1, policies.size() - 2, policies.size() - 1};
   for (const auto& f : frames) {
     std::printf("| %s | %.2f | %.1f | %d |", f.name.c_str(), f.exposure, f.night_mean,

@@ -71,9 +71,8 @@ row_report row_offsets(const std::vector<std::pair<cv::Mat, cv::Mat>>& pairs, bo
       if (x.distance > 40.0f || std::abs(static_cast<double>(a.y - b.y)) > 30.0) continue;
       if (rectified && (disp < -1.0 || disp > 0.4 * l.cols)) continue;
       if (const auto off = quadnav::camera::refined_row_offset(
-              quadnav::view_of(l), quadnav::view_of(r),
-              static_cast<double>(a.x), static_cast<double>(a.y), static_cast<double>(b.x),
-              static_cast<double>(b.y)))
+              quadnav::view_of(l), quadnav::view_of(r), static_cast<double>(a.x),
+              static_cast<double>(a.y), static_cast<double>(b.x), static_cast<double>(b.y)))
         dy.push_back(std::abs(*off));
     }
   }
@@ -141,7 +140,8 @@ int run_rectify(int argc, char** argv) {
   std::vector<double> remap_ms;
   for (std::size_t i = 0; i < list->size() && raw.size() < static_cast<std::size_t>(npairs); ++i) {
     const auto& p = (*list)[i];
-    cv::Mat l = cv::imread(p.left, cv::IMREAD_GRAYSCALE), r = cv::imread(p.right, cv::IMREAD_GRAYSCALE);
+    cv::Mat l = cv::imread(p.left, cv::IMREAD_GRAYSCALE),
+            r = cv::imread(p.right, cv::IMREAD_GRAYSCALE);
     if (l.empty() || r.empty() || l.cols != calib->cam0.width || l.rows != calib->cam0.height ||
         r.cols != calib->cam1.width || r.rows != calib->cam1.height) {
       std::fprintf(stderr, "error: %s or its pair is unreadable or not the calibrated size\n",
@@ -150,10 +150,8 @@ int run_rectify(int argc, char** argv) {
     }
     cv::Mat rl(rect->height, rect->width, CV_8UC1), rr(rect->height, rect->width, CV_8UC1);
     const double a0 = thread_seconds();
-    const auto s0 = quadnav::image::remap(
-        *tab0, quadnav::view_of(l), quadnav::view_of(rl));
-    const auto s1 = quadnav::image::remap(
-        *tab1, quadnav::view_of(r), quadnav::view_of(rr));
+    const auto s0 = quadnav::image::remap(*tab0, quadnav::view_of(l), quadnav::view_of(rl));
+    const auto s1 = quadnav::image::remap(*tab1, quadnav::view_of(r), quadnav::view_of(rr));
     remap_ms.push_back(0.5e3 * (thread_seconds() - a0));
     if (!s0.ok() || !s1.ok()) {
       std::fprintf(stderr, "error: remap: %s\n", (!s0.ok() ? s0 : s1).message());
@@ -173,7 +171,8 @@ int run_rectify(int argc, char** argv) {
     std::fprintf(stderr, "error: cannot write %s/rectification.txt\n", out.c_str());
     return 1;
   }
-  std::fprintf(f, "# quadnav rectify %s (alpha %.3f); x_rect_i = R_i x_cam_i\n", mav0.c_str(), alpha);
+  std::fprintf(f, "# quadnav rectify %s (alpha %.3f); x_rect_i = R_i x_cam_i\n", mav0.c_str(),
+               alpha);
   std::fprintf(f, "width: %d\nheight: %d\nbaseline_m: %.9f\n", rect->width, rect->height,
                rect->baseline);
   write_matrix(f, "K", rect->K());
@@ -190,8 +189,10 @@ int run_rectify(int argc, char** argv) {
         "{\"folder\": \"%s\", \"pairs\": %zu, \"alpha\": %.3f, \"width\": %d, \"height\": %d, "
         "\"f\": %.6f, \"cx\": %.6f, \"cy\": %.6f, \"baseline_m\": %.6f, \"setup_ms\": %.3f, "
         "\"remap_ms_median\": %.4f, \"backend\": \"%s\", "
-        "\"raw\": {\"matches\": %zu, \"median_abs_row_offset_px\": %.4f, \"share_within_1px\": %.4f}, "
-        "\"rectified\": {\"matches\": %zu, \"median_abs_row_offset_px\": %.4f, \"share_within_1px\": %.4f}}\n",
+        "\"raw\": {\"matches\": %zu, \"median_abs_row_offset_px\": %.4f, \"share_within_1px\": "
+        "%.4f}, "
+        "\"rectified\": {\"matches\": %zu, \"median_abs_row_offset_px\": %.4f, "
+        "\"share_within_1px\": %.4f}}\n",
         mav0.c_str(), raw.size(), alpha, rect->width, rect->height, rect->f, rect->cx, rect->cy,
         rect->baseline, setup_ms, med_remap, quadnav::simd::best_backend_name(), before.matches,
         before.median, before.within1, after.matches, after.median, after.within1);
@@ -202,15 +203,17 @@ int run_rectify(int argc, char** argv) {
                 rect->width, rect->height, rect->f, rect->cx, rect->cy, rect->baseline);
     std::printf("  set-up (rectification + 2 tables) %.1f ms; remap %.3f ms CPU per image (%s)\n",
                 setup_ms, med_remap, quadnav::simd::best_backend_name());
-    std::printf("  |row offset| of ORB matches: raw median %.3f px (%.0f%% within 1 px, %zu matches); "
-                "rectified median %.3f px (%.0f%% within 1 px, %zu matches)\n",
-                before.median, 100 * before.within1, before.matches, after.median,
-                100 * after.within1, after.matches);
+    std::printf(
+        "  |row offset| of ORB matches: raw median %.3f px (%.0f%% within 1 px, %zu matches); "
+        "rectified median %.3f px (%.0f%% within 1 px, %zu matches)\n",
+        before.median, 100 * before.within1, before.matches, after.median, 100 * after.within1,
+        after.matches);
   }
   return 0;
 }
 
 }  // namespace
 
-QUADNAV_COMMAND("rectify", "stereo rectification of an EuRoC folder, with the row offset of matches",
+QUADNAV_COMMAND("rectify",
+                "stereo rectification of an EuRoC folder, with the row offset of matches",
                 run_rectify);

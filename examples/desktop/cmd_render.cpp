@@ -172,9 +172,9 @@ int run_render(int argc, char** argv) {
   // folders and text files
   const std::string dir = a.get("out");
   const std::string mav = dir + "/mav0";
-  for (const std::string& d : {dir, mav, mav + "/cam0", mav + "/cam0/data", mav + "/cam1",
-                               mav + "/cam1/data", mav + "/imu0",
-                               mav + "/state_groundtruth_estimate0"}) {
+  for (const std::string& d :
+       {dir, mav, mav + "/cam0", mav + "/cam0/data", mav + "/cam1", mav + "/cam1/data",
+        mav + "/imu0", mav + "/state_groundtruth_estimate0"}) {
     if (!make_dir(d)) {
       std::fprintf(stderr, "error: cannot create %s\n", d.c_str());
       return 1;
@@ -192,15 +192,17 @@ int run_render(int argc, char** argv) {
   }
   for (auto& smp : data->imu) smp.t_ns += t0_ns;
   for (auto& p : data->ground_truth.poses) p.t += 1.0;
-  bool ok = render::write_euroc_camera_yaml(mav + "/cam0/sensor.yaml", rig.cam0, "quadnav cam0").ok() &&
-            render::write_euroc_camera_yaml(mav + "/cam1/sensor.yaml", rig.cam1, "quadnav cam1").ok() &&
-            render::write_euroc_camera_csv(mav + "/cam0/data.csv", stamps).ok() &&
-            render::write_euroc_camera_csv(mav + "/cam1/data.csv", stamps).ok() &&
-            render::write_euroc_imu_yaml(mav + "/imu0/sensor.yaml", imu_rate, pc.imu_noise).ok() &&
-            render::write_euroc_body_yaml(mav + "/body.yaml").ok() &&
-            sim::write_euroc_imu_csv(mav + "/imu0/data.csv", data->imu).ok() &&
-            metrics::write_euroc_csv(mav + "/state_groundtruth_estimate0/data.csv", data->ground_truth).ok() &&
-            metrics::write_tum(dir + "/groundtruth_tum.txt", data->ground_truth).ok();
+  bool ok =
+      render::write_euroc_camera_yaml(mav + "/cam0/sensor.yaml", rig.cam0, "quadnav cam0").ok() &&
+      render::write_euroc_camera_yaml(mav + "/cam1/sensor.yaml", rig.cam1, "quadnav cam1").ok() &&
+      render::write_euroc_camera_csv(mav + "/cam0/data.csv", stamps).ok() &&
+      render::write_euroc_camera_csv(mav + "/cam1/data.csv", stamps).ok() &&
+      render::write_euroc_imu_yaml(mav + "/imu0/sensor.yaml", imu_rate, pc.imu_noise).ok() &&
+      render::write_euroc_body_yaml(mav + "/body.yaml").ok() &&
+      sim::write_euroc_imu_csv(mav + "/imu0/data.csv", data->imu).ok() &&
+      metrics::write_euroc_csv(mav + "/state_groundtruth_estimate0/data.csv", data->ground_truth)
+          .ok() &&
+      metrics::write_tum(dir + "/groundtruth_tum.txt", data->ground_truth).ok();
   std::FILE* info_file = std::fopen((dir + "/render_frames.csv").c_str(), "wb");
   if (!ok || info_file == nullptr) {
     std::fprintf(stderr, "error: cannot write the text files into %s\n", dir.c_str());
@@ -219,8 +221,7 @@ int run_render(int argc, char** argv) {
     const Eigen::Isometry3d wb = world_T_body(t);
     const control::route_projection pr =
         light_route->project(control::pose2d{wb.translation().x(), wb.translation().y(), 0.0});
-    const double light =
-        lights.level(pr.segment, pr.s - light_route->segment(pr.segment).s0);
+    const double light = lights.level(pr.segment, pr.s - light_route->segment(pr.segment).s0);
     render::capture_info info[2];
     status st[2];
     auto shoot = [&](int c) {
@@ -240,8 +241,10 @@ int run_render(int argc, char** argv) {
         std::fclose(info_file);
         return 1;
       }
-      const cv::Mat mat(height, width, CV_8UC1, img[c].data(), static_cast<std::size_t>(img[c].stride()));
-      const std::string path = mav + "/cam" + std::to_string(c) + "/data/" + std::to_string(stamps[k]) + ".png";
+      const cv::Mat mat(height, width, CV_8UC1, img[c].data(),
+                        static_cast<std::size_t>(img[c].stride()));
+      const std::string path =
+          mav + "/cam" + std::to_string(c) + "/data/" + std::to_string(stamps[k]) + ".png";
       if (!cv::imwrite(path, mat)) {
         std::fprintf(stderr, "error: cannot write %s\n", path.c_str());
         std::fclose(info_file);
@@ -249,15 +252,16 @@ int run_render(int argc, char** argv) {
       }
     }
     if (info[0].night) ++night_frames;
-    std::fprintf(info_file, "%" PRId64 ",%.6g,%.6g,%.6g,%d\n", stamps[k], light, info[0].exposure_time,
-                 info[0].collected, info[0].night ? 1 : 0);
+    std::fprintf(info_file, "%" PRId64 ",%.6g,%.6g,%.6g,%d\n", stamps[k], light,
+                 info[0].exposure_time, info[0].collected, info[0].night ? 1 : 0);
   }
   std::fclose(info_file);
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  std::printf("rendered %zu stereo frames (%ld night) of %dx%d into %s in %.1f s (%.1f ms per pair)\n",
-              stamps.size(), night_frames, width, height, dir.c_str(), secs,
-              stamps.empty() ? 0.0 : 1e3 * secs / static_cast<double>(stamps.size()));
+  std::printf(
+      "rendered %zu stereo frames (%ld night) of %dx%d into %s in %.1f s (%.1f ms per pair)\n",
+      stamps.size(), night_frames, width, height, dir.c_str(), secs,
+      stamps.empty() ? 0.0 : 1e3 * secs / static_cast<double>(stamps.size()));
   return 0;
 }
 

@@ -37,11 +37,13 @@ const char* const k_usage =
     "DIR/fused_exposure_tum.txt (map_T_imu at each VO pose's exposure given the poses up to\n"
     "it: equal latency with VO) and DIR/fused_smoothed_tum.txt (map_T_imu per IMU sample,\n"
     "smoothed over the whole recording by fusion::rts_smooth: offline, every pose used).\n"
-    "With ground truth (the first of FOLDER/groundtruth_tum.txt, mav0/state_groundtruth_estimate0,\n"
+    "With ground truth (the first of FOLDER/groundtruth_tum.txt, "
+    "mav0/state_groundtruth_estimate0,\n"
     "mocap0, vicon0, leica0 /data.csv; leica0 position only; a tracker's sensor.yaml T_BS places\n"
     "its marker) it prints the ATE (SE(3) alignment) of VO (tracked frames) and of the fused\n"
     "poses (every frame: at exposure where VO has a pose, the causal stream elsewhere; also the\n"
-    "causal stream alone, the smoothed trajectory, and VO over the fused frames). Stereo pairs are matched by timestamp\n"
+    "causal stream alone, the smoothed trajectory, and VO over the fused frames). Stereo pairs are "
+    "matched by timestamp\n"
     "(data.csv: header optional, CRLF, spaces, ns or seconds); grey, RGB and 16-bit PNGs are\n"
     "read; rows of one camera only or with an absent image file are left out and counted in the\n"
     "output.\n\n"
@@ -72,10 +74,10 @@ void print_ate_json(const char* name, const quadnav_cli::ate_summary& s) {
     std::printf(",\"%s\":null", name);
     return;
   }
-  std::printf(",\"%s\":{\"pairs\":%zu,\"rmse\":%.6f,\"mean\":%.6f,\"median\":%.6f,\"std\":%.6f,"
-              "\"max\":%.6f,\"path_length\":%.4f,\"rmse_percent_of_path\":%.4f}",
-              name, s.pairs, s.rmse, s.mean, s.median, s.std, s.max, s.path_length,
-              s.percent_of_path());
+  std::printf(
+      ",\"%s\":{\"pairs\":%zu,\"rmse\":%.6f,\"mean\":%.6f,\"median\":%.6f,\"std\":%.6f,"
+      "\"max\":%.6f,\"path_length\":%.4f,\"rmse_percent_of_path\":%.4f}",
+      name, s.pairs, s.rmse, s.mean, s.median, s.std, s.max, s.path_length, s.percent_of_path());
 }
 
 void print_ate_row(const char* name, const quadnav_cli::ate_summary& s) {
@@ -83,15 +85,16 @@ void print_ate_row(const char* name, const quadnav_cli::ate_summary& s) {
     std::printf("%-8s ATE: not available\n", name);
     return;
   }
-  std::printf("%-8s ATE (SE3, %zu pairs): rmse %.4f m (%.2f %% of %.2f m), mean %.4f, median %.4f, "
-              "std %.4f, max %.4f m\n",
-              name, s.pairs, s.rmse, s.percent_of_path(), s.path_length, s.mean, s.median, s.std,
-              s.max);
+  std::printf(
+      "%-8s ATE (SE3, %zu pairs): rmse %.4f m (%.2f %% of %.2f m), mean %.4f, median %.4f, "
+      "std %.4f, max %.4f m\n",
+      name, s.pairs, s.rmse, s.percent_of_path(), s.path_length, s.mean, s.median, s.std, s.max);
 }
 
 int run_replay(int argc, char** argv) {
-  quadnav_cli::args a(argc, argv, {"out", "enhance", "agc", "stereo", "max-frames", "features", "spread", "spread-by",
-                       "anms-pool", "imu-scale", "init-window"},
+  quadnav_cli::args a(argc, argv,
+                      {"out", "enhance", "agc", "stereo", "max-frames", "features", "spread",
+                       "spread-by", "anms-pool", "imu-scale", "init-window"},
                       {"json", "no-fuse", "table1"});
   quadnav_cli::replay_options o;
   o.max_frames = a.get_int("max-frames", 0, 0, 100000000);
@@ -112,7 +115,8 @@ int run_replay(int argc, char** argv) {
   const int h = quadnav_cli::handle_help_and_errors(a, usage.c_str());
   if (h >= 0) return h;
   o.folder = a.positional()[0];
-  o.stereo = stereo == "rows" ? quadnav::vo::stereo_method::rows : quadnav::vo::stereo_method::subpixel;
+  o.stereo =
+      stereo == "rows" ? quadnav::vo::stereo_method::rows : quadnav::vo::stereo_method::subpixel;
   o.fuse = !a.flag("no-fuse");
   const bool json = a.flag("json");
   const std::string out_dir = a.get("out");
@@ -139,104 +143,123 @@ int run_replay(int argc, char** argv) {
   ::mkdir(out_dir.c_str(), 0755);
   quadnav::metrics::error_text et;
   const std::string vo_path = out_dir + "/vo_tum.txt", body_path = out_dir + "/vo_body_tum.txt";
-  if (!quadnav::metrics::write_tum(vo_path, r.vo_cam0, "t tx ty tz qx qy qz qw (camera 0, quadnav replay)", &et).ok() ||
-      !quadnav::metrics::write_tum(body_path, r.vo_body, "t tx ty tz qx qy qz qw (body, quadnav replay)", &et).ok()) {
+  if (!quadnav::metrics::write_tum(vo_path, r.vo_cam0,
+                                   "t tx ty tz qx qy qz qw (camera 0, quadnav replay)", &et)
+           .ok() ||
+      !quadnav::metrics::write_tum(body_path, r.vo_body,
+                                   "t tx ty tz qx qy qz qw (body, quadnav replay)", &et)
+           .ok()) {
     std::fprintf(stderr, "error: cannot write into %s\n", out_dir.c_str());
     return 2;
   }
   if (!r.fused.poses.empty() &&
       !quadnav::metrics::write_tum(out_dir + "/fused_tum.txt", r.fused,
-                                   "t tx ty tz qx qy qz qw (quadnav replay: map_T_imu)", &et).ok()) {
+                                   "t tx ty tz qx qy qz qw (quadnav replay: map_T_imu)", &et)
+           .ok()) {
     std::fprintf(stderr, "error: cannot write %s/fused_tum.txt\n", out_dir.c_str());
     return 2;
   }
   if (!r.fused_exposure.poses.empty() &&
-      !quadnav::metrics::write_tum(out_dir + "/fused_exposure_tum.txt", r.fused_exposure,
-                                   "t tx ty tz qx qy qz qw (quadnav replay: map_T_imu at each VO pose's "
-                                   "exposure, given the poses up to it)", &et).ok()) {
+      !quadnav::metrics::write_tum(
+           out_dir + "/fused_exposure_tum.txt", r.fused_exposure,
+           "t tx ty tz qx qy qz qw (quadnav replay: map_T_imu at each VO pose's "
+           "exposure, given the poses up to it)",
+           &et)
+           .ok()) {
     std::fprintf(stderr, "error: cannot write %s/fused_exposure_tum.txt\n", out_dir.c_str());
     return 2;
   }
   if (!r.fused_smoothed.poses.empty() &&
-      !quadnav::metrics::write_tum(out_dir + "/fused_smoothed_tum.txt", r.fused_smoothed,
-                                   "t tx ty tz qx qy qz qw (quadnav replay: map_T_imu smoothed over "
-                                   "the whole recording)", &et).ok()) {
+      !quadnav::metrics::write_tum(
+           out_dir + "/fused_smoothed_tum.txt", r.fused_smoothed,
+           "t tx ty tz qx qy qz qw (quadnav replay: map_T_imu smoothed over "
+           "the whole recording)",
+           &et)
+           .ok()) {
     std::fprintf(stderr, "error: cannot write %s/fused_smoothed_tum.txt\n", out_dir.c_str());
     return 2;
   }
   const char* method = quadnav::vo::to_string(o.stereo);
   const quadnav_cli::orb_spread_text sp = quadnav_cli::describe_orb_spread(o.orb);
   if (json) {
-    std::printf("{\"folder\":\"%s\",\"layout\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"stereo\":\"%s\",\"spread\":%s,\"spread_by\":\"%s\","
-                "\"anms_pool\":%s,\"row_aligned\":%s,\"remapped\":%s,\"backend\":\"%s\","
-                "\"width\":%d,\"height\":%d,\"frames\":%zu,\"tracked\":%zu,\"tracked_share\":%.4f,"
-                "\"lost\":%zu,\"skipped\":%zu,\"keyframes_inserted\":%zu,\"relocalized\":%zu,"
-                "\"reinitialized\":%zu,\"mean_inliers\":%.1f,\"fusion\":\"%s\",\"fused_poses\":%zu,"
-                "\"input\":{\"cam0_rows\":%zu,\"cam1_rows\":%zu,\"pairs\":%zu,\"only_cam0\":%zu,"
-                "\"only_cam1\":%zu,\"missing_files\":%zu,\"duplicates\":%zu,\"unreadable\":%zu,"
-                "\"bad_size\":%zu},\"before_init\":%zu,\"tracked_share_after_init\":%.4f,"
-                "\"gt_position_only\":%s",
-                o.folder.c_str(), r.layout.c_str(), vo_path.c_str(), o.enhance.c_str(), method, sp.share_json.c_str(),
-                sp.rule, sp.pool.c_str(), r.row_aligned ? "true" : "false", r.remapped ? "true" : "false",
-                quadnav::simd::best_backend_name(), r.width, r.height, r.frames, r.tracked,
-                r.tracked_share(), r.lost, r.skipped, r.keyframes, r.relocalized, r.reinitialized,
-                r.mean_inliers, r.fusion_state.c_str(), r.fused.poses.size(), r.input.cam0_rows,
-                r.input.cam1_rows, r.input.pairs, r.input.only_cam0, r.input.only_cam1,
-                r.input.missing_files, r.input.duplicates, r.unreadable, r.bad_size,
-                r.before_init, r.tracked_share_after_init(), r.gt_position_only ? "true" : "false");
+    std::printf(
+        "{\"folder\":\"%s\",\"layout\":\"%s\",\"out\":\"%s\",\"enhance\":\"%s\",\"stereo\":\"%s\","
+        "\"spread\":%s,\"spread_by\":\"%s\","
+        "\"anms_pool\":%s,\"row_aligned\":%s,\"remapped\":%s,\"backend\":\"%s\","
+        "\"width\":%d,\"height\":%d,\"frames\":%zu,\"tracked\":%zu,\"tracked_share\":%.4f,"
+        "\"lost\":%zu,\"skipped\":%zu,\"keyframes_inserted\":%zu,\"relocalized\":%zu,"
+        "\"reinitialized\":%zu,\"mean_inliers\":%.1f,\"fusion\":\"%s\",\"fused_poses\":%zu,"
+        "\"input\":{\"cam0_rows\":%zu,\"cam1_rows\":%zu,\"pairs\":%zu,\"only_cam0\":%zu,"
+        "\"only_cam1\":%zu,\"missing_files\":%zu,\"duplicates\":%zu,\"unreadable\":%zu,"
+        "\"bad_size\":%zu},\"before_init\":%zu,\"tracked_share_after_init\":%.4f,"
+        "\"gt_position_only\":%s",
+        o.folder.c_str(), r.layout.c_str(), vo_path.c_str(), o.enhance.c_str(), method,
+        sp.share_json.c_str(), sp.rule, sp.pool.c_str(), r.row_aligned ? "true" : "false",
+        r.remapped ? "true" : "false", quadnav::simd::best_backend_name(), r.width, r.height,
+        r.frames, r.tracked, r.tracked_share(), r.lost, r.skipped, r.keyframes, r.relocalized,
+        r.reinitialized, r.mean_inliers, r.fusion_state.c_str(), r.fused.poses.size(),
+        r.input.cam0_rows, r.input.cam1_rows, r.input.pairs, r.input.only_cam0, r.input.only_cam1,
+        r.input.missing_files, r.input.duplicates, r.unreadable, r.bad_size, r.before_init,
+        r.tracked_share_after_init(), r.gt_position_only ? "true" : "false");
     print_ate_json("vo_ate", r.vo_ate);
     print_ate_json("fused_ate", r.fused_ate);
     print_ate_json("fused_ate_causal", r.fused_ate_causal);
     print_ate_json("vo_ate_fused_frames", r.vo_ate_fused_frames);
     print_ate_json("fused_ate_smoothed", r.fused_ate_smoothed);
     // smoothed over VO on the same frames: below 1 when the IMU improves on the VO's trajectory
-    if (r.fused_ate_smoothed.valid && r.vo_ate_fused_frames.valid && r.vo_ate_fused_frames.rmse > 0.0)
-      std::printf(",\"smoothed_over_vo\":%.4f", r.fused_ate_smoothed.rmse / r.vo_ate_fused_frames.rmse);
+    if (r.fused_ate_smoothed.valid && r.vo_ate_fused_frames.valid &&
+        r.vo_ate_fused_frames.rmse > 0.0)
+      std::printf(",\"smoothed_over_vo\":%.4f",
+                  r.fused_ate_smoothed.rmse / r.vo_ate_fused_frames.rmse);
     else
       std::printf(",\"smoothed_over_vo\":null");
     if (r.fusion.ran) {
       const auto& c = r.fusion;
-      std::printf(",\"fusion_counts\":{\"still_start\":%s,\"poses\":%zu,\"accepted\":%zu,\"rejected\":%zu,"
-                  "\"voting\":%zu,\"reanchors\":%zu,\"recoveries\":%zu,\"resets\":%zu,\"refused\":%zu,"
-                  "\"exposure_poses\":%zu}",
-                  c.still_start ? "true" : "false", c.poses, c.accepted, c.rejected, c.voting,
-                  c.reanchors, c.recoveries, c.resets, c.refused, r.fused_exposure.poses.size());
+      std::printf(
+          ",\"fusion_counts\":{\"still_start\":%s,\"poses\":%zu,\"accepted\":%zu,\"rejected\":%zu,"
+          "\"voting\":%zu,\"reanchors\":%zu,\"recoveries\":%zu,\"resets\":%zu,\"refused\":%zu,"
+          "\"exposure_poses\":%zu}",
+          c.still_start ? "true" : "false", c.poses, c.accepted, c.rejected, c.voting, c.reanchors,
+          c.recoveries, c.resets, c.refused, r.fused_exposure.poses.size());
     } else {
       std::printf(",\"fusion_counts\":null");
     }
     std::printf(",\"stages_ms\":{");
     for (std::size_t i = 0; i < r.stages.size(); ++i) {
       const auto& s = r.stages[i];
-      std::printf("%s\"%s\":{\"mean\":%.4f,\"median\":%.4f,\"p95\":%.4f,\"max\":%.4f}", i ? "," : "",
-                  s.name.c_str(), s.mean(), s.pct(0.5), s.pct(0.95), s.pct(1.0));
+      std::printf("%s\"%s\":{\"mean\":%.4f,\"median\":%.4f,\"p95\":%.4f,\"max\":%.4f}",
+                  i ? "," : "", s.name.c_str(), s.mean(), s.pct(0.5), s.pct(0.95), s.pct(1.0));
     }
     std::printf("}}\n");
   } else {
     std::printf("replay %s: %dx%d, enhance %s, ORB spread %s by %s%s, stereo %s (%s), backend %s\n",
                 o.folder.c_str(), r.width, r.height, o.enhance.c_str(), sp.share.c_str(), sp.rule,
                 sp.pool_words.c_str(), method,
-                r.remapped ? "images rectified" : (r.row_aligned ? "row-aligned rig" : "keypoints rectified"),
+                r.remapped ? "images rectified"
+                           : (r.row_aligned ? "row-aligned rig" : "keypoints rectified"),
                 quadnav::simd::best_backend_name());
-    std::printf("frames %zu, tracked %zu (%.1f %%), lost %zu, skipped %zu, keyframes %zu, "
-                "relocalised %zu, re-initialised %zu, mean inliers %.1f\n",
-                r.frames, r.tracked, 100.0 * r.tracked_share(), r.lost, r.skipped, r.keyframes,
-                r.relocalized, r.reinitialized, r.mean_inliers);
+    std::printf(
+        "frames %zu, tracked %zu (%.1f %%), lost %zu, skipped %zu, keyframes %zu, "
+        "relocalised %zu, re-initialised %zu, mean inliers %.1f\n",
+        r.frames, r.tracked, 100.0 * r.tracked_share(), r.lost, r.skipped, r.keyframes,
+        r.relocalized, r.reinitialized, r.mean_inliers);
     if (r.before_init > 0)
       std::printf("%zu frames before the first map (counted as lost); %.1f %% tracked from it on\n",
                   r.before_init, 100.0 * r.tracked_share_after_init());
     if (r.layout == "kitti")
-      std::printf("input (kitti layout): times.txt %zu frames, %zu stereo pairs; left out: ", r.input.cam0_rows,
-                  r.input.pairs);
+      std::printf("input (kitti layout): times.txt %zu frames, %zu stereo pairs; left out: ",
+                  r.input.cam0_rows, r.input.pairs);
     else
-      std::printf("input: cam0/data.csv %zu rows, cam1/data.csv %zu rows, %zu stereo pairs; left out: "
-                  "%zu cam0-only, %zu cam1-only, ",
-                  r.input.cam0_rows, r.input.cam1_rows, r.input.pairs, r.input.only_cam0,
-                  r.input.only_cam1);
-    std::printf("%zu with an absent file%s%s, %zu duplicate stamps, %zu undecodable, %zu of another size\n",
-                r.input.missing_files,
-                r.input.first_missing.empty() ? "" : " (first: ",
-                r.input.first_missing.empty() ? "" : (r.input.first_missing + ")").c_str(),
-                r.input.duplicates, r.unreadable, r.bad_size);
+      std::printf(
+          "input: cam0/data.csv %zu rows, cam1/data.csv %zu rows, %zu stereo pairs; left out: "
+          "%zu cam0-only, %zu cam1-only, ",
+          r.input.cam0_rows, r.input.cam1_rows, r.input.pairs, r.input.only_cam0,
+          r.input.only_cam1);
+    std::printf(
+        "%zu with an absent file%s%s, %zu duplicate stamps, %zu undecodable, %zu of another size\n",
+        r.input.missing_files, r.input.first_missing.empty() ? "" : " (first: ",
+        r.input.first_missing.empty() ? "" : (r.input.first_missing + ")").c_str(),
+        r.input.duplicates, r.unreadable, r.bad_size);
     std::printf("%-32s %9s %9s %9s %9s\n", "stage (ms per frame)", "mean", "median", "p95", "max");
     for (const auto& s : r.stages)
       std::printf("%-32s %9.3f %9.3f %9.3f %9.3f\n", s.name.c_str(), s.mean(), s.pct(0.5),
@@ -252,19 +275,22 @@ int run_replay(int argc, char** argv) {
     std::printf("\n");
     if (r.fusion.ran) {
       const auto& c = r.fusion;
-      std::printf("filter: %s start; poses %zu: accepted %zu, gated out %zu, voting %zu, re-anchors %zu, "
-                  "recoveries %zu, resets %zu, refused %zu\n",
-                  c.still_start ? "still" : "moving", c.poses, c.accepted, c.rejected, c.voting,
-                  c.reanchors, c.recoveries, c.resets, c.refused);
+      std::printf(
+          "filter: %s start; poses %zu: accepted %zu, gated out %zu, voting %zu, re-anchors %zu, "
+          "recoveries %zu, resets %zu, refused %zu\n",
+          c.still_start ? "still" : "moving", c.poses, c.accepted, c.rejected, c.voting,
+          c.reanchors, c.recoveries, c.resets, c.refused);
     }
     if (!r.ground_truth.empty()) {
-      std::printf("ground truth: %s%s\n", r.ground_truth.c_str(),
-                  r.gt_position_only ? " (position only: the rotation part of the ATE is not used)" : "");
+      std::printf(
+          "ground truth: %s%s\n", r.ground_truth.c_str(),
+          r.gt_position_only ? " (position only: the rotation part of the ATE is not used)" : "");
       print_ate_row("VO", r.vo_ate);
       print_ate_row("fused", r.fused_ate);
       print_ate_row("causal", r.fused_ate_causal);
       print_ate_row("smoothed", r.fused_ate_smoothed);
-      if (r.vo_ate_fused_frames.valid && r.fused_ate.valid && r.vo_ate_fused_frames.pairs != r.vo_ate.pairs)
+      if (r.vo_ate_fused_frames.valid && r.fused_ate.valid &&
+          r.vo_ate_fused_frames.pairs != r.vo_ate.pairs)
         print_ate_row("VO@fused", r.vo_ate_fused_frames);
     }
   }
@@ -273,5 +299,6 @@ int run_replay(int argc, char** argv) {
 
 }  // namespace
 
-QUADNAV_COMMAND("replay", "stereo visual odometry (+ IMU fusion) on an EuRoC or KITTI folder; TUM poses, ATE",
+QUADNAV_COMMAND("replay",
+                "stereo visual odometry (+ IMU fusion) on an EuRoC or KITTI folder; TUM poses, ATE",
                 run_replay);

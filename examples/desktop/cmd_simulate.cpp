@@ -21,17 +21,20 @@ const char* k_usage =
     "usage: quadnav simulate --out DIR [options]\n"
     "\n"
     "Simulates a Go1-like quadruped walking a route (the paper's 3 x 3 m square by default) with\n"
-    "the trot's oscillation measured on a real Go1, an IMU per eq. 13 and a 20 Hz stereo-SLAM-like\n"
+    "the trot's oscillation measured on a real Go1, an IMU per eq. 13 and a 20 Hz "
+    "stereo-SLAM-like\n"
     "pose stream (docs/simulator.md). Seeded and bit-reproducible. Writes into DIR:\n"
     "  imu0.csv             IMU, EuRoC/ASL csv (ns, gyro, accel)\n"
     "  groundtruth.csv      EuRoC ground truth (p, q, v, true biases) at the IMU rate\n"
     "  groundtruth_tum.txt  the same poses, TUM\n"
     "  visual_poses_tum.txt published visual poses at their exposure times, TUM\n"
-    "  visual_poses.csv     every frame: exposure and arrival time, validity, flags, pose, camera z\n"
+    "  visual_poses.csv     every frame: exposure and arrival time, validity, flags, pose, camera "
+    "z\n"
     "  run.txt              the settings and the seed\n"
     "\n"
     "options:\n"
-    "  --route square3m|FILE  the route: the 3 x 3 m square, or a file of 'x y' lines (default square3m)\n"
+    "  --route square3m|FILE  the route: the 3 x 3 m square, or a file of 'x y' lines (default "
+    "square3m)\n"
     "  --open                 the route FILE is open (walked once, stopping at the end)\n"
     "  --seconds S            duration (default 120)\n"
     "  --seed N               random seed (default 1)\n"
@@ -95,9 +98,9 @@ int run_simulate(int argc, char** argv) {
   using namespace quadnav;
   for (int i = 1; i < argc; ++i)
     if (std::string(argv[i]) == "--images") return forward_to_render(argc, argv);
-  quadnav_cli::args a(argc, argv,
-                      {"route", "seconds", "seed", "speed", "imu-rate", "camera-rate", "dark", "out"},
-                      {"open", "perfect-vision", "plot"});
+  quadnav_cli::args a(
+      argc, argv, {"route", "seconds", "seed", "speed", "imu-rate", "camera-rate", "dark", "out"},
+      {"open", "perfect-vision", "plot"});
   if (const int rc = quadnav_cli::handle_help_and_errors(a, k_usage); rc >= 0) return rc;
   if (!a.has("out")) a.fail("--out DIR is required");
   sim::patrol_config c;
@@ -122,8 +125,10 @@ int run_simulate(int argc, char** argv) {
       char* e1 = nullptr;
       char* e2 = nullptr;
       const double b = std::strtod(item.c_str(), &e1);
-      const double e = colon == std::string::npos ? 0.0 : std::strtod(item.c_str() + colon + 1, &e2);
-      if (colon == std::string::npos || !(e > b) || !c.visual.dark_intervals.push_back(sim::time_interval{b, e})) {
+      const double e =
+          colon == std::string::npos ? 0.0 : std::strtod(item.c_str() + colon + 1, &e2);
+      if (colon == std::string::npos || !(e > b) ||
+          !c.visual.dark_intervals.push_back(sim::time_interval{b, e})) {
         a.fail("--dark expects up to 16 intervals A:B with B > A");
         break;
       }
@@ -153,15 +158,16 @@ int run_simulate(int argc, char** argv) {
     if ((m.flags & sim::visual_flag_relocalised) != 0) ++relocs;
   }
   if (std::FILE* f = std::fopen((dir + "/run.txt").c_str(), "wb")) {
-    std::fprintf(f,
-                 "quadnav simulate\nseed %ld\nroute %s (%s)\nseconds %.17g\nspeed %.17g m/s\n"
-                 "imu_rate %.17g Hz\ncamera_rate %.17g Hz\ngait stride %.17g Hz (Go1, measured)\n"
-                 "imu noise: gyro %.6g rad/s/sqrt(Hz), accel %.6g m/s^2/sqrt(Hz), gyro walk %.6g, "
-                 "accel walk %.6g\nvisual frames %zu, dark %zu, outliers %zu, relocalisations %zu\n",
-                 seed, route.c_str(), c.closed ? "closed" : "open", c.duration, c.speed, c.imu_rate,
-                 c.camera_rate, c.gait.stride_frequency, c.imu_noise.gyro_noise_density,
-                 c.imu_noise.accel_noise_density, c.imu_noise.gyro_random_walk,
-                 c.imu_noise.accel_random_walk, d->visual.size(), dark, outliers, relocs);
+    std::fprintf(
+        f,
+        "quadnav simulate\nseed %ld\nroute %s (%s)\nseconds %.17g\nspeed %.17g m/s\n"
+        "imu_rate %.17g Hz\ncamera_rate %.17g Hz\ngait stride %.17g Hz (Go1, measured)\n"
+        "imu noise: gyro %.6g rad/s/sqrt(Hz), accel %.6g m/s^2/sqrt(Hz), gyro walk %.6g, "
+        "accel walk %.6g\nvisual frames %zu, dark %zu, outliers %zu, relocalisations %zu\n",
+        seed, route.c_str(), c.closed ? "closed" : "open", c.duration, c.speed, c.imu_rate,
+        c.camera_rate, c.gait.stride_frequency, c.imu_noise.gyro_noise_density,
+        c.imu_noise.accel_noise_density, c.imu_noise.gyro_random_walk,
+        c.imu_noise.accel_random_walk, d->visual.size(), dark, outliers, relocs);
     ok = std::fclose(f) == 0 && ok;
   } else {
     ok = false;
@@ -186,7 +192,8 @@ int run_simulate(int argc, char** argv) {
     plot::figure tf("Simulated patrol (top view)", "x [m]", "y [m]");
     tf.equal_aspect(true).subtitle("seed " + std::to_string(seed));
     tf.scatter(vx, vy, "visual poses", "", 1.6).line(gx, gy, "ground truth", "#222222", 1.0);
-    plot::figure hf("Camera height while walking (cf. paper fig. 3)", "t [s]", "camera height [cm]");
+    plot::figure hf("Camera height while walking (cf. paper fig. 3)", "t [s]",
+                    "camera height [cm]");
     hf.subtitle("six seconds of steady walking, gait measured on the real Go1 log");
     hf.line(ht, hz, "camera z (ground truth)");
     ok = ok && tf.save(dir + "/trajectory.svg").ok() && hf.save(dir + "/camera_height.svg").ok();
@@ -195,13 +202,15 @@ int run_simulate(int argc, char** argv) {
     std::fprintf(stderr, "error: writing the files into %s failed\n", dir.c_str());
     return 1;
   }
-  std::printf("simulated %.1f s (seed %ld): %zu IMU samples at %.0f Hz, %zu camera frames (%zu dark, "
-              "%zu outliers, %zu relocalisation jumps) -> %s/\n",
-              c.duration, seed, d->imu.size(), c.imu_rate, d->visual.size(), dark, outliers, relocs,
-              dir.c_str());
+  std::printf(
+      "simulated %.1f s (seed %ld): %zu IMU samples at %.0f Hz, %zu camera frames (%zu dark, "
+      "%zu outliers, %zu relocalisation jumps) -> %s/\n",
+      c.duration, seed, d->imu.size(), c.imu_rate, d->visual.size(), dark, outliers, relocs,
+      dir.c_str());
   return 0;
 }
 
 }  // namespace
 
-QUADNAV_COMMAND("simulate", "Go1-like patrol: IMU (eq. 13), visual poses, ground truth", run_simulate);
+QUADNAV_COMMAND("simulate", "Go1-like patrol: IMU (eq. 13), visual poses, ground truth",
+                run_simulate);

@@ -114,40 +114,52 @@ bool write_svg(const std::string& path, const quadnav::control::route& r,
                "font-family='sans-serif' font-size='13'>\n<rect width='1000' height='570' "
                "fill='white'/>\n<text x='20' y='25' font-size='16'>%s</text>\n",
                title.c_str());
-  std::fprintf(f, "<rect x='%.1f' y='%.1f' width='%.1f' height='%.1f' fill='none' stroke='#888'/>\n",
+  std::fprintf(f,
+               "<rect x='%.1f' y='%.1f' width='%.1f' height='%.1f' fill='none' stroke='#888'/>\n",
                ox, oy, W, W);
   // Route.
-  std::fprintf(f, "<polyline fill='none' stroke='#999' stroke-width='6' stroke-opacity='0.5' points='");
+  std::fprintf(
+      f, "<polyline fill='none' stroke='#999' stroke-width='6' stroke-opacity='0.5' points='");
   for (std::size_t i = 0; i < r.segment_count(); ++i)
     std::fprintf(f, "%.1f,%.1f ", px(r.segment(i).x0), py(r.segment(i).y0));
   if (r.closed()) std::fprintf(f, "%.1f,%.1f", px(r.segment(0).x0), py(r.segment(0).y0));
   std::fprintf(f, "'/>\n");
   // True path and estimate.
-  std::fprintf(f, "<polyline fill='none' stroke='#d62728' stroke-width='1' stroke-opacity='0.6' points='");
+  std::fprintf(
+      f, "<polyline fill='none' stroke='#d62728' stroke-width='1' stroke-opacity='0.6' points='");
   for (std::size_t i = 0; i < ticks.size(); i += 2)
-    if (ticks[i].has_estimate) std::fprintf(f, "%.1f,%.1f ", px(ticks[i].estimate.x), py(ticks[i].estimate.y));
+    if (ticks[i].has_estimate)
+      std::fprintf(f, "%.1f,%.1f ", px(ticks[i].estimate.x), py(ticks[i].estimate.y));
   std::fprintf(f, "'/>\n<polyline fill='none' stroke='#1f77b4' stroke-width='1.5' points='");
   for (std::size_t i = 0; i < ticks.size(); i += 2)
     std::fprintf(f, "%.1f,%.1f ", px(ticks[i].truth.x), py(ticks[i].truth.y));
   std::fprintf(f, "'/>\n");
   for (int k = 0; k <= 4; ++k) {
     const double v = xmin + side * k / 4.0;
-    std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='middle'>%.1f</text>\n", px(v), oy + W + 18, v);
+    std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='middle'>%.1f</text>\n", px(v),
+                 oy + W + 18, v);
     const double w = ymin + side * k / 4.0;
-    std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='end'>%.1f</text>\n", ox - 6, py(w) + 4, w);
+    std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='end'>%.1f</text>\n", ox - 6, py(w) + 4,
+                 w);
   }
-  std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='middle'>x (m)</text>\n", ox + W / 2, oy + W + 36);
-  std::fprintf(f, "<line x1='%.1f' y1='48' x2='%.1f' y2='48' stroke='#1f77b4' stroke-width='2'/>"
-                  "<text x='%.1f' y='52'>true path</text>\n", ox, ox + 25, ox + 30);
-  std::fprintf(f, "<line x1='%.1f' y1='48' x2='%.1f' y2='48' stroke='#d62728' stroke-width='2'/>"
-                  "<text x='%.1f' y='52'>pose seen by the tracker</text>\n", ox + 120, ox + 145, ox + 150);
+  std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='middle'>x (m)</text>\n", ox + W / 2,
+               oy + W + 36);
+  std::fprintf(f,
+               "<line x1='%.1f' y1='48' x2='%.1f' y2='48' stroke='#1f77b4' stroke-width='2'/>"
+               "<text x='%.1f' y='52'>true path</text>\n",
+               ox, ox + 25, ox + 30);
+  std::fprintf(f,
+               "<line x1='%.1f' y1='48' x2='%.1f' y2='48' stroke='#d62728' stroke-width='2'/>"
+               "<text x='%.1f' y='52'>pose seen by the tracker</text>\n",
+               ox + 120, ox + 145, ox + 150);
   // Right panel: cross-track over time.
   const double gx = 560.0, gy = 80.0, gw = 400.0, gh = W;
   double tmax = ticks.empty() ? 1.0 : ticks.back().t;
   double cmax = 0.05;
   for (const auto& t : ticks) cmax = std::fmax(cmax, t.cross_track);
   cmax *= 1.1;
-  std::fprintf(f, "<rect x='%.1f' y='%.1f' width='%.1f' height='%.1f' fill='none' stroke='#888'/>\n",
+  std::fprintf(f,
+               "<rect x='%.1f' y='%.1f' width='%.1f' height='%.1f' fill='none' stroke='#888'/>\n",
                gx, gy, gw, gh);
   std::fprintf(f, "<polyline fill='none' stroke='#1f77b4' stroke-width='1' points='");
   for (const auto& t : ticks)
@@ -159,8 +171,10 @@ bool write_svg(const std::string& path, const quadnav::control::route& r,
     std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='end'>%.3f</text>\n", gx - 6,
                  gy + gh - gh * k / 4.0 + 4, cmax * k / 4.0);
   }
-  std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='middle'>time (s)</text>\n", gx + gw / 2, gy + gh + 36);
-  std::fprintf(f, "<text x='%.1f' y='%.1f'>cross-track error of the true pose (m)</text>\n", gx, gy - 8);
+  std::fprintf(f, "<text x='%.1f' y='%.1f' text-anchor='middle'>time (s)</text>\n", gx + gw / 2,
+               gy + gh + 36);
+  std::fprintf(f, "<text x='%.1f' y='%.1f'>cross-track error of the true pose (m)</text>\n", gx,
+               gy - 8);
   std::fprintf(f, "</svg>\n");
   return std::fclose(f) == 0;
 }
@@ -225,7 +239,8 @@ int run_track_images(quadnav_cli::args& a) {
   if (early >= 0) return early;
   std::string err;
   if (a.flag("table")) {
-    const std::vector<double> night = o.light.empty() ? std::vector<double>{0.12, 0.05, 0.03, 0.08} : o.light;
+    const std::vector<double> night =
+        o.light.empty() ? std::vector<double>{0.12, 0.05, 0.03, 0.08} : o.light;
     const std::string md = quadnav_cli::image_tracking_table(o, night, err);
     if (md.empty()) {
       std::fprintf(stderr, "error: %s\n", err.c_str());
@@ -244,11 +259,13 @@ int run_track_images(quadnav_cli::args& a) {
   if (a.flag("json")) {
     // The fused guide's largest horizontal 1-sigma (m); null when the localiser reports none.
     char sigma_buf[32] = "null";
-    if (std::isfinite(r.guide_sigma_max)) std::snprintf(sigma_buf, sizeof sigma_buf, "%.4f", r.guide_sigma_max);
+    if (std::isfinite(r.guide_sigma_max))
+      std::snprintf(sigma_buf, sizeof sigma_buf, "%.4f", r.guide_sigma_max);
     const std::string sigma_max = sigma_buf;
     // The bound in effect (m); null when it is off.
     char bound_buf[32] = "null";
-    if (std::isfinite(o.max_guide_sigma)) std::snprintf(bound_buf, sizeof bound_buf, "%.4f", o.max_guide_sigma);
+    if (std::isfinite(o.max_guide_sigma))
+      std::snprintf(bound_buf, sizeof bound_buf, "%.4f", o.max_guide_sigma);
     const std::string bound = bound_buf;
     std::printf(
         "{\"route\": \"%s\", \"pose_source\": \"%s\", \"images\": true, \"seed\": %ld, "
@@ -260,55 +277,68 @@ int run_track_images(quadnav_cli::args& a) {
         "\"vo_error\": {\"rmse\": %.6f, \"max\": %.6f}, \"completed\": %s, \"goal_reached\": %s, "
         "\"goal_time\": %.3f, \"true_goal_distance\": %.4f, \"progress\": %.3f, "
         "\"frames\": %zu, \"tracked\": %zu, \"lost\": %zu, \"not_started\": %zu, "
-        "\"initialized\": %zu, \"relocalized\": %zu, \"reinitialized\": %zu, \"night_frames\": %zu, "
+        "\"initialized\": %zu, \"relocalized\": %zu, \"reinitialized\": %zu, \"night_frames\": "
+        "%zu, "
         "\"held_ticks\": %zu, \"stale_ticks\": %zu, \"ticks_without_estimate\": %zu, "
-        "\"recovery\": {\"enabled\": %s, \"corners_rounded\": %zu, \"losses\": %zu, \"recoveries\": %zu, \"recovered\": %zu, "
-        "\"lost_seconds\": %.2f, \"backed_m\": %.3f, \"turned_rad\": %.3f, \"lost_predictions\": %zu}, "
-        "\"zero_velocity\": {\"available\": %s, \"stand_ticks\": %zu, \"updates\": %zu, \"recovered\": %zu, \"gated\": %zu, \"refused\": %zu}, "
+        "\"recovery\": {\"enabled\": %s, \"corners_rounded\": %zu, \"losses\": %zu, "
+        "\"recoveries\": %zu, \"recovered\": %zu, "
+        "\"lost_seconds\": %.2f, \"backed_m\": %.3f, \"turned_rad\": %.3f, \"lost_predictions\": "
+        "%zu}, "
+        "\"zero_velocity\": {\"available\": %s, \"stand_ticks\": %zu, \"updates\": %zu, "
+        "\"recovered\": %zu, \"gated\": %zu, \"refused\": %zu}, "
         "\"guide\": {\"bound\": %s, \"sigma_max\": %s, \"untrusted_ticks\": %zu}, "
         "\"vo_ms\": {\"mean\": %.3f, \"max\": %.3f}, "
         "\"localiser\": \"%s\", \"covariance\": \"%s\", "
-        "\"filter\": {\"accepted\": %zu, \"rejected\": %zu, \"reanchors\": %zu, \"resets\": %zu}, \"wall_seconds\": %.2f}\n",
-        o.route.c_str(), o.source.c_str(), o.seed, o.width, o.height, light.c_str(), o.enhance.c_str(),
-        o.latency, o.latency_from_compute ? "true" : "false", r.loop.cross_track.rmse(),
-        r.loop.cross_track.max_abs, r.loop.heading.rmse(), r.loop.heading.max_abs,
-        r.loop.estimate_error.rmse(), r.loop.estimate_error.max_abs, r.vo_error.rmse(),
-        r.vo_error.max_abs, r.completed() ? "true" : "false", r.goal_reached ? "true" : "false",
-        r.goal_reached ? r.goal_time : -1.0, r.true_goal_distance, r.loop.progress, r.frames,
-        r.tracked, r.lost, r.not_started, r.initialized, r.relocalized, r.reinitialized,
-        r.night_frames, r.held_ticks, r.stale_ticks, r.loop.ticks_without_estimate,
-        o.recovery ? "true" : "false", r.corners_rounded, r.recovery.losses, r.recovery.recoveries, r.recovery.recovered,
-        r.recovery.lost_seconds, r.recovery.backed_distance, r.recovery.turned_angle,
-        r.lost_predictions, t.zero_velocity_available ? "true" : "false", r.stand_updates,
-        t.zero_velocity_updates, t.zero_velocity_recovered, t.zero_velocity_gated, t.zero_velocity_refused, bound.c_str(), sigma_max.c_str(), r.untrusted_ticks, r.mean_compute_ms(),
-        r.compute_ms_max, t.localiser.c_str(), t.covariance.c_str(), t.filter_accepted,
-        t.filter_rejected, t.filter_reanchors, t.filter_resets, t.wall_seconds);
+        "\"filter\": {\"accepted\": %zu, \"rejected\": %zu, \"reanchors\": %zu, \"resets\": %zu}, "
+        "\"wall_seconds\": %.2f}\n",
+        o.route.c_str(), o.source.c_str(), o.seed, o.width, o.height, light.c_str(),
+        o.enhance.c_str(), o.latency, o.latency_from_compute ? "true" : "false",
+        r.loop.cross_track.rmse(), r.loop.cross_track.max_abs, r.loop.heading.rmse(),
+        r.loop.heading.max_abs, r.loop.estimate_error.rmse(), r.loop.estimate_error.max_abs,
+        r.vo_error.rmse(), r.vo_error.max_abs, r.completed() ? "true" : "false",
+        r.goal_reached ? "true" : "false", r.goal_reached ? r.goal_time : -1.0,
+        r.true_goal_distance, r.loop.progress, r.frames, r.tracked, r.lost, r.not_started,
+        r.initialized, r.relocalized, r.reinitialized, r.night_frames, r.held_ticks, r.stale_ticks,
+        r.loop.ticks_without_estimate, o.recovery ? "true" : "false", r.corners_rounded,
+        r.recovery.losses, r.recovery.recoveries, r.recovery.recovered, r.recovery.lost_seconds,
+        r.recovery.backed_distance, r.recovery.turned_angle, r.lost_predictions,
+        t.zero_velocity_available ? "true" : "false", r.stand_updates, t.zero_velocity_updates,
+        t.zero_velocity_recovered, t.zero_velocity_gated, t.zero_velocity_refused, bound.c_str(),
+        sigma_max.c_str(), r.untrusted_ticks, r.mean_compute_ms(), r.compute_ms_max,
+        t.localiser.c_str(), t.covariance.c_str(), t.filter_accepted, t.filter_rejected,
+        t.filter_reanchors, t.filter_resets, t.wall_seconds);
     return 0;
   }
   std::printf("route %s (%.1f m), pose source %s from rendered images (%dx%d), seed %ld\n",
               o.route.c_str(), t.route_length, o.source.c_str(), o.width, o.height, o.seed);
   std::printf("  light            %s, enhancement %s, latency %.0f ms%s\n", light.c_str(),
-              o.enhance.c_str(), 1e3 * o.latency, o.latency_from_compute ? " (measured)" : " (configured)");
+              o.enhance.c_str(), 1e3 * o.latency,
+              o.latency_from_compute ? " (measured)" : " (configured)");
   std::printf("  localiser        %s; R: %s\n", t.localiser.c_str(), t.covariance.c_str());
-  std::printf("  cross-track      RMSE %.4f m   max %.4f m\n", r.loop.cross_track.rmse(), r.loop.cross_track.max_abs);
-  std::printf("  heading error    RMSE %.4f rad max %.4f rad\n", r.loop.heading.rmse(), r.loop.heading.max_abs);
+  std::printf("  cross-track      RMSE %.4f m   max %.4f m\n", r.loop.cross_track.rmse(),
+              r.loop.cross_track.max_abs);
+  std::printf("  heading error    RMSE %.4f rad max %.4f rad\n", r.loop.heading.rmse(),
+              r.loop.heading.max_abs);
   std::printf("  estimate error   RMSE %.4f m   max %.4f m (planar, what the tracker saw)\n",
               r.loop.estimate_error.rmse(), r.loop.estimate_error.max_abs);
   std::printf("  VO error         RMSE %.4f m   max %.4f m (3-D, route frame, tracked frames)\n",
               r.vo_error.rmse(), r.vo_error.max_abs);
   std::printf("  route            %s (goal %s, truth %.3f m from it), progress %.2f m\n",
-              r.completed() ? "completed" : "NOT completed", r.goal_reached ? "reached" : "not reached",
-              r.true_goal_distance, r.loop.progress);
-  std::printf("  frames           %zu, tracked %zu (%.1f %%), lost %zu, before start %zu, night %zu\n",
-              r.frames, r.tracked, 100.0 * r.tracked_share(), r.lost, r.not_started, r.night_frames);
-  std::printf("  VO events        initialised %zu, relocalised %zu, re-initialised %zu; held ticks %zu\n",
-              r.initialized, r.relocalized, r.reinitialized, r.held_ticks);
+              r.completed() ? "completed" : "NOT completed",
+              r.goal_reached ? "reached" : "not reached", r.true_goal_distance, r.loop.progress);
+  std::printf(
+      "  frames           %zu, tracked %zu (%.1f %%), lost %zu, before start %zu, night %zu\n",
+      r.frames, r.tracked, 100.0 * r.tracked_share(), r.lost, r.not_started, r.night_frames);
+  std::printf(
+      "  VO events        initialised %zu, relocalised %zu, re-initialised %zu; held ticks %zu\n",
+      r.initialized, r.relocalized, r.reinitialized, r.held_ticks);
   std::printf("  recovery         %s: losses %zu, recoveries %zu, recovered %zu, %.1f s lost\n",
-              o.recovery ? "on" : "off", r.recovery.losses, r.recovery.recoveries, r.recovery.recovered,
-              r.recovery.lost_seconds);
+              o.recovery ? "on" : "off", r.recovery.losses, r.recovery.recoveries,
+              r.recovery.recovered, r.recovery.lost_seconds);
   if (std::isfinite(r.guide_sigma_max)) {
     char bound_text[32] = "off";
-    if (std::isfinite(o.max_guide_sigma)) std::snprintf(bound_text, sizeof bound_text, "%.3f m", o.max_guide_sigma);
+    if (std::isfinite(o.max_guide_sigma))
+      std::snprintf(bound_text, sizeof bound_text, "%.3f m", o.max_guide_sigma);
     std::printf("  guide sigma      bound %s, largest %.4f m, untrusted ticks %zu\n", bound_text,
                 r.guide_sigma_max, r.untrusted_ticks);
   }
@@ -324,10 +354,11 @@ int run_track(int argc, char** argv) {
                       {"json", "images", "night", "latency-measured", "no-covariance", "table",
                        "no-recovery", "no-zero-velocity"});
   if (a.flag("images")) return run_track_images(a);
-  for (const char* o : {"light", "enhance", "size", "latency", "max-blur", "textures", "guide-sigma"})
+  for (const char* o :
+       {"light", "enhance", "size", "latency", "max-blur", "textures", "guide-sigma"})
     if (a.has(o)) a.fail(std::string("--") + o + " needs --images");
-  for (const char* o : {"night", "latency-measured", "no-covariance", "table", "no-recovery",
-                        "no-zero-velocity"})
+  for (const char* o :
+       {"night", "latency-measured", "no-covariance", "table", "no-recovery", "no-zero-velocity"})
     if (a.flag(o)) a.fail(std::string("--") + o + " needs --images");
   const long seed = a.get_int("seed", 1, 0, 2147483647L);
   const double seconds = a.get_double("seconds", 120.0, 1.0, 36000.0);
@@ -349,7 +380,8 @@ int run_track(int argc, char** argv) {
   using namespace quadnav::control;
   auto r = named_route(route_name.c_str(), speed);
   if (!r) {
-    std::fprintf(stderr, "error: --route %s: %s\n\n%s", route_name.c_str(), r.error().message(), k_usage);
+    std::fprintf(stderr, "error: --route %s: %s\n\n%s", route_name.c_str(), r.error().message(),
+                 k_usage);
     return 2;
   }
   pure_pursuit pp;
@@ -383,10 +415,12 @@ int run_track(int argc, char** argv) {
       eskf_localiser_params lp;
       lp.filter.imu = go1_params.imu_noise;
       lp.filter.gravity = go1_params.gravity;
-      lp.filter.pose_position_sigma = std::sqrt(vp.position_noise * vp.position_noise +
-                                                0.5 * vp.vibration_position * vp.vibration_position);
-      lp.filter.pose_rotation_sigma = std::sqrt(vp.rotation_noise * vp.rotation_noise +
-                                                0.5 * vp.vibration_rotation * vp.vibration_rotation);
+      lp.filter.pose_position_sigma =
+          std::sqrt(vp.position_noise * vp.position_noise +
+                    0.5 * vp.vibration_position * vp.vibration_position);
+      lp.filter.pose_rotation_sigma =
+          std::sqrt(vp.rotation_noise * vp.rotation_noise +
+                    0.5 * vp.vibration_rotation * vp.vibration_rotation);
       auto loc = std::make_unique<eskf_localiser<>>(lp);
       st = run_closed_loop(go1, *loc, camera, pp, cfg, res, rec);
       const auto& fs = loc->filter().stats();
@@ -415,10 +449,11 @@ int run_track(int argc, char** argv) {
     st = run_closed_loop(robot, loc, camera, pp, cfg, res, rec);
   }
   if (!st.ok()) {
-    std::fprintf(stderr, "error: the closed loop stopped: %s (%s)\n", st.message(), to_string(st.code()));
+    std::fprintf(stderr, "error: the closed loop stopped: %s (%s)\n", st.message(),
+                 to_string(st.code()));
     return 1;
   }
-  const char* localiser = source == "vision" ? "vision_localiser (latest visual pose, held)"
+  const char* localiser = source == "vision"  ? "vision_localiser (latest visual pose, held)"
                           : source == "truth" ? "ground truth"
                           : plant == "go1"    ? "eskf_localiser (fusion::eskf, IMU + visual poses)"
                                               : "planar_fusion (odometry + gyro + visual EKF)";
@@ -428,10 +463,10 @@ int run_track(int argc, char** argv) {
     ::mkdir(dir.c_str(), 0755);
     plot_path = dir + "/track_" + source + "_seed" + std::to_string(seed) + ".svg";
     char title[256];
-    std::snprintf(title, sizeof title,
-                  "quadnav track: %s, pose source %s, seed %ld: cross-track RMSE %.3f m, max %.3f m",
-                  route_name.c_str(), source.c_str(), seed, res.cross_track.rmse(),
-                  res.cross_track.max_abs);
+    std::snprintf(
+        title, sizeof title,
+        "quadnav track: %s, pose source %s, seed %ld: cross-track RMSE %.3f m, max %.3f m",
+        route_name.c_str(), source.c_str(), seed, res.cross_track.rmse(), res.cross_track.max_abs);
     if (!write_svg(plot_path, *r, ticks, title)) {
       std::fprintf(stderr, "error: cannot write %s\n", plot_path.c_str());
       return 1;
@@ -447,19 +482,17 @@ int run_track(int argc, char** argv) {
         "\"laps\": %.3f, \"visual_poses\": %zu, \"ticks_without_estimate\": %zu, "
         "\"plant\": \"%s\", \"localiser\": \"%s\"%s%s%s%s%s}\n",
         route_name.c_str(), source.c_str(), seed, seconds, cfg.rate_hz, res.cross_track.rmse(),
-        res.cross_track.max_abs, res.heading.rmse(), res.heading.max_abs,
-        res.estimate_error.rmse(), res.estimate_error.max_abs, res.progress, laps,
-        res.visual_received, res.ticks_without_estimate,
-        plant == "go1" ? "sim::robot" : "planar_walker", localiser,
-        plot_path.empty() ? "" : ", \"plot\": \"", plot_path.c_str(),
-        plot_path.empty() ? "" : "\"", filter_summary.empty() ? "" : ", \"filter\": ",
-        filter_summary.c_str());
+        res.cross_track.max_abs, res.heading.rmse(), res.heading.max_abs, res.estimate_error.rmse(),
+        res.estimate_error.max_abs, res.progress, laps, res.visual_received,
+        res.ticks_without_estimate, plant == "go1" ? "sim::robot" : "planar_walker", localiser,
+        plot_path.empty() ? "" : ", \"plot\": \"", plot_path.c_str(), plot_path.empty() ? "" : "\"",
+        filter_summary.empty() ? "" : ", \"filter\": ", filter_summary.c_str());
   } else {
     std::printf("route %s (%.1f m%s), pose source %s, seed %ld, %.0f s at %.0f Hz\n",
                 route_name.c_str(), r->length(), r->closed() ? " loop" : "", source.c_str(), seed,
                 seconds, cfg.rate_hz);
     std::printf("  plant            %s\n", plant == "go1" ? "sim::robot (Go1-like trot, eq. 13 IMU)"
-                                                         : "planar_walker (leg odometry, gyro)");
+                                                          : "planar_walker (leg odometry, gyro)");
     std::printf("  localiser        %s\n", localiser);
     std::printf("  cross-track      RMSE %.4f m   max %.4f m\n", res.cross_track.rmse(),
                 res.cross_track.max_abs);

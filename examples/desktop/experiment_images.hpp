@@ -11,7 +11,8 @@
 //    for `quadnav track --images` and part (c) of `quadnav experiment --images`.
 // Tool code: allocates freely (the per-frame library calls inside do not).
 #pragma once
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -63,17 +64,17 @@ struct replay_options {
   std::string folder;                 ///< EuRoC-format folder (FOLDER/mav0/...)
   std::string enhance = "truncated";  ///< none or truncated (the paper's AGC)
   quadnav::vo::stereo_method stereo = quadnav::vo::stereo_method::subpixel;
-  long max_frames = 0;                ///< 0: all
+  long max_frames = 0;  ///< 0: all
   /// The ORB extractor's settings, the features per image and the spread rule among them
   /// (the defaults are the extractor's).
   quadnav::features::orb_params orb{};
-  bool fuse = true;                   ///< run the offline ESKF when imu0 exists
+  bool fuse = true;  ///< run the offline ESKF when imu0 exists
   /// IMU densities of the filter: imu0/sensor.yaml's times `yaml_scale` when that file exists
   /// and yaml_scale > 0, else the module defaults inflated 6x (white) / 2x (walks) as
   /// `quadnav fuse` does.
   double yaml_scale = 0.0;
-  double init_window = 0.25;          ///< s of IMU for the filter's static initialisation
-  bool evaluate = true;               ///< ATE against the folder's ground truth when present
+  double init_window = 0.25;  ///< s of IMU for the filter's static initialisation
+  bool evaluate = true;       ///< ATE against the folder's ground truth when present
 };
 
 /// Per-stage timing of a replay (milliseconds per frame).
@@ -99,7 +100,7 @@ struct ate_summary {
   bool valid = false;
   std::size_t pairs = 0;
   double rmse = 0, mean = 0, median = 0, std = 0, max = 0;  ///< m
-  double path_length = 0;                                    ///< m, matched ground truth
+  double path_length = 0;                                   ///< m, matched ground truth
   double percent_of_path() const { return path_length > 0 ? 100.0 * rmse / path_length : 0.0; }
 };
 
@@ -137,8 +138,8 @@ struct replay_result {
   } fusion{};
   std::vector<stage_stats> stages;
   std::vector<double> frame_times;  ///< every processed frame (tracked or not)
-  std::string ground_truth;  ///< the file used for the evaluation ("" when none)
-  std::string layout;        ///< "euroc" (mav0/) or "kitti" (sequences/NN/image_0, calib.txt)
+  std::string ground_truth;         ///< the file used for the evaluation ("" when none)
+  std::string layout;  ///< "euroc" (mav0/) or "kitti" (sequences/NN/image_0, calib.txt)
   /// vo_ate: VO body poses, tracked frames. fused_ate: the fused estimate at every frame time
   /// it exists, at equal latency with the VO (`fused_exposure` at the frames with a VO pose,
   /// the causal stream's sample at the others, e.g. frames VO lost). fused_ate_causal: the
@@ -153,8 +154,9 @@ struct replay_result {
   }
   /// The tracked share of the frames from the first map on.
   double tracked_share_after_init() const {
-    return frames > before_init ? static_cast<double>(tracked) / static_cast<double>(frames - before_init)
-                                : 0.0;
+    return frames > before_init
+               ? static_cast<double>(tracked) / static_cast<double>(frames - before_init)
+               : 0.0;
   }
 };
 
@@ -164,7 +166,6 @@ inline bool file_exists(const std::string& p) {
   struct stat st {};
   return ::stat(p.c_str(), &st) == 0;
 }
-
 
 inline ate_summary ate_of(const quadnav::metrics::trajectory& est,
                           const quadnav::metrics::trajectory& gt) {
@@ -283,7 +284,8 @@ inline bool open_kitti(const replay_options& opt, replay_source& src, replay_res
     err = why;
     return false;
   }
-  auto calib = camera::read_kitti_calib(seq->sequence_dir + "/calib.txt", first.cols, first.rows, &diag);
+  auto calib =
+      camera::read_kitti_calib(seq->sequence_dir + "/calib.txt", first.cols, first.rows, &diag);
   if (!calib) return fail(seq->sequence_dir + "/calib.txt: " + calib.error().message());
   src.calib = *calib;
   src.size_source = "the first image's size";
@@ -333,16 +335,22 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
   res.height = rect->height;
   res.row_aligned = fe.row_aligned();
   res.remapped = fe.remaps_images();
-  const char* names[] = {"remap (both images)",         "extract left (incl. enhance)",
-                         "extract right (incl. enhance)", "enhance (both, in extract)",
-                         "stereo match",                 "rectify keypoints / features",
-                         "track: match",                 "track: ransac",
-                         "track: refine",                "track: map",
+  const char* names[] = {"remap (both images)",
+                         "extract left (incl. enhance)",
+                         "extract right (incl. enhance)",
+                         "enhance (both, in extract)",
+                         "stereo match",
+                         "rectify keypoints / features",
+                         "track: match",
+                         "track: ransac",
+                         "track: refine",
+                         "track: map",
                          "total per frame"};
   res.stages.clear();
   for (const char* n : names) res.stages.push_back({n, {}});
   double inl = 0;
-  const Eigen::Matrix3d rect_R_cam0 = rect->rect0_R_cam0;  // world_T_cam0 = world_T_rect * rect_R_cam0
+  const Eigen::Matrix3d rect_R_cam0 =
+      rect->rect0_R_cam0;  // world_T_cam0 = world_T_rect * rect_R_cam0
   const Eigen::Isometry3d cam0_T_body = calib.cam0.body_T_cam.inverse();
   depth_state depth_l, depth_r;
   cv::Mat l, r;
@@ -354,15 +362,16 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
     if (!load_gray8(pair.left, l, depth_l, why) || !load_gray8(pair.right, r, depth_r, why)) {
       ++res.unreadable;
       ++res.skipped;
-      if (res.unreadable == 1) std::fprintf(stderr, "warning: %s (skipped; further ones counted)\n", why.c_str());
+      if (res.unreadable == 1)
+        std::fprintf(stderr, "warning: %s (skipped; further ones counted)\n", why.c_str());
       continue;
     }
     if (l.cols != raw_w || l.rows != raw_h || r.cols != l.cols || r.rows != l.rows) {
       if (first_image) {
         err = (l.cols != raw_w || l.rows != raw_h ? pair.left : pair.right) + ": the image is " +
               std::to_string(l.cols != raw_w || l.rows != raw_h ? l.cols : r.cols) + "x" +
-              std::to_string(l.cols != raw_w || l.rows != raw_h ? l.rows : r.rows) +
-              ", " + src.size_source + " is " + std::to_string(raw_w) + "x" + std::to_string(raw_h);
+              std::to_string(l.cols != raw_w || l.rows != raw_h ? l.rows : r.rows) + ", " +
+              src.size_source + " is " + std::to_string(raw_w) + "x" + std::to_string(raw_h);
         return false;
       }
       ++res.bad_size;
@@ -384,8 +393,8 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
     res.frame_times.push_back(f.t);
     const auto& ft = fe.last_times();
     const auto& tt = tk->times;
-    const double v[] = {ft.remap,  ft.extract_left, ft.extract_right, ft.enhance,
-                        ft.stereo, ft.rectify,      tt.match,         tt.ransac,
+    const double v[] = {ft.remap,  ft.extract_left, ft.extract_right,   ft.enhance,
+                        ft.stereo, ft.rectify,      tt.match,           tt.ransac,
                         tt.refine, tt.map,          ft.total + tt.total};
     for (std::size_t i = 0; i < res.stages.size(); ++i) res.stages[i].ms.push_back(v[i]);
     res.keyframes += tk->keyframe_inserted ? 1u : 0u;
@@ -439,12 +448,13 @@ bool replay_with(const replay_options& opt, replay_result& res, std::string& err
     fusion::offline_summary sum;
     fusion::offline_options oo;
     oo.init_window = opt.init_window;
-    if (!poses.empty() &&
-        fusion::run_offline(imu_samples, poses, params, oo, fused, sum, &at_exposure, nullptr,
-                            &smoothed).ok()) {
+    if (!poses.empty() && fusion::run_offline(imu_samples, poses, params, oo, fused, sum,
+                                              &at_exposure, nullptr, &smoothed)
+                              .ok()) {
       // only the span the camera covered (the IMU may start earlier)
       const double t_first = poses.front().t_meas, t_last = res.vo_cam0.poses.back().t;
-      auto camera_span = [&](const std::vector<fusion::fused_sample>& in, metrics::trajectory& out) {
+      auto camera_span = [&](const std::vector<fusion::fused_sample>& in,
+                             metrics::trajectory& out) {
         for (const auto& s : in) {
           metrics::stamped_pose sp;
           sp.t = static_cast<double>(s.t_ns) * 1e-9;
@@ -573,11 +583,11 @@ struct image_experiment_options {
   /// the one already there, if its render_frames.csv exists).
   std::string folder;
   std::string work_dir = "/tmp/quadnav_image_experiment";
-  double seconds = 30.0;          ///< rendered length (30 s: one lap of the 3 x 3 m square)
-  std::string size = "752x480";   ///< rendered image size
-  std::string light = "";         ///< --light levels for the render; empty: --night
+  double seconds = 30.0;         ///< rendered length (30 s: one lap of the 3 x 3 m square)
+  std::string size = "752x480";  ///< rendered image size
+  std::string light = "";        ///< --light levels for the render; empty: --night
   long seed = 1;
-  int threads = 1;                ///< render threads (1 or 2)
+  int threads = 1;  ///< render threads (1 or 2)
   int features = 1000;
   /// Also drive the path tracker from the images (image_tracking_table) on route `track_route`
   /// (empty: the corner route when `seconds` < 30, else one lap of the square) at `track_size`.
@@ -619,20 +629,20 @@ inline std::string table_row(const std::string& name, const ate_summary& a, doub
 
 /// Settings of one image-driven tracking run.
 struct image_track_options {
-  std::string route = "square3m";    ///< square3m (one lap) or corner (3 m, a corner, 1.5 m)
-  std::string source = "fused";      ///< truth, vision or fused
-  std::string enhance = "truncated"; ///< none or truncated (the paper's AGC)
-  std::vector<double> light;         ///< light level per route segment; empty: day
+  std::string route = "square3m";     ///< square3m (one lap) or corner (3 m, a corner, 1.5 m)
+  std::string source = "fused";       ///< truth, vision or fused
+  std::string enhance = "truncated";  ///< none or truncated (the paper's AGC)
+  std::vector<double> light;          ///< light level per route segment; empty: day
   int width = 376, height = 240;
-  double seconds = 90.0;             ///< longest run (the run ends at the goal)
-  long seed = 1;                     ///< robot IMU, sensor noise and the hall's dressing
+  double seconds = 90.0;  ///< longest run (the run ends at the goal)
+  long seed = 1;          ///< robot IMU, sensor noise and the hall's dressing
   double speed = 0.5;
-  double latency = 0.05;             ///< s from the exposure midpoint to the pose's arrival
+  double latency = 0.05;  ///< s from the exposure midpoint to the pose's arrival
   bool latency_from_compute = false;
-  bool covariance = true;            ///< hand the VO covariance to the filter as R
-  double max_blur_px = 2.0;          ///< exposure-aware yaw-rate limit (0: off)
-  bool recovery = true;              ///< back up and turn after a VO loss (control/recovery.hpp)
-  bool zero_velocity = true;         ///< fused: zero-velocity updates while standing
+  bool covariance = true;     ///< hand the VO covariance to the filter as R
+  double max_blur_px = 2.0;   ///< exposure-aware yaw-rate limit (0: off)
+  bool recovery = true;       ///< back up and turn after a VO loss (control/recovery.hpp)
+  bool zero_velocity = true;  ///< fused: zero-velocity updates while standing
   /// fused: stale-guide bound, m (image_loop_config's default 0.1; infinity: off)
   double max_guide_sigma = quadnav::control::image_loop_config{}.max_guide_sigma;
   std::string textures = QUADNAV_RENDER_TEXTURE_DIR;
@@ -648,9 +658,10 @@ struct image_track_result {
   std::size_t zero_velocity_updates = 0;  ///< fused: zero-velocity updates the filter applied
   std::size_t zero_velocity_gated = 0;    ///< fused: ... it gated out (it saw the robot moving)
   std::size_t zero_velocity_refused = 0;  ///< fused: ... it refused with an error
-  std::size_t zero_velocity_recovered = 0;  ///< fused: ... applied after widening P (of the updates)
-  std::string zero_velocity_refusal;      ///< fused: the last refusal's message, if any
-  bool zero_velocity_available = false;   ///< fused: fusion::eskf has push_zero_velocity
+  std::size_t zero_velocity_recovered =
+      0;                                 ///< fused: ... applied after widening P (of the updates)
+  std::string zero_velocity_refusal;     ///< fused: the last refusal's message, if any
+  bool zero_velocity_available = false;  ///< fused: fusion::eskf has push_zero_velocity
   double wall_seconds = 0.0;
 };
 
@@ -658,7 +669,8 @@ namespace images_detail {
 
 /// The patrol hall of `quadnav render` (same photographs, same dressing per seed), built once
 /// per (texture folder, seed) and kept for the process.
-inline const quadnav::render::scene* patrol_hall(const std::string& dir, long seed, std::string& err) {
+inline const quadnav::render::scene* patrol_hall(const std::string& dir, long seed,
+                                                 std::string& err) {
   static std::map<std::pair<std::string, long>, std::unique_ptr<quadnav::render::scene>> cache;
   auto key = std::make_pair(dir, seed);
   auto it = cache.find(key);
@@ -666,8 +678,8 @@ inline const quadnav::render::scene* patrol_hall(const std::string& dir, long se
   auto sc = std::make_unique<quadnav::render::scene>();
   quadnav::render::dressing d;
   if (!load_hall_textures(dir, *sc, d, err)) return nullptr;
-  const quadnav::status st = quadnav::render::build_patrol_hall(*sc, d, quadnav::render::hall_params{},
-                                                                static_cast<std::uint64_t>(seed));
+  const quadnav::status st = quadnav::render::build_patrol_hall(
+      *sc, d, quadnav::render::hall_params{}, static_cast<std::uint64_t>(seed));
   if (!st.ok()) {
     err = std::string("scene: ") + st.message();
     return nullptr;
@@ -681,7 +693,8 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
   using namespace quadnav;
   expected<control::route> route = status(errc::invalid_argument, "");
   if (o.route == "corner") {
-    const control::route_point pts[3] = {{0.0, 0.0, o.speed}, {3.0, 0.0, o.speed}, {3.0, 1.5, o.speed}};
+    const control::route_point pts[3] = {
+        {0.0, 0.0, o.speed}, {3.0, 0.0, o.speed}, {3.0, 1.5, o.speed}};
     route = control::route::make(span<const control::route_point>(pts, 3), false);
   } else if (o.route == "square3m") {
     route = control::square_route(3.0, o.speed);
@@ -738,7 +751,8 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
     out.zero_velocity_gated = loc->stats().zero_velocity_gated;
     out.zero_velocity_refused = loc->stats().zero_velocity_refused;
     out.zero_velocity_recovered = fs.zero_velocity_recovered;
-    if (out.zero_velocity_refused > 0) out.zero_velocity_refusal = loc->stats().last_refusal.message();
+    if (out.zero_velocity_refused > 0)
+      out.zero_velocity_refusal = loc->stats().last_refusal.message();
     out.zero_velocity_available = control::eskf_localiser<>::has_zero_velocity;
     out.localiser = "eskf_localiser (fusion::eskf, IMU + VO poses)";
     const std::size_t with = loc->stats().poses_with_covariance;
@@ -783,7 +797,8 @@ inline std::string light_text(const std::vector<double>& l) {
 
 /// One image-driven tracking run (control/image_loop.hpp). False with `err` on bad settings.
 /// Allocates; CPU: about 30 ms per tick at 376x240 on this machine (rendering dominates).
-inline bool run_image_track(const image_track_options& o, image_track_result& out, std::string& err) {
+inline bool run_image_track(const image_track_options& o, image_track_result& out,
+                            std::string& err) {
   out = image_track_result{};
   const quadnav::render::scene* sc = images_detail::patrol_hall(o.textures, o.seed, err);
   if (sc == nullptr) return false;
@@ -800,15 +815,16 @@ inline std::string image_track_row(const std::string& source, const std::string&
                                    const std::string& enhance, const image_track_result& t) {
   const auto& r = t.r;
   char b[512];
-  std::snprintf(b, sizeof b,
-                "| %s | %s | %s | %.2f | %.2f | %s | %zu / %zu (%.0f %%) | %s | %s | %zu | %.1f |\n",
-                source.c_str(), light.c_str(), enhance.c_str(), 100.0 * r.loop.cross_track.rmse(),
-                100.0 * r.loop.cross_track.max_abs,
-                r.completed() ? "yes" : (r.goal_reached ? "goal seen, truth off" : "no"), r.tracked,
-                r.frames, 100.0 * r.tracked_share(),
-                r.vo_error.count ? images_detail::cm(r.vo_error.rmse()).c_str() : "-",
-                r.loop.estimate_error.count ? images_detail::cm(r.loop.estimate_error.rmse()).c_str() : "-",
-                r.reinitialized, r.goal_reached ? r.goal_time : static_cast<double>(r.loop.ticks) / 20.0);
+  std::snprintf(
+      b, sizeof b,
+      "| %s | %s | %s | %.2f | %.2f | %s | %zu / %zu (%.0f %%) | %s | %s | %zu | %.1f |\n",
+      source.c_str(), light.c_str(), enhance.c_str(), 100.0 * r.loop.cross_track.rmse(),
+      100.0 * r.loop.cross_track.max_abs,
+      r.completed() ? "yes" : (r.goal_reached ? "goal seen, truth off" : "no"), r.tracked, r.frames,
+      100.0 * r.tracked_share(),
+      r.vo_error.count ? images_detail::cm(r.vo_error.rmse()).c_str() : "-",
+      r.loop.estimate_error.count ? images_detail::cm(r.loop.estimate_error.rmse()).c_str() : "-",
+      r.reinitialized, r.goal_reached ? r.goal_time : static_cast<double>(r.loop.ticks) / 20.0);
   return b;
 }
 
@@ -828,22 +844,23 @@ inline std::string image_tracking_table(const image_track_options& base,
   std::string md;
   md += "### The path tracker driven from the images\n\n";
   char head[2048];
-  std::snprintf(head, sizeof head,
-                "The simulated Go1 (sim::robot) walks route `%s` in the rendered patrol hall "
-                "(%dx%d, seed %ld), steered by the regulated pure-pursuit tracker on the pose "
-                "the quadnav VO measures from the frames its cameras see (control/image_loop.hpp): "
-                "alone (latest pose, held; the robot stands after 0.25 s without one) or fused with "
-                "its IMU by fusion::eskf (coasts up to 1 s). Latency %.0f ms (configured), "
-                "yaw rate limited to %.0f px of blur per exposure. Cross-track error of the TRUE "
-                "pose in cm; VO error: 3-D body position of every tracked pose against the truth "
-                "in the route frame (no alignment: the VO map is anchored at the start pose); "
-                "estimate: planar error of the pose the tracker saw.\n\n",
-                base.route.c_str(), base.width, base.height, base.seed, 1e3 * base.latency,
-                base.max_blur_px);
+  std::snprintf(
+      head, sizeof head,
+      "The simulated Go1 (sim::robot) walks route `%s` in the rendered patrol hall "
+      "(%dx%d, seed %ld), steered by the regulated pure-pursuit tracker on the pose "
+      "the quadnav VO measures from the frames its cameras see (control/image_loop.hpp): "
+      "alone (latest pose, held; the robot stands after 0.25 s without one) or fused with "
+      "its IMU by fusion::eskf (coasts up to 1 s). Latency %.0f ms (configured), "
+      "yaw rate limited to %.0f px of blur per exposure. Cross-track error of the TRUE "
+      "pose in cm; VO error: 3-D body position of every tracked pose against the truth "
+      "in the route frame (no alignment: the VO map is anchored at the start pose); "
+      "estimate: planar error of the pose the tracker saw.\n\n",
+      base.route.c_str(), base.width, base.height, base.seed, 1e3 * base.latency, base.max_blur_px);
   md += head;
-  md += "| pose source | light | enhancement | cross-track RMSE | max | route completed | frames "
-        "tracked | VO error RMSE | estimate RMSE | VO re-inits | time [s] |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|\n";
+  md +=
+      "| pose source | light | enhancement | cross-track RMSE | max | route completed | frames "
+      "tracked | VO error RMSE | estimate RMSE | VO re-inits | time [s] |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|\n";
   std::string cov;
   for (const row& w : rows) {
     image_track_options o = base;
@@ -880,9 +897,17 @@ inline std::string run_image_experiment(const image_experiment_options& o, std::
         err = "the render command is not built in";
         return "";
       }
-      std::vector<std::string> words = {"render", "--out", folder, "--seconds",
-                                        std::to_string(o.seconds), "--seed", std::to_string(o.seed),
-                                        "--size", o.size, "--threads", std::to_string(o.threads)};
+      std::vector<std::string> words = {"render",
+                                        "--out",
+                                        folder,
+                                        "--seconds",
+                                        std::to_string(o.seconds),
+                                        "--seed",
+                                        std::to_string(o.seed),
+                                        "--size",
+                                        o.size,
+                                        "--threads",
+                                        std::to_string(o.threads)};
       if (o.light.empty()) {
         words.push_back("--night");
       } else {
@@ -915,18 +940,23 @@ inline std::string run_image_experiment(const image_experiment_options& o, std::
   }
   std::string md;
   md += "## Table 1 from pixels: the rendered night patrol\n\n";
-  md += "Folder `" + folder + "` (" + std::to_string(runs[0].r.width) + "x" +
-        std::to_string(runs[0].r.height) + ", " + std::to_string(runs[0].r.frames) +
-        " stereo frames, ground-truth path " + images_detail::metres(std::max(runs[0].r.vo_ate.path_length, runs[1].r.vo_ate.path_length)) +
-        " m). Pipeline: ORB x2 -> sub-pixel stereo -> stereo VO (quadnav vo/) -> error-state EKF "
-        "with the IMU (fusion/offline.hpp). ATE of the body trajectory against the ground truth "
-        "after SE(3) alignment, in cm; VO rows over the tracked frames only, fused rows at every "
-        "frame time; the tracked share is the VO's.\n\n";
+  md +=
+      "Folder `" + folder + "` (" + std::to_string(runs[0].r.width) + "x" +
+      std::to_string(runs[0].r.height) + ", " + std::to_string(runs[0].r.frames) +
+      " stereo frames, ground-truth path " +
+      images_detail::metres(std::max(runs[0].r.vo_ate.path_length, runs[1].r.vo_ate.path_length)) +
+      " m). Pipeline: ORB x2 -> sub-pixel stereo -> stereo VO (quadnav vo/) -> error-state EKF "
+      "with the IMU (fusion/offline.hpp). ATE of the body trajectory against the ground truth "
+      "after SE(3) alignment, in cm; VO rows over the tracked frames only, fused rows at every "
+      "frame time; the tracked share is the VO's.\n\n";
   md += "| estimate | max | mean | RMSE | std | tracked |\n|---|---|---|---|---|---|\n";
   md += images_detail::table_row("VO alone, no AGC", runs[0].r.vo_ate, runs[0].r.tracked_share());
-  md += images_detail::table_row("VO + IMU, no AGC", runs[0].r.fused_ate, runs[0].r.tracked_share());
-  md += images_detail::table_row("VO alone, truncated AGC", runs[1].r.vo_ate, runs[1].r.tracked_share());
-  md += images_detail::table_row("VO + IMU, truncated AGC", runs[1].r.fused_ate, runs[1].r.tracked_share());
+  md +=
+      images_detail::table_row("VO + IMU, no AGC", runs[0].r.fused_ate, runs[0].r.tracked_share());
+  md += images_detail::table_row("VO alone, truncated AGC", runs[1].r.vo_ate,
+                                 runs[1].r.tracked_share());
+  md += images_detail::table_row("VO + IMU, truncated AGC", runs[1].r.fused_ate,
+                                 runs[1].r.tracked_share());
   md += "\nFusion: no AGC " + runs[0].r.fusion_state + ", AGC " + runs[1].r.fusion_state +
         ". Lost frames: no AGC " + std::to_string(runs[0].r.lost) + ", AGC " +
         std::to_string(runs[1].r.lost) + "; re-initialisations " +
@@ -951,7 +981,8 @@ inline std::string run_image_experiment(const image_experiment_options& o, std::
         pos = comma + 1;
       }
     }
-    std::fprintf(stdout, "quadnav experiment: (c) the path tracker driven from rendered images (%s, %s)\n",
+    std::fprintf(stdout,
+                 "quadnav experiment: (c) the path tracker driven from rendered images (%s, %s)\n",
                  to.route.c_str(), o.track_size.c_str());
     std::fflush(stdout);
     const std::string t = image_tracking_table(to, night, err);
@@ -960,6 +991,5 @@ inline std::string run_image_experiment(const image_experiment_options& o, std::
   }
   return md;
 }
-
 
 }  // namespace quadnav_cli

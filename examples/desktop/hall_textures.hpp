@@ -17,7 +17,7 @@
 namespace quadnav_cli {
 
 /// The wall photographs, in the order `render::build_patrol_hall` receives them.
-inline constexpr const char* k_hall_wall_photos[] = {"building", "home", "graf1", "box_in_scene",
+inline constexpr const char* k_hall_wall_photos[] = {"building", "home",    "graf1", "box_in_scene",
                                                      "fruits",   "leuvenA", "stuff"};
 
 /// Reads DIR/NAME.png as 8-bit gray, rounds its sides down to powers of two (at most 1024, area

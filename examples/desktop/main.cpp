@@ -27,9 +27,8 @@ int main(int argc, char** argv) {
     return argc < 2 ? 2 : 0;
   }
   if (std::strcmp(argv[1], "--version") == 0) {
-    std::printf("quadnav %s (SIMD backend: %s; compiled backends: %s)\n",
-                quadnav::version_string(), quadnav::simd::best_backend_name(),
-                quadnav::simd::compiled_backends());
+    std::printf("quadnav %s (SIMD backend: %s; compiled backends: %s)\n", quadnav::version_string(),
+                quadnav::simd::best_backend_name(), quadnav::simd::compiled_backends());
     return 0;
   }
   auto& reg = quadnav_cli::registry();

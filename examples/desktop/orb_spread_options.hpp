@@ -22,16 +22,25 @@ inline std::string format_share(float v) {
 inline std::string orb_spread_help() {
   const quadnav::features::orb_params d{};
   const bool anms = d.spread_by == quadnav::features::spread_rule::anms;
-  return "  --spread S      share of each pyramid level's ORB budget placed by the spread rule, in\n"
-         "                  (0, 1] (default " + format_share(d.spread) + "; the strongest other corners fill the rest; 1: the\n"
-         "                  rule alone, the quadtree over twice the budget), or orbslam (ORB-SLAM2's\n"
+  return "  --spread S      share of each pyramid level's ORB budget placed by the spread rule, "
+         "in\n"
+         "                  (0, 1] (default " +
+         format_share(d.spread) +
+         "; the strongest other corners fill the rest; 1: the\n"
+         "                  rule alone, the quadtree over twice the budget), or orbslam "
+         "(ORB-SLAM2's\n"
          "                  rule: the quadtree, one corner per node over the budget);\n"
          "                  docs/features.md measures each rule\n"
-         "  --spread-by R   the rule that places the spread share (default " + std::string(anms ? "anms" : "quadtree") + "): anms\n"
-         "                  (adaptive non-maximal suppression, c_robust " + format_share(d.anms_robust) + "; Brown et al. 2005) or\n"
+         "  --spread-by R   the rule that places the spread share (default " +
+         std::string(anms ? "anms" : "quadtree") +
+         "): anms\n"
+         "                  (adaptive non-maximal suppression, c_robust " +
+         format_share(d.anms_robust) +
+         "; Brown et al. 2005) or\n"
          "                  quadtree (ORB-SLAM's)\n"
          "  --anms-pool P   ANMS chooses among the strongest P budgets of each level's corners\n"
-         "                  (default " + format_share(d.anms_pool) + "; 0: among all corners; or in [1, 64])\n";
+         "                  (default " +
+         format_share(d.anms_pool) + "; 0: among all corners; or in [1, 64])\n";
 }
 
 /// `usage` with its "{ORB_SPREAD_HELP}" line replaced by orb_spread_help().
@@ -64,11 +73,13 @@ inline void read_orb_spread(args& a, quadnav::features::orb_params& orb) {
       a.fail("--spread expects a share in (0, 1] or orbslam, got '" + spread + "'");
     orb.spread = static_cast<float>(v);
   }
-  orb.spread_by = spread == "orbslam" || spread_by == "quadtree" ? spread_rule::quadtree : spread_rule::anms;
+  orb.spread_by =
+      spread == "orbslam" || spread_by == "quadtree" ? spread_rule::quadtree : spread_rule::anms;
   if (a.ok() && a.has("anms-pool")) {
     const double pool = a.get_double("anms-pool", 0.0, 0.0, 64.0);
     if (a.ok() && pool != 0.0 && pool < 1.0) a.fail("--anms-pool expects 0 or a value in [1, 64]");
-    if (a.ok() && orb.spread_by != spread_rule::anms) a.fail("--anms-pool applies to --spread-by anms");
+    if (a.ok() && orb.spread_by != spread_rule::anms)
+      a.fail("--anms-pool applies to --spread-by anms");
     orb.anms_pool = static_cast<float>(pool);
   }
 }
@@ -90,7 +101,7 @@ inline orb_spread_text describe_orb_spread(const quadnav::features::orb_params& 
   t.share_json = orbslam ? "\"" + t.share + "\"" : t.share;
   t.rule = by_anms ? "anms" : "quadtree";
   t.pool = format_share(by_anms ? orb.anms_pool : 0.0f);
-  t.pool_words = !by_anms                ? std::string()
+  t.pool_words = !by_anms               ? std::string()
                  : orb.anms_pool > 0.0f ? " among the strongest " + t.pool + " budgets"
                                         : std::string(" among all corners");
   return t;

@@ -114,8 +114,8 @@ inline bool parse_gt_csv(std::string_view text, const std::string& path, ground_
     }
     if (columns == 0) columns = n;
     if (n != columns) {
-      err = path + ":" + std::to_string(line_no) + ": " + std::to_string(n) + " fields, earlier rows " +
-            std::to_string(columns);
+      err = path + ":" + std::to_string(line_no) + ": " + std::to_string(n) +
+            " fields, earlier rows " + std::to_string(columns);
       return false;
     }
     bool finite = true;

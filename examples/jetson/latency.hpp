@@ -53,7 +53,8 @@ class stage_timer {
  public:
   explicit stage_timer(stage_stats& s) noexcept : s_(s), t0_(std::chrono::steady_clock::now()) {}
   ~stage_timer() {
-    s_.add(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0_).count());
+    s_.add(
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0_).count());
   }
   stage_timer(const stage_timer&) = delete;
   stage_timer& operator=(const stage_timer&) = delete;

@@ -166,7 +166,8 @@ struct options {
 const char* const k_usage =
     "usage: quadnav_jetson (--replay EUROC_FOLDER | --v4l2 /dev/videoN [--size WxH])\n"
     "                      [--frames N] [--rate HZ] [--nfeatures N] [--compare-opencv]\n\n"
-    "The per-frame loop of quadnav on a Jetson at a fixed rate (default 20 Hz): enhance (truncated\n"
+    "The per-frame loop of quadnav on a Jetson at a fixed rate (default 20 Hz): enhance "
+    "(truncated\n"
     "AGC) -> stereo ORB -> the caller's SLAM/VO -> fuse with the IMU -> track the 3 x 3 m square\n"
     "patrol (regulated pure pursuit) -> body velocity command. Prints per-stage latency (median,\n"
     "p99, max), deadline overruns and the heap allocations made after warm-up (must be 0).\n"
@@ -195,7 +196,8 @@ int run(const options& opt) {
   } else {
 #if defined(QUADNAV_JETSON_HAS_V4L2)
     auto v = std::make_unique<v4l2_stereo_source>();
-    const status st = v->open(opt.v4l2, opt.v4l2_width, opt.v4l2_height, static_cast<int>(opt.rate));
+    const status st =
+        v->open(opt.v4l2, opt.v4l2_width, opt.v4l2_height, static_cast<int>(opt.rate));
     if (!st.ok()) {
       std::fprintf(stderr, "error: %s: %s\n", opt.v4l2.c_str(), st.message());
       return 1;
@@ -243,7 +245,8 @@ int run(const options& opt) {
 
   // --- the fixed-rate loop ---
   using clock = std::chrono::steady_clock;
-  const auto period = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / opt.rate));
+  const auto period =
+      std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / opt.rate));
   auto deadline = clock::now();
   long frames = 0, overruns = 0, tracked = 0, agc_applied = 0, errors = 0;
   long long pipeline_allocs = 0;
@@ -272,8 +275,10 @@ int run(const options& opt) {
     }
     {
       stage_timer t(s_extract);
-      if (!extractor.extract(const_gray8_view(enh_left.data(), w, h),
-                             const_gray8_view(enh_right.data(), w, h)).ok()) {
+      if (!extractor
+               .extract(const_gray8_view(enh_left.data(), w, h),
+                        const_gray8_view(enh_right.data(), w, h))
+               .ok()) {
         ++errors;
       }
     }
@@ -288,10 +293,14 @@ int run(const options& opt) {
       f.t_ns = frame.t_ns;
       f.left = const_gray8_view(enh_left.data(), w, h);
       f.right = const_gray8_view(enh_right.data(), w, h);
-      f.left_keypoints = span<const features::orb_keypoint>(out.left_keypoints.data(), out.left_count);
-      f.right_keypoints = span<const features::orb_keypoint>(out.right_keypoints.data(), out.right_count);
-      f.left_descriptors = span<const features::orb_descriptor>(out.left_descriptors.data(), out.left_count);
-      f.right_descriptors = span<const features::orb_descriptor>(out.right_descriptors.data(), out.right_count);
+      f.left_keypoints =
+          span<const features::orb_keypoint>(out.left_keypoints.data(), out.left_count);
+      f.right_keypoints =
+          span<const features::orb_keypoint>(out.right_keypoints.data(), out.right_count);
+      f.left_descriptors =
+          span<const features::orb_descriptor>(out.left_descriptors.data(), out.left_count);
+      f.right_descriptors =
+          span<const features::orb_descriptor>(out.right_descriptors.data(), out.right_count);
       have_pose = slam(f, pose, &vo);
     }
     control::pose2d fused;
@@ -313,10 +322,11 @@ int run(const options& opt) {
       if (have_fused && !route_set) {
         // The patrol square starts where the robot stands, along its heading.
         const double c = std::cos(fused.yaw), s = std::sin(fused.yaw);
-        const control::route_point pts[4] = {{fused.x, fused.y, 0.5},
-                                             {fused.x + 3 * c, fused.y + 3 * s, 0.5},
-                                             {fused.x + 3 * c - 3 * s, fused.y + 3 * s + 3 * c, 0.5},
-                                             {fused.x - 3 * s, fused.y + 3 * c, 0.5}};
+        const control::route_point pts[4] = {
+            {fused.x, fused.y, 0.5},
+            {fused.x + 3 * c, fused.y + 3 * s, 0.5},
+            {fused.x + 3 * c - 3 * s, fused.y + 3 * s + 3 * c, 0.5},
+            {fused.x - 3 * s, fused.y + 3 * c, 0.5}};
         auto r = control::route::make(span<const control::route_point>(pts, 4), true);
         route_set = r.has_value() && tracker.set_route(*r).ok();
       }
@@ -347,15 +357,17 @@ int run(const options& opt) {
   }
 
   // --- report ---
-  std::printf("  frames %ld, SLAM poses %ld, AGC applied on %ld left frames, IMU samples %lld\n", frames,
-              tracked, agc_applied, fuser.imu_samples());
+  std::printf("  frames %ld, SLAM poses %ld, AGC applied on %ld left frames, IMU samples %lld\n",
+              frames, tracked, agc_applied, fuser.imu_samples());
   const fusion::eskf_stats fs = fuser.stats();
-  std::printf("  fusion (error-state EKF): starts %u, poses aligned %u, accepted %u, gated out %u, "
-              "re-anchors %u, returns vetoed %u; inputs refused %lld\n",
-              static_cast<unsigned>(fuser.start_stats().starts),
-              static_cast<unsigned>(fuser.start_stats().poses_aligned),
-              static_cast<unsigned>(fs.poses_accepted), static_cast<unsigned>(fs.poses_rejected),
-              static_cast<unsigned>(fs.reanchors), static_cast<unsigned>(fs.return_vetoes), fuser.rejected());
+  std::printf(
+      "  fusion (error-state EKF): starts %u, poses aligned %u, accepted %u, gated out %u, "
+      "re-anchors %u, returns vetoed %u; inputs refused %lld\n",
+      static_cast<unsigned>(fuser.start_stats().starts),
+      static_cast<unsigned>(fuser.start_stats().poses_aligned),
+      static_cast<unsigned>(fs.poses_accepted), static_cast<unsigned>(fs.poses_rejected),
+      static_cast<unsigned>(fs.reanchors), static_cast<unsigned>(fs.return_vetoes),
+      fuser.rejected());
   if (frames > 0) {
     std::printf("  ORB keypoints per frame: left %.0f, right %.0f\n",
                 static_cast<double>(keypoints_left) / static_cast<double>(frames),
@@ -365,16 +377,22 @@ int run(const options& opt) {
               cmd.yaw_rate);
   std::printf("\n  stage        median ms     p99 ms     max ms   (budget %.1f ms a frame)\n",
               1000.0 / opt.rate);
-  for (const stage_stats* s : {&s_capture, &s_enhance, &s_extract, &s_vo, &s_fuse, &s_track, &s_total}) {
+  for (const stage_stats* s :
+       {&s_capture, &s_enhance, &s_extract, &s_vo, &s_fuse, &s_track, &s_total}) {
     const auto m = s->summarise();
     std::printf("  %-10s %10.3f %10.3f %10.3f\n", s->name(), m.median, m.p99, m.max);
   }
   if (opt.compare_opencv) {
     const auto m = s_cv_orb.summarise();
     const auto e = s_extract.summarise();
-    std::printf("  %-10s %10.3f %10.3f %10.3f   (baseline, not in total: one thread, both images in turn)\n",
-                s_cv_orb.name(), m.median, m.p99, m.max);
-    std::printf("  extract latency / cv::ORB x2 latency (medians): %.2f (extract runs the pair on 2 threads)\n", m.median > 0 ? e.median / m.median : 0.0);
+    std::printf(
+        "  %-10s %10.3f %10.3f %10.3f   (baseline, not in total: one thread, both images in "
+        "turn)\n",
+        s_cv_orb.name(), m.median, m.p99, m.max);
+    std::printf(
+        "  extract latency / cv::ORB x2 latency (medians): %.2f (extract runs the pair on 2 "
+        "threads)\n",
+        m.median > 0 ? e.median / m.median : 0.0);
   }
   std::printf("\n  deadline overruns: %ld of %ld frames\n", overruns, frames);
   std::printf("  heap allocations in the pipeline after the first frame: %lld\n", pipeline_allocs);
@@ -427,7 +445,8 @@ int main(int argc, char** argv) {
     } else if (a == "--nfeatures") {
       opt.nfeatures = static_cast<int>(number("--nfeatures", 50, 5000));
     } else {
-      std::fprintf(stderr, "error: unknown argument '%s'\n\n%s", a.c_str(), quadnav_jetson::k_usage);
+      std::fprintf(stderr, "error: unknown argument '%s'\n\n%s", a.c_str(),
+                   quadnav_jetson::k_usage);
       return 2;
     }
   }

@@ -32,11 +32,13 @@ class euroc_replay final : public camera_source, public imu_source {
       while (j < right_.size() && right_[j].t_ns < l.t_ns) ++j;
       if (j < right_.size() && right_[j].t_ns == l.t_ns) pairs_.push_back({l, right_[j]});
     }
-    if (pairs_.empty()) return quadnav::status(quadnav::errc::empty_input, "no stereo pair in the folder");
+    if (pairs_.empty())
+      return quadnav::status(quadnav::errc::empty_input, "no stereo pair in the folder");
     const std::string imu_path = mav + "/imu0/data.csv";
     QUADNAV_TRY(quadnav::imu::read_euroc_imu_csv(imu_path.c_str(), imu_));
     cv::Mat first = cv::imread(pairs_[0].left.path, cv::IMREAD_GRAYSCALE);
-    if (first.empty()) return quadnav::status(quadnav::errc::io_error, "cannot decode the first frame");
+    if (first.empty())
+      return quadnav::status(quadnav::errc::io_error, "cannot decode the first frame");
     width_ = first.cols;
     height_ = first.rows;
     const std::size_t bytes = static_cast<std::size_t>(width_) * static_cast<std::size_t>(height_);
@@ -50,7 +52,8 @@ class euroc_replay final : public camera_source, public imu_source {
   std::int64_t first_frame_ns() const noexcept { return pairs_.empty() ? 0 : pairs_[0].left.t_ns; }
 
   quadnav::status next(stereo_frame& out) noexcept override {
-    if (frame_ >= pairs_.size()) return quadnav::status(quadnav::errc::empty_input, "end of the recording");
+    if (frame_ >= pairs_.size())
+      return quadnav::status(quadnav::errc::empty_input, "end of the recording");
     const pair& p = pairs_[frame_];
     QUADNAV_TRY(decode(p.left.path, left_buf_));
     QUADNAV_TRY(decode(p.right.path, right_buf_));
@@ -60,7 +63,8 @@ class euroc_replay final : public camera_source, public imu_source {
     out.right = quadnav::const_gray8_view(right_buf_.data(), width_, height_);
     return quadnav::status::success();
   }
-  quadnav::status next(std::int64_t until_ns, quadnav::imu::imu_sample<double>& out) noexcept override {
+  quadnav::status next(std::int64_t until_ns,
+                       quadnav::imu::imu_sample<double>& out) noexcept override {
     if (imu_next_ >= imu_.size() || imu_[imu_next_].t_ns > until_ns) {
       return quadnav::status(quadnav::errc::empty_input, "no IMU sample pending");
     }
@@ -83,7 +87,8 @@ class euroc_replay final : public camera_source, public imu_source {
   static quadnav::status read_index(const std::string& cam, std::vector<entry>& out) {
     const std::string csv = cam + "/data.csv";
     std::FILE* f = std::fopen(csv.c_str(), "r");
-    if (f == nullptr) return quadnav::status(quadnav::errc::io_error, "cannot open a camera data.csv");
+    if (f == nullptr)
+      return quadnav::status(quadnav::errc::io_error, "cannot open a camera data.csv");
     char line[512];
     while (std::fgets(line, sizeof line, f) != nullptr) {
       if (line[0] == '#' || line[0] == '\n' || line[0] == '\r') continue;
@@ -91,7 +96,8 @@ class euroc_replay final : public camera_source, public imu_source {
       char name[256] = {};
       if (std::sscanf(line, "%lld,%255s", &t, name) != 2) {
         std::fclose(f);
-        return quadnav::status(quadnav::errc::parse_error, "a camera data.csv line is not 'ns,file'");
+        return quadnav::status(quadnav::errc::parse_error,
+                               "a camera data.csv line is not 'ns,file'");
       }
       // Trim a Windows line end left in the name.
       for (char* c = name; *c != '\0'; ++c)
@@ -99,7 +105,8 @@ class euroc_replay final : public camera_source, public imu_source {
       out.push_back({static_cast<std::int64_t>(t), cam + "/data/" + name});
     }
     std::fclose(f);
-    if (out.empty()) return quadnav::status(quadnav::errc::empty_input, "a camera data.csv lists no frame");
+    if (out.empty())
+      return quadnav::status(quadnav::errc::empty_input, "a camera data.csv lists no frame");
     return quadnav::status::success();
   }
 

@@ -35,7 +35,8 @@ class imu_source {
  public:
   virtual ~imu_source() = default;
   /// The next sample with t_ns <= `until_ns`, or errc::empty_input if there is none (yet).
-  virtual quadnav::status next(std::int64_t until_ns, quadnav::imu::imu_sample<double>& out) noexcept = 0;
+  virtual quadnav::status next(std::int64_t until_ns,
+                               quadnav::imu::imu_sample<double>& out) noexcept = 0;
 };
 
 }  // namespace quadnav_jetson

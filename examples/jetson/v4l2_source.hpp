@@ -44,7 +44,8 @@ class v4l2_stereo_source final : public camera_source {
   /// (each eye full_width / 2 wide) at `fps`, in GREY or else YUYV. Allocates and maps.
   quadnav::status open(const std::string& device, int full_width, int height, int fps) {
     if (full_width <= 0 || height <= 0 || full_width % 2 != 0) {
-      return quadnav::status(quadnav::errc::invalid_argument, "v4l2: need an even width and a height");
+      return quadnav::status(quadnav::errc::invalid_argument,
+                             "v4l2: need an even width and a height");
     }
     fd_ = ::open(device.c_str(), O_RDWR | O_NONBLOCK);
     if (fd_ < 0) return quadnav::status(quadnav::errc::io_error, "v4l2: cannot open the device");
@@ -60,7 +61,8 @@ class v4l2_stereo_source final : public camera_source {
         return quadnav::status(quadnav::errc::unsupported_format, "v4l2: neither GREY nor YUYV");
       }
     }
-    if (static_cast<int>(fmt.fmt.pix.width) != full_width || static_cast<int>(fmt.fmt.pix.height) != height) {
+    if (static_cast<int>(fmt.fmt.pix.width) != full_width ||
+        static_cast<int>(fmt.fmt.pix.height) != height) {
       return quadnav::status(quadnav::errc::bad_size, "v4l2: the driver chose another frame size");
     }
     yuyv_ = fmt.fmt.pix.pixelformat == V4L2_PIX_FMT_YUYV;
@@ -82,14 +84,17 @@ class v4l2_stereo_source final : public camera_source {
       b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
       b.memory = V4L2_MEMORY_MMAP;
       b.index = i;
-      if (xioctl(VIDIOC_QUERYBUF, &b) < 0) return quadnav::status(quadnav::errc::io_error, "v4l2: QUERYBUF");
+      if (xioctl(VIDIOC_QUERYBUF, &b) < 0)
+        return quadnav::status(quadnav::errc::io_error, "v4l2: QUERYBUF");
       void* p = ::mmap(nullptr, b.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, b.m.offset);
       if (p == MAP_FAILED) return quadnav::status(quadnav::errc::io_error, "v4l2: mmap");
       maps_.push_back({p, b.length});
-      if (xioctl(VIDIOC_QBUF, &b) < 0) return quadnav::status(quadnav::errc::io_error, "v4l2: QBUF");
+      if (xioctl(VIDIOC_QBUF, &b) < 0)
+        return quadnav::status(quadnav::errc::io_error, "v4l2: QBUF");
     }
     v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    if (xioctl(VIDIOC_STREAMON, &type) < 0) return quadnav::status(quadnav::errc::io_error, "v4l2: STREAMON");
+    if (xioctl(VIDIOC_STREAMON, &type) < 0)
+      return quadnav::status(quadnav::errc::io_error, "v4l2: STREAMON");
     streaming_ = true;
     width_ = full_width / 2;
     height_ = height;
@@ -107,13 +112,16 @@ class v4l2_stereo_source final : public camera_source {
     v4l2_buffer b{};
     b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
     b.memory = V4L2_MEMORY_MMAP;
-    if (xioctl(VIDIOC_DQBUF, &b) < 0) return quadnav::status(quadnav::errc::io_error, "v4l2: DQBUF");
+    if (xioctl(VIDIOC_DQBUF, &b) < 0)
+      return quadnav::status(quadnav::errc::io_error, "v4l2: DQBUF");
     const auto* src = static_cast<const std::uint8_t*>(maps_[b.index].ptr);
     const int step = yuyv_ ? 2 : 1;  // YUYV: Y at every other byte
     for (int y = 0; y < height_; ++y) {
       const std::uint8_t* row = src + static_cast<std::size_t>(y) * bytes_per_line_;
-      std::uint8_t* l = left_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(width_);
-      std::uint8_t* rr = right_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(width_);
+      std::uint8_t* l =
+          left_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(width_);
+      std::uint8_t* rr =
+          right_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(width_);
       for (int x = 0; x < width_; ++x) {
         l[x] = row[x * step];
         rr[x] = row[(x + width_) * step];

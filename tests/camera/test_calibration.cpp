@@ -83,8 +83,8 @@ TEST_SUITE("camera/calibration") {
     auto s = read_euroc_stereo(euroc_mav0());
     REQUIRE(s.has_value());
     std::string diag;
-    auto k = read_kalibr_camchain(quadnav_test::test_data("euroc/calibration/kalibr_imucam_chain.yaml"),
-                                  &diag);
+    auto k = read_kalibr_camchain(
+        quadnav_test::test_data("euroc/calibration/kalibr_imucam_chain.yaml"), &diag);
     REQUIRE_MESSAGE(k.has_value(), diag);
     CHECK(k->cam0.model.params == s->cam0.model.params);
     CHECK(k->cam1.model.params == s->cam1.model.params);
@@ -174,7 +174,7 @@ TEST_SUITE("camera/calibration") {
     struct bad_case {
       const char* name;
       std::string text;
-      int line;       // expected line in the diagnostic (0: no line)
+      int line;  // expected line in the diagnostic (0: no line)
       const char* what;
     };
     std::string good = k_kalibr_equi;
@@ -200,8 +200,9 @@ TEST_SUITE("camera/calibration") {
          "not a rigid transform"},
         {"rowcount", replace("  - [0.0, 0.0, 0.0, 1.0]\n  cam_overlaps", "  cam_overlaps"), 3,
          "4 rows"},
-        {"indent", replace("  camera_model: pinhole\n  distortion_coeffs: [-0.0105",
-                           "  camera_model: pinhole\n     distortion_coeffs: [-0.0105"),
+        {"indent",
+         replace("  camera_model: pinhole\n  distortion_coeffs: [-0.0105",
+                 "  camera_model: pinhole\n     distortion_coeffs: [-0.0105"),
          9, "indentation"},
         {"missing", replace("  resolution: [848, 800]\n  rostopic", "  rostopic"), 2,
          "missing key 'resolution'"},

@@ -106,9 +106,9 @@ TEST_SUITE("camera/euroc_folder") {
     std::vector<std::string> f0, f1;
     for (int i = 1; i <= 10; ++i) {
       const std::string s = std::to_string(i * 50);
-      if (i != 3) c0 += s + "," + s + ".png\n";       // cam0 lacks row 3
+      if (i != 3) c0 += s + "," + s + ".png\n";            // cam0 lacks row 3
       if (i != 7 && i != 8) c1 += s + "," + s + ".png\n";  // cam1 lacks rows 7, 8
-      if (i != 5) f0.push_back(s + ".png");           // cam0 lists 5 but the file is absent
+      if (i != 5) f0.push_back(s + ".png");                // cam0 lists 5 but the file is absent
       f1.push_back(s + ".png");
     }
     c1 += "550,550.png\n";  // an extra cam1 row (cam0 ends at 500)
@@ -128,7 +128,8 @@ TEST_SUITE("camera/euroc_folder") {
     CHECK(rep.missing_files == 1);
     CHECK(rep.duplicates == 1);
     CHECK(rep.first_missing.find("/cam0/data/250.png") != std::string::npos);
-    for (std::size_t i = 1; i < p->size(); ++i) CHECK((*p)[i].timestamp_ns > (*p)[i - 1].timestamp_ns);
+    for (std::size_t i = 1; i < p->size(); ++i)
+      CHECK((*p)[i].timestamp_ns > (*p)[i - 1].timestamp_ns);
   }
 
   TEST_CASE("the real EuRoC micro cut: 4 absent cam1 files, counted") {
@@ -155,7 +156,8 @@ TEST_SUITE("camera/euroc_folder") {
         {"nofield", "100,100.png\n,200.png\n", "timestamp ''", 2},
         {"two_headers", "timestamp,filename\nstamp,file\n", "timestamp 'stamp'", 2},
         // beyond int64 ns: was read as INT64_MAX (strtoll's saturation) and accepted
-        {"overflow", "100,100.png\n99999999999999999999,a.png\n", "timestamp '99999999999999999999'", 2},
+        {"overflow", "100,100.png\n99999999999999999999,a.png\n",
+         "timestamp '99999999999999999999'", 2},
     };
     for (const auto& c : cases) {
       const std::string name = c.name;
@@ -172,8 +174,8 @@ TEST_SUITE("camera/euroc_folder") {
     // no common timestamp: empty_input, and the diagnostic says what was found
     std::string diag;
     auto p = list_euroc_stereo_pairs(
-        make_folder("disjoint", "100,100.png\n", "101,101.png\n", {"100.png"}, {"101.png"}), nullptr,
-        &diag);
+        make_folder("disjoint", "100,100.png\n", "101,101.png\n", {"100.png"}, {"101.png"}),
+        nullptr, &diag);
     REQUIRE_FALSE(p.has_value());
     CHECK(p.error() == errc::empty_input);
     CHECK(diag.find("0 common timestamps") != std::string::npos);
@@ -192,7 +194,8 @@ TEST_SUITE("camera/euroc_folder") {
   TEST_CASE("sensor.yaml variants: T_BS forms, comments, distortion absent / zero / equidistant") {
     const std::string tbs_lines =  // one row per line, comments, no rows/cols
         "T_BS:  # the camera in the body\n  data: [1.0, 0.0, 0.0, 0.05,   # row 0\n"
-        "         0.0, 1.0, 0.0, 0.0,\n         0.0, 0.0, 1.0, 0.0,\n         0.0, 0.0, 0.0, 1.0]\n";
+        "         0.0, 1.0, 0.0, 0.0,\n         0.0, 0.0, 1.0, 0.0,\n         0.0, 0.0, 0.0, "
+        "1.0]\n";
     const std::string tbs_rows =  // Kalibr-style rows
         "T_BS:\n- [1.0, 0.0, 0.0, 0.05]\n- [0.0, 1.0, 0.0, 0.0]\n- [0.0, 0.0, 1.0, 0.0]\n"
         "- [0.0, 0.0, 0.0, 1.0]\n";
@@ -203,22 +206,29 @@ TEST_SUITE("camera/euroc_folder") {
       double k1;
     };
     const good_case cases[] = {
-        {"flat_radtan", sensor_yaml(k_tbs_flat, k_intr + "distortion_model: radial-tangential\n"
-                                                          "distortion_coefficients: [-0.28, 0.07, 0.0002, 1.7e-05]\n"),
+        {"flat_radtan",
+         sensor_yaml(k_tbs_flat, k_intr +
+                                     "distortion_model: radial-tangential\n"
+                                     "distortion_coefficients: [-0.28, 0.07, 0.0002, 1.7e-05]\n"),
          model_kind::pinhole_radtan, -0.28},
-        {"lines_zero", sensor_yaml(tbs_lines, k_intr + "distortion_model: radial-tangential\n"
-                                                         "distortion_coefficients: [0.0, 0.0, 0.0, 0.0]\n"),
+        {"lines_zero",
+         sensor_yaml(tbs_lines, k_intr + "distortion_model: radial-tangential\n"
+                                         "distortion_coefficients: [0.0, 0.0, 0.0, 0.0]\n"),
          model_kind::pinhole_radtan, 0.0},
         {"rows_absent", sensor_yaml(tbs_rows, k_intr), model_kind::pinhole_radtan, 0.0},
-        {"none", sensor_yaml(k_tbs_flat, k_intr + "distortion_model: none\n"), model_kind::pinhole_radtan, 0.0},
-        {"empty_coeffs", sensor_yaml(k_tbs_flat, k_intr + "distortion_model: radial-tangential\n"
-                                                            "distortion_coefficients: []\n"),
+        {"none", sensor_yaml(k_tbs_flat, k_intr + "distortion_model: none\n"),
          model_kind::pinhole_radtan, 0.0},
-        {"k3_zero", sensor_yaml(k_tbs_flat, k_intr + "distortion_model: radtan\n"
-                                                       "distortion_coefficients: [0.1, 0.0, 0.0, 0.0, 0.0]\n"),
+        {"empty_coeffs",
+         sensor_yaml(k_tbs_flat, k_intr + "distortion_model: radial-tangential\n"
+                                          "distortion_coefficients: []\n"),
+         model_kind::pinhole_radtan, 0.0},
+        {"k3_zero",
+         sensor_yaml(k_tbs_flat, k_intr + "distortion_model: radtan\n"
+                                          "distortion_coefficients: [0.1, 0.0, 0.0, 0.0, 0.0]\n"),
          model_kind::pinhole_radtan, 0.1},
-        {"equidistant", sensor_yaml(k_tbs_flat, k_intr + "distortion_model: equidistant\n"
-                                                           "distortion_coefficients: [0.01, -0.02, 0.003, 0.0]\n"),
+        {"equidistant",
+         sensor_yaml(k_tbs_flat, k_intr + "distortion_model: equidistant\n"
+                                          "distortion_coefficients: [0.01, -0.02, 0.003, 0.0]\n"),
          model_kind::equidistant, 0.01},
     };
     for (const auto& c : cases) {
@@ -252,19 +262,38 @@ TEST_SUITE("camera/euroc_folder") {
     };
     const std::string head_lines = std::string(k_sensor_head) + k_tbs_flat;  // 6 lines
     const bad_case cases[] = {
-        {"k3", sensor_yaml(k_tbs_flat, k_intr + "distortion_model: radtan\ndistortion_coefficients: [0.1, 0.0, 0.0, 0.0, 0.2]\n"),
+        {"k3",
+         sensor_yaml(
+             k_tbs_flat,
+             k_intr +
+                 "distortion_model: radtan\ndistortion_coefficients: [0.1, 0.0, 0.0, 0.0, 0.2]\n"),
          12, "non-zero k3"},
-        {"three", sensor_yaml(k_tbs_flat, k_intr + "distortion_model: radtan\ndistortion_coefficients: [0.1, 0.0, 0.0]\n"),
+        {"three",
+         sensor_yaml(
+             k_tbs_flat,
+             k_intr + "distortion_model: radtan\ndistortion_coefficients: [0.1, 0.0, 0.0]\n"),
          12, "needs 4 numbers"},
-        {"none_with", sensor_yaml(k_tbs_flat, k_intr + "distortion_model: none\ndistortion_coefficients: [0.1, 0.0, 0.0, 0.0]\n"),
+        {"none_with",
+         sensor_yaml(
+             k_tbs_flat,
+             k_intr + "distortion_model: none\ndistortion_coefficients: [0.1, 0.0, 0.0, 0.0]\n"),
          11, "non-zero distortion"},
         {"fov", sensor_yaml(k_tbs_flat, k_intr + "distortion_model: fov\n"), 11, "not supported"},
-        {"tbs15", sensor_yaml("T_BS:\n  data: [1.0, 0.0, 0.0, 0.05, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]\n", k_intr),
+        {"tbs15",
+         sensor_yaml("T_BS:\n  data: [1.0, 0.0, 0.0, 0.05, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, "
+                     "0.0, 0.0, 0.0]\n",
+                     k_intr),
          4, "needs 16 numbers"},
-        {"rows3", sensor_yaml("T_BS:\n  rows: 3\n  cols: 4\n  data: [1.0]\n", k_intr), 4, "rows must be 4"},
-        {"model", sensor_yaml(k_tbs_flat, "resolution: [1241, 376]\ncamera_model: omni\nintrinsics: [1, 1, 1, 1]\n"),
+        {"rows3", sensor_yaml("T_BS:\n  rows: 3\n  cols: 4\n  data: [1.0]\n", k_intr), 4,
+         "rows must be 4"},
+        {"model",
+         sensor_yaml(k_tbs_flat,
+                     "resolution: [1241, 376]\ncamera_model: omni\nintrinsics: [1, 1, 1, 1]\n"),
          8, "not supported"},
-        {"res", sensor_yaml(k_tbs_flat, "resolution: [1241.5, 376]\ncamera_model: pinhole\nintrinsics: [1, 1, 1, 1]\n"),
+        {"res",
+         sensor_yaml(
+             k_tbs_flat,
+             "resolution: [1241.5, 376]\ncamera_model: pinhole\nintrinsics: [1, 1, 1, 1]\n"),
          7, "resolution must be"},
     };
     (void)head_lines;

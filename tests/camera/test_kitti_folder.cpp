@@ -136,13 +136,15 @@ TEST_SUITE("camera/kitti_folder") {
     CHECK(diag.find("positive baseline") != std::string::npos);
 
     // not a rectified camera (a skew term), a repeated P0, a zero focal length
-    c = parse_kitti_calib("P0: 718 1 607 0 0 718 185 0 0 0 1 0\n" + k_p1, 1241, 376, "calib.txt", &diag);
+    c = parse_kitti_calib("P0: 718 1 607 0 0 718 185 0 0 0 1 0\n" + k_p1, 1241, 376, "calib.txt",
+                          &diag);
     CHECK_FALSE(c.has_value());
     CHECK(diag.find("calib.txt:1: P0 is not the projection matrix of a rectified camera") == 0);
     c = parse_kitti_calib(k_p0 + k_p0 + k_p1, 1241, 376, "calib.txt", &diag);
     CHECK_FALSE(c.has_value());
     CHECK(diag.find("calib.txt:2: P0 given twice") == 0);
-    c = parse_kitti_calib("P0: 0 0 607 0 0 718 185 0 0 0 1 0\n" + k_p1, 1241, 376, "calib.txt", &diag);
+    c = parse_kitti_calib("P0: 0 0 607 0 0 718 185 0 0 0 1 0\n" + k_p1, 1241, 376, "calib.txt",
+                          &diag);
     CHECK_FALSE(c.has_value());
     CHECK(diag.find("focal lengths must be positive") != std::string::npos);
 
@@ -157,7 +159,8 @@ TEST_SUITE("camera/kitti_folder") {
 
   TEST_CASE("times.txt: good and malformed") {
     std::string diag;
-    auto t = parse_kitti_times("0.000000e+00\n1.036640e-01\r\n\n2.073302e-01\n", "times.txt", &diag);
+    auto t =
+        parse_kitti_times("0.000000e+00\n1.036640e-01\r\n\n2.073302e-01\n", "times.txt", &diag);
     REQUIRE_MESSAGE(t.has_value(), diag);
     REQUIRE(t->size() == 3);
     CHECK((*t)[1] == doctest::Approx(0.103664));
@@ -280,7 +283,8 @@ TEST_SUITE("camera/kitti_folder") {
     REQUIRE_MESSAGE(gt.has_value(), diag);
     REQUIRE(gt->poses.size() == 100);
     double path = 0.0;
-    for (std::size_t i = 1; i < gt->poses.size(); ++i) path += (gt->poses[i].p - gt->poses[i - 1].p).norm();
+    for (std::size_t i = 1; i < gt->poses.size(); ++i)
+      path += (gt->poses[i].p - gt->poses[i - 1].p).norm();
     CHECK(path == doctest::Approx(84.1).epsilon(0.01));
     CHECK(gt->poses[99].t == doctest::Approx(9.9));
   }

@@ -26,7 +26,7 @@ namespace {
 
 // EuRoC V1 cam0 (tests/data/euroc/.../cam0/sensor.yaml).
 pinhole_radtan_d euroc_cam0() {
-  return pinhole_radtan_d{458.654, 457.296, 367.215, 248.375,
+  return pinhole_radtan_d{458.654,     457.296,    367.215,    248.375,
                           -0.28340811, 0.07395907, 0.00019359, 1.76187114e-05};
 }
 // A wide-angle equidistant lens of the kind Kalibr fits to 180-degree cameras (coefficients of
@@ -161,9 +161,9 @@ TEST_SUITE("camera/models") {
   TEST_CASE("equidistant: Jacobians match finite differences, near the axis too") {
     std::mt19937 rng(4);
     for (int i = 0; i < 200; ++i) check_jacobians(fisheye(), random_point(rng, 1.5));
-    check_jacobians(fisheye(), Eigen::Vector3d(1e-9, -2e-9, 1.0));   // the series branch
-    check_jacobians(fisheye(), Eigen::Vector3d(2e-4, 1e-4, 1.5));    // just outside it
-    check_jacobians(fisheye(), Eigen::Vector3d(0.3, 0.2, -0.05));    // behind the image plane
+    check_jacobians(fisheye(), Eigen::Vector3d(1e-9, -2e-9, 1.0));  // the series branch
+    check_jacobians(fisheye(), Eigen::Vector3d(2e-4, 1e-4, 1.5));   // just outside it
+    check_jacobians(fisheye(), Eigen::Vector3d(0.3, 0.2, -0.05));   // behind the image plane
   }
 
   TEST_CASE_TEMPLATE("float models agree with double", T, float, double) {

@@ -9,7 +9,6 @@
 #include <string>
 #include <vector>
 
-
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/camera/rectify.hpp"
 #include "quadnav/image/remap.hpp"
@@ -64,8 +63,8 @@ void check_rectified_geometry(const stereo_calibration& s, const stereo_rectific
     REQUIRE(rectify_point(r, s.cam1, 1, b, rb).ok());
     worst_row = std::max(worst_row, std::abs(ra.y() - rb.y()));
     const double depth = (r.rect0_R_cam0 * P0).z();
-    worst_depth = std::max(worst_depth,
-                           std::abs(r.depth_from_disparity(ra.x() - rb.x()) - depth) / depth);
+    worst_depth =
+        std::max(worst_depth, std::abs(r.depth_from_disparity(ra.x() - rb.x()) - depth) / depth);
     ++checked;
   }
   CHECK(checked == 500);
@@ -158,8 +157,9 @@ TEST_SUITE("camera/rectify") {
       for (int x = 0; x < 752; ++x)
         ramp[static_cast<std::size_t>(y * 752 + x)] = static_cast<std::uint8_t>((x / 3) % 256);
     std::vector<std::uint8_t> out(752 * 480);
-    REQUIRE(image::remap(*t, const_gray8_view(ramp.data(), 752, 480), gray8_view(out.data(), 752, 480))
-                .ok());
+    REQUIRE(
+        image::remap(*t, const_gray8_view(ramp.data(), 752, 480), gray8_view(out.data(), 752, 480))
+            .ok());
     int checked = 0;
     for (int v = 20; v < 480; v += 37) {
       for (int u = 20; u < 752; u += 41) {
@@ -169,7 +169,8 @@ TEST_SUITE("camera/rectify") {
         if (uv.x() < 0 || uv.x() >= 751 || uv.y() < 0 || uv.y() >= 479) continue;
         const double x0 = std::floor(uv.x());
         if (static_cast<int>(x0) % 3 == 2) continue;  // skip the ramp's steps
-        CHECK(std::abs(out[static_cast<std::size_t>(v * 752 + u)] - (static_cast<int>(x0) / 3) % 256) <= 1);
+        CHECK(std::abs(out[static_cast<std::size_t>(v * 752 + u)] -
+                       (static_cast<int>(x0) / 3) % 256) <= 1);
         ++checked;
       }
     }
@@ -271,7 +272,8 @@ TEST_SUITE("camera/rectify") {
         CHECK(*off == doctest::Approx(0.4).epsilon(0.25));
       }
     CHECK(camera::refined_row_offset(L.view(), R.view(), 2, 30, 40, 30).error() == errc::bad_size);
-    CHECK(camera::refined_row_offset(L.view(), R.view(), 40, 30, 40, h - 3).error() == errc::bad_size);
+    CHECK(camera::refined_row_offset(L.view(), R.view(), 40, 30, 40, h - 3).error() ==
+          errc::bad_size);
     CHECK(camera::refined_row_offset(L.view(), R.view(), std::nan(""), 30, 40, 30).error() ==
           errc::not_finite);
     gray8_image flat(w, h);

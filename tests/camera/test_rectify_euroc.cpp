@@ -54,9 +54,8 @@ row_stats match_rows(const std::vector<std::pair<cv::Mat, cv::Mat>>& pairs, bool
       if (x.distance > 40.0f || std::abs(static_cast<double>(a.y - b.y)) > 30.0) continue;
       if (rectified && (disp < -1.0 || disp > 150.0)) continue;
       if (const auto off = quadnav::camera::refined_row_offset(
-              view_of(l), view_of(r),
-              static_cast<double>(a.x), static_cast<double>(a.y), static_cast<double>(b.x),
-              static_cast<double>(b.y)))
+              view_of(l), view_of(r), static_cast<double>(a.x), static_cast<double>(a.y),
+              static_cast<double>(b.x), static_cast<double>(b.y)))
         dy.push_back(std::abs(*off));
     }
   }
@@ -89,7 +88,8 @@ void check_real_pairs(const std::string& mav0, std::size_t step, const char* lab
   std::vector<std::pair<cv::Mat, cv::Mat>> raw, rectified;
   for (std::size_t i = 0; i < list->size(); i += step) {
     const auto& p = (*list)[i];
-    cv::Mat l = cv::imread(p.left, cv::IMREAD_GRAYSCALE), r = cv::imread(p.right, cv::IMREAD_GRAYSCALE);
+    cv::Mat l = cv::imread(p.left, cv::IMREAD_GRAYSCALE),
+            r = cv::imread(p.right, cv::IMREAD_GRAYSCALE);
     REQUIRE(!l.empty());
     REQUIRE(!r.empty());
     raw.emplace_back(l, r);
@@ -97,9 +97,11 @@ void check_real_pairs(const std::string& mav0, std::size_t step, const char* lab
   }
   const row_stats before = match_rows(raw, false);
   const row_stats after = match_rows(rectified, true);
-  MESSAGE(std::string(label) << ": " << raw.size() << " pairs; median |row offset| of ORB matches: raw "
-                << before.median_abs_dy << " px (" << before.matches << " matches), rectified "
-                << after.median_abs_dy << " px (" << after.matches << " matches)");
+  MESSAGE(std::string(label) << ": " << raw.size()
+                             << " pairs; median |row offset| of ORB matches: raw "
+                             << before.median_abs_dy << " px (" << before.matches
+                             << " matches), rectified " << after.median_abs_dy << " px ("
+                             << after.matches << " matches)");
   CHECK(after.matches >= 100 * raw.size());
   CHECK(after.median_abs_dy < 0.5);
   CHECK(after.median_abs_dy < before.median_abs_dy);
@@ -117,5 +119,4 @@ TEST_SUITE("camera/rectify_euroc") {
     QUADNAV_REQUIRE_DATA(mav0 + "/cam0/sensor.yaml");
     check_real_pairs(mav0, 8, "V1_01_easy_micro");
   }
-
 }

@@ -12,12 +12,12 @@ struct pos2 : quadnav::filter::measurement_model<pos2, double, 4, 2> {
 #else
   meas_t h(const state_t& x, jacobian_t& H) const {
 #endif
-    H.setZero();
-    H(0, 0) = 1.0;
-    H(1, 1) = 1.0;
-    return x.head<2>();
-  }
-};
+      H.setZero();
+  H(0, 0) = 1.0;
+  H(1, 1) = 1.0;
+  return x.head<2>();
+}
+};  // namespace
 }  // namespace
 
 int main() {

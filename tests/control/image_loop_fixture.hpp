@@ -2,7 +2,8 @@
 // photographs (tests/data/render), the simulated Go1 (sim::robot) and a short route inside the
 // hall's corridor, run through control::run_image_loop with a chosen localiser.
 #pragma once
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
 
 #include <cmath>
 #include <memory>

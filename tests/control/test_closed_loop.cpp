@@ -85,15 +85,15 @@ TEST_SUITE("control/closed_loop") {
       CAPTURE(seed);
       CHECK(of.res.estimate_error.rmse() < ov.res.estimate_error.rmse());
     }
-    MESSAGE("cross-track RMSE over " << seeds << " seeds: vision " << sum_v / seeds
-                                     << " m, fused " << sum_f / seeds << " m; fused better in "
-                                     << fused_better << " seeds");
+    MESSAGE("cross-track RMSE over " << seeds << " seeds: vision " << sum_v / seeds << " m, fused "
+                                     << sum_f / seeds << " m; fused better in " << fused_better
+                                     << " seeds");
     std::sort(all_v.begin(), all_v.end());
     std::sort(all_f.begin(), all_f.end());
     const double med_v = 0.5 * (all_v[9] + all_v[10]);
     const double med_f = 0.5 * (all_f[9] + all_f[10]);
-    MESSAGE("median vision " << med_v << " m, fused " << med_f << " m; worst max vision "
-                             << worst_v << " m, fused " << worst_f << " m");
+    MESSAGE("median vision " << med_v << " m, fused " << med_f << " m; worst max vision " << worst_v
+                             << " m, fused " << worst_f << " m");
     // The mean (the target), the median and the worst case all favour the fused pose,
     // and so do most seeds one by one. (With corner stops off, pure pursuit's corner cutting
     // dominates the cross-track error and the camera's latency, which delays the turns,

@@ -25,10 +25,10 @@ namespace {
 eskf_localiser_params localiser_params(const sim::visual_pose_params& vp) {
   eskf_localiser_params p;
   p.filter.imu = sim::go1_imu_noise();
-  p.filter.pose_position_sigma =
-      std::sqrt(vp.position_noise * vp.position_noise + 0.5 * vp.vibration_position * vp.vibration_position);
-  p.filter.pose_rotation_sigma =
-      std::sqrt(vp.rotation_noise * vp.rotation_noise + 0.5 * vp.vibration_rotation * vp.vibration_rotation);
+  p.filter.pose_position_sigma = std::sqrt(vp.position_noise * vp.position_noise +
+                                           0.5 * vp.vibration_position * vp.vibration_position);
+  p.filter.pose_rotation_sigma = std::sqrt(vp.rotation_noise * vp.rotation_noise +
+                                           0.5 * vp.vibration_rotation * vp.vibration_rotation);
   return p;
 }
 
@@ -65,9 +65,9 @@ TEST_SUITE("control/fused_loop") {
     CHECK(loc->stats().imu_refused == 0);
     CHECK(loc->stats().poses_refused == 0);
     CHECK(loc->filter().stats().poses_rejected == 0);
-    MESSAGE("perfect camera, fused: estimate error RMSE " << r.res.estimate_error.rmse()
-                                                          << " m, cross-track RMSE "
-                                                          << r.res.cross_track.rmse() << " m");
+    MESSAGE("perfect camera, fused: estimate error RMSE "
+            << r.res.estimate_error.rmse() << " m, cross-track RMSE " << r.res.cross_track.rmse()
+            << " m");
     CHECK(r.res.estimate_error.rmse() < 0.01);
     CHECK(r.res.progress > 10.0);
   }
@@ -103,10 +103,11 @@ TEST_SUITE("control/fused_loop") {
     std::sort(all_v.begin(), all_v.end());
     std::sort(all_f.begin(), all_f.end());
     const double med_v = 0.5 * (all_v[9] + all_v[10]), med_f = 0.5 * (all_f[9] + all_f[10]);
-    MESSAGE("sim::robot, 20 seeds x 120 s: cross-track RMSE mean vision " << sum_v / seeds << " m, fused "
-            << sum_f / seeds << " m; median " << med_v << " / " << med_f << " m; worst max "
-            << worst_v << " / " << worst_f << " m; estimate error mean " << sum_ev / seeds << " / "
-            << sum_ef / seeds << " m; fused better in " << fused_better << " seeds");
+    MESSAGE("sim::robot, 20 seeds x 120 s: cross-track RMSE mean vision "
+            << sum_v / seeds << " m, fused " << sum_f / seeds << " m; median " << med_v << " / "
+            << med_f << " m; worst max " << worst_v << " / " << worst_f
+            << " m; estimate error mean " << sum_ev / seeds << " / " << sum_ef / seeds
+            << " m; fused better in " << fused_better << " seeds");
     CHECK(sum_f < sum_v);
     CHECK(med_f < med_v);
     CHECK(sum_ef < sum_ev);

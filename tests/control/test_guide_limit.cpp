@@ -4,7 +4,8 @@
 // no backing or turning) and hold, and it must walk on once vision returns. The loop runs on
 // sim::robot with the real fused localiser; the pose source is scripted (no rendering): the
 // true pose with a small covariance, absent over a chosen span of exposure times.
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -36,7 +37,8 @@ struct scripted_source {
   double exposure_time(double) const noexcept { return 0.004; }
   template <class PoseFn>
   status measure(const PoseFn& world_T_body, double t_end, double light, std::uint64_t /*frame*/,
-                 double latency, const Eigen::Isometry3d* /*pred*/, image_measurement& out) noexcept {
+                 double latency, const Eigen::Isometry3d* /*pred*/,
+                 image_measurement& out) noexcept {
     const double t_mid = t_end - 0.5 * exposure_time(light);
     image_measurement m;
     m.light = light;
@@ -84,7 +86,7 @@ struct guided_run {
   double moved_after = 0.0;       // farthest truth from where it was 1 s after that (m)
   double sigma_at_end = 0.0;
   double sigma_max = 0.0;
-  long long allocations = -1;     // after 0.5 s
+  long long allocations = -1;  // after 0.5 s
 };
 
 /// Walks an 8-m straight route with the fused localiser; `limit` is max_guide_sigma (none:
@@ -113,7 +115,8 @@ guided_run walk(std::uint64_t seed, std::optional<double> limit, double bound, s
     if (have) o.sigma_max = std::fmax(o.sigma_max, s);
     // The walk from the previous tick to this one happened under the previous tick's command,
     // chosen on the previous tick's guide; attribute it to that guide's sigma.
-    if (have_prev) o.walked_untrusted += std::hypot(t.loop.truth.x - prev.x, t.loop.truth.y - prev.y);
+    if (have_prev)
+      o.walked_untrusted += std::hypot(t.loop.truth.x - prev.x, t.loop.truth.y - prev.y);
     have_prev = have && s > bound;
     prev = t.loop.truth;
     if (have && s > bound && o.first_untrusted < 0.0) o.first_untrusted = t.loop.t;
@@ -125,8 +128,8 @@ guided_run walk(std::uint64_t seed, std::optional<double> limit, double bound, s
         settled_set = true;
       }
       if (settled_set)
-        o.moved_after = std::fmax(o.moved_after, std::hypot(t.loop.truth.x - settled.x,
-                                                            t.loop.truth.y - settled.y));
+        o.moved_after = std::fmax(
+            o.moved_after, std::hypot(t.loop.truth.x - settled.x, t.loop.truth.y - settled.y));
     }
   };
   o.st = run_image_loop(bot, *loc, src, pp, cfg, o.res, observer);
@@ -202,21 +205,22 @@ TEST_SUITE("control_guide_limit") {
     }
   }
 
-  TEST_CASE("vision gone for good: without the limit the robot walks on the coasted guide, with it it holds") {
+  TEST_CASE(
+      "vision gone for good: without the limit the robot walks on the coasted guide, with it it "
+      "holds") {
     constexpr double k_bound = 0.1;
     for (std::uint64_t seed : {1u, 2u}) {
       scripted_source src;  // lost from 3 s on, never back
       const guided_run off = walk(seed, std::numeric_limits<double>::infinity(), k_bound, src);
       const guided_run on = walk(seed, k_bound, k_bound, src);
-      MESSAGE("seed " << seed << ": walked with sigma > " << k_bound << " m: " << off.walked_untrusted
-                      << " m (" << off.moved_after << " m from 1 s after)"
+      MESSAGE("seed " << seed << ": walked with sigma > " << k_bound << " m: "
+                      << off.walked_untrusted << " m (" << off.moved_after << " m from 1 s after)"
                       << " without the limit (sigma max " << off.sigma_max << " m, "
                       << off.res.recovery.recoveries << " recoveries, backed "
                       << off.res.recovery.backed_distance << " m), " << on.walked_untrusted
                       << " m (" << on.moved_after << " m) with it (" << on.res.untrusted_ticks
-                      << " untrusted ticks, "
-                      << on.res.recovery.recoveries << " recoveries, " << on.res.stand_updates
-                      << " stand updates)");
+                      << " untrusted ticks, " << on.res.recovery.recoveries << " recoveries, "
+                      << on.res.stand_updates << " stand updates)");
       REQUIRE(off.st.ok());
       REQUIRE(on.st.ok());
       // The coasted guide does go past the bound in both runs (the premise of the test).
@@ -242,7 +246,8 @@ TEST_SUITE("control_guide_limit") {
     }
   }
 
-  TEST_CASE("vision back: with the limit the robot holds while untrusted and then completes the route") {
+  TEST_CASE(
+      "vision back: with the limit the robot holds while untrusted and then completes the route") {
     constexpr double k_bound = 0.1;
     scripted_source src;
     src.lose_at = 3.0;

@@ -20,9 +20,10 @@ void report(const std::string& name, const outcome& o) {
   MESSAGE(name << ": cross-track RMSE " << r.loop.cross_track.rmse() << " m, max "
                << r.loop.cross_track.max_abs << " m; estimate RMSE " << r.loop.estimate_error.rmse()
                << " m; VO " << r.tracked << "/" << r.frames << " tracked, VO error RMSE "
-               << r.vo_error.rmse() << " m; goal " << std::string(r.goal_reached ? "reached" : "not reached")
-               << " at " << r.goal_time << " s, truth " << r.true_goal_distance << " m from it; "
-               << r.mean_compute_ms() << " ms VO per frame; allocations " << o.allocations_after_warmup);
+               << r.vo_error.rmse() << " m; goal "
+               << std::string(r.goal_reached ? "reached" : "not reached") << " at " << r.goal_time
+               << " s, truth " << r.true_goal_distance << " m from it; " << r.mean_compute_ms()
+               << " ms VO per frame; allocations " << o.allocations_after_warmup);
 }
 
 }  // namespace
@@ -77,7 +78,9 @@ TEST_SUITE("control/image_loop") {
   // what holds for every build (tracked share >= 0.7, RMSE < 0.2 m, the robot stays within
   // 0.5 m of the route, inside the 0.6 m half-width corridor), completion is reported, not
   // asserted; without AGC the VO never initialises on this seed, in both builds.
-  TEST_CASE("night (light 0.01): with AGC the VO tracks most frames and steers along the route, without it it does not") {
+  TEST_CASE(
+      "night (light 0.01): with AGC the VO tracks most frames and steers along the route, without "
+      "it it does not") {
     const auto quadtree = features::spread_rule::quadtree;
     const outcome agc = walk<image::truncated_agc>(source_kind::vision, 0.01, 2, 25.0, quadtree);
     const outcome raw = walk<image::no_enhancement>(source_kind::vision, 0.01, 2, 6.0, quadtree);

@@ -3,7 +3,8 @@
 // to the body frame, the refusal of bad settings, and the fused localiser's handling of a
 // per-pose covariance (taken when fusion::eskf has the overload, a bad one counted and replaced
 // by the configured sigmas).
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -68,7 +69,7 @@ TEST_SUITE("control/image_loop_parts") {
     CHECK(h.at(-3.0).translation().x() == doctest::Approx(0.0));
     CHECK(h.at(7.0).translation().x() == doctest::Approx(1.0));
     for (int i = 2; i < 6; ++i) h.push(pose_at(i, i, 0.0));
-    CHECK(h.size() == 4);  // the ring keeps the 4 newest
+    CHECK(h.size() == 4);                                        // the ring keeps the 4 newest
     CHECK(h.at(0.0).translation().x() == doctest::Approx(2.0));  // oldest kept is t = 2
   }
 
@@ -85,8 +86,8 @@ TEST_SUITE("control/image_loop_parts") {
     body_T_cam.translation() = Eigen::Vector3d(0.25, 0.055, 0.08);
     const Eigen::Isometry3d cam_T_body = body_T_cam.inverse();
     Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Random();
-    const Eigen::Matrix<double, 6, 6> C = 1e-6 * (A * A.transpose()) +
-                                          1e-7 * Eigen::Matrix<double, 6, 6>::Identity();
+    const Eigen::Matrix<double, 6, 6> C =
+        1e-6 * (A * A.transpose()) + 1e-7 * Eigen::Matrix<double, 6, 6>::Identity();
     const Eigen::Matrix<double, 6, 6> got = body_pose_covariance(world_T_cam, cam_T_body, C);
     // Monte Carlo in double precision: perturb world_T_cam by delta ~ N(0, C) with the VO's
     // convention (world_T_cam' = (retract(cam_T_world, delta))^-1), read the body errors

@@ -167,7 +167,7 @@ TEST_SUITE("control/pure_pursuit") {
     const double geometric_bound = prm.lookahead_max * (1.0 - 1.0 / std::sqrt(2.0));
     const double worst = max_of(log.true_ct);
     MESSAGE("square, perfect pose, rounding: cross-track max " << worst << " m, RMSE "
-                                                             << rms(log.true_ct) << " m");
+                                                               << rms(log.true_ct) << " m");
     CHECK(worst < geometric_bound);
     CHECK(rms(log.true_ct) < 0.5 * worst);
   }
@@ -284,7 +284,8 @@ TEST_SUITE("control/pure_pursuit") {
         CHECK(std::fabs(u.vy) <= prm.limits.vy_max + 1e-12);
         vy_peak = std::fmax(vy_peak, std::fabs(u.vy));
         // The side-step always pushes towards the route (left of it: to the right, vy < 0).
-        if (std::fabs(log.reports[i].cross_track) > 1e-3) CHECK(u.vy * log.reports[i].cross_track <= 0.0);
+        if (std::fabs(log.reports[i].cross_track) > 1e-3)
+          CHECK(u.vy * log.reports[i].cross_track <= 0.0);
       }
       for (std::size_t i = 0; i < log.true_ct.size(); ++i)
         if (log.true_ct[i] < 0.05) return static_cast<double>(i) * k_dt;

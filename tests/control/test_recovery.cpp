@@ -54,8 +54,8 @@ struct run_out {
   recovery_stats stats;
   std::vector<pose2d> truth;
   std::vector<recovery_state> states;
-  double max_away = 0.0;       // farthest true distance from the loss point while not following
-  double max_yaw_change = 0.0; // largest |true yaw - yaw at the loss| while not following
+  double max_away = 0.0;        // farthest true distance from the loss point while not following
+  double max_yaw_change = 0.0;  // largest |true yaw - yaw at the loss| while not following
   long long allocations = 0;
 };
 

@@ -83,7 +83,7 @@ TEST_SUITE("control/route") {
         const route_projection pr = r.project(p);
         const brute_result br = brute_project(r, p.x, p.y);
         CHECK(std::fabs(pr.distance - br.distance) < 1e-3);  // brute force samples every 1 mm
-        CHECK(pr.distance <= br.distance + 1e-12);  // exact projection is never worse
+        CHECK(pr.distance <= br.distance + 1e-12);           // exact projection is never worse
         CHECK(std::fabs(pr.cross_track) == doctest::Approx(pr.distance));
         CHECK(std::hypot(pr.x - p.x, pr.y - p.y) == doctest::Approx(pr.distance));
         // The sign: left of the segment's direction is positive.
@@ -165,8 +165,8 @@ TEST_SUITE("control/route") {
     for (std::size_t i = 0; i < many.size(); ++i) many[i] = {static_cast<double>(i), 0.0, 0.5};
     CHECK(route::make(span<const route_point>(many.data(), many.size()), false).error() ==
           errc::capacity_exceeded);
-    CHECK(route::make(span<const route_point>(many.data(), route::k_max_points), false)
-              .has_value());
+    CHECK(
+        route::make(span<const route_point>(many.data(), route::k_max_points), false).has_value());
     // A closed loop given with its first point repeated at the end closes itself.
     const route_point loop[] = {{0, 0, 0.5}, {2, 0, 0.5}, {2, 2, 0.5}, {0, 0, 0.5}};
     auto tri = route::make(span<const route_point>(loop, 4), true);

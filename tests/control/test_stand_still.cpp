@@ -105,7 +105,8 @@ struct drift_run {
   std::size_t applied = 0, gated = 0, recovered = 0;
 };
 
-drift_run stand_after_drift(std::uint64_t seed, int recover_after, double drift_speed, double drift_s) {
+drift_run stand_after_drift(std::uint64_t seed, int recover_after, double drift_speed,
+                            double drift_s) {
   stand_rig r(seed, recover_after);
   double offset = 0.0;
   const int drift_ticks = static_cast<int>(std::lround(drift_s / k_dt));
@@ -138,7 +139,8 @@ TEST_SUITE("control_stand_still") {
       MESSAGE("seed " << seed << ": error at the stand " << on.error_at_stand << " m; after 20 s "
                       << off.error_end << " m gated (" << off.applied << " applied, " << off.gated
                       << " gated), " << on.error_end << " m with the recovery (" << on.applied
-                      << " applied, " << on.recovered << " of them recovered, " << on.gated << " gated)");
+                      << " applied, " << on.recovered << " of them recovered, " << on.gated
+                      << " gated)");
       // Without the recovery the gate refuses the stand for seconds (until the velocity's P
       // has grown enough), and the estimate walks on at about 1 m/s meanwhile.
       CHECK(off.gated > 50);

@@ -30,7 +30,8 @@ int reference_score(const_gray8_view img, int x, int y) {
       bool bright = true, dark = true;
       for (int j = 0; j < 9; ++j) {
         const int k = (s + j) % 16;
-        const int q = img(x + features::detail::fast_circle[k][0], y + features::detail::fast_circle[k][1]);
+        const int q =
+            img(x + features::detail::fast_circle[k][0], y + features::detail::fast_circle[k][1]);
         const int c = img(x, y);
         bright = bright && q > c + t;
         dark = dark && q < c - t;
@@ -108,10 +109,17 @@ TEST_SUITE("features.fast") {
         for (int x = 0; x < w; ++x) {
           std::uint8_t q = 0;
           switch (pattern) {
-            case 0: q = rng() % 2u != 0 ? 255 : 0; break;             // random black and white
-            case 1: q = ends[rng() % 4u]; break;                      // random among 0, 1, 254, 255
-            case 2: q = ((x / 2 + y / 2) % 2) != 0 ? 255 : 0; break;  // 2x2 checkerboard
-            default: q = (x % 7 == 3 && y % 7 == 3) ? 0 : 255;        // isolated dark dots
+            case 0:
+              q = rng() % 2u != 0 ? 255 : 0;
+              break;  // random black and white
+            case 1:
+              q = ends[rng() % 4u];
+              break;  // random among 0, 1, 254, 255
+            case 2:
+              q = ((x / 2 + y / 2) % 2) != 0 ? 255 : 0;
+              break;  // 2x2 checkerboard
+            default:
+              q = (x % 7 == 3 && y % 7 == 3) ? 0 : 255;  // isolated dark dots
           }
           v(x, y) = q;
         }
@@ -127,16 +135,19 @@ TEST_SUITE("features.fast") {
         }
       auto u = add().view();
       for (int y = 0; y < h; ++y)
-        for (int x = 0; x < w; ++x) u(x, y) = static_cast<std::uint8_t>((x * 3 + y * (x / 20)) % 23 < 11 ? 0 : 255);
+        for (int x = 0; x < w; ++x)
+          u(x, y) = static_cast<std::uint8_t>((x * 3 + y * (x / 20)) % 23 < 11 ? 0 : 255);
     }
     int nonzero_at_1 = 0;
     for (const auto& img : images) {
       for (const int threshold : {1, 2, 7, 20, 100, 254}) {
         const auto v = img.cview();
-        std::vector<std::uint8_t> want(static_cast<std::size_t>(w)), got(static_cast<std::size_t>(w));
+        std::vector<std::uint8_t> want(static_cast<std::size_t>(w)),
+            got(static_cast<std::size_t>(w));
         for (int y = 3; y < h - 3; ++y) {
           full_arc_row(v.row(y) + 3, v.stride(), w - 6, threshold, want.data());
-          features::detail::fast9_row_scalar(v.row(y) + 3, v.stride(), 0, w - 6, threshold, got.data());
+          features::detail::fast9_row_scalar(v.row(y) + 3, v.stride(), 0, w - 6, threshold,
+                                             got.data());
           REQUIRE(got == want);
           if (threshold == 1)
             for (const std::uint8_t g : got) nonzero_at_1 += g != 0;
@@ -145,7 +156,6 @@ TEST_SUITE("features.fast") {
     }
     CHECK(nonzero_at_1 > 500);  // the images do have corners
   }
-
 
   TEST_CASE("scalar row equals the full 16-arc score at every threshold, from any start") {
     // Widths whose scored rows (width - 6) are not multiples of 16 or 32 and cross the row's
@@ -241,15 +251,17 @@ TEST_SUITE("features.fast") {
     // The shared awkward sizes plus rows of 64-lane boundaries: 63, 64, 65, 127, 128, 129, 194
     // scored pixels (width - 6).
     std::vector<quadnav_test::size2> sizes = quadnav_test::awkward_sizes();
-    for (const quadnav_test::size2 s : {quadnav_test::size2{69, 8}, {70, 8}, {71, 9}, {133, 8}, {134, 7},
-                                        {135, 10}, {200, 9}})
+    for (const quadnav_test::size2 s :
+         {quadnav_test::size2{69, 8}, {70, 8}, {71, 9}, {133, 8}, {134, 7}, {135, 10}, {200, 9}})
       sizes.push_back(s);
     for (const auto& s : sizes) {
       if (s.w < 7 || s.h < 7) continue;
       for (int threshold : {1, 7, 20, 60}) {
         quadnav_test::guarded_image img(s.w, s.h);
-        if (threshold == 1) img.fill_random(static_cast<std::uint32_t>(s.w * 31 + s.h));
-        else fill_blocky(img, static_cast<std::uint32_t>(s.w + threshold));
+        if (threshold == 1)
+          img.fill_random(static_cast<std::uint32_t>(s.w * 31 + s.h));
+        else
+          fill_blocky(img, static_cast<std::uint32_t>(s.w + threshold));
         quadnav_test::guarded_image ref(s.w, s.h), got(s.w, s.h);
         REQUIRE(features::fast9_score_map<simd::scalar_t>(img.cview(), threshold, ref.view()).ok());
         REQUIRE(features::fast9_score_map<B>(img.cview(), threshold, got.view()).ok());
@@ -261,10 +273,11 @@ TEST_SUITE("features.fast") {
 
   TEST_CASE_TEMPLATE_APPLY(fast_backends, features::all_backends);
 
-  TEST_CASE_TEMPLATE_DEFINE("3x3 maxima scan: backends find exactly the brute-force maxima", B, maxima_backends) {
-    const quadnav_test::size2 sizes[] = {{9, 9},   {17, 12}, {33, 10}, {40, 9},   {65, 11},
-                                         {66, 9},  {67, 10}, {70, 12}, {129, 9}, {131, 9},
-                                         {200, 14}, {329, 31}};
+  TEST_CASE_TEMPLATE_DEFINE("3x3 maxima scan: backends find exactly the brute-force maxima", B,
+                            maxima_backends) {
+    const quadnav_test::size2 sizes[] = {{9, 9},   {17, 12}, {33, 10},  {40, 9},
+                                         {65, 11}, {66, 9},  {67, 10},  {70, 12},
+                                         {129, 9}, {131, 9}, {200, 14}, {329, 31}};
     for (const auto& s : sizes) {
       quadnav_test::guarded_image img(s.w, s.h), sc(s.w, s.h);
       fill_blocky(img, static_cast<std::uint32_t>(s.w * 3 + s.h));
@@ -285,7 +298,7 @@ TEST_SUITE("features.fast") {
               if (x1 <= x0) continue;
               std::vector<int> got, want;
               features::detail::scan_maxima_row<B>(v.row(y - 1), v.row(y), v.row(y + 1), x0, x1,
-                                                    [&](int x) { got.push_back(x); });
+                                                   [&](int x) { got.push_back(x); });
               for (int x = x0; x < x1; ++x) {
                 const int c = v(x, y);
                 bool m = c != 0;
@@ -346,8 +359,10 @@ TEST_SUITE("features.fast") {
     CHECK(ours == kps.size());
     int mismatches = 0;
     for (const auto& k : maxima)
-      mismatches += scores(static_cast<int>(k.pt.x), static_cast<int>(k.pt.y)) !=
-                            static_cast<int>(k.response) ? 1 : 0;
+      mismatches +=
+          scores(static_cast<int>(k.pt.x), static_cast<int>(k.pt.y)) != static_cast<int>(k.response)
+              ? 1
+              : 0;
     CHECK(mismatches == 0);
   }
 

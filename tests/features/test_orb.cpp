@@ -30,7 +30,8 @@ const_gray8_view view_of(const cv::Mat& m) {
 }
 
 cv::Mat euroc_frame(int i, const char* cam = "cam0") {
-  const std::string dir = quadnav_test::test_data(std::string("euroc/V1_01_easy_mini/mav0/") + cam + "/data/");
+  const std::string dir =
+      quadnav_test::test_data(std::string("euroc/V1_01_easy_mini/mav0/") + cam + "/data/");
   static const char* names[] = {"1403715274312143104.png", "1403715274362142976.png",
                                 "1403715274412143104.png"};
   return cv::imread(dir + names[i], cv::IMREAD_GRAYSCALE);
@@ -45,8 +46,9 @@ std::vector<int> anms_reference(const std::vector<features::detail::candidate>& 
   const int n = static_cast<int>(c.size());
   std::vector<int> by_score(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) by_score[static_cast<std::size_t>(i)] = i;
-  std::stable_sort(by_score.begin(), by_score.end(),
-                   [&](int a, int b) { return c[static_cast<std::size_t>(a)].score > c[static_cast<std::size_t>(b)].score; });
+  std::stable_sort(by_score.begin(), by_score.end(), [&](int a, int b) {
+    return c[static_cast<std::size_t>(a)].score > c[static_cast<std::size_t>(b)].score;
+  });
   const int m = pool > 0 ? std::min(pool, n) : n;
   by_score.resize(static_cast<std::size_t>(m));
   std::vector<double> r(static_cast<std::size_t>(m), std::numeric_limits<double>::infinity());
@@ -55,14 +57,18 @@ std::vector<int> anms_reference(const std::vector<features::detail::candidate>& 
       const auto& ci = c[static_cast<std::size_t>(by_score[static_cast<std::size_t>(a)])];
       const auto& cj = c[static_cast<std::size_t>(by_score[static_cast<std::size_t>(b)])];
       if (!(static_cast<double>(ci.score) < robust * static_cast<double>(cj.score))) continue;
-      r[static_cast<std::size_t>(a)] = std::min(r[static_cast<std::size_t>(a)], std::hypot(static_cast<double>(ci.x - cj.x), static_cast<double>(ci.y - cj.y)));
+      r[static_cast<std::size_t>(a)] =
+          std::min(r[static_cast<std::size_t>(a)],
+                   std::hypot(static_cast<double>(ci.x - cj.x), static_cast<double>(ci.y - cj.y)));
     }
   std::vector<int> pos(static_cast<std::size_t>(m));
   for (int i = 0; i < m; ++i) pos[static_cast<std::size_t>(i)] = i;
-  std::stable_sort(pos.begin(), pos.end(),
-                   [&](int a, int b) { return r[static_cast<std::size_t>(a)] > r[static_cast<std::size_t>(b)]; });
+  std::stable_sort(pos.begin(), pos.end(), [&](int a, int b) {
+    return r[static_cast<std::size_t>(a)] > r[static_cast<std::size_t>(b)];
+  });
   std::vector<int> out;
-  for (int i = 0; i < std::min(k, m); ++i) out.push_back(by_score[static_cast<std::size_t>(pos[static_cast<std::size_t>(i)])]);
+  for (int i = 0; i < std::min(k, m); ++i)
+    out.push_back(by_score[static_cast<std::size_t>(pos[static_cast<std::size_t>(i)])]);
   std::sort(out.begin(), out.end());
   return out;
 }
@@ -81,7 +87,8 @@ TEST_SUITE("features.orb") {
       for (auto& q : c) {
         q.x = static_cast<int>(rng() % static_cast<unsigned>(trial % 4 == 1 ? std::min(w, 30) : w));
         q.y = static_cast<int>(rng() % static_cast<unsigned>(h));
-        q.score = 7 + static_cast<int>(rng() % static_cast<unsigned>(levels)) * (levels == 4 ? 20 : 1);
+        q.score =
+            7 + static_cast<int>(rng() % static_cast<unsigned>(levels)) * (levels == 4 ? 20 : 1);
         q.rank = q.score;
       }
       std::vector<int> idx(static_cast<std::size_t>(n));
@@ -103,7 +110,8 @@ TEST_SUITE("features.orb") {
     }
   }
 
-  TEST_CASE("ANMS spread rule: per-level budgets, deterministic, no allocation, other rules unchanged") {
+  TEST_CASE(
+      "ANMS spread rule: per-level budgets, deterministic, no allocation, other rules unchanged") {
     cv::Mat a = euroc_frame(0), b = euroc_frame(2);
     features::orb_params p;  // the default: ANMS share 0.4 among the strongest 2 budgets
     REQUIRE(p.spread_by == features::spread_rule::anms);
@@ -116,7 +124,8 @@ TEST_SUITE("features.orb") {
     CHECK(*n1 == 1000);
     std::vector<int> per_level(8, 0);
     for (std::size_t i = 0; i < *n1; ++i) ++per_level[static_cast<std::size_t>(k1[i].octave)];
-    for (int l = 0; l < 8; ++l) CHECK(per_level[static_cast<std::size_t>(l)] == orb.level_budget(l));
+    for (int l = 0; l < 8; ++l)
+      CHECK(per_level[static_cast<std::size_t>(l)] == orb.level_budget(l));
     {
       quadnav_test::alloc_counter allocs;
       for (int i = 0; i < 3; ++i) CHECK(orb.extract(view_of(i % 2 ? a : b), k2, d2).has_value());
@@ -153,7 +162,8 @@ TEST_SUITE("features.orb") {
 
   TEST_CASE("ANMS parameters out of range are refused") {
     gray8_image frame(752, 480);
-    std::vector<orb_keypoint> kps(features::orb_extractor<>::max_keypoints_for(features::orb_params{}));
+    std::vector<orb_keypoint> kps(
+        features::orb_extractor<>::max_keypoints_for(features::orb_params{}));
     for (int bad = 0; bad < 4; ++bad) {
       features::orb_params p;
       p.spread_by = features::spread_rule::anms;
@@ -184,7 +194,8 @@ TEST_SUITE("features.orb") {
   }
   TEST_CASE_TEMPLATE_APPLY(moment_backends, simd::all_backends);
 
-  TEST_CASE("angle: equal to cv::fastAtan2 of the moments and within 0.3 deg of a double reference") {
+  TEST_CASE(
+      "angle: equal to cv::fastAtan2 of the moments and within 0.3 deg of a double reference") {
     cv::Mat im = euroc_frame(0);
     REQUIRE(!im.empty());
     features::orb_extractor<> orb;
@@ -261,7 +272,8 @@ TEST_SUITE("features.orb") {
         orb_descriptor ours{}, scalar{};
         const std::uint8_t* centre = blurred.ptr<std::uint8_t>(y) + x;
         const auto step = static_cast<std::ptrdiff_t>(blurred.step);
-        features::detail::rbrief_describe<simd::best_backend>(centre, step, kps[i].angle, ours.bytes);
+        features::detail::rbrief_describe<simd::best_backend>(centre, step, kps[i].angle,
+                                                              ours.bytes);
         features::detail::rbrief_describe<simd::scalar_t>(centre, step, kps[i].angle, scalar.bytes);
 #if QUADNAV_HAS_SSE
         orb_descriptor sse{};
@@ -270,7 +282,8 @@ TEST_SUITE("features.orb") {
 #endif
         CHECK(std::memcmp(ours.bytes, scalar.bytes, 32) == 0);
         ++compared;
-        equal += std::memcmp(ours.bytes, desc.ptr<std::uint8_t>(static_cast<int>(k)), 32) == 0 ? 1u : 0u;
+        equal +=
+            std::memcmp(ours.bytes, desc.ptr<std::uint8_t>(static_cast<int>(k)), 32) == 0 ? 1u : 0u;
       }
     }
     MESSAGE("descriptors compared: " << compared << ", bit-identical: " << equal);
@@ -313,17 +326,20 @@ TEST_SUITE("features.orb") {
     CHECK(orb.level_budget(0) == 217);  // 1000 (1 - 1/1.2) / (1 - 1.2^-8), rounded
   }
 
-  TEST_CASE_TEMPLATE_DEFINE("the whole extractor: every backend gives the scalar output", B, orb_backends) {
+  TEST_CASE_TEMPLATE_DEFINE("the whole extractor: every backend gives the scalar output", B,
+                            orb_backends) {
     // FAST and the 3x3 maxima run on backend B here; the pyramid, blur, moments and rBRIEF on
     // B as well, or on AVX2 for B = AVX-512 (features::kernel_backend_t).
     using ext = features::orb_extractor<image::no_enhancement,
                                         image::bilinear_kernel<features::kernel_backend_t<B>>,
                                         features::simd_fast<B>>;
-    using ref_ext = features::orb_extractor<image::no_enhancement, image::bilinear_kernel<simd::scalar_t>,
-                                            features::simd_fast<simd::scalar_t>>;
+    using ref_ext =
+        features::orb_extractor<image::no_enhancement, image::bilinear_kernel<simd::scalar_t>,
+                                features::simd_fast<simd::scalar_t>>;
     // Under every keypoint position rule (the sub-pixel one reads the level's score map).
-    for (features::position_rule rule : {features::position_rule::level_corner, features::position_rule::pixel_centre,
-                                         features::position_rule::pixel_centre_subpixel}) {
+    for (features::position_rule rule :
+         {features::position_rule::level_corner, features::position_rule::pixel_centre,
+          features::position_rule::pixel_centre_subpixel}) {
       for (int i = 0; i < 2; ++i) {
         CAPTURE(static_cast<int>(rule));
         cv::Mat a = euroc_frame(i);
@@ -364,7 +380,8 @@ TEST_SUITE("features.orb") {
         features::orb_extractor<> orb(p);
         std::vector<orb_keypoint> kps(orb.max_keypoints_for(p));
         std::vector<orb_descriptor> desc(kps.size());
-        auto n = masked ? orb.extract(view_of(a), view_of(mask), kps, desc) : orb.extract(view_of(a), kps, desc);
+        auto n = masked ? orb.extract(view_of(a), view_of(mask), kps, desc)
+                        : orb.extract(view_of(a), kps, desc);
         REQUIRE(n.has_value());
         REQUIRE(*n > 500);
         image::gaussian7_blur blur;
@@ -444,7 +461,8 @@ TEST_SUITE("features.orb") {
     std::vector<orb_keypoint> few(10);
     CHECK(orb.extract(frame.cview(), few, desc).error() == errc::capacity_exceeded);
     const std::uint8_t dummy[16] = {};
-    CHECK(orb.extract(const_gray8_view(dummy, 752, 480, 100), kps, desc).error() == errc::bad_stride);
+    CHECK(orb.extract(const_gray8_view(dummy, 752, 480, 100), kps, desc).error() ==
+          errc::bad_stride);
     CHECK(kps[0].x == -1.0f);
     features::orb_params p;
     p.scale_factor = 3.0f;
@@ -463,7 +481,8 @@ TEST_SUITE("features.orb") {
   TEST_CASE("cv::FAST as the detector policy gives the same keypoints") {
     cv::Mat a = euroc_frame(1);
     features::orb_extractor<> ours;
-    features::orb_extractor<image::no_enhancement, image::bilinear_kernel<>, features::opencv_fast> ref;
+    features::orb_extractor<image::no_enhancement, image::bilinear_kernel<>, features::opencv_fast>
+        ref;
     std::vector<orb_keypoint> k1(ours.max_keypoints_for(ours.params())), k2(k1.size());
     auto n1 = ours.extract(view_of(a), k1, {});
     auto n2 = ref.extract(view_of(a), k2, {});

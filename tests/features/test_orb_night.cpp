@@ -55,7 +55,9 @@ TEST_SUITE("features.night") {
   // precision, at every exposure. At the fixed ratio 0.8 its precision is the higher at 0.05,
   // 0.15 and 0.2, not at 0.1 (0.765 against 0.774; docs/features.md); pooled over the four
   // exposures it is the higher.
-  TEST_CASE("darkened graf1 -> graf3: AGC gives more correct matches and, at equal recall, the better precision") {
+  TEST_CASE(
+      "darkened graf1 -> graf3: AGC gives more correct matches and, at equal recall, the better "
+      "precision") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     const cv::Mat a = cv::imread(quadnav_test::opencv_doc_data("graf1.png"), cv::IMREAD_GRAYSCALE);
     const cv::Mat b = cv::imread(quadnav_test::opencv_doc_data("graf3.png"), cv::IMREAD_GRAYSCALE);
@@ -80,9 +82,10 @@ TEST_SUITE("features.night") {
       fixed_agc.matches += c.with.matches;
       fixed_agc.correct += c.with.correct;
     }
-    MESSAGE("at the ratio test, pooled over the exposures: without AGC " << fixed_plain.correct << " / "
-            << fixed_plain.matches << ", " << fixed_plain.precision() << "; with AGC "
-            << fixed_agc.correct << " / " << fixed_agc.matches << ", " << fixed_agc.precision());
+    MESSAGE("at the ratio test, pooled over the exposures: without AGC "
+            << fixed_plain.correct << " / " << fixed_plain.matches << ", "
+            << fixed_plain.precision() << "; with AGC " << fixed_agc.correct << " / "
+            << fixed_agc.matches << ", " << fixed_agc.precision());
     CHECK(fixed_agc.precision() > fixed_plain.precision());
   }
 
@@ -91,7 +94,8 @@ TEST_SUITE("features.night") {
     features::orb_extractor<image::truncated_agc> agc;
     quadnav_eval::match_ranking all_plain, all_agc;
     for (const char* name : {"1.png", "22.png", "780.png"}) {
-      const cv::Mat im = cv::imread(quadnav_test::test_data(std::string("lowlight/") + name), cv::IMREAD_GRAYSCALE);
+      const cv::Mat im = cv::imread(quadnav_test::test_data(std::string("lowlight/") + name),
+                                    cv::IMREAD_GRAYSCALE);
       REQUIRE(!im.empty());
       cv::Mat h;
       const cv::Mat warped = quadnav_eval::warped_copy(im, h);
@@ -119,10 +123,13 @@ TEST_SUITE("features.night") {
   // extractor's ratio-test recall, and the unenhanced extractor at AGC's. At the fixed ratio
   // AGC's precision is the lower on 22.png and 780.png; at equal recall it is the higher, in
   // both directions, on each photo.
-  TEST_CASE("real low-light photos under 14 view changes: at equal recall AGC's precision is the higher") {
+  TEST_CASE(
+      "real low-light photos under 14 view changes: at equal recall AGC's precision is the "
+      "higher") {
     quadnav_eval::match_ranking all_plain, all_agc;
     for (const char* name : {"1.png", "22.png", "780.png"}) {
-      const cv::Mat im = cv::imread(quadnav_test::test_data(std::string("lowlight/") + name), cv::IMREAD_GRAYSCALE);
+      const cv::Mat im = cv::imread(quadnav_test::test_data(std::string("lowlight/") + name),
+                                    cv::IMREAD_GRAYSCALE);
       REQUIRE(!im.empty());
       features::orb_extractor<> plain;
       features::orb_extractor<image::truncated_agc> agc;
@@ -130,7 +137,8 @@ TEST_SUITE("features.night") {
       for (const auto& v : quadnav_eval::view_sweep()) {
         cv::Mat h;
         const cv::Mat warped = quadnav_eval::warped_copy(im, h, v);
-        REQUIRE(quadnav_eval::rank_and_pool(plain, agc, im, warped, h, photo_plain, photo_agc).ok());
+        REQUIRE(
+            quadnav_eval::rank_and_pool(plain, agc, im, warped, h, photo_plain, photo_agc).ok());
       }
       const auto c = quadnav_eval::compare_at_recall(photo_plain, photo_agc);
       MESSAGE(std::string(name) << " under 14 view changes: " << describe(c));

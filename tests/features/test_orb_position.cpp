@@ -69,7 +69,8 @@ cv::Mat blob_image(int w, int h, unsigned seed, std::vector<blob>& truth) {
   for (std::size_t i = 0; i < truth.size(); ++i) {
     const double s2 = 2.0 * sigma[i] * sigma[i];
     const int r = static_cast<int>(std::ceil(4.0 * sigma[i])) + 1;
-    const int cx = static_cast<int>(std::lround(truth[i].x)), cy = static_cast<int>(std::lround(truth[i].y));
+    const int cx = static_cast<int>(std::lround(truth[i].x)),
+              cy = static_cast<int>(std::lround(truth[i].y));
     for (int y = cy - r; y <= cy + r; ++y)
       for (int x = cx - r; x <= cx + r; ++x) {
         double acc = 0.0;
@@ -81,7 +82,8 @@ cv::Mat blob_image(int w, int h, unsigned seed, std::vector<blob>& truth) {
           }
         const double v = 30.0 + 200.0 * acc / 64.0;
         std::uint8_t& p = img.at<std::uint8_t>(y, x);
-        p = static_cast<std::uint8_t>(std::min(255.0, std::max(static_cast<double>(p), std::round(v))));
+        p = static_cast<std::uint8_t>(
+            std::min(255.0, std::max(static_cast<double>(p), std::round(v))));
       }
   }
   return img;
@@ -90,7 +92,7 @@ cv::Mat blob_image(int w, int h, unsigned seed, std::vector<blob>& truth) {
 struct run {
   std::vector<orb_keypoint> k;
   std::vector<orb_descriptor> d;
-  std::vector<int> lx, ly;  // integer level positions
+  std::vector<int> lx, ly;     // integer level positions
   std::vector<double> rx, ry;  // per level: level-0 size / level size
   std::vector<float> scale;    // per level: scale_factor^l as the extractor has it
 };
@@ -123,8 +125,9 @@ run extract_with(const cv::Mat& im, position_rule rule, int nfeatures = 1000) {
 
 // Mean distance of the one-to-one correspondences within 3 px between image-1 keypoints
 // projected by h and image-2 keypoints (greedy, nearest first).
-double mean_correspondence_error(const std::vector<orb_keypoint>& k1, const std::vector<orb_keypoint>& k2,
-                                 const cv::Mat& h, int& count) {
+double mean_correspondence_error(const std::vector<orb_keypoint>& k1,
+                                 const std::vector<orb_keypoint>& k2, const cv::Mat& h,
+                                 int& count) {
   struct cand {
     double d;
     std::size_t i, j;
@@ -136,7 +139,8 @@ double mean_correspondence_error(const std::vector<orb_keypoint>& k1, const std:
     const double px = (h.at<double>(0, 0) * x + h.at<double>(0, 1) * y + h.at<double>(0, 2)) / w;
     const double py = (h.at<double>(1, 0) * x + h.at<double>(1, 1) * y + h.at<double>(1, 2)) / w;
     for (std::size_t j = 0; j < k2.size(); ++j) {
-      const double d = std::hypot(px - static_cast<double>(k2[j].x), py - static_cast<double>(k2[j].y));
+      const double d =
+          std::hypot(px - static_cast<double>(k2[j].x), py - static_cast<double>(k2[j].y));
       if (d <= 3.0) close.push_back({d, i, j});
     }
   }
@@ -205,10 +209,13 @@ TEST_SUITE("features.orb_position") {
     CHECK(dx < 0.0f);
     CHECK(dy > 0.0f);
     CHECK(features::detail::level_to_base(0.0f, 1.0f) == 0.0f);
-    CHECK(static_cast<double>(features::detail::level_to_base(10.0f, 1.44f)) == doctest::Approx(10.5 * 1.44 - 0.5).epsilon(1e-6));
+    CHECK(static_cast<double>(features::detail::level_to_base(10.0f, 1.44f)) ==
+          doctest::Approx(10.5 * 1.44 - 0.5).epsilon(1e-6));
   }
 
-  TEST_CASE("synthetic blobs: the sub-pixel rule is closer to the true centres; pixel_centre on levels > 0") {
+  TEST_CASE(
+      "synthetic blobs: the sub-pixel rule is closer to the true centres; pixel_centre on levels > "
+      "0") {
     // Per mode: the mean distance to the true centre of level-0 keypoints and of levels > 0, and
     // the mean signed x and y error on levels > 0 in units of 0.5 (s - 1), level_corner's bias.
     double err0[3] = {0, 0, 0}, errup[3] = {0, 0, 0}, bias_up[3] = {0, 0, 0};
@@ -234,12 +241,14 @@ TEST_SUITE("features.orb_position") {
         double best = 1e9;
         std::size_t bi = 0;
         for (std::size_t b = 0; b < truth.size(); ++b) {
-          const double d = std::hypot(static_cast<double>(pc.x) - truth[b].x, static_cast<double>(pc.y) - truth[b].y);
+          const double d = std::hypot(static_cast<double>(pc.x) - truth[b].x,
+                                      static_cast<double>(pc.y) - truth[b].y);
           if (d < best) best = d, bi = b;
         }
         if (best > s) continue;
         {
-          const double rx = r[0].rx[static_cast<std::size_t>(l)], ry = r[0].ry[static_cast<std::size_t>(l)];
+          const double rx = r[0].rx[static_cast<std::size_t>(l)],
+                       ry = r[0].ry[static_cast<std::size_t>(l)];
           const double gx = (std::round((truth[bi].x + 0.5) / rx - 0.5) + 0.5) * rx - 0.5;
           const double gy = (std::round((truth[bi].y + 0.5) / ry - 0.5) + 0.5) * ry - 0.5;
           (l == 0 ? grid0 : gridup) += std::hypot(gx - truth[bi].x, gy - truth[bi].y);
@@ -264,11 +273,14 @@ TEST_SUITE("features.orb_position") {
     }
     grid0 /= static_cast<double>(std::max(1L, n0));
     gridup /= static_cast<double>(std::max(1L, nup));
-    MESSAGE("blob keypoints: level 0 " << n0 << ", levels > 0 " << nup
-            << "\n  mean error level 0 (corner / centre / subpixel): " << err0[0] << " / " << err0[1] << " / " << err0[2]
-            << "\n  mean error levels > 0:                          " << errup[0] << " / " << errup[1] << " / " << errup[2]
+    MESSAGE("blob keypoints: level 0 "
+            << n0 << ", levels > 0 " << nup
+            << "\n  mean error level 0 (corner / centre / subpixel): " << err0[0] << " / "
+            << err0[1] << " / " << err0[2] << "\n  mean error levels > 0:                          "
+            << errup[0] << " / " << errup[1] << " / " << errup[2]
             << "\n  nearest level pixel, level 0 / levels > 0:      " << grid0 << " / " << gridup
-            << "\n  mean signed error / 0.5 (s - 1), levels > 0:     " << bias_up[0] << " / " << bias_up[1] << " / " << bias_up[2]);
+            << "\n  mean signed error / 0.5 (s - 1), levels > 0:     " << bias_up[0] << " / "
+            << bias_up[1] << " / " << bias_up[2]);
     REQUIRE(n0 >= 100);
     REQUIRE(nup >= 100);
     // Level 0: level_corner and pixel_centre agree exactly. No integer position beats the
@@ -314,10 +326,14 @@ TEST_SUITE("features.orb_position") {
         // rule within half a level pixel.
         const auto lv = static_cast<std::size_t>(r.k[i].octave);
         const float s = r0.scale[lv];
-        CHECK(r0.k[i].x == (lv == 0 ? static_cast<float>(r0.lx[i]) : static_cast<float>(r0.lx[i]) * s));
-        CHECK(r0.k[i].y == (lv == 0 ? static_cast<float>(r0.ly[i]) : static_cast<float>(r0.ly[i]) * s));
-        const float cx = features::detail::level_to_base(static_cast<float>(r.lx[i]), static_cast<float>(r.rx[lv]));
-        const float cy = features::detail::level_to_base(static_cast<float>(r.ly[i]), static_cast<float>(r.ry[lv]));
+        CHECK(r0.k[i].x ==
+              (lv == 0 ? static_cast<float>(r0.lx[i]) : static_cast<float>(r0.lx[i]) * s));
+        CHECK(r0.k[i].y ==
+              (lv == 0 ? static_cast<float>(r0.ly[i]) : static_cast<float>(r0.ly[i]) * s));
+        const float cx = features::detail::level_to_base(static_cast<float>(r.lx[i]),
+                                                         static_cast<float>(r.rx[lv]));
+        const float cy = features::detail::level_to_base(static_cast<float>(r.ly[i]),
+                                                         static_cast<float>(r.ry[lv]));
         if (rule == position_rule::pixel_centre) {
           CHECK(r.k[i].x == cx);
           CHECK(r.k[i].y == cy);
@@ -350,8 +366,9 @@ TEST_SUITE("features.orb_position") {
       const run r1 = extract_with(a, rules[m]), r2 = extract_with(b, rules[m]);
       err[m] = mean_correspondence_error(r1.k, r2.k, h, count[m]);
     }
-    MESSAGE("graf n=1000 mean correspondence error (count), corner / centre / subpixel: " << err[0] << " ("
-            << count[0] << ") / " << err[1] << " (" << count[1] << ") / " << err[2] << " (" << count[2] << ")");
+    MESSAGE("graf n=1000 mean correspondence error (count), corner / centre / subpixel: "
+            << err[0] << " (" << count[0] << ") / " << err[1] << " (" << count[1] << ") / "
+            << err[2] << " (" << count[2] << ")");
     REQUIRE(count[0] > 200);
     REQUIRE(count[2] > 200);
     CHECK(err[2] < err[0]);

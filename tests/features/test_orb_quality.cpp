@@ -89,7 +89,8 @@ scores evaluate(const std::vector<cv::KeyPoint>& k1, const cv::Mat& d1,
     ++good;
     const cv::Point2d p = project(h, k1[static_cast<std::size_t>(m[0].queryIdx)].pt);
     const cv::Point2f q = k2[static_cast<std::size_t>(m[0].trainIdx)].pt;
-    if (std::hypot(p.x - static_cast<double>(q.x), p.y - static_cast<double>(q.y)) <= 5.0) ++correct;
+    if (std::hypot(p.x - static_cast<double>(q.x), p.y - static_cast<double>(q.y)) <= 5.0)
+      ++correct;
   }
   s.matches = good;
   s.precision = good ? static_cast<double>(correct) / good : 0.0;
@@ -114,7 +115,9 @@ double coverage(const std::vector<cv::KeyPoint>& k, cv::Size s) {
 // rotation, 0.85 scale, mild perspective, Gaussian noise of sigma 3 grey levels).
 void synthetic_pair(const cv::Mat& a, cv::Mat& b, cv::Mat& h) {
   const double w = a.cols, hh = a.rows;
-  const cv::Point2f src[4] = {{0, 0}, {static_cast<float>(w), 0}, {static_cast<float>(w), static_cast<float>(hh)},
+  const cv::Point2f src[4] = {{0, 0},
+                              {static_cast<float>(w), 0},
+                              {static_cast<float>(w), static_cast<float>(hh)},
                               {0, static_cast<float>(hh)}};
   cv::Point2f dst[4];
   const double ang = 12.0 * CV_PI / 180.0, sc = 0.85;
@@ -122,8 +125,9 @@ void synthetic_pair(const cv::Mat& a, cv::Mat& b, cv::Mat& h) {
     const double x = (static_cast<double>(src[i].x) - w / 2.0) * sc;
     const double y = (static_cast<double>(src[i].y) - hh / 2.0) * sc;
     const double persp = 1.0 + (i == 1 || i == 2 ? 0.08 : -0.04);
-    dst[i] = cv::Point2f(static_cast<float>(w / 2.0 + persp * (x * std::cos(ang) - y * std::sin(ang))),
-                         static_cast<float>(hh / 2.0 + persp * (x * std::sin(ang) + y * std::cos(ang))));
+    dst[i] =
+        cv::Point2f(static_cast<float>(w / 2.0 + persp * (x * std::cos(ang) - y * std::sin(ang))),
+                    static_cast<float>(hh / 2.0 + persp * (x * std::sin(ang) + y * std::cos(ang))));
   }
   h = cv::getPerspectiveTransform(src, dst);
   cv::warpPerspective(a, b, h, a.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT);
@@ -178,8 +182,8 @@ graf_row compute_graf_row(int n) {
   p.nfeatures = n;
   features::orb_extractor<> ours(p);  // default: ANMS share 0.4 among the strongest 2 budgets
   p.spread_by = features::spread_rule::quadtree;
-  features::orb_extractor<> qt(p);    // the quadtree share 0.4
-  p.spread = 1.0f;                    // the quadtree alone, oversampled twice
+  features::orb_extractor<> qt(p);  // the quadtree share 0.4
+  p.spread = 1.0f;                  // the quadtree alone, oversampled twice
   features::orb_extractor<> tree2(p);
   p.oversample = 1.0f;  // ORB-SLAM2's rule: every quadtree node's strongest FAST corner
   features::orb_extractor<> slam(p);
@@ -208,26 +212,33 @@ const graf_row& graf_scores(int n) {
 }  // namespace
 
 TEST_SUITE("features.quality") {
-  TEST_CASE("graf1 -> graf3: repeatability at least cv::ORB's (n = 1000, 1200, 2000), more spread, above the quadtree rules") {
+  TEST_CASE(
+      "graf1 -> graf3: repeatability at least cv::ORB's (n = 1000, 1200, 2000), more spread, above "
+      "the quadtree rules") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
     for (int n : {1000, 1200, 2000}) {
       const graf_row& g = graf_scores(n);
       const scores &q = g.ours, &o = g.quadtree, &t = g.tree2, &s = g.slam, &cf = g.cv_fast,
                    &ch = g.cv_harris;
-      MESSAGE("n=" << n << " repeatability / precision / ratio-test matches / coverage:"
-              << "\n  quadnav (ANMS 0.4, pool 2)   " << q.repeatability << " / " << q.precision << " / " << q.matches << " / " << q.coverage
-              << "\n  quadtree share 0.4           " << o.repeatability << " / " << o.precision << " / " << o.matches << " / " << o.coverage
-              << "\n  quadtree, oversample 2       " << t.repeatability << " / " << t.precision << " / " << t.matches << " / " << t.coverage
-              << "\n  ORB-SLAM rule                " << s.repeatability << " / " << s.precision << " / " << s.matches << " / " << s.coverage
-              << "\n  cv::ORB FAST_SCORE           " << cf.repeatability << " / " << cf.precision << " / " << cf.matches << " / " << cf.coverage
-              << "\n  cv::ORB HARRIS_SCORE         " << ch.repeatability << " / " << ch.precision << " / " << ch.matches << " / " << ch.coverage);
+      MESSAGE(
+          "n=" << n << " repeatability / precision / ratio-test matches / coverage:"
+               << "\n  quadnav (ANMS 0.4, pool 2)   " << q.repeatability << " / " << q.precision
+               << " / " << q.matches << " / " << q.coverage << "\n  quadtree share 0.4           "
+               << o.repeatability << " / " << o.precision << " / " << o.matches << " / "
+               << o.coverage << "\n  quadtree, oversample 2       " << t.repeatability << " / "
+               << t.precision << " / " << t.matches << " / " << t.coverage
+               << "\n  ORB-SLAM rule                " << s.repeatability << " / " << s.precision
+               << " / " << s.matches << " / " << s.coverage << "\n  cv::ORB FAST_SCORE           "
+               << cf.repeatability << " / " << cf.precision << " / " << cf.matches << " / "
+               << cf.coverage << "\n  cv::ORB HARRIS_SCORE         " << ch.repeatability << " / "
+               << ch.precision << " / " << ch.matches << " / " << ch.coverage);
       CHECK(q.repeatability >= cf.repeatability);  // the Tests section's item
       CHECK(q.repeatability > o.repeatability);    // better than every quadtree rule
       CHECK(q.repeatability > t.repeatability);
       CHECK(q.repeatability > s.repeatability);
       CHECK(q.precision > s.precision);
-      CHECK(q.coverage > cf.coverage);             // and more spread than cv::ORB
+      CHECK(q.coverage > cf.coverage);  // and more spread than cv::ORB
     }
   }
 
@@ -237,13 +248,16 @@ TEST_SUITE("features.quality") {
   // correct against 126 of 171), n = 1200 0.761 against 0.750, n = 2000 0.765 against 0.773.
   // The spread it comes with is what night VO needs (docs/features.md, "the spread that VO
   // tracking needs" and "the default spread rule").
-  TEST_CASE("graf1 -> graf3: ratio-test precision at least cv::ORB's at n = 1200, within 0.01 of it at n = 1000 and 2000") {
+  TEST_CASE(
+      "graf1 -> graf3: ratio-test precision at least cv::ORB's at n = 1200, within 0.01 of it at n "
+      "= 1000 and 2000") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
     for (int n : {1000, 1200, 2000}) {
       const graf_row& g = graf_scores(n);
       MESSAGE("n=" << n << " precision: quadnav " << g.ours.precision << " (" << g.ours.matches
-              << " ratio-test matches), cv::ORB " << g.cv_fast.precision << " (" << g.cv_fast.matches << ")");
+                   << " ratio-test matches), cv::ORB " << g.cv_fast.precision << " ("
+                   << g.cv_fast.matches << ")");
       if (n == 1200)
         CHECK(g.ours.precision >= g.cv_fast.precision);
       else
@@ -255,7 +269,9 @@ TEST_SUITE("features.quality") {
   // FAST score alone (spread -> 0: one quadtree node, the rest by score), quadnav's pyramid, FAST
   // and non-maximum suppression give cv::ORB's repeatability on graf; the quadtree's gap was the
   // price of its spread.
-  TEST_CASE("graf1 -> graf3: selection by score alone repeats like cv::ORB (the detection is not the gap)") {
+  TEST_CASE(
+      "graf1 -> graf3: selection by score alone repeats like cv::ORB (the detection is not the "
+      "gap)") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
     for (int n : {1000, 2000}) {
@@ -274,14 +290,16 @@ TEST_SUITE("features.quality") {
         REQUIRE(features::extract_cv(by_score, im, cv::Mat(), k, d, kb, db).ok());
       });
       MESSAGE("n=" << n << " by score alone: repeatability " << q.repeatability << " (cv::ORB "
-              << cf.repeatability << "), precision " << q.precision << " (" << cf.precision
-              << "), coverage " << q.coverage << " (" << cf.coverage << ")");
+                   << cf.repeatability << "), precision " << q.precision << " (" << cf.precision
+                   << "), coverage " << q.coverage << " (" << cf.coverage << ")");
       CHECK(std::fabs(q.repeatability - cf.repeatability) <= 0.01);
       CHECK(std::fabs(q.coverage - cf.coverage) <= 0.02);
     }
   }
 
-  TEST_CASE("held-out pairs (photos under a homography applied here): the default beats the quadtree rules") {
+  TEST_CASE(
+      "held-out pairs (photos under a homography applied here): the default beats the quadtree "
+      "rules") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("building.jpg"));
     double rq = 0, ro = 0, rt = 0, rs = 0, rc = 0, cq = 0, ct = 0, cc = 0, pq = 0, pc = 0;
     int pairs = 0;
@@ -310,12 +328,14 @@ TEST_SUITE("features.quality") {
       const scores c = run_pair(a, b, h, [&](const cv::Mat& im, auto& k, auto& d) {
         cv_fast->detectAndCompute(im, cv::noArray(), k, d);
       });
-      MESSAGE(std::string(name) << " repeatability / precision / coverage: quadnav " << q.repeatability << " / "
-              << q.precision << " / " << q.coverage << ", quadtree 0.4 " << o.repeatability
-              << " / " << o.precision << " / " << o.coverage << ", quadtree x2 " << t.repeatability << " / "
-              << t.precision << " / " << t.coverage << ", ORB-SLAM rule " << s.repeatability << " / "
-              << s.precision << " / " << s.coverage << ", cv::ORB " << c.repeatability << " / "
-              << c.precision << " / " << c.coverage);
+      MESSAGE(std::string(name) << " repeatability / precision / coverage: quadnav "
+                                << q.repeatability << " / " << q.precision << " / " << q.coverage
+                                << ", quadtree 0.4 " << o.repeatability << " / " << o.precision
+                                << " / " << o.coverage << ", quadtree x2 " << t.repeatability
+                                << " / " << t.precision << " / " << t.coverage << ", ORB-SLAM rule "
+                                << s.repeatability << " / " << s.precision << " / " << s.coverage
+                                << ", cv::ORB " << c.repeatability << " / " << c.precision << " / "
+                                << c.coverage);
       rq += q.repeatability;
       ro += o.repeatability;
       rt += t.repeatability;
@@ -328,7 +348,8 @@ TEST_SUITE("features.quality") {
       pc += c.precision;
       ++pairs;
     }
-    MESSAGE("mean repeatability: quadnav " << rq / pairs << ", quadtree 0.4 " << ro / pairs << ", quadtree x2 " << rt / pairs
+    MESSAGE("mean repeatability: quadnav "
+            << rq / pairs << ", quadtree 0.4 " << ro / pairs << ", quadtree x2 " << rt / pairs
             << ", ORB-SLAM rule " << rs / pairs << ", cv::ORB " << rc / pairs
             << "; mean coverage: " << cq / pairs << ", " << ct / pairs << ", cv::ORB " << cc / pairs
             << "; mean precision: " << pq / pairs << ", cv::ORB " << pc / pairs);
@@ -342,7 +363,9 @@ TEST_SUITE("features.quality") {
   // setting pre-registered on graf + the dev photos (share 0.4, c_robust 1, all corners;
   // docs/features.md). The default keeps the share and c_robust and restricts ANMS to the
   // strongest two budgets (faster, more repeatable).
-  TEST_CASE("ANMS spread rule: on graf and the photo pairs it repeats better than the quadtree spread at more coverage") {
+  TEST_CASE(
+      "ANMS spread rule: on graf and the photo pairs it repeats better than the quadtree spread at "
+      "more coverage") {
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("graf1.png"));
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("H1to3p.xml"));
     QUADNAV_REQUIRE_DATA(quadnav_test::opencv_doc_data("building.jpg"));
@@ -358,7 +381,7 @@ TEST_SUITE("features.quality") {
       p.spread_by = features::spread_rule::quadtree;
       features::orb_extractor<> tree(p);  // the quadtree share 0.4
       p.spread_by = features::spread_rule::anms;
-      p.anms_pool = 0.0f;                 // ANMS among all corners
+      p.anms_pool = 0.0f;  // ANMS among all corners
       features::orb_extractor<> anms(p);
       auto with = [&](auto& ex) {
         return run_graf([&](const cv::Mat& im, auto& k, auto& d) {
@@ -366,10 +389,10 @@ TEST_SUITE("features.quality") {
         });
       };
       const scores t = with(tree), a = with(anms);
-      MESSAGE("n=" << n << " graf repeatability / precision / coverage: ANMS " << a.repeatability << " / "
-              << a.precision << " / " << a.coverage << ", quadtree spread " << t.repeatability << " / "
-              << t.precision << " / " << t.coverage << ", cv::ORB " << cf.repeatability << " / "
-              << cf.precision << " / " << cf.coverage);
+      MESSAGE("n=" << n << " graf repeatability / precision / coverage: ANMS " << a.repeatability
+                   << " / " << a.precision << " / " << a.coverage << ", quadtree spread "
+                   << t.repeatability << " / " << t.precision << " / " << t.coverage << ", cv::ORB "
+                   << cf.repeatability << " / " << cf.precision << " / " << cf.coverage);
       CHECK(a.repeatability > t.repeatability);
       CHECK(a.coverage >= t.coverage);
       CHECK(a.coverage > cf.coverage);
@@ -403,8 +426,9 @@ TEST_SUITE("features.quality") {
       ct += t.coverage;
       ++pairs;
     }
-    MESSAGE("photo pairs, mean repeatability / coverage: ANMS " << ra / pairs << " / " << ca / pairs
-            << ", quadtree spread " << rt / pairs << " / " << ct / pairs);
+    MESSAGE("photo pairs, mean repeatability / coverage: ANMS "
+            << ra / pairs << " / " << ca / pairs << ", quadtree spread " << rt / pairs << " / "
+            << ct / pairs);
     CHECK(ra > rt);
     CHECK(ca > ct);
   }
@@ -428,8 +452,10 @@ TEST_SUITE("features.quality") {
     quadnav_test::alloc_counter allocs;
     REQUIRE(stereo.extract(view(l), view(r)).ok());
     CHECK(allocs.count() == 0);
-    cv::Mat dl(static_cast<int>(o.left_count), 32, CV_8U, const_cast<features::orb_descriptor*>(o.left_descriptors.data()));
-    cv::Mat dr(static_cast<int>(o.right_count), 32, CV_8U, const_cast<features::orb_descriptor*>(o.right_descriptors.data()));
+    cv::Mat dl(static_cast<int>(o.left_count), 32, CV_8U,
+               const_cast<features::orb_descriptor*>(o.left_descriptors.data()));
+    cv::Mat dr(static_cast<int>(o.right_count), 32, CV_8U,
+               const_cast<features::orb_descriptor*>(o.right_descriptors.data()));
     cv::BFMatcher bf(cv::NORM_HAMMING, true);
     std::vector<cv::DMatch> m;
     bf.match(dl, dr, m);
@@ -446,7 +472,8 @@ TEST_SUITE("features.quality") {
     }
     REQUIRE(!dys.empty());
     std::vector<float> sorted = dys;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+    std::nth_element(sorted.begin(),
+                     sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
     const float median_dy = sorted[sorted.size() / 2];
     const int strong = static_cast<int>(kept.size());
     int on_row = 0;
@@ -454,7 +481,9 @@ TEST_SUITE("features.quality") {
       const auto& a = o.left_keypoints[static_cast<std::size_t>(kept[i]->queryIdx)];
       const auto& b = o.right_keypoints[static_cast<std::size_t>(kept[i]->trainIdx)];
       const float disparity = a.x - b.x;
-      on_row += std::fabs(dys[i] - median_dy) <= 4.0f && disparity >= -4.0f && disparity <= 120.0f ? 1 : 0;
+      on_row += std::fabs(dys[i] - median_dy) <= 4.0f && disparity >= -4.0f && disparity <= 120.0f
+                    ? 1
+                    : 0;
     }
     MESSAGE("median vertical offset: " << median_dy << " px");
     MESSAGE("cross-checked matches (Hamming <= 50): " << strong << ", on rows: " << on_row);

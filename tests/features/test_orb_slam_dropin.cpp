@@ -24,8 +24,9 @@ using namespace quadnav;
 namespace {
 
 cv::Mat euroc_frame(const char* name = "1403715274312143104.png") {
-  return cv::imread(quadnav_test::test_data(std::string("euroc/V1_01_easy_mini/mav0/cam0/data/") + name),
-                    cv::IMREAD_GRAYSCALE);
+  return cv::imread(
+      quadnav_test::test_data(std::string("euroc/V1_01_easy_mini/mav0/cam0/data/") + name),
+      cv::IMREAD_GRAYSCALE);
 }
 
 /// ORB-SLAM's EuRoC settings through the native API; `orbslam_rule`: its spread rule too.
@@ -52,7 +53,9 @@ void native_cv(const features::orb_params& p, const cv::Mat& im, const std::vect
   std::vector<features::orb_keypoint> kb;
   std::vector<features::orb_descriptor> db;
   REQUIRE(features::extract_cv(own, im, cv::Mat(), k, d, kb, db).ok());
-  for (auto& kp : k) kp.size = static_cast<float>(static_cast<int>(31.0f * scales[static_cast<std::size_t>(kp.octave)]));
+  for (auto& kp : k)
+    kp.size =
+        static_cast<float>(static_cast<int>(31.0f * scales[static_cast<std::size_t>(kp.octave)]));
 }
 
 /// The share of the 16x16-pixel cells of a `w` x `h` frame that hold at least one keypoint.
@@ -84,7 +87,8 @@ int differences(const std::vector<cv::KeyPoint>& k1, const cv::Mat& d1,
                 const std::vector<cv::KeyPoint>& k2, const cv::Mat& d2) {
   int n = 0;
   for (std::size_t i = 0; i < k1.size(); ++i)
-    n += !same_keypoint(k1[i], k2[i]) || !same_row(d1, static_cast<int>(i), d2, static_cast<int>(i));
+    n +=
+        !same_keypoint(k1[i], k2[i]) || !same_row(d1, static_cast<int>(i), d2, static_cast<int>(i));
   return n;
 }
 
@@ -120,7 +124,8 @@ TEST_SUITE("features.orbslam_dropin") {
     CHECK(s[0] == 1.0f);
     for (std::size_t l = 0; l < 8; ++l) {
       // ORB-SLAM multiplies level by level in float; within float rounding of 1.2^l.
-      CHECK(static_cast<double>(s[l]) == doctest::Approx(std::pow(1.2, static_cast<double>(l))).epsilon(1e-6));
+      CHECK(static_cast<double>(s[l]) ==
+            doctest::Approx(std::pow(1.2, static_cast<double>(l))).epsilon(1e-6));
       if (l > 0) CHECK(s[l] == s[l - 1] * 1.2f);
       CHECK(s2[l] == s[l] * s[l]);
       CHECK(is[l] == 1.0f / s[l]);
@@ -128,7 +133,9 @@ TEST_SUITE("features.orbslam_dropin") {
     }
   }
 
-  TEST_CASE_FIXTURE(first_frame, "ORB-SLAM2 call: the extractor's own keypoints and descriptors under ORB-SLAM's rule, and its pyramid") {
+  TEST_CASE_FIXTURE(first_frame,
+                    "ORB-SLAM2 call: the extractor's own keypoints and descriptors under "
+                    "ORB-SLAM's rule, and its pyramid") {
     REQUIRE(ok());
     CHECK(ex.spread() == features::dropin_spread::orbslam);
     // ORB-SLAM's rule keeps one keypoint per quadtree node: the budget, give or take the last
@@ -165,13 +172,17 @@ TEST_SUITE("features.orbslam_dropin") {
       CHECK(m.cols == own.level(l).width());
       CHECK(m.rows == own.level(l).height());
       CHECK(std::abs(m.cols - im.cols / std::pow(1.2, l)) <= 1.0);
-      CHECK(cv::norm(m, cv::Mat(m.rows, m.cols, CV_8UC1, const_cast<std::uint8_t*>(own.level(l).data()),
-                                static_cast<std::size_t>(own.level(l).stride())),
-                     cv::NORM_INF) == 0.0);
+      CHECK(
+          cv::norm(m,
+                   cv::Mat(m.rows, m.cols, CV_8UC1, const_cast<std::uint8_t*>(own.level(l).data()),
+                           static_cast<std::size_t>(own.level(l).stride())),
+                   cv::NORM_INF) == 0.0);
     }
   }
 
-  TEST_CASE_FIXTURE(first_frame, "ORB-SLAM3 call: keypoints in the lapping area go to the end, the others' count is returned") {
+  TEST_CASE_FIXTURE(first_frame,
+                    "ORB-SLAM3 call: keypoints in the lapping area go to the end, the others' "
+                    "count is returned") {
     REQUIRE(ok());
     const std::vector<cv::KeyPoint> all = k;  // the ORB-SLAM2 call's output
     const cv::Mat all_d = d.clone();
@@ -204,8 +215,11 @@ TEST_SUITE("features.orbslam_dropin") {
     CHECK(moved == 0);
   }
 
-  TEST_CASE("default drop-in on the shipped EuRoC frames: coverage and per-level counts of ORB-SLAM's rule") {
-    const char* names[] = {"1403715274312143104.png", "1403715274612143104.png", "1403715275062142976.png"};
+  TEST_CASE(
+      "default drop-in on the shipped EuRoC frames: coverage and per-level counts of ORB-SLAM's "
+      "rule") {
+    const char* names[] = {"1403715274312143104.png", "1403715274612143104.png",
+                           "1403715275062142976.png"};
     features::ORBextractor<> ex(1000, 1.2f, 8, 20, 7);
     for (const char* name : names) {
       CAPTURE(name);
@@ -217,14 +231,16 @@ TEST_SUITE("features.orbslam_dropin") {
       REQUIRE(ex.last_status().ok());
       native_cv(euroc_params(true), im, ex.GetScaleFactors(), k2, d2);
       const double c = coverage(k, im.cols, im.rows), c2 = coverage(k2, im.cols, im.rows);
-      MESSAGE(k.size() << " keypoints; coverage of 16-px cells: drop-in " << c << ", native with ORB-SLAM's rule " << c2);
+      MESSAGE(k.size() << " keypoints; coverage of 16-px cells: drop-in " << c
+                       << ", native with ORB-SLAM's rule " << c2);
       CHECK(c > 0.2);
       CHECK(std::abs(c - c2) <= 0.1 * c2);
       CHECK(per_level(k) == per_level(k2));
     }
   }
 
-  TEST_CASE("dropin_spread::quadnav selects quadnav's spread (ANMS share): the native default's output") {
+  TEST_CASE(
+      "dropin_spread::quadnav selects quadnav's spread (ANMS share): the native default's output") {
     const cv::Mat im = euroc_frame();
     REQUIRE(!im.empty());
     features::ORBextractor<> ex(1000, 1.2f, 8, 20, 7, features::dropin_spread::quadnav);
@@ -260,14 +276,16 @@ TEST_SUITE("features.orbslam_dropin") {
     CHECK(ex.extractor().enhancement().report().applied);
     cv::Mat enhanced(dark.size(), CV_8UC1);
     image::truncated_agc agc;
-    REQUIRE(agc.apply(const_gray8_view(dark.data, dark.cols, dark.rows, static_cast<std::ptrdiff_t>(dark.step)),
+    REQUIRE(agc.apply(const_gray8_view(dark.data, dark.cols, dark.rows,
+                                       static_cast<std::ptrdiff_t>(dark.step)),
                       gray8_view(enhanced.data, enhanced.cols, enhanced.rows,
                                  static_cast<std::ptrdiff_t>(enhanced.step)))
                 .ok());
     CHECK(cv::norm(ex.mvImagePyramid[0], enhanced, cv::NORM_INF) == 0.0);
   }
 
-  TEST_CASE_FIXTURE(first_frame, "bad input clears the outputs and says why; the next good frame works") {
+  TEST_CASE_FIXTURE(first_frame,
+                    "bad input clears the outputs and says why; the next good frame works") {
     REQUIRE(ok());
     const std::vector<cv::KeyPoint> good_k = k;
     const cv::Mat good_d = d.clone();
@@ -293,8 +311,10 @@ TEST_SUITE("features.orbslam_dropin") {
     cv::Mat wide;
     im.convertTo(wide, CV_16U);
     check_refused(wide, cv::Mat(), errc::unsupported_format);
-    check_refused(im(cv::Rect(0, 0, 40, 30)).clone(), cv::Mat(), errc::bad_size);  // too small for 8 levels
-    check_refused(im, cv::Mat(10, 10, CV_8UC1, cv::Scalar(255)), errc::bad_size);   // mask of another size
+    check_refused(im(cv::Rect(0, 0, 40, 30)).clone(), cv::Mat(),
+                  errc::bad_size);  // too small for 8 levels
+    check_refused(im, cv::Mat(10, 10, CV_8UC1, cv::Scalar(255)),
+                  errc::bad_size);  // mask of another size
     check_refused(im, cv::Mat(im.rows, im.cols, CV_32F, cv::Scalar(1)), errc::unsupported_format);
 
     // ORB-SLAM3's lapping area needs two values.
@@ -318,8 +338,9 @@ TEST_SUITE("features.orbslam_dropin") {
       float scale;
       int levels, ini, min;
     };
-    for (const bad& b : {bad{1000, 1.2f, 0, 20, 7}, bad{1000, 1.2f, -3, 20, 7}, bad{1000, 1.2f, 40, 20, 7},
-                         bad{-5, 1.2f, 8, 20, 7}, bad{1000, 0.5f, 8, 20, 7}, bad{1000, 1.2f, 8, 7, 20}}) {
+    for (const bad& b :
+         {bad{1000, 1.2f, 0, 20, 7}, bad{1000, 1.2f, -3, 20, 7}, bad{1000, 1.2f, 40, 20, 7},
+          bad{-5, 1.2f, 8, 20, 7}, bad{1000, 0.5f, 8, 20, 7}, bad{1000, 1.2f, 8, 7, 20}}) {
       features::ORBextractor<> ex(b.n, b.scale, b.levels, b.ini, b.min);
       CHECK(ex.GetScaleFactors().empty());
       CHECK(ex.GetInverseScaleSigmaSquares().empty());

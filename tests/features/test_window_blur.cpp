@@ -17,9 +17,9 @@ using namespace quadnav;
 
 TEST_SUITE("features.window_blur") {
   TEST_CASE_TEMPLATE_DEFINE("window blur spans equal the scalar full blur", B, window_backends) {
-    const quadnav_test::size2 sizes[] = {{4, 4},   {7, 5},    {31, 9},   {37, 40},  {63, 8},
-                                         {64, 7},  {65, 11},  {100, 9},  {127, 12}, {129, 10},
-                                         {200, 13}, {329, 31}};
+    const quadnav_test::size2 sizes[] = {{4, 4},    {7, 5},    {31, 9},   {37, 40},
+                                         {63, 8},   {64, 7},   {65, 11},  {100, 9},
+                                         {127, 12}, {129, 10}, {200, 13}, {329, 31}};
     std::mt19937 rng(5);
     for (const auto& s : sizes) {
       quadnav_test::guarded_image src(s.w, s.h), ref(s.w, s.h), got(s.w, s.h);
@@ -47,7 +47,8 @@ TEST_SUITE("features.window_blur") {
           const int want = x >= a && x < b ? r(x, y) : 0xA5;
           bad += out(x, y) != want ? 1 : 0;
         }
-        CHECK_MESSAGE(bad == 0, "size " << s.w << "x" << s.h << " row " << y << " span [" << a << ", " << b << ")");
+        CHECK_MESSAGE(bad == 0, "size " << s.w << "x" << s.h << " row " << y << " span [" << a
+                                        << ", " << b << ")");
         CHECK(got.guards_intact());
       }
     }

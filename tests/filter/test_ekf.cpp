@@ -123,7 +123,8 @@ TEST_SUITE("filter/chi_square") {
 }
 
 TEST_SUITE("filter/ekf") {
-  TEST_CASE_TEMPLATE("predict and update equal the textbook dense Kalman filter", S, float, double) {
+  TEST_CASE_TEMPLATE("predict and update equal the textbook dense Kalman filter", S, float,
+                     double) {
     std::mt19937 rng(7);
     std::normal_distribution<double> n(0.0, 1.0);
     ekf<S, 4> f;
@@ -173,8 +174,8 @@ TEST_SUITE("filter/ekf") {
     CHECK((f.covariance() - f.covariance().transpose()).cwiseAbs().maxCoeff() == S(0));
   }
 
-  TEST_CASE_TEMPLATE("covariance properties: symmetric PD, trace never grows in an update", S, float,
-                     double) {
+  TEST_CASE_TEMPLATE("covariance properties: symmetric PD, trace never grows in an update", S,
+                     float, double) {
     std::mt19937 rng(11);
     std::normal_distribution<double> n(0.0, 1.0);
     ekf<S, 4> f;
@@ -239,8 +240,8 @@ TEST_SUITE("filter/ekf") {
     CHECK(f.update(hm, vec_t<S, 2>(nan, S(0)), R) == errc::not_finite);
     CHECK(f.update(hm, vec_t<S, 2>(S(1), S(2)), -S(200) * R) == errc::not_positive_definite);
     update_report<S, 2> rep;
-    CHECK(f.update(hm, vec_t<S, 2>(S(100), S(2)), R, static_cast<S>(chi_square_gate<2>(0.99)), &rep) ==
-          errc::rejected_by_gate);
+    CHECK(f.update(hm, vec_t<S, 2>(S(100), S(2)), R, static_cast<S>(chi_square_gate<2>(0.99)),
+                   &rep) == errc::rejected_by_gate);
     CHECK_FALSE(rep.accepted);
     CHECK(rep.nis > S(1000));
     CHECK(f.reset(x0, -mat_t<S, 4, 4>::Identity()) == errc::not_positive_definite);

@@ -67,7 +67,8 @@ inline figures figures_of(const std::vector<double>& t, const std::vector<Eigen:
   const auto j = quadnav::metrics::error_jitter(
       t, [&](std::size_t i) -> Eigen::Vector3d { return est[i] - truth[i]; }, 0.075);
   f.jitter = j.terms > 0 ? j.jitter : std::nan("");
-  const auto a = quadnav::metrics::align(est, truth, {}, {}, quadnav::metrics::alignment_method::se3);
+  const auto a =
+      quadnav::metrics::align(est, truth, {}, {}, quadnav::metrics::alignment_method::se3);
   if (a.has_value()) {
     double a2 = 0;
     for (std::size_t i = 0; i < est.size(); ++i) a2 += (a->apply(est[i]) - truth[i]).squaredNorm();
@@ -103,8 +104,8 @@ inline quadnav::sim::visual_pose_params visual_params(double t_mid) {
 
 /// Default filter settings for EuRoC: Kalibr densities inflated x`white` (white noise) and
 /// x`walk` (bias walks); pose noise as given.
-inline quadnav::fusion::eskf_params<double> filter_params(double white, double walk,
-                                                          double sigma_p, double sigma_r) {
+inline quadnav::fusion::eskf_params<double> filter_params(double white, double walk, double sigma_p,
+                                                          double sigma_r) {
   quadnav::fusion::eskf_params<double> p;
   p.imu = quadnav::imu::noise_densities<double>{}.scaled(white, walk);
   p.imu_T_cam = imu_T_cam0();
@@ -115,8 +116,9 @@ inline quadnav::fusion::eskf_params<double> filter_params(double white, double w
 
 inline Eigen::Vector3d interp(const std::vector<quadnav::fusion::fused_sample>& f, double t) {
   const auto t_ns = static_cast<std::int64_t>(std::llround(t * 1e9));
-  auto it = std::lower_bound(f.begin(), f.end(), t_ns,
-                             [](const quadnav::fusion::fused_sample& s, std::int64_t x) { return s.t_ns < x; });
+  auto it = std::lower_bound(
+      f.begin(), f.end(), t_ns,
+      [](const quadnav::fusion::fused_sample& s, std::int64_t x) { return s.t_ns < x; });
   if (it == f.begin()) return it->p;
   if (it == f.end()) return f.back().p;
   const auto& b = *it;
@@ -166,7 +168,8 @@ inline scores run(const std::vector<quadnav::imu::imu_sample<double>>& imu,
     poses.push_back(z);
   }
   std::vector<quadnav::fusion::fused_sample> fused, equal;
-  if (!quadnav::fusion::run_offline(imu, poses, params, opt, fused, sc.summary, &equal).ok()) return sc;
+  if (!quadnav::fusion::run_offline(imu, poses, params, opt, fused, sc.summary, &equal).ok())
+    return sc;
   sc.imu = imu.size();
   sc.fused = fused.size();
   // Score at the visual timestamps.
@@ -237,7 +240,8 @@ inline scores run(const std::vector<quadnav::imu::imu_sample<double>>& imu,
   sc.jitter_fused = std::sqrt(jf / static_cast<double>(nj));
   sc.rmse_fused_all = std::sqrt(sum_all / static_cast<double>(n_all));
   auto ate = [&](const std::vector<Eigen::Vector3d>& est) {
-    const auto a = quadnav::metrics::align(est, pt, {}, {}, quadnav::metrics::alignment_method::se3);
+    const auto a =
+        quadnav::metrics::align(est, pt, {}, {}, quadnav::metrics::alignment_method::se3);
     if (!a.has_value()) return std::nan("");
     double s2 = 0;
     for (std::size_t i = 0; i < est.size(); ++i) s2 += (a->apply(est[i]) - pt[i]).squaredNorm();

@@ -43,8 +43,8 @@ struct dataset {
 struct options {
   double duration = 60.0;
   double imu_rate = 200.0;
-  int pose_every = 10;          // 20 Hz
-  double pose_offset_s = 0.0;   // pose time after its IMU sample (tests partial intervals)
+  int pose_every = 10;         // 20 Hz
+  double pose_offset_s = 0.0;  // pose time after its IMU sample (tests partial intervals)
   double sigma_p = 0.005, sigma_r = 0.005;
   quadnav::imu::noise_densities<double> noise{};
   Eigen::Vector3d ba0 = Eigen::Vector3d(0.05, -0.03, 0.08);
@@ -116,7 +116,8 @@ inline dataset make(const options& o, std::uint64_t seed) {
       pose_meas m;
       m.t_ns = x.t_ns + static_cast<std::int64_t>(std::llround(off * 1e9));
       m.p = wc.p + o.sigma_p * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
-      m.q = (wc.q * so3_exp<double>(o.sigma_r * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)))).normalized();
+      m.q = (wc.q * so3_exp<double>(o.sigma_r * Eigen::Vector3d(n01(rng), n01(rng), n01(rng))))
+                .normalized();
       m.imu_index = k;
       d.poses.push_back(m);
     }
@@ -150,7 +151,8 @@ inline Eigen::Matrix<double, 15, 15> initial_cov() {
 }
 
 template <class S>
-inline quadnav::fusion::nominal_state<S> perturbed_start(const truth_sample& t, std::uint64_t seed) {
+inline quadnav::fusion::nominal_state<S> perturbed_start(const truth_sample& t,
+                                                         std::uint64_t seed) {
   std::mt19937_64 rng(seed * 7 + 1);
   std::normal_distribution<double> n01(0.0, 1.0);
   const Eigen::Matrix<double, 15, 15> P0 = initial_cov();

@@ -26,8 +26,11 @@ struct cut {
 
 cut load_v102() {
   cut c;
-  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/v102_imu0_first30s.csv").c_str(), c.imu).ok());
-  auto gt = metrics::read_euroc_csv(quadnav_test::test_data("fusion/v102_groundtruth_first30s_20hz.csv"));
+  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/v102_imu0_first30s.csv").c_str(),
+                                  c.imu)
+              .ok());
+  auto gt =
+      metrics::read_euroc_csv(quadnav_test::test_data("fusion/v102_groundtruth_first30s_20hz.csv"));
   REQUIRE(gt.has_value());
   c.gt = *gt;
   REQUIRE(c.gt.extras.size() == c.gt.poses.size());
@@ -36,7 +39,9 @@ cut load_v102() {
 
 cut load_mh01() {
   cut c;
-  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv").c_str(), c.imu).ok());
+  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv").c_str(),
+                                  c.imu)
+              .ok());
   auto gt = metrics::read_tum(quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"));
   REQUIRE(gt.has_value());
   c.gt = *gt;
@@ -45,8 +50,9 @@ cut load_mh01() {
 
 /// The window of ground-truth poses from `t_begin` for `seconds`, mapped into a VO-like map
 /// frame (the first pose's frame: tilted, arbitrary yaw) and perturbed by white noise.
-std::vector<aligned_pose> window_of(const cut& c, double t_begin, double seconds, double sp, double sr,
-                                    std::uint64_t seed, rigid<double>* map_T_world = nullptr,
+std::vector<aligned_pose> window_of(const cut& c, double t_begin, double seconds, double sp,
+                                    double sr, std::uint64_t seed,
+                                    rigid<double>* map_T_world = nullptr,
                                     std::size_t* first_index = nullptr) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> n01(0.0, 1.0);
@@ -76,13 +82,16 @@ std::vector<aligned_pose> window_of(const cut& c, double t_begin, double seconds
 }
 
 double angle_deg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return std::acos(std::max(-1.0, std::min(1.0, a.normalized().dot(b.normalized())))) * 180.0 / 3.14159265358979;
+  return std::acos(std::max(-1.0, std::min(1.0, a.normalized().dot(b.normalized())))) * 180.0 /
+         3.14159265358979;
 }
 
 }  // namespace
 
 TEST_SUITE("fusion/alignment") {
-  TEST_CASE("gravity, velocity and gyro bias from one second of poses, still and moving (V1_02, real IMU)") {
+  TEST_CASE(
+      "gravity, velocity and gyro bias from one second of poses, still and moving (V1_02, real "
+      "IMU)") {
     const cut c = load_v102();
     const double t0 = c.gt.poses.front().t;
     // 1 s: still on the ground; 14 s and 22 s: flying.
@@ -91,9 +100,9 @@ TEST_SUITE("fusion/alignment") {
       std::size_t first = 0;
       const auto w = window_of(c, t0 + start, 1.0, 0.004, 0.003, 7, &mTw, &first);
       REQUIRE(w.size() >= 19);
-      const auto r = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()),
-                                             span<const imu::imu_sample<double>>(c.imu.data(), c.imu.size()),
-                                             alignment_params{});
+      const auto r = align_visual_inertial<>(
+          span<const aligned_pose>(w.data(), w.size()),
+          span<const imu::imu_sample<double>>(c.imu.data(), c.imu.size()), alignment_params{});
       REQUIRE(r.has_value());
       // Gravity in the map frame: the true one is world -z mapped into the map.
       const Eigen::Vector3d g_true = mTw.q * Eigen::Vector3d(0, 0, -9.81);
@@ -103,10 +112,11 @@ TEST_SUITE("fusion/alignment") {
       const Eigen::Vector3d v_true = mTw.q * c.gt.extras[last].v;
       const Eigen::Vector3d v_est = r->world_T_map.q.conjugate() * r->x.v;
       const Eigen::Vector3d bg_true = c.gt.extras[last].bw;
-      MESSAGE("start " << start << " s: gravity " << g_err << " deg off (|g| fitted " << r->gravity_norm_fit
-                       << " +- " << r->gravity_sigma << "), velocity error " << (v_est - v_true).norm()
-                       << " m/s of " << v_true.norm() << ", gyro bias error " << (r->x.bg - bg_true).norm()
-                       << " rad/s, residual " << r->rms_residual << " m, noise " << r->position_noise << " m / "
+      MESSAGE("start " << start << " s: gravity " << g_err << " deg off (|g| fitted "
+                       << r->gravity_norm_fit << " +- " << r->gravity_sigma << "), velocity error "
+                       << (v_est - v_true).norm() << " m/s of " << v_true.norm()
+                       << ", gyro bias error " << (r->x.bg - bg_true).norm() << " rad/s, residual "
+                       << r->rms_residual << " m, noise " << r->position_noise << " m / "
                        << r->rotation_noise << " rad");
       CHECK(g_err < 1.5);
       CHECK((v_est - v_true).norm() < 0.08);
@@ -136,34 +146,39 @@ TEST_SUITE("fusion/alignment") {
     for (const double start : {6.0, 12.0, 20.0, 27.0}) {
       rigid<double> mTw;
       const auto w = window_of(c, t0 + start, 1.0, 0.006, 0.004, 11, &mTw);
-      const auto r = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()),
-                                             span<const imu::imu_sample<double>>(c.imu.data(), c.imu.size()),
-                                             alignment_params{});
+      const auto r = align_visual_inertial<>(
+          span<const aligned_pose>(w.data(), w.size()),
+          span<const imu::imu_sample<double>>(c.imu.data(), c.imu.size()), alignment_params{});
       REQUIRE(r.has_value());
       const double g_err = angle_deg(r->gravity_map, mTw.q * Eigen::Vector3d(0, 0, -9.81));
-      MESSAGE("MH_01 cut, start " << start << " s: gravity " << g_err << " deg off, residual " << r->rms_residual << " m");
+      MESSAGE("MH_01 cut, start " << start << " s: gravity " << g_err << " deg off, residual "
+                                  << r->rms_residual << " m");
       CHECK(g_err < 2.0);
     }
   }
 
-  TEST_CASE("outliers in the window are left out; poses that disagree with the IMU are not a start") {
+  TEST_CASE(
+      "outliers in the window are left out; poses that disagree with the IMU are not a start") {
     const cut c = load_v102();
     const double t0 = c.gt.poses.front().t + 14.0;
     rigid<double> mTw;
     auto w = window_of(c, t0, 1.0, 0.004, 0.003, 3, &mTw);
     const span<const imu::imu_sample<double>> imu(c.imu.data(), c.imu.size());
-    const auto clean = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), imu, alignment_params{});
+    const auto clean = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), imu,
+                                               alignment_params{});
     REQUIRE(clean.has_value());
     SUBCASE("a 30-cm position outlier") {
       w[7].p += Eigen::Vector3d(0.2, -0.2, 0.1);
-      const auto r = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), imu, alignment_params{});
+      const auto r = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), imu,
+                                             alignment_params{});
       REQUIRE(r.has_value());
       CHECK(r->poses_dropped == 1);
       CHECK(angle_deg(r->gravity_map, clean->gravity_map) < 0.5);
     }
     SUBCASE("the first pose tilted by 20 degrees") {
       w[0].q = (w[0].q * so3_exp<double>(Eigen::Vector3d(0.25, -0.2, 0.1))).normalized();
-      const auto r = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), imu, alignment_params{});
+      const auto r = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), imu,
+                                             alignment_params{});
       REQUIRE(r.has_value());
       CHECK(r->poses_dropped >= 1);
       CHECK(angle_deg(r->gravity_map, mTw.q * Eigen::Vector3d(0, 0, -9.81)) < 1.5);
@@ -172,12 +187,14 @@ TEST_SUITE("fusion/alignment") {
       std::mt19937_64 rng(9);
       std::uniform_real_distribution<double> u(-1.0, 1.0);
       for (auto& p : w) p.p += 0.3 * Eigen::Vector3d(u(rng), u(rng), u(rng));
-      const auto r = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), imu, alignment_params{});
+      const auto r = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), imu,
+                                             alignment_params{});
       CHECK(r.error() == errc::not_converged);
     }
     SUBCASE("poses scaled by 1.5 (a wrong metric scale)") {
       for (auto& p : w) p.p = w[0].p + 1.5 * (p.p - w[0].p);
-      auto r = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), imu, alignment_params{});
+      auto r = align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), imu,
+                                       alignment_params{});
       // Either refused or with gravity far from the truth would be wrong: a flying window
       // scaled by 1.5 does not fit the IMU.
       if (r.has_value()) CHECK(r->rms_residual > 0.005);
@@ -188,8 +205,10 @@ TEST_SUITE("fusion/alignment") {
     const cut c = load_v102();
     auto w = window_of(c, c.gt.poses.front().t + 14.0, 1.0, 0.004, 0.003, 3);
     const span<const imu::imu_sample<double>> imu(c.imu.data(), c.imu.size());
-    auto run = [&](const std::vector<aligned_pose>& poses, const alignment_params& p = alignment_params{}) {
-      return align_visual_inertial<>(span<const aligned_pose>(poses.data(), poses.size()), imu, p).error();
+    auto run = [&](const std::vector<aligned_pose>& poses,
+                   const alignment_params& p = alignment_params{}) {
+      return align_visual_inertial<>(span<const aligned_pose>(poses.data(), poses.size()), imu, p)
+          .error();
     };
     CHECK(run(std::vector<aligned_pose>(w.begin(), w.begin() + 5)) == errc::empty_input);
     auto unsorted = w;
@@ -200,8 +219,9 @@ TEST_SUITE("fusion/alignment") {
     CHECK(run(nan) == errc::not_finite);
     // The IMU does not cover the window.
     const span<const imu::imu_sample<double>> early(c.imu.data(), 100);
-    CHECK(align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), early, alignment_params{}).error() ==
-          errc::time_gap);
+    CHECK(align_visual_inertial<>(span<const aligned_pose>(w.data(), w.size()), early,
+                                  alignment_params{})
+              .error() == errc::time_gap);
     // Each setting out of range, with its name in the message.
     struct bad {
       const char* name;
@@ -216,7 +236,8 @@ TEST_SUITE("fusion/alignment") {
         {"max_residual", [](alignment_params& p) { p.max_residual = 0; }},
         {"outlier_sigmas", [](alignment_params& p) { p.outlier_sigmas = 0; }},
         {"outlier_floor", [](alignment_params& p) { p.outlier_floor = -1; }},
-        {"rotation_outlier_floor", [](alignment_params& p) { p.rotation_outlier_floor = std::nan(""); }},
+        {"rotation_outlier_floor",
+         [](alignment_params& p) { p.rotation_outlier_floor = std::nan(""); }},
         {"max_outlier_share", [](alignment_params& p) { p.max_outlier_share = 0.5; }},
         {"gyro_bias_prior", [](alignment_params& p) { p.gyro_bias_prior = 0; }},
         {"accel_bias_prior", [](alignment_params& p) { p.accel_bias_prior = -1; }},

@@ -2,7 +2,8 @@
 // NEES/NIS consistency, the gate's rejection rate, late == in order, dropouts, re-anchoring,
 // bad inputs, no allocation, float vs double, structured == dense.
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <doctest/doctest.h>
 
@@ -44,8 +45,8 @@ std::unique_ptr<filter_t<S, Policy>> start(const qn_synth::dataset& d, const qn_
     x0.ba = d.truth[0].ba.cast<S>();
     x0.bg = d.truth[0].bg.cast<S>();
   }
-  REQUIRE(f->initialize(qn_synth::cast_sample<S>(d.imu[0]), x0,
-                        qn_synth::initial_cov().cast<S>()).ok());
+  REQUIRE(f->initialize(qn_synth::cast_sample<S>(d.imu[0]), x0, qn_synth::initial_cov().cast<S>())
+              .ok());
   REQUIRE(f->set_anchor(rigid<S>{}).ok());  // the synthetic map frame is the world frame
   return f;
 }
@@ -55,8 +56,8 @@ bool same_state(const F& a, const F& b) {
   const auto& x = a.current();
   const auto& y = b.current();
   return x.t_ns == y.t_ns && x.x.p == y.x.p && x.x.v == y.x.v && x.x.q.coeffs() == y.x.q.coeffs() &&
-         x.x.ba == y.x.ba && x.x.bg == y.x.bg && x.P == y.P && x.stats.poses_accepted == y.stats.poses_accepted &&
-         a.history_size() == b.history_size();
+         x.x.ba == y.x.ba && x.x.bg == y.x.bg && x.P == y.P &&
+         x.stats.poses_accepted == y.stats.poses_accepted && a.history_size() == b.history_size();
 }
 
 }  // namespace
@@ -154,7 +155,8 @@ TEST_SUITE("fusion/eskf") {
     }
     const double rate = static_cast<double>(rejected) / static_cast<double>(total);
     const double sigma = std::sqrt(0.05 * 0.95 / static_cast<double>(total));
-    MESSAGE("rejected " << rate * 100 << " % of " << total << " (expected 5 % +- " << 4 * sigma * 100 << ")");
+    MESSAGE("rejected " << rate * 100 << " % of " << total << " (expected 5 % +- "
+                        << 4 * sigma * 100 << ")");
     CHECK(std::abs(rate - 0.05) < 4 * sigma);
   }
 
@@ -168,8 +170,10 @@ TEST_SUITE("fusion/eskf") {
     // in_order: each pose right after the first IMU sample at or after its time;
     // late: each pose 80 ms (16 samples) after that, and every 5th pair swapped.
     std::vector<std::pair<std::size_t, std::size_t>> arrivals;  // (imu index of arrival, pose)
-    for (std::size_t i = 0; i < d.poses.size(); ++i) arrivals.push_back({d.poses[i].imu_index + 1 + 16, i});
-    for (std::size_t i = 0; i + 1 < arrivals.size(); i += 5) std::swap(arrivals[i].second, arrivals[i + 1].second);
+    for (std::size_t i = 0; i < d.poses.size(); ++i)
+      arrivals.push_back({d.poses[i].imu_index + 1 + 16, i});
+    for (std::size_t i = 0; i + 1 < arrivals.size(); i += 5)
+      std::swap(arrivals[i].second, arrivals[i + 1].second);
     std::size_t next_in = 0, next_late = 0;
     for (std::size_t k = 1; k < d.imu.size(); ++k) {
       REQUIRE(in_order->push_imu(d.imu[k]).ok());
@@ -200,7 +204,8 @@ TEST_SUITE("fusion/eskf") {
     CHECK(same_state(*in_order, *late));
     // A pose older than the history is refused with too_old and changes nothing.
     auto before = late->current();
-    CHECK(late->push_pose(d.imu[d.imu.size() - 300].t_ns, d.poses[0].q, d.poses[0].p) == errc::too_old);
+    CHECK(late->push_pose(d.imu[d.imu.size() - 300].t_ns, d.poses[0].q, d.poses[0].p) ==
+          errc::too_old);
     CHECK(late->current().P == before.P);
   }
 
@@ -219,7 +224,8 @@ TEST_SUITE("fusion/eskf") {
       s.held_gyro = Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
       Eigen::Matrix<double, 15, 15> A;
       for (int i = 0; i < 225; ++i) A(i) = n01(rng);
-      const Eigen::Matrix<double, 15, 15> P0 = A * A.transpose() + Eigen::Matrix<double, 15, 15>::Identity();
+      const Eigen::Matrix<double, 15, 15> P0 =
+          A * A.transpose() + Eigen::Matrix<double, 15, 15>::Identity();
       Eigen::Matrix<double, 15, 15> P1 = P0, P2 = P0;
       const double dt = 0.001 + 0.01 * std::abs(n01(rng));
       sf.propagate_covariance(s, dt, P1);
@@ -228,10 +234,12 @@ TEST_SUITE("fusion/eskf") {
       Eigen::Matrix<double, 15, 15> F, Q;
       sf.transition(s, dt, F, Q);
       const Eigen::Matrix<long double, 15, 15> Fl = F.cast<long double>();
-      const Eigen::Matrix<long double, 15, 15> Pl = Fl * P0.cast<long double>() * Fl.transpose() + Q.cast<long double>();
+      const Eigen::Matrix<long double, 15, 15> Pl =
+          Fl * P0.cast<long double>() * Fl.transpose() + Q.cast<long double>();
       const double scale = P0.cwiseAbs().maxCoeff();
       CHECK((P1 - P2).cwiseAbs().maxCoeff() < 1e-12 * scale);
-      CHECK((P1.cast<long double>() - Pl).cwiseAbs().maxCoeff() < 1e-12L * static_cast<long double>(scale));
+      CHECK((P1.cast<long double>() - Pl).cwiseAbs().maxCoeff() <
+            1e-12L * static_cast<long double>(scale));
     }
     // A whole run with updates and late poses: both policies give the same trajectory.
     qn_synth::options o;
@@ -250,10 +258,12 @@ TEST_SUITE("fusion/eskf") {
       }
     }
     CHECK((a->state().p - b->state().p).norm() < 1e-9);
-    CHECK((a->covariance() - b->covariance()).cwiseAbs().maxCoeff() < 1e-9 * a->covariance().cwiseAbs().maxCoeff());
+    CHECK((a->covariance() - b->covariance()).cwiseAbs().maxCoeff() <
+          1e-9 * a->covariance().cwiseAbs().maxCoeff());
   }
 
-  TEST_CASE("dropouts: coasting grows the covariance honestly and vision resumes without a re-anchor") {
+  TEST_CASE(
+      "dropouts: coasting grows the covariance honestly and vision resumes without a re-anchor") {
     qn_synth::options o;
     o.duration = 30;
     o.noise = o.noise.scaled(5.0, 2.0);
@@ -264,7 +274,8 @@ TEST_SUITE("fusion/eskf") {
       auto f = start<double>(d, o, 300 + static_cast<std::uint64_t>(r));
       std::size_t next = 0;
       double prev_trace = 0;
-      const std::int64_t dark_begin = d.imu[0].t_ns + 20000000000LL, dark_end = dark_begin + 2000000000LL;
+      const std::int64_t dark_begin = d.imu[0].t_ns + 20000000000LL,
+                         dark_end = dark_begin + 2000000000LL;
       for (std::size_t k = 1; k < d.imu.size(); ++k) {
         REQUIRE(f->push_imu(d.imu[k]).ok());
         const double tr = f->covariance().topLeftCorner<3, 3>().trace();
@@ -290,15 +301,18 @@ TEST_SUITE("fusion/eskf") {
     }
     const auto b15 = filter::average_chi_square_bounds(0.99, 15, runs);
     const auto b3 = filter::average_chi_square_bounds(0.99, 3, runs);
-    MESSAGE("NEES at the end of the dropout " << nees_end / runs << " in [" << b15.lo << ", " << b15.hi
-                                             << "]; position part " << nees_pos_end / runs);
+    MESSAGE("NEES at the end of the dropout " << nees_end / runs << " in [" << b15.lo << ", "
+                                              << b15.hi << "]; position part "
+                                              << nees_pos_end / runs);
     CHECK(nees_end / runs > b15.lo);
     CHECK(nees_end / runs < b15.hi);
     CHECK(nees_pos_end / runs > b3.lo);
     CHECK(nees_pos_end / runs < b3.hi);
   }
 
-  TEST_CASE("a consistent disagreement of a few cm (a relocalisation step, a coasted error) recovers, not re-anchors") {
+  TEST_CASE(
+      "a consistent disagreement of a few cm (a relocalisation step, a coasted error) recovers, "
+      "not re-anchors") {
     // From 15 s on the VO's poses are off by 8 cm and 25 mrad of yaw in the SAME map (a
     // relocalisation step of its drift, 2-4 sigma of sim::visual_pose_model's jumps). The
     // filter must follow them (recover: widen P and take the poses), not keep its old frame.
@@ -341,7 +355,9 @@ TEST_SUITE("fusion/eskf") {
     CHECK(end_err < 0.01);  // follows the VO (the step is 8 cm)
   }
 
-  TEST_CASE("so3_exp: the small-angle series equals the long-double reference to rounding, on both sides of its bound") {
+  TEST_CASE(
+      "so3_exp: the small-angle series equals the long-double reference to rounding, on both sides "
+      "of its bound") {
     // Rotation vectors of norm 0 .. 4x the series bound on random axes; the reference is the
     // closed form in long double. Double within 4 ulp, float within 4 ulp of 1.
     std::mt19937 rng(7);
@@ -351,7 +367,8 @@ TEST_SUITE("fusion/eskf") {
     for (int i = 0; i < 20000; ++i) {
       Eigen::Vector3d axis(n01(rng), n01(rng), n01(rng));
       axis.normalize();
-      const double theta = (i < 100) ? bound * (1.0 + (i - 50) * 1e-9) : 4.0 * bound * (i % 1000) / 1000.0;
+      const double theta =
+          (i < 100) ? bound * (1.0 + (i - 50) * 1e-9) : 4.0 * bound * (i % 1000) / 1000.0;
       const Eigen::Vector3d w = theta * axis;
       const long double t = std::sqrt(static_cast<long double>(w.squaredNorm()));
       const long double c = std::cos(t / 2), k = t > 0 ? std::sin(t / 2) / t : 0.5L;
@@ -359,8 +376,12 @@ TEST_SUITE("fusion/eskf") {
       const Eigen::Quaterniond qd = so3_exp<double>(w);
       const Eigen::Quaternionf qf = so3_exp<float>(w.cast<float>());
       for (int j = 0; j < 4; ++j) {
-        worst_d = std::max(worst_d, static_cast<double>(std::abs(static_cast<long double>(qd.coeffs()[j]) - ref[j])));
-        worst_f = std::max(worst_f, static_cast<double>(std::abs(static_cast<long double>(qf.coeffs()[j]) - ref[j])));
+        worst_d = std::max(
+            worst_d,
+            static_cast<double>(std::abs(static_cast<long double>(qd.coeffs()[j]) - ref[j])));
+        worst_f = std::max(
+            worst_f,
+            static_cast<double>(std::abs(static_cast<long double>(qf.coeffs()[j]) - ref[j])));
       }
     }
     MESSAGE("so3_exp worst coefficient error: double " << worst_d << ", float " << worst_f);
@@ -373,7 +394,7 @@ TEST_SUITE("fusion/eskf") {
     // filter's nominal propagation at 200 Hz over 1 s; the start-attitude zero-order hold (the
     // previous scheme), integrated here naively, is an order of magnitude worse.
     using ld = long double;
-    const Eigen::Vector3d w(0.4, -0.3, 2.5);  // rad/s: a fast turn
+    const Eigen::Vector3d w(0.4, -0.3, 2.5);   // rad/s: a fast turn
     const Eigen::Vector3d fb(1.5, 0.8, 9.81);  // m/s^2
     eskf_params<double> prm;
     prm.gate_probability = 1;
@@ -382,7 +403,9 @@ TEST_SUITE("fusion/eskf") {
     s.t_ns = 0;
     s.gyro = w;
     s.accel = fb;
-    REQUIRE(f->initialize(s, nominal_state<double>{}, Eigen::Matrix<double, 15, 15>::Identity() * 1e-4).ok());
+    REQUIRE(
+        f->initialize(s, nominal_state<double>{}, Eigen::Matrix<double, 15, 15>::Identity() * 1e-4)
+            .ok());
     const int n = 200;
     const double dt = 0.005;
     Eigen::Vector3d p0 = Eigen::Vector3d::Zero(), v0 = Eigen::Vector3d::Zero();
@@ -401,7 +424,8 @@ TEST_SUITE("fusion/eskf") {
     const Eigen::Matrix<ld, 3, 3> K = hat<ld>(w.cast<ld>() / th);
     const Eigen::Matrix<ld, 3, 3> I = Eigen::Matrix<ld, 3, 3>::Identity();
     const ld x = th * T;
-    const Eigen::Matrix<ld, 3, 3> G1 = T * I + (1 - std::cos(x)) / th * K + (T - std::sin(x) / th) * K * K;
+    const Eigen::Matrix<ld, 3, 3> G1 =
+        T * I + (1 - std::cos(x)) / th * K + (T - std::sin(x) / th) * K * K;
     const Eigen::Matrix<ld, 3, 3> G2 = T * T / 2 * I + (T / th - std::sin(x) / (th * th)) * K +
                                        (T * T / 2 - (1 - std::cos(x)) / (th * th)) * K * K;
     const Eigen::Matrix<ld, 3, 1> gl = g.cast<ld>(), fl = fb.cast<ld>();
@@ -410,8 +434,9 @@ TEST_SUITE("fusion/eskf") {
     const double ep = static_cast<double>((f->state().p.cast<ld>() - p_true).norm());
     const double ev0 = static_cast<double>((v0.cast<ld>() - v_true).norm());
     const double ep0 = static_cast<double>((p0.cast<ld>() - p_true).norm());
-    MESSAGE("after 1 s at 2.5 rad/s: midpoint " << ev << " m/s, " << ep << " m; start-attitude hold " << ev0
-                                               << " m/s, " << ep0 << " m");
+    MESSAGE("after 1 s at 2.5 rad/s: midpoint "
+            << ev << " m/s, " << ep << " m; start-attitude hold " << ev0 << " m/s, " << ep0
+            << " m");
     CHECK(ev < 0.05 * ev0);
     CHECK(ep < 0.1 * ep0);
     CHECK(ev < 1e-3);
@@ -470,12 +495,14 @@ TEST_SUITE("fusion/eskf") {
     CHECK(worst < 0.15);
   }
 
-  TEST_CASE_TEMPLATE("bad input is rejected with a status and the filter stays as it was", S, float, double) {
+  TEST_CASE_TEMPLATE("bad input is rejected with a status and the filter stays as it was", S, float,
+                     double) {
     qn_synth::options o;
     o.duration = 2;
     const auto d = qn_synth::make(o, 8);
     auto f = start<S>(d, o, 8);
-    for (std::size_t k = 1; k < 200; ++k) REQUIRE(f->push_imu(qn_synth::cast_sample<S>(d.imu[k])).ok());
+    for (std::size_t k = 1; k < 200; ++k)
+      REQUIRE(f->push_imu(qn_synth::cast_sample<S>(d.imu[k])).ok());
     auto ref = std::make_unique<filter_t<S>>(*f);
     auto s = qn_synth::cast_sample<S>(d.imu[200]);
     const S nan = std::numeric_limits<S>::quiet_NaN();
@@ -494,7 +521,8 @@ TEST_SUITE("fusion/eskf") {
     CHECK(f->push_imu(bad) == errc::time_gap);
     const auto q = d.poses[5].q.template cast<S>();
     const auto p = d.poses[5].p.template cast<S>();
-    CHECK(f->push_pose(d.poses[5].t_ns, q, Eigen::Matrix<S, 3, 1>(nan, S(0), S(0))) == errc::not_finite);
+    CHECK(f->push_pose(d.poses[5].t_ns, q, Eigen::Matrix<S, 3, 1>(nan, S(0), S(0))) ==
+          errc::not_finite);
     Eigen::Quaternion<S> q2 = q;
     q2.coeffs() *= S(2);
     CHECK(f->push_pose(d.poses[5].t_ns, q2, p) == errc::invalid_argument);
@@ -551,7 +579,9 @@ TEST_SUITE("fusion/eskf") {
         REQUIRE(ff->push_pose(m.t_ns, m.q.cast<float>(), m.p.cast<float>()).ok());
       }
       worst_p = std::max(worst_p, (fd->state().p - ff->state().p.cast<double>()).norm());
-      worst_r = std::max(worst_r, so3_log<double>(fd->state().q.conjugate() * ff->state().q.cast<double>()).norm());
+      worst_r = std::max(
+          worst_r,
+          so3_log<double>(fd->state().q.conjugate() * ff->state().q.cast<double>()).norm());
     }
     MESSAGE("float vs double: worst position " << worst_p << " m, attitude " << worst_r << " rad");
     CHECK(worst_p < 2e-3);
@@ -568,10 +598,12 @@ TEST_SUITE("fusion/eskf") {
     for (int k = 0; k < 400; ++k) {
       imu::imu_sample<double> s;
       s.t_ns = 1000000000LL + 5000000LL * k;
-      gen.corrupt(0.005, q_true.conjugate() * Eigen::Vector3d(0, 0, 9.81), Eigen::Vector3d::Zero(), s.accel, s.gyro);
+      gen.corrupt(0.005, q_true.conjugate() * Eigen::Vector3d(0, 0, 9.81), Eigen::Vector3d::Zero(),
+                  s.accel, s.gyro);
       still.push_back(s);
     }
-    const auto init = initialize_static<double>(span<const imu::imu_sample<double>>(still.data(), still.size()));
+    const auto init =
+        initialize_static<double>(span<const imu::imu_sample<double>>(still.data(), still.size()));
     REQUIRE(init.has_value());
     // Same tilt: the world z axis seen in the body frame agrees.
     const Eigen::Vector3d up_true = q_true.conjugate() * Eigen::Vector3d::UnitZ();
@@ -581,10 +613,13 @@ TEST_SUITE("fusion/eskf") {
     const Eigen::Vector3d x_w = init->q * Eigen::Vector3d::UnitX();
     CHECK(std::abs(x_w.y()) < 1e-9);  // yaw removed
     auto moving = still;
-    for (std::size_t k = 0; k < moving.size(); ++k) moving[k].gyro.x() += 0.5 * std::sin(0.1 * static_cast<double>(k));
-    CHECK(initialize_static<double>(span<const imu::imu_sample<double>>(moving.data(), moving.size())).error() ==
-          errc::not_converged);
-    CHECK(initialize_static<double>(span<const imu::imu_sample<double>>(still.data(), 5)).error() == errc::empty_input);
+    for (std::size_t k = 0; k < moving.size(); ++k)
+      moving[k].gyro.x() += 0.5 * std::sin(0.1 * static_cast<double>(k));
+    CHECK(
+        initialize_static<double>(span<const imu::imu_sample<double>>(moving.data(), moving.size()))
+            .error() == errc::not_converged);
+    CHECK(initialize_static<double>(span<const imu::imu_sample<double>>(still.data(), 5)).error() ==
+          errc::empty_input);
   }
 
   TEST_CASE("adaptive measurement noise converges towards the true pose noise") {
@@ -599,7 +634,9 @@ TEST_SUITE("fusion/eskf") {
     p.pose_rotation_sigma = 0.015;
     p.adaptive_forgetting = 0.02;
     filter_t<double> f(p);
-    REQUIRE(f.initialize(d.imu[0], qn_synth::perturbed_start<double>(d.truth[0], 2), qn_synth::initial_cov()).ok());
+    REQUIRE(f.initialize(d.imu[0], qn_synth::perturbed_start<double>(d.truth[0], 2),
+                         qn_synth::initial_cov())
+                .ok());
     REQUIRE(f.set_anchor(rigid<double>{}).ok());
     std::size_t next = 0;
     for (std::size_t k = 1; k < d.imu.size(); ++k) {
@@ -610,13 +647,16 @@ TEST_SUITE("fusion/eskf") {
         CHECK((s.ok() || s == errc::rejected_by_gate));
       }
     }
-    const double sp = std::sqrt(f.current().adaptive_var_p), sr = std::sqrt(f.current().adaptive_var_r);
-    MESSAGE("adaptive sigma: position " << sp << " (true 0.004), rotation " << sr << " (true 0.003)");
+    const double sp = std::sqrt(f.current().adaptive_var_p),
+                 sr = std::sqrt(f.current().adaptive_var_r);
+    MESSAGE("adaptive sigma: position " << sp << " (true 0.004), rotation " << sr
+                                        << " (true 0.003)");
     CHECK(sp == doctest::Approx(0.004).epsilon(0.35));
     CHECK(sr == doctest::Approx(0.003).epsilon(0.35));
   }
 
-  TEST_CASE("last_nis: the NIS kept in the state, the same after a late pose's replay as in order") {
+  TEST_CASE(
+      "last_nis: the NIS kept in the state, the same after a late pose's replay as in order") {
     qn_synth::options o;
     o.duration = 4;
     const auto d = qn_synth::make(o, 17);
@@ -661,7 +701,9 @@ TEST_SUITE("fusion/eskf") {
     CHECK(at.last_nis == nis_in_order[i]);
   }
 
-  TEST_CASE("the first anchor's vote is bounded in time: poses that never agree anchor after anchor_vote_timeout") {
+  TEST_CASE(
+      "the first anchor's vote is bounded in time: poses that never agree anchor after "
+      "anchor_vote_timeout") {
     // A start in motion with a wrong velocity (1.5 m/s off, no anchor set): the voting poses are
     // not applied, the estimate dead-reckons away from them at 7.5 cm per pose, and two poses
     // never agree within the 5 cm tolerance. Without a bound the vote never ends.
@@ -669,7 +711,8 @@ TEST_SUITE("fusion/eskf") {
     o.duration = 5;
     const auto d = qn_synth::make(o, 31);
     Eigen::Matrix<double, 15, 15> P0 = qn_synth::initial_cov();
-    P0.block<3, 3>(3, 3) = Eigen::Matrix3d::Identity();  // 1 m/s per axis: the start's velocity is a guess
+    P0.block<3, 3>(3, 3) =
+        Eigen::Matrix3d::Identity();  // 1 m/s per axis: the start's velocity is a guess
     struct result {
       double anchored_after = -1;  // s from the first pose to the anchoring one
       int accepted_after = 0, poses_after = 0, accepted_last_second = 0, poses_last_second = 0;
@@ -709,7 +752,8 @@ TEST_SUITE("fusion/eskf") {
               rigid<double> world_T_imu;
               world_T_imu.q = f->state().q;
               world_T_imu.p = f->state().p;
-              const rigid<double> map_T_cam_est = f->world_T_map().inverse() * world_T_imu * d.imu_T_cam;
+              const rigid<double> map_T_cam_est =
+                  f->world_T_map().inverse() * world_T_imu * d.imu_T_cam;
               r.map_error += (map_T_cam_est.p - m.p).norm();
             }
           }
@@ -725,12 +769,12 @@ TEST_SUITE("fusion/eskf") {
     CHECK(unbounded.stats.poses_voting == d.poses.size());
     CHECK(unbounded.stats.vote_timeouts == 0);
     const result bounded = run(1.0);  // the default
-    MESSAGE("vote timeout: anchored " << bounded.anchored_after << " s after the first pose, then "
-                                      << bounded.accepted_after << " of " << bounded.poses_after
-                                      << " poses accepted (" << bounded.accepted_last_second << " of "
-                                      << bounded.poses_last_second << " in the last second, camera "
-                                      << bounded.map_error << " m from them), " << bounded.stats.reanchors
-                                      << " re-anchors, " << bounded.stats.recoveries << " recoveries");
+    MESSAGE("vote timeout: anchored "
+            << bounded.anchored_after << " s after the first pose, then " << bounded.accepted_after
+            << " of " << bounded.poses_after << " poses accepted (" << bounded.accepted_last_second
+            << " of " << bounded.poses_last_second << " in the last second, camera "
+            << bounded.map_error << " m from them), " << bounded.stats.reanchors << " re-anchors, "
+            << bounded.stats.recoveries << " recoveries");
     CHECK(bounded.anchored);
     CHECK(bounded.stats.vote_timeouts == 1);
     CHECK(bounded.anchored_after >= 1.0);

@@ -5,7 +5,8 @@
 // floor, the gate then refused good poses and, on one EuRoC run, the filter re-anchored on its
 // own coasted state after a dropout (2700x the visual error; docs/fusion.md, adaptive R).
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <doctest/doctest.h>
 
@@ -33,7 +34,9 @@ struct sequence {
 
 sequence load_mh01_cut() {
   sequence s;
-  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv").c_str(), s.imu).ok());
+  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv").c_str(),
+                                  s.imu)
+              .ok());
   auto g = metrics::read_tum(quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"));
   REQUIRE(g.has_value());
   s.gt = *g;
@@ -61,7 +64,9 @@ TEST_SUITE("fusion/eskf adaptive R") {
     p.adaptive_noise = true;
     p.adaptive_forgetting = 0.02;
     filter_t f(p);
-    REQUIRE(f.initialize(d.imu[0], qn_synth::perturbed_start<double>(d.truth[0], 2), qn_synth::initial_cov()).ok());
+    REQUIRE(f.initialize(d.imu[0], qn_synth::perturbed_start<double>(d.truth[0], 2),
+                         qn_synth::initial_cov())
+                .ok());
     REQUIRE(f.set_anchor(rigid<double>{}).ok());
     const std::int64_t dark0 = d.truth[0].t_ns + 15'000'000'000, dark1 = dark0 + 2'000'000'000;
     double before = 0, after = 0, lowest = 1;
@@ -83,12 +88,14 @@ TEST_SUITE("fusion/eskf adaptive R") {
         lowest = std::min(lowest, std::sqrt(f.current().adaptive_var_p));
       }
     }
-    const double sp = std::sqrt(f.current().adaptive_var_p), sr = std::sqrt(f.current().adaptive_var_r);
-    MESSAGE("adaptive position sigma: " << before << " before the return, " << after << " after it, lowest "
-                                        << lowest << ", final " << sp << " (true 0.004); rotation " << sr
-                                        << " (true 0.003)");
+    const double sp = std::sqrt(f.current().adaptive_var_p),
+                 sr = std::sqrt(f.current().adaptive_var_r);
+    MESSAGE("adaptive position sigma: " << before << " before the return, " << after
+                                        << " after it, lowest " << lowest << ", final " << sp
+                                        << " (true 0.004); rotation " << sr << " (true 0.003)");
     REQUIRE(returned);
-    CHECK(after == before);  // the returning pose is not a sample of R (before the fix: 3.87 -> 3.24 mm)
+    CHECK(after ==
+          before);  // the returning pose is not a sample of R (before the fix: 3.87 -> 3.24 mm)
     CHECK(lowest > 0.002);
     CHECK(sp == doctest::Approx(0.004).epsilon(0.35));
     CHECK(sr == doctest::Approx(0.003).epsilon(0.35));
@@ -104,14 +111,13 @@ TEST_SUITE("fusion/eskf adaptive R") {
     const auto on = qn_euroc::run(seq.imu, seq.gt, vis, 206, params);
     params.adaptive_noise = false;
     const auto off = qn_euroc::run(seq.imu, seq.gt, vis, 206, params);
-    MESSAGE("equal-latency RMSE ratio: adaptive R " << on.equal_rmse_ratio() << " (accepted "
-                                                    << on.summary.poses_accepted << ", rejected "
-                                                    << on.summary.poses_rejected << ", re-anchors "
-                                                    << on.summary.reanchors << ", recoveries "
-                                                    << on.summary.recoveries << "), fixed R "
-                                                    << off.equal_rmse_ratio());
+    MESSAGE("equal-latency RMSE ratio: adaptive R "
+            << on.equal_rmse_ratio() << " (accepted " << on.summary.poses_accepted << ", rejected "
+            << on.summary.poses_rejected << ", re-anchors " << on.summary.reanchors
+            << ", recoveries " << on.summary.recoveries << "), fixed R " << off.equal_rmse_ratio());
     REQUIRE(on.frames > 100);
-    CHECK(on.fused == on.imu - on.summary.imu_before_start);  // one per IMU sample from the start on
+    CHECK(on.fused ==
+          on.imu - on.summary.imu_before_start);  // one per IMU sample from the start on
     CHECK(on.summary.reanchors == 0);
     CHECK(on.summary.poses_rejected < on.summary.poses_accepted / 20);
     CHECK(on.equal_rmse_ratio() < 0.6);  // 0.425 (fixed R: 0.423)
@@ -133,10 +139,10 @@ TEST_SUITE("fusion/eskf adaptive R") {
       reanchors += sc.summary.reanchors;
       ++n;
     }
-    MESSAGE("equal-latency RMSE ratio over 20 seeds: mean " << sum / n << ", worst " << worst << ", re-anchors "
-                                                            << reanchors);
+    MESSAGE("equal-latency RMSE ratio over 20 seeds: mean " << sum / n << ", worst " << worst
+                                                            << ", re-anchors " << reanchors);
     CHECK(reanchors == 0);
-    CHECK(worst < 1.0);      // 0.862 (fixed R 0.861); before the fix 2700.8
-    CHECK(sum / n < 0.75);   // 0.636 (fixed R 0.635); before the fix 135.7
+    CHECK(worst < 1.0);     // 0.862 (fixed R 0.861); before the fix 2700.8
+    CHECK(sum / n < 0.75);  // 0.636 (fixed R 0.635); before the fix 135.7
   }
 }

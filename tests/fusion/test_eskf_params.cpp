@@ -2,7 +2,8 @@
 // bad value is refused with a message naming that field, and a refused set_params leaves the
 // filter's settings exactly as they were. The ends of each range that are allowed are taken.
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <doctest/doctest.h>
 
@@ -40,7 +41,8 @@ eskf_params<S> reference() {
   p.imu.gyro_noise_density = S(0.002);
   p.imu.gyro_random_walk = S(1e-4);
   p.gravity = S(9.80665);
-  p.imu_T_cam.q = Eigen::Quaternion<S>(Eigen::AngleAxis<S>(S(0.3), Eigen::Matrix<S, 3, 1>::UnitY()));
+  p.imu_T_cam.q =
+      Eigen::Quaternion<S>(Eigen::AngleAxis<S>(S(0.3), Eigen::Matrix<S, 3, 1>::UnitY()));
   p.imu_T_cam.p = Eigen::Matrix<S, 3, 1>(S(0.01), S(-0.06), S(0.02));
   p.pose_position_sigma = S(0.01);
   p.pose_rotation_sigma = S(0.008);
@@ -76,22 +78,25 @@ bool same_params(const eskf_params<S>& a, const eskf_params<S>& b) {
          a.imu.accel_random_walk == b.imu.accel_random_walk &&
          a.imu.gyro_noise_density == b.imu.gyro_noise_density &&
          a.imu.gyro_random_walk == b.imu.gyro_random_walk && a.gravity == b.gravity &&
-         a.imu_T_cam.q.coeffs().isApprox(b.imu_T_cam.q.coeffs(), S(1e-6)) && a.imu_T_cam.p == b.imu_T_cam.p &&
-         a.pose_position_sigma == b.pose_position_sigma && a.pose_rotation_sigma == b.pose_rotation_sigma &&
-         a.adaptive_noise == b.adaptive_noise && a.adaptive_forgetting == b.adaptive_forgetting &&
-         a.adaptive_min_sigma == b.adaptive_min_sigma && a.adaptive_max_sigma == b.adaptive_max_sigma &&
-         a.gate_probability == b.gate_probability && a.vibration_accel_psd == b.vibration_accel_psd &&
-         a.max_imu_gap == b.max_imu_gap && a.reanchor_after == b.reanchor_after &&
-         a.recover_after_coast == b.recover_after_coast && a.return_vetoes == b.return_vetoes &&
+         a.imu_T_cam.q.coeffs().isApprox(b.imu_T_cam.q.coeffs(), S(1e-6)) &&
+         a.imu_T_cam.p == b.imu_T_cam.p && a.pose_position_sigma == b.pose_position_sigma &&
+         a.pose_rotation_sigma == b.pose_rotation_sigma && a.adaptive_noise == b.adaptive_noise &&
+         a.adaptive_forgetting == b.adaptive_forgetting &&
+         a.adaptive_min_sigma == b.adaptive_min_sigma &&
+         a.adaptive_max_sigma == b.adaptive_max_sigma && a.gate_probability == b.gate_probability &&
+         a.vibration_accel_psd == b.vibration_accel_psd && a.max_imu_gap == b.max_imu_gap &&
+         a.reanchor_after == b.reanchor_after && a.recover_after_coast == b.recover_after_coast &&
+         a.return_vetoes == b.return_vetoes &&
          a.reanchor_position_tolerance == b.reanchor_position_tolerance &&
          a.reanchor_rotation_tolerance == b.reanchor_rotation_tolerance &&
          a.reanchor_min_jump_position == b.reanchor_min_jump_position &&
          a.reanchor_min_jump_rotation == b.reanchor_min_jump_rotation &&
          a.reanchor_coast_accel == b.reanchor_coast_accel && a.anchor_votes == b.anchor_votes &&
-         a.anchor_vote_timeout == b.anchor_vote_timeout &&
-         a.reset_min_error == b.reset_min_error && a.reset_after == b.reset_after &&
-         a.reset_min_poses == b.reset_min_poses && a.reset_max_accel == b.reset_max_accel &&
-         a.zero_velocity_recover_after == b.zero_velocity_recover_after && a.recover_tilt == b.recover_tilt;
+         a.anchor_vote_timeout == b.anchor_vote_timeout && a.reset_min_error == b.reset_min_error &&
+         a.reset_after == b.reset_after && a.reset_min_poses == b.reset_min_poses &&
+         a.reset_max_accel == b.reset_max_accel &&
+         a.zero_velocity_recover_after == b.zero_velocity_recover_after &&
+         a.recover_tilt == b.recover_tilt;
 }
 
 /// True when the message names `field` as "eskf_params::<field> ".
@@ -193,7 +198,8 @@ std::vector<bad_case<S>> edge_cases() {
       {"imu random walks 0", [](P& p) { p.imu.accel_random_walk = p.imu.gyro_random_walk = S(0); }},
       {"imu_T_cam.q norm 1 + 5e-4", [](P& p) { p.imu_T_cam.q.coeffs() *= S(1.0005); }},
       {"adaptive_forgetting 1", [](P& p) { p.adaptive_forgetting = S(1); }},
-      {"adaptive_max_sigma = adaptive_min_sigma", [](P& p) { p.adaptive_max_sigma = p.adaptive_min_sigma; }},
+      {"adaptive_max_sigma = adaptive_min_sigma",
+       [](P& p) { p.adaptive_max_sigma = p.adaptive_min_sigma; }},
       {"gate_probability 1", [](P& p) { p.gate_probability = S(1); }},
       {"vibration_accel_psd 0", [](P& p) { p.vibration_accel_psd = S(0); }},
       {"reanchor_after 1", [](P& p) { p.reanchor_after = 1; }},
@@ -221,8 +227,8 @@ TEST_SUITE("fusion/eskf_params") {
     CHECK(same_params(f->params(), reference<S>()));
   }
 
-  TEST_CASE_TEMPLATE("every field: a bad value is refused with its name, the settings unchanged", S, float,
-                     double) {
+  TEST_CASE_TEMPLATE("every field: a bad value is refused with its name, the settings unchanged", S,
+                     float, double) {
     auto f = std::make_unique<eskf<S, 16>>(reference<S>());
     const eskf_params<S> before = f->params();
     const S gate = f->gate_threshold(), gate3 = f->zero_update_gate_threshold();

@@ -5,7 +5,8 @@
 // P is symmetric and positive definite; no call allocates. Then a clean stretch must bring the
 // filter back to taking poses (it never locks itself out). Float and double.
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <doctest/doctest.h>
 
@@ -35,9 +36,10 @@ struct checker {
   long long allocations = 0;
 
   static bool same(const state_t& a, const state_t& b) {
-    return a.t_ns == b.t_ns && a.x.p == b.x.p && a.x.v == b.x.v && a.x.q.coeffs() == b.x.q.coeffs() &&
-           a.x.ba == b.x.ba && a.x.bg == b.x.bg && a.P == b.P && a.anchored == b.anchored &&
-           a.world_T_map.p == b.world_T_map.p && a.world_T_map.q.coeffs() == b.world_T_map.q.coeffs();
+    return a.t_ns == b.t_ns && a.x.p == b.x.p && a.x.v == b.x.v &&
+           a.x.q.coeffs() == b.x.q.coeffs() && a.x.ba == b.x.ba && a.x.bg == b.x.bg && a.P == b.P &&
+           a.anchored == b.anchored && a.world_T_map.p == b.world_T_map.p &&
+           a.world_T_map.q.coeffs() == b.world_T_map.q.coeffs();
   }
 
   /// Checks the filter after a call that returned `st`, given the newest state before it.
@@ -48,13 +50,14 @@ struct checker {
       ++refused;
       if (!same(before, s)) ++not_intact;
     }
-    if (!s.x.p.allFinite() || !s.x.v.allFinite() || !s.x.q.coeffs().allFinite() || !s.x.ba.allFinite() ||
-        !s.x.bg.allFinite() || !s.P.allFinite()) {
+    if (!s.x.p.allFinite() || !s.x.v.allFinite() || !s.x.q.coeffs().allFinite() ||
+        !s.x.ba.allFinite() || !s.x.bg.allFinite() || !s.P.allFinite()) {
       ++not_finite;
       return;
     }
     const S scale = s.P.cwiseAbs().maxCoeff();
-    if ((s.P - s.P.transpose()).cwiseAbs().maxCoeff() > S(64) * std::numeric_limits<S>::epsilon() * scale)
+    if ((s.P - s.P.transpose()).cwiseAbs().maxCoeff() >
+        S(64) * std::numeric_limits<S>::epsilon() * scale)
       ++not_symmetric;
     const Eigen::LLT<Eigen::Matrix<S, 15, 15>> llt(s.P);
     if (llt.info() != Eigen::Success) ++not_pd;
@@ -85,7 +88,9 @@ void run_property(std::uint64_t seed, int steps) {
   C chk;
   std::int64_t t_imu = first.t_ns;  // newest IMU time handed in (valid or not)
   auto bad_value = [&](int k) -> S { return k == 0 ? nan : (k == 1 ? inf : -inf); };
-  auto noisy = [&](double sigma) { return vec3(S(sigma * n01(rng)), S(sigma * n01(rng)), S(sigma * n01(rng))); };
+  auto noisy = [&](double sigma) {
+    return vec3(S(sigma * n01(rng)), S(sigma * n01(rng)), S(sigma * n01(rng)));
+  };
   auto pose_near_estimate = [&](double sigma, vec3& pos, quat& q) {
     // A pose consistent with the newest estimate through the anchor (identity until one is set).
     const state_t& s = f->current();
@@ -106,16 +111,22 @@ void run_property(std::uint64_t seed, int steps) {
       imu::imu_sample<S> s;
       const double kind = u01(rng);
       std::int64_t dt = 5000000;
-      if (kind < 0.04) dt = 0;                                                   // duplicate
-      else if (kind < 0.08) dt = -static_cast<std::int64_t>(1 + u01(rng) * 5e7);  // out of order
-      else if (kind < 0.10) dt = 200000000;                                     // over max_imu_gap
+      if (kind < 0.04)
+        dt = 0;  // duplicate
+      else if (kind < 0.08)
+        dt = -static_cast<std::int64_t>(1 + u01(rng) * 5e7);  // out of order
+      else if (kind < 0.10)
+        dt = 200000000;  // over max_imu_gap
       s.t_ns = f->current().t_ns + dt;
       s.accel = vec3(S(0), S(0), p.gravity) + noisy(0.3);
       s.gyro = noisy(0.05);
       const double v = u01(rng);
-      if (v < 0.03) s.accel[static_cast<int>(u01(rng) * 3) % 3] = bad_value(static_cast<int>(u01(rng) * 3) % 3);
-      else if (v < 0.05) s.gyro[static_cast<int>(u01(rng) * 3) % 3] = bad_value(static_cast<int>(u01(rng) * 3) % 3);
-      else if (v < 0.06) s.accel *= S(1000);  // beyond any real accelerometer, finite
+      if (v < 0.03)
+        s.accel[static_cast<int>(u01(rng) * 3) % 3] = bad_value(static_cast<int>(u01(rng) * 3) % 3);
+      else if (v < 0.05)
+        s.gyro[static_cast<int>(u01(rng) * 3) % 3] = bad_value(static_cast<int>(u01(rng) * 3) % 3);
+      else if (v < 0.06)
+        s.accel *= S(1000);  // beyond any real accelerometer, finite
       st = (kind >= 0.08 && kind < 0.10 && u01(rng) < 0.5) ? f->bridge_gap(s) : f->push_imu(s);
       t_imu = std::max(t_imu, s.t_ns);
     } else if (r < 0.90) {  // a pose
@@ -124,14 +135,21 @@ void run_property(std::uint64_t seed, int steps) {
       pose_near_estimate(u01(rng) < 0.8 ? 0.005 : 0.5, pos, q);
       const double kind = u01(rng);
       std::int64_t t = f->current().t_ns;
-      if (kind < 0.5) t -= static_cast<std::int64_t>(u01(rng) * 1e8);       // late by up to 100 ms
-      else if (kind < 0.55) t -= 5000000000LL;                                // older than the history
-      else if (kind < 0.60) t += 1000000000LL;                                // far ahead of the IMU
-      else if (kind < 0.65) t += 10000000;                                    // just ahead: held
+      if (kind < 0.5)
+        t -= static_cast<std::int64_t>(u01(rng) * 1e8);  // late by up to 100 ms
+      else if (kind < 0.55)
+        t -= 5000000000LL;  // older than the history
+      else if (kind < 0.60)
+        t += 1000000000LL;  // far ahead of the IMU
+      else if (kind < 0.65)
+        t += 10000000;  // just ahead: held
       const double v = u01(rng);
-      if (v < 0.03) pos[0] = bad_value(static_cast<int>(u01(rng) * 3) % 3);
-      else if (v < 0.05) q.coeffs() *= S(1.5);  // not a rotation
-      else if (v < 0.06) q.coeffs()[3] = nan;
+      if (v < 0.03)
+        pos[0] = bad_value(static_cast<int>(u01(rng) * 3) % 3);
+      else if (v < 0.05)
+        q.coeffs() *= S(1.5);  // not a rotation
+      else if (v < 0.06)
+        q.coeffs()[3] = nan;
       if (u01(rng) < 0.3) {
         Eigen::Matrix<S, 6, 6> c = Eigen::Matrix<S, 6, 6>::Identity() * S(1e-4);
         if (u01(rng) < 0.1) c(0, 0) = -S(1);  // not a covariance
@@ -144,8 +162,10 @@ void run_property(std::uint64_t seed, int steps) {
       const std::int64_t t = f->current().t_ns - static_cast<std::int64_t>(u01(rng) * 5e7);
       S sigma = S(0.01 + 0.1 * u01(rng));
       const double v = u01(rng);
-      if (v < 0.1) sigma = nan;
-      else if (v < 0.2) sigma = -sigma;
+      if (v < 0.1)
+        sigma = nan;
+      else if (v < 0.2)
+        sigma = -sigma;
       pose_outcome oc{};
       st = u01(rng) < 0.5 ? f->push_zero_velocity(t, sigma, &oc) : f->push_zero_rate(t, sigma, &oc);
     } else if (r < 0.98) {
@@ -160,9 +180,10 @@ void run_property(std::uint64_t seed, int steps) {
     chk.allocations += alloc.count();
     chk.after(*f, before, st);
   }
-  MESSAGE("seed " << seed << " (" << std::string(sizeof(S) == 4 ? "float" : "double") << "): " << chk.calls << " calls, "
-                  << chk.refused << " refused; poses accepted " << f->stats().poses_accepted << ", rejected "
-                  << f->stats().poses_rejected << ", divergence resets " << f->stats().divergence_resets);
+  MESSAGE("seed " << seed << " (" << std::string(sizeof(S) == 4 ? "float" : "double")
+                  << "): " << chk.calls << " calls, " << chk.refused << " refused; poses accepted "
+                  << f->stats().poses_accepted << ", rejected " << f->stats().poses_rejected
+                  << ", divergence resets " << f->stats().divergence_resets);
   CHECK(chk.refused > 0);  // the premise: the stream held bad input
   CHECK(chk.not_intact == 0);
   CHECK(chk.not_finite == 0);
@@ -204,8 +225,10 @@ void run_property(std::uint64_t seed, int steps) {
 }  // namespace
 
 TEST_SUITE("fusion/eskf property") {
-  TEST_CASE_TEMPLATE("hostile interleavings: refusals leave the state intact; P stays symmetric PD; no allocation; no lock-out",
-                     S, float, double) {
+  TEST_CASE_TEMPLATE(
+      "hostile interleavings: refusals leave the state intact; P stays symmetric PD; no "
+      "allocation; no lock-out",
+      S, float, double) {
     for (std::uint64_t seed : {11u, 12u, 13u}) run_property<S>(seed, 6000);
   }
 }

@@ -2,7 +2,8 @@
 // covariance (used as R and in the gate), and the read-only equal-latency query
 // state_at / pose_at on the filter's history.
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <doctest/doctest.h>
 
@@ -34,7 +35,8 @@ std::unique_ptr<filter_t> start(const qn_synth::dataset& d, const qn_synth::opti
 
 bool same(const filter_t::filter_state& a, const filter_t::filter_state& b) {
   return a.t_ns == b.t_ns && a.x.p == b.x.p && a.x.v == b.x.v && a.x.q.coeffs() == b.x.q.coeffs() &&
-         a.x.ba == b.x.ba && a.x.bg == b.x.bg && a.P == b.P && a.stats.poses_accepted == b.stats.poses_accepted &&
+         a.x.ba == b.x.ba && a.x.bg == b.x.bg && a.P == b.P &&
+         a.stats.poses_accepted == b.stats.poses_accepted &&
          a.stats.poses_rejected == b.stats.poses_rejected;
 }
 
@@ -55,14 +57,15 @@ mat6 default_cov(const qn_synth::options& o) {
 }
 
 /// Runs `f` over the first `n_imu` samples with each pose pushed right after its IMU sample.
-void run_in_order(filter_t& f, const qn_synth::dataset& d, std::size_t n_imu, const rigid<double>& anchor,
-                  const mat6* cov) {
+void run_in_order(filter_t& f, const qn_synth::dataset& d, std::size_t n_imu,
+                  const rigid<double>& anchor, const mat6* cov) {
   std::size_t next = 0;
   for (std::size_t k = 1; k < n_imu; ++k) {
     REQUIRE(f.push_imu(d.imu[k]).ok());
     while (next < d.poses.size() && d.poses[next].imu_index == k) {
       const rigid<double> z = in_map(d.poses[next], anchor);
-      const status st = cov != nullptr ? f.push_pose(d.poses[next].t_ns, z, *cov) : f.push_pose(d.poses[next].t_ns, z);
+      const status st = cov != nullptr ? f.push_pose(d.poses[next].t_ns, z, *cov)
+                                       : f.push_pose(d.poses[next].t_ns, z);
       REQUIRE((st.ok() || st == errc::rejected_by_gate));
       ++next;
     }
@@ -85,7 +88,8 @@ TEST_SUITE("fusion/eskf") {
     const auto d = qn_synth::make(o, 77);
     // A map frame rotated and shifted against the world: the position block is rotated by it.
     rigid<double> anchor;
-    anchor.q = Eigen::Quaterniond(Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, -0.3, 1.0).normalized()));
+    anchor.q =
+        Eigen::Quaterniond(Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, -0.3, 1.0).normalized()));
     anchor.p = Eigen::Vector3d(1.5, -2.0, 0.3);
     auto a = start(d, o, 77, anchor);
     auto b = start(d, o, 77, anchor);
@@ -101,7 +105,8 @@ TEST_SUITE("fusion/eskf") {
     CHECK((a->state().p - b->state().p).norm() < 1e-9);
     CHECK((a->state().v - b->state().v).norm() < 1e-9);
     CHECK(a->state().q.angularDistance(b->state().q) < 1e-9);
-    CHECK((a->covariance() - b->covariance()).cwiseAbs().maxCoeff() < 1e-9 * a->covariance().cwiseAbs().maxCoeff());
+    CHECK((a->covariance() - b->covariance()).cwiseAbs().maxCoeff() <
+          1e-9 * a->covariance().cwiseAbs().maxCoeff());
 
     // An anisotropic covariance in the map frame means a different R in the world frame: a
     // large variance along the map's x axis lets the filter move less along world_R_map x.
@@ -129,7 +134,9 @@ TEST_SUITE("fusion/eskf") {
     CHECK(std::abs(dc.y() - de.y()) < 0.2 * std::abs(de.y()));
   }
 
-  TEST_CASE("pose covariance: a huge R barely moves the state; a wide R passes a pose the default gates out") {
+  TEST_CASE(
+      "pose covariance: a huge R barely moves the state; a wide R passes a pose the default gates "
+      "out") {
     qn_synth::options o;
     o.duration = 12;
     const auto d = qn_synth::make(o, 78);
@@ -167,7 +174,8 @@ TEST_SUITE("fusion/eskf") {
     CHECK(oc == pose_outcome::accepted);
   }
 
-  TEST_CASE("pose covariance: non-finite, asymmetric or not positive definite is refused, state intact") {
+  TEST_CASE(
+      "pose covariance: non-finite, asymmetric or not positive definite is refused, state intact") {
     qn_synth::options o;
     o.duration = 3;
     const auto d = qn_synth::make(o, 79);
@@ -207,7 +215,8 @@ TEST_SUITE("fusion/eskf") {
     CHECK(same(f->current(), before));
   }
 
-  TEST_CASE("state_at: equal latency - a late pose changes the past after its exposure, not before") {
+  TEST_CASE(
+      "state_at: equal latency - a late pose changes the past after its exposure, not before") {
     qn_synth::options o;
     o.duration = 12;
     o.pose_offset_s = 0.0017;  // between IMU samples

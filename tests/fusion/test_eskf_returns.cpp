@@ -2,7 +2,8 @@
 // (the coasted state may be far outside its covariance on a real IMU) and the very first pose
 // (which sets the anchor, and so the frame of run_offline's whole output).
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <doctest/doctest.h>
 
@@ -38,7 +39,8 @@ eskf_params<double> qn_euroc_params() {
 }
 
 /// A filter with settings `prm` initialised at the true first state of `d` (no anchor yet).
-std::unique_ptr<filter_t> start_at_first_state(const qn_synth::dataset& d, const eskf_params<double>& prm) {
+std::unique_ptr<filter_t> start_at_first_state(const qn_synth::dataset& d,
+                                               const eskf_params<double>& prm) {
   auto f = std::make_unique<filter_t>(prm);
   nominal_state<double> x0;
   x0.p = d.truth[0].p;
@@ -76,7 +78,8 @@ return_result run_return(double recover_after_coast, const Eigen::Vector3d& outl
   o.duration = 30;
   const auto d = qn_synth::make(o, 77);
   auto f = start_at_truth(d, o, recover_after_coast);
-  const std::int64_t dark_begin = d.imu[0].t_ns + 15000000000LL, dark_end = dark_begin + 2000000000LL;
+  const std::int64_t dark_begin = d.imu[0].t_ns + 15000000000LL,
+                     dark_end = dark_begin + 2000000000LL;
   return_result r;
   std::size_t next = 0;
   for (std::size_t k = 1; k < d.imu.size(); ++k) {
@@ -115,12 +118,13 @@ struct veto_result {
   double final_err = 0;  // after the last pose [m]
   eskf_stats stats{};
   nominal_state<double> final_state{};
-  Eigen::Vector3d coast_error = Eigen::Vector3d::Zero();  // estimate - truth before the first returning pose
+  Eigen::Vector3d coast_error =
+      Eigen::Vector3d::Zero();  // estimate - truth before the first returning pose
 };
 
 /// `delay` IMU samples between a pose's time and its delivery (0: in order, with its sample).
-veto_result run_return_vetoes(int return_vetoes, const std::vector<Eigen::Vector3d>& offsets, std::size_t delay = 0,
-                              double accel_error = 0.4) {
+veto_result run_return_vetoes(int return_vetoes, const std::vector<Eigen::Vector3d>& offsets,
+                              std::size_t delay = 0, double accel_error = 0.4) {
   qn_synth::options o;
   o.duration = 20;
   const auto d = qn_synth::make(o, 77);
@@ -128,12 +132,14 @@ veto_result run_return_vetoes(int return_vetoes, const std::vector<Eigen::Vector
   prm.return_vetoes = return_vetoes;
   auto f = start_at_first_state(d, prm);
   REQUIRE(f->set_anchor(rigid<double>{}).ok());
-  const std::int64_t dark_begin = d.imu[0].t_ns + 12000000000LL, dark_end = dark_begin + 2000000000LL;
+  const std::int64_t dark_begin = d.imu[0].t_ns + 12000000000LL,
+                     dark_end = dark_begin + 2000000000LL;
   veto_result r;
   std::size_t next = 0, returned = 0;
   for (std::size_t k = 1; k < d.imu.size(); ++k) {
     auto s = d.imu[k];
-    if (s.t_ns > dark_begin && s.t_ns <= dark_end) s.accel += Eigen::Vector3d(accel_error, 0.0, 0.0);
+    if (s.t_ns > dark_begin && s.t_ns <= dark_end)
+      s.accel += Eigen::Vector3d(accel_error, 0.0, 0.0);
     REQUIRE(f->push_imu(s).ok());
     while (next < d.poses.size() && d.poses[next].imu_index + delay <= k) {
       const auto& m = d.poses[next++];
@@ -167,10 +173,13 @@ veto_result run_return_vetoes(int return_vetoes, const std::vector<Eigen::Vector
 /// from its ground truth (3 mm / 2 mrad noise), without and with the very first pose moved
 /// by (dp, dtheta).
 void first_pose_outlier(const Eigen::Vector3d& dp, const Eigen::Vector3d& dtheta, double& r_clean,
-                      double& r_dirty, offline_summary& sd) {
+                        double& r_dirty, offline_summary& sd) {
   std::vector<imu::imu_sample<double>> imu_samples;
-  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv").c_str(), imu_samples).ok());
-  const auto gt = metrics::read_tum(quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"));
+  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv").c_str(),
+                                  imu_samples)
+              .ok());
+  const auto gt =
+      metrics::read_tum(quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"));
   REQUIRE(gt.has_value());
   const rigid<double> ic = qn_synth::euroc_imu_T_cam();
   std::mt19937_64 rng(5);
@@ -185,7 +194,8 @@ void first_pose_outlier(const Eigen::Vector3d& dp, const Eigen::Vector3d& dtheta
     timed_pose z;
     z.t_meas = g.t;
     z.t_arrival = g.t + 0.06;
-    z.q = (c.q * so3_exp<double>(0.002 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)))).normalized();
+    z.q =
+        (c.q * so3_exp<double>(0.002 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)))).normalized();
     z.p = c.p + 0.003 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
     clean.push_back(z);
   }
@@ -225,10 +235,12 @@ TEST_SUITE("fusion/eskf returns") {
   TEST_CASE("the first pose after a dropout recovers a coasted error far outside P at once") {
     const return_result off = run_return(0.0, Eigen::Vector3d::Zero());  // the rule switched off
     const return_result on = run_return(0.5, Eigen::Vector3d::Zero());   // default
-    MESSAGE("coasted error " << on.coast_err << " m; off: first pose " << std::string(off.first_ok ? "taken" : "gated out")
-                             << ", error after it " << off.err_after_first << " m; on: "
-                             << std::string(on.first_ok ? "taken" : "gated out") << ", error after it " << on.err_after_first
-                             << " m, recoveries " << on.stats.recoveries);
+    MESSAGE("coasted error " << on.coast_err << " m; off: first pose "
+                             << std::string(off.first_ok ? "taken" : "gated out")
+                             << ", error after it " << off.err_after_first
+                             << " m; on: " << std::string(on.first_ok ? "taken" : "gated out")
+                             << ", error after it " << on.err_after_first << " m, recoveries "
+                             << on.stats.recoveries);
     REQUIRE(on.coast_err > 0.3);  // the premise: the dark stretch left the state decimetres off
     // Without the rule the gate refuses it (and the next) before a recovery on the third.
     CHECK_FALSE(off.first_ok);
@@ -247,7 +259,9 @@ TEST_SUITE("fusion/eskf returns") {
     CHECK(r.stats.reanchors == 0);
   }
 
-  TEST_CASE("return_vetoes: an outlier as the first pose after a dropout is taken back by the next pose") {
+  TEST_CASE(
+      "return_vetoes: an outlier as the first pose after a dropout is taken back by the next "
+      "pose") {
     const Eigen::Vector3d none = Eigen::Vector3d::Zero();
     // A 0.1 m/s^2 unmodelled acceleration in the dark leaves a coast error e (estimate -
     // truth) of about 0.19 m: a good pose's residual is -e. The outlier, 30 cm with its
@@ -259,18 +273,20 @@ TEST_SUITE("fusion/eskf returns") {
     const Eigen::Vector3d outlier = 0.3 * e.cross(Eigen::Vector3d::UnitZ()).normalized();
     // The premise, without the check: the outlier is taken, and the next good pose is refused.
     const veto_result off = run_return_vetoes(0, {outlier, none, none}, 0, ae);
-    MESSAGE("off: errors after the returning poses " << off.err_after[0] << ", " << off.err_after[1] << ", "
-                                                     << off.err_after[2] << " m; final " << off.final_err << " m");
+    MESSAGE("off: errors after the returning poses " << off.err_after[0] << ", " << off.err_after[1]
+                                                     << ", " << off.err_after[2] << " m; final "
+                                                     << off.final_err << " m");
     REQUIRE(off.outcomes[0] == pose_outcome::accepted);
     CHECK(off.err_after[0] > 0.08);
     CHECK(off.outcomes[1] == pose_outcome::rejected);
     CHECK(off.err_after[1] > 0.08);
     CHECK(off.stats.return_vetoes == 0);
     // With it (the default): the second pose vetoes the first and returns in its place.
-    const veto_result on = run_return_vetoes(eskf_params<double>{}.return_vetoes, {outlier, none, none}, 0, ae);
-    MESSAGE("on: errors after the returning poses " << on.err_after[0] << ", " << on.err_after[1] << ", "
-                                                    << on.err_after[2] << " m; final " << on.final_err << " m, vetoes "
-                                                    << on.stats.return_vetoes);
+    const veto_result on =
+        run_return_vetoes(eskf_params<double>{}.return_vetoes, {outlier, none, none}, 0, ae);
+    MESSAGE("on: errors after the returning poses "
+            << on.err_after[0] << ", " << on.err_after[1] << ", " << on.err_after[2] << " m; final "
+            << on.final_err << " m, vetoes " << on.stats.return_vetoes);
     CHECK(on.outcomes[0] == pose_outcome::accepted);  // what the filter knew then
     CHECK(on.outcomes[1] == pose_outcome::accepted);
     CHECK(on.outcomes[2] == pose_outcome::accepted);
@@ -283,11 +299,15 @@ TEST_SUITE("fusion/eskf returns") {
     // pose does, so that pose's veto is undone (the filter cannot tell the two apart from one
     // pose) and it is refused. The third pose asks again, and is the one judged: it lands
     // nearer than the return, so its veto stands and the estimate is back on the poses.
-    const veto_result toward = run_return_vetoes(2, {Eigen::Vector3d(0.2 * e.normalized() + 0.1 * e.cross(Eigen::Vector3d::UnitZ()).normalized()), none, none}, 0, ae);
-    MESSAGE("outlier towards the coasted estimate: errors " << toward.err_after[0] << ", " << toward.err_after[1]
-                                                            << ", " << toward.err_after[2] << " m, final "
-                                                            << toward.final_err << " m, vetoes "
-                                                            << toward.stats.return_vetoes);
+    const veto_result toward =
+        run_return_vetoes(2,
+                          {Eigen::Vector3d(0.2 * e.normalized() +
+                                           0.1 * e.cross(Eigen::Vector3d::UnitZ()).normalized()),
+                           none, none},
+                          0, ae);
+    MESSAGE("outlier towards the coasted estimate: errors "
+            << toward.err_after[0] << ", " << toward.err_after[1] << ", " << toward.err_after[2]
+            << " m, final " << toward.final_err << " m, vetoes " << toward.stats.return_vetoes);
     CHECK(toward.outcomes[1] == pose_outcome::rejected);
     CHECK(toward.outcomes[2] == pose_outcome::accepted);
     CHECK(toward.stats.return_vetoes == 1);
@@ -295,7 +315,8 @@ TEST_SUITE("fusion/eskf returns") {
     CHECK(toward.final_err < 0.03);
   }
 
-  TEST_CASE("return_vetoes: a good return is kept, and an outlier after it is refused, not let in") {
+  TEST_CASE(
+      "return_vetoes: a good return is kept, and an outlier after it is refused, not let in") {
     const Eigen::Vector3d none = Eigen::Vector3d::Zero();
     const veto_result clean = run_return_vetoes(2, {none, none, none});
     CHECK(clean.stats.return_vetoes == 0);
@@ -306,13 +327,14 @@ TEST_SUITE("fusion/eskf returns") {
     // undone, the return stands and the outlier is refused.
     const Eigen::Vector3d outlier(-0.30, 0.25, -0.08);
     const veto_result bad = run_return_vetoes(2, {none, outlier, none, none});
-    MESSAGE("good return then an outlier: errors " << bad.err_after[0] << ", " << bad.err_after[1] << ", "
-                                                   << bad.err_after[2] << ", " << bad.err_after[3] << " m, vetoes "
-                                                   << bad.stats.return_vetoes);
+    MESSAGE("good return then an outlier: errors "
+            << bad.err_after[0] << ", " << bad.err_after[1] << ", " << bad.err_after[2] << ", "
+            << bad.err_after[3] << " m, vetoes " << bad.stats.return_vetoes);
     CHECK(bad.stats.return_vetoes == 0);
     CHECK(bad.outcomes[1] == pose_outcome::rejected);
     CHECK(bad.err_after[0] < 0.03);
-    CHECK(bad.err_after[1] < 0.06);  // the prediction 50 ms past the return, its velocity still loose
+    CHECK(bad.err_after[1] <
+          0.06);  // the prediction 50 ms past the return, its velocity still loose
     CHECK(bad.err_after[2] < 0.03);
     CHECK(bad.err_after[3] < 0.03);
     CHECK(bad.final_err < 0.03);
@@ -321,8 +343,9 @@ TEST_SUITE("fusion/eskf returns") {
 
   TEST_CASE("return_vetoes: a veto on late poses (60 ms) ends in the same state as in order") {
     const Eigen::Vector3d none = Eigen::Vector3d::Zero();
-    const Eigen::Vector3d outlier =
-        0.3 * run_return_vetoes(0, {none}, 0, 0.1).coast_error.cross(Eigen::Vector3d::UnitZ()).normalized();
+    const Eigen::Vector3d outlier = 0.3 * run_return_vetoes(0, {none}, 0, 0.1)
+                                              .coast_error.cross(Eigen::Vector3d::UnitZ())
+                                              .normalized();
     const veto_result in_order = run_return_vetoes(2, {outlier, none, none}, 0, 0.1);
     const veto_result late = run_return_vetoes(2, {outlier, none, none}, 12, 0.1);
     CHECK(in_order.stats.return_vetoes == 1);
@@ -334,13 +357,15 @@ TEST_SUITE("fusion/eskf returns") {
     CHECK(late.final_state.q.coeffs() == in_order.final_state.q.coeffs());
   }
 
-  TEST_CASE("a recovery on tilted poses keeps the IMU's tilt; on yawed poses it takes the yaw (recover_tilt)") {
+  TEST_CASE(
+      "a recovery on tilted poses keeps the IMU's tilt; on yawed poses it takes the yaw "
+      "(recover_tilt)") {
     // 20 s of the synthetic motion; from 10 s for 1.5 s the camera poses are rotated by 0.06 rad
     // about a world axis (horizontal: a tilted night pose; vertical: a yaw step), then true
     // again. The rotated poses agree with each other, so after `reanchor_after` rejections the
     // filter recovers on them. Returned: the largest tilt and yaw error of the estimate.
-    auto run = [](const Eigen::Vector3d& world_axis, double recover_tilt, double& tilt_max, double& yaw_max,
-                  std::uint32_t& recoveries) {
+    auto run = [](const Eigen::Vector3d& world_axis, double recover_tilt, double& tilt_max,
+                  double& yaw_max, std::uint32_t& recoveries) {
       qn_synth::options o;
       o.duration = 20;
       const auto d = qn_synth::make(o, 31);
@@ -366,7 +391,9 @@ TEST_SUITE("fusion/eskf returns") {
         const Eigen::Vector3d zt = d.truth[k].q.conjugate() * Eigen::Vector3d::UnitZ(),
                               zf = f->state().q.conjugate() * Eigen::Vector3d::UnitZ();
         tilt_max = std::max(tilt_max, std::acos(std::min(1.0, zt.dot(zf))));
-        yaw_max = std::max(yaw_max, std::abs(so3_log<double>(Eigen::Quaterniond(e)).dot(d.truth[k].q.conjugate() * Eigen::Vector3d::UnitZ())));
+        yaw_max = std::max(yaw_max,
+                           std::abs(so3_log<double>(Eigen::Quaterniond(e))
+                                        .dot(d.truth[k].q.conjugate() * Eigen::Vector3d::UnitZ())));
       }
       recoveries = f->stats().recoveries;
     };
@@ -375,8 +402,9 @@ TEST_SUITE("fusion/eskf returns") {
     run(Eigen::Vector3d(1, 1, 0), 0.0, tilt0, yaw0, rec0);
     run(Eigen::Vector3d(1, 1, 0), 1.0, tilt1, yaw1, rec1);
     run(Eigen::Vector3d(0, 0, 1), 0.0, ytilt0, yyaw0, yrec0);
-    MESSAGE("tilted poses: tilt error max " << tilt0 << " rad with recover_tilt 0 (" << rec0 << " recoveries), "
-            << tilt1 << " with 1 (" << rec1 << "); yawed poses, recover_tilt 0: yaw error max " << yyaw0
+    MESSAGE("tilted poses: tilt error max "
+            << tilt0 << " rad with recover_tilt 0 (" << rec0 << " recoveries), " << tilt1
+            << " with 1 (" << rec1 << "); yawed poses, recover_tilt 0: yaw error max " << yyaw0
             << ", tilt " << ytilt0 << " (" << yrec0 << " recoveries)");
     CHECK(rec0 >= 1);
     CHECK(rec1 >= 1);
@@ -406,7 +434,7 @@ TEST_SUITE("fusion/eskf returns") {
     prm.recover_after_coast = std::nan("");
     CHECK(f.set_params(prm) == errc::invalid_argument);
     CHECK(f.params().recover_after_coast == before);  // unchanged
-    prm.recover_after_coast = 0.0;  // 0 switches the rule off
+    prm.recover_after_coast = 0.0;                    // 0 switches the rule off
     CHECK(f.set_params(prm).ok());
   }
 
@@ -417,9 +445,11 @@ TEST_SUITE("fusion/eskf returns") {
     // that later poses confirm. The outlier here: 21 cm and 2 degrees.
     double r_clean = 0, r_dirty = 0;
     offline_summary sd;
-    first_pose_outlier(Eigen::Vector3d(0.15, -0.12, 0.08), Eigen::Vector3d(0.03, -0.02, 0.02), r_clean, r_dirty, sd);
-    MESSAGE("RMSE from 5 s on: clean " << r_clean << " m, outlier first pose " << r_dirty << " m (reanchors "
-                                       << sd.reanchors << ", rejected " << sd.poses_rejected << ")");
+    first_pose_outlier(Eigen::Vector3d(0.15, -0.12, 0.08), Eigen::Vector3d(0.03, -0.02, 0.02),
+                       r_clean, r_dirty, sd);
+    MESSAGE("RMSE from 5 s on: clean " << r_clean << " m, outlier first pose " << r_dirty
+                                       << " m (reanchors " << sd.reanchors << ", rejected "
+                                       << sd.poses_rejected << ")");
     CHECK(r_clean < 0.03);
     CHECK(r_dirty < r_clean + 0.005);
   }
@@ -432,11 +462,12 @@ TEST_SUITE("fusion/eskf returns") {
       const double a = deg * 3.14159265358979 / 180.0;
       double r_clean = 0, r_dirty = 0;
       offline_summary sd;
-      first_pose_outlier(Eigen::Vector3d(0.15, -0.12, 0.08), Eigen::Vector3d(0.8, -0.45, 0.4).normalized() * a, r_clean,
-                         r_dirty, sd);
-      MESSAGE("RMSE from 5 s on: clean " << r_clean << " m, first pose tilted by " << deg << " degrees " << r_dirty
-                                         << " m (left out of the start " << sd.start_poses_dropped << ", rejected "
-                                         << sd.poses_rejected << ", re-anchors " << sd.reanchors << ")");
+      first_pose_outlier(Eigen::Vector3d(0.15, -0.12, 0.08),
+                         Eigen::Vector3d(0.8, -0.45, 0.4).normalized() * a, r_clean, r_dirty, sd);
+      MESSAGE("RMSE from 5 s on: clean "
+              << r_clean << " m, first pose tilted by " << deg << " degrees " << r_dirty
+              << " m (left out of the start " << sd.start_poses_dropped << ", rejected "
+              << sd.poses_rejected << ", re-anchors " << sd.reanchors << ")");
       CHECK(r_clean < 0.03);
       CHECK(r_dirty < r_clean + 0.005);
       CHECK(sd.start_poses_dropped >= 1);
@@ -451,7 +482,8 @@ TEST_SUITE("fusion/eskf returns") {
     const Eigen::Vector3d tilt(0.10, -0.06, 0.04);  // 7 degrees
     // Runs the first second; returns the outcomes of the first five poses, the first tilted.
     // `first_anchor`: the anchor right after the first pose.
-    auto run = [&](int votes, bool known_anchor, std::vector<pose_outcome>& outs, rigid<double>& first_anchor) {
+    auto run = [&](int votes, bool known_anchor, std::vector<pose_outcome>& outs,
+                   rigid<double>& first_anchor) {
       auto prm = qn_synth::params_for<double>(o, d.imu_T_cam);
       prm.anchor_votes = votes;
       auto f = start_at_first_state(d, prm);
@@ -461,7 +493,8 @@ TEST_SUITE("fusion/eskf returns") {
         REQUIRE(f->push_imu(d.imu[k]).ok());
         while (next < d.poses.size() && d.poses[next].imu_index == k && outs.size() < 5) {
           const auto& m = d.poses[next++];
-          const Eigen::Quaterniond q = outs.empty() ? (m.q * so3_exp<double>(tilt)).normalized() : m.q;
+          const Eigen::Quaterniond q =
+              outs.empty() ? (m.q * so3_exp<double>(tilt)).normalized() : m.q;
           pose_outcome oc = pose_outcome::accepted;
           const status st = f->push_pose(m.t_ns, q, m.p, &oc);
           CHECK((st.ok() || st == errc::rejected_by_gate));

@@ -4,7 +4,8 @@
 // events replay bit for bit, bad input, no allocation, float and double, structured == dense,
 // and the real EuRoC IMU at rest (V1_01_easy's first seconds) when ../shared/data is present.
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <doctest/doctest.h>
 
@@ -64,7 +65,9 @@ still_data make_still(const still_options& o, std::uint64_t seed) {
   const double dt = 1.0 / imu_rate;
   const auto steps = static_cast<std::size_t>(o.duration * imu_rate);
   const Eigen::Vector3d g(0, 0, -9.81);
-  auto draw = [&] { return Eigen::Vector3d(o.sway * n01(rng), o.sway * n01(rng), o.sway * n01(rng)); };
+  auto draw = [&] {
+    return Eigen::Vector3d(o.sway * n01(rng), o.sway * n01(rng), o.sway * n01(rng));
+  };
   qn_synth::truth_sample x;
   x.t_ns = 1000000000LL;
   x.p = Eigen::Vector3d(0.3, -0.2, 0.45);
@@ -101,8 +104,8 @@ still_data make_still(const still_options& o, std::uint64_t seed) {
 /// synthetic prior initial_cov: 0.1 m/s^2 and 0.01 rad/s), or (perturb_seed != 0) at a state
 /// drawn from initial_cov around the truth (for NEES).
 template <class S, class Policy = structured_covariance>
-std::unique_ptr<filter_t<S, Policy>> start_still(const still_data& d, const still_options& o, bool gate = true,
-                                                 std::uint64_t perturb_seed = 0) {
+std::unique_ptr<filter_t<S, Policy>> start_still(const still_data& d, const still_options& o,
+                                                 bool gate = true, std::uint64_t perturb_seed = 0) {
   qn_synth::options so;
   so.noise = o.noise;
   auto prm = qn_synth::params_for<S>(so, qn_synth::euroc_imu_T_cam());
@@ -113,7 +116,8 @@ std::unique_ptr<filter_t<S, Policy>> start_still(const still_data& d, const stil
   x0.v = d.truth[0].v.cast<S>();
   x0.q = d.truth[0].q.cast<S>();
   if (perturb_seed != 0) x0 = qn_synth::perturbed_start<S>(d.truth[0], perturb_seed);
-  REQUIRE(f->initialize(qn_synth::cast_sample<S>(d.imu[0]), x0, qn_synth::initial_cov().cast<S>()).ok());
+  REQUIRE(f->initialize(qn_synth::cast_sample<S>(d.imu[0]), x0, qn_synth::initial_cov().cast<S>())
+              .ok());
   REQUIRE(f->set_anchor(rigid<S>{}).ok());
   return f;
 }
@@ -124,7 +128,8 @@ struct cam_pose {
   Eigen::Quaterniond q;
   Eigen::Vector3d p;
 };
-cam_pose pose_of(const still_data& d, std::size_t k, double offset_s, std::mt19937_64& rng, double sigma) {
+cam_pose pose_of(const still_data& d, std::size_t k, double offset_s, std::mt19937_64& rng,
+                 double sigma) {
   std::normal_distribution<double> n01(0.0, 1.0);
   const auto& x = d.truth[k];
   rigid<double> wi;
@@ -134,7 +139,8 @@ cam_pose pose_of(const still_data& d, std::size_t k, double offset_s, std::mt199
   cam_pose m;
   m.t_ns = x.t_ns + static_cast<std::int64_t>(std::llround(offset_s * 1e9));
   m.p = wc.p + sigma * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
-  m.q = (wc.q * so3_exp<double>(sigma * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)))).normalized();
+  m.q =
+      (wc.q * so3_exp<double>(sigma * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)))).normalized();
   return m;
 }
 
@@ -150,9 +156,11 @@ template <class F>
 bool same_state(const F& a, const F& b) {
   const auto& x = a.stats();
   const auto& y = b.stats();
-  return same_estimate(a, b) && x.poses_accepted == y.poses_accepted && x.poses_rejected == y.poses_rejected &&
+  return same_estimate(a, b) && x.poses_accepted == y.poses_accepted &&
+         x.poses_rejected == y.poses_rejected &&
          x.zero_velocity_accepted == y.zero_velocity_accepted &&
-         x.zero_velocity_rejected == y.zero_velocity_rejected && x.zero_rate_accepted == y.zero_rate_accepted &&
+         x.zero_velocity_rejected == y.zero_velocity_rejected &&
+         x.zero_rate_accepted == y.zero_rate_accepted &&
          x.zero_rate_rejected == y.zero_rate_rejected && a.history_size() == b.history_size();
 }
 
@@ -173,8 +181,9 @@ double predicted_position_sigma(double sv, double period, double T, double sigma
 template class quadnav::fusion::eskf<float, 16, quadnav::fusion::dense_covariance>;
 
 TEST_SUITE("fusion/eskf_zupt") {
-  TEST_CASE_TEMPLATE("standing 100 s without vision: ZUPT keeps the position within cm, without it it runs away", S,
-                     float, double) {
+  TEST_CASE_TEMPLATE(
+      "standing 100 s without vision: ZUPT keeps the position within cm, without it it runs away",
+      S, float, double) {
     still_options o;  // at perfect rest, the datasheet IMU with biases 0.1 m/s^2, 8 mrad/s
     const double sv = 0.01;
     // Per axis 1 sigma (derivation at predicted_position_sigma): 0.01 m/s sqrt(0.1 s 100 s)
@@ -195,18 +204,26 @@ TEST_SUITE("fusion/eskf_zupt") {
         REQUIRE(with->push_imu(s).ok());
         REQUIRE(without->push_imu(s).ok());
         if (k % zupt_every == 0) REQUIRE(with->push_zero_velocity(s.t_ns, S(sv)).ok());
-        err_with = std::max(err_with, (with->state().p.template cast<double>() - d.truth[k].p).norm());
-        if (k == d.imu.size() / 2) err_without_half = (without->state().p.template cast<double>() - d.truth[k].p).norm();
+        err_with =
+            std::max(err_with, (with->state().p.template cast<double>() - d.truth[k].p).norm());
+        if (k == d.imu.size() / 2)
+          err_without_half = (without->state().p.template cast<double>() - d.truth[k].p).norm();
       }
       err_without = (without->state().p.template cast<double>() - d.truth.back().p).norm();
-      MESSAGE("seed " << seed << ": worst position error with ZUPT " << err_with << " m (bound " << bound
-                      << ", filter sigma " << std::sqrt(with->covariance().template block<3, 3>(0, 0).template cast<double>().trace() / 3.0)
-                      << "), without: " << err_without_half << " m at 50 s, " << err_without << " m at 100 s");
+      MESSAGE("seed "
+              << seed << ": worst position error with ZUPT " << err_with << " m (bound " << bound
+              << ", filter sigma "
+              << std::sqrt(
+                     with->covariance().template block<3, 3>(0, 0).template cast<double>().trace() /
+                     3.0)
+              << "), without: " << err_without_half << " m at 50 s, " << err_without
+              << " m at 100 s");
       CHECK(err_with < bound);
       CHECK(err_with < 0.1 * bound);
       // The filter's own position sigma is the derived one (to 20 %; it adds the stationary
       // accelerometer part): its P is honest.
-      const double sp_f = std::sqrt(with->covariance().template block<3, 3>(0, 0).template cast<double>().trace() / 3.0);
+      const double sp_f = std::sqrt(
+          with->covariance().template block<3, 3>(0, 0).template cast<double>().trace() / 3.0);
       CHECK(sp_f > 0.8 * std::sqrt(sp * sp + 0.02 * 0.02));
       CHECK(sp_f < 1.2 * std::sqrt(sp * sp + 0.02 * 0.02));
       CHECK(with->stats().zero_velocity_accepted >= 495);  // of 500; a 0.999 gate
@@ -220,7 +237,8 @@ TEST_SUITE("fusion/eskf_zupt") {
     CHECK(worst > 0);  // the data does drift: the bound is not vacuous
   }
 
-  TEST_CASE("the velocity and position NEES stay consistent under ZUPT (Monte-Carlo, swaying stance)") {
+  TEST_CASE(
+      "the velocity and position NEES stay consistent under ZUPT (Monte-Carlo, swaying stance)") {
     still_options o;
     o.duration = 30;
     o.sway = 0.01;
@@ -272,11 +290,13 @@ TEST_SUITE("fusion/eskf_zupt") {
     const double mean_v = nees_v_all / static_cast<double>(n_all);
     const double mean_15 = nees_all / static_cast<double>(n_all);
     const auto b15 = filter::average_chi_square_bounds(0.99, 15, runs);
-    MESSAGE("velocity NEES: mean " << mean_v << ", " << out_v << " of " << nees_v.size() << " times outside ["
-                                   << b3.lo << ", " << b3.hi << "]; position " << out_p << " outside; 15-state mean "
-                                   << mean_15 << " in [" << b15.lo << ", " << b15.hi << "]; attitude "
-                                   << nees_att / static_cast<double>(n_all) << ", b_a " << nees_ba / static_cast<double>(n_all)
-                                   << ", b_g " << nees_bg / static_cast<double>(n_all));
+    MESSAGE("velocity NEES: mean " << mean_v << ", " << out_v << " of " << nees_v.size()
+                                   << " times outside [" << b3.lo << ", " << b3.hi << "]; position "
+                                   << out_p << " outside; 15-state mean " << mean_15 << " in ["
+                                   << b15.lo << ", " << b15.hi << "]; attitude "
+                                   << nees_att / static_cast<double>(n_all) << ", b_a "
+                                   << nees_ba / static_cast<double>(n_all) << ", b_g "
+                                   << nees_bg / static_cast<double>(n_all));
     CHECK(out_v <= static_cast<int>(nees_v.size()) / 10);
     CHECK(out_p <= static_cast<int>(nees_p.size()) / 10);
     CHECK(mean_v > b3.lo);
@@ -312,8 +332,9 @@ TEST_SUITE("fusion/eskf_zupt") {
     const auto e_zr = qn_synth::error_state(d.truth.back(), zr->state());
     // The bias estimate is the mean of 300 readings of 2.4e-3 rad/s noise: 1.4e-4 rad/s;
     // 5 sigma allowed. Without the rate update the yaw bias (5e-3) is unobservable.
-    MESSAGE("gyro bias z error: ZUPT " << e_zv(14) << ", ZUPT + zero rate " << e_zr(14) << " rad/s; yaw error "
-                                       << e_zv(8) << " vs " << e_zr(8) << " rad");
+    MESSAGE("gyro bias z error: ZUPT " << e_zv(14) << ", ZUPT + zero rate " << e_zr(14)
+                                       << " rad/s; yaw error " << e_zv(8) << " vs " << e_zr(8)
+                                       << " rad");
     CHECK(std::abs(e_zr(14)) < 7e-4);
     // Without: the bias along the world vertical (in the body frame R^T e_z) is only weakly
     // observable (a yaw drift rotates the residual horizontal accelerometer bias) and keeps a
@@ -337,7 +358,9 @@ TEST_SUITE("fusion/eskf_zupt") {
     const auto d = qn_synth::make(o, 4);
     auto prm = qn_synth::params_for<double>(o, d.imu_T_cam);
     auto f = std::make_unique<filter_t<double>>(prm);
-    REQUIRE(f->initialize(d.imu[0], qn_synth::perturbed_start<double>(d.truth[0], 4), qn_synth::initial_cov()).ok());
+    REQUIRE(f->initialize(d.imu[0], qn_synth::perturbed_start<double>(d.truth[0], 4),
+                          qn_synth::initial_cov())
+                .ok());
     REQUIRE(f->set_anchor(rigid<double>{}).ok());
     std::size_t next = 0;
     int tried = 0, rejected = 0;
@@ -377,7 +400,8 @@ TEST_SUITE("fusion/eskf_zupt") {
     CHECK(f->stats().poses_rejected <= 2);  // the pose stream did not notice
   }
 
-  TEST_CASE("a known stand recovers a velocity that left its covariance (zero_velocity_recover_after)") {
+  TEST_CASE(
+      "a known stand recovers a velocity that left its covariance (zero_velocity_recover_after)") {
     // A robot at rest whose filter believes it moves at 1.5 m/s with a 1-sigma of 5 cm/s (a
     // velocity coasted outside its covariance through a long VO loss). The chi-square(3) gate
     // refuses every zero-velocity update, and the estimate runs away; with the recovery (the
@@ -386,8 +410,8 @@ TEST_SUITE("fusion/eskf_zupt") {
     still_options o;
     o.duration = 30;
     const auto d = make_still(o, 21);
-    auto run = [&](int recover_after, double& final_error, std::size_t& accepted, std::size_t& recovered,
-                   std::size_t& first_accept) {
+    auto run = [&](int recover_after, double& final_error, std::size_t& accepted,
+                   std::size_t& recovered, std::size_t& first_accept) {
       qn_synth::options so;
       so.noise = o.noise;
       auto prm = qn_synth::params_for<double>(so, qn_synth::euroc_imu_T_cam());
@@ -422,14 +446,14 @@ TEST_SUITE("fusion/eskf_zupt") {
     run(0, err_off, acc_off, rec_off, first_off);
     run(3, err_on, acc_on, rec_on, first_on);
     MESSAGE("off: " << acc_off << " accepted, error " << err_off << " m after 30 s; on: " << acc_on
-                    << " accepted (" << rec_on << " recovered, the first at call " << first_on << "), error "
-                    << err_on << " m");
+                    << " accepted (" << rec_on << " recovered, the first at call " << first_on
+                    << "), error " << err_on << " m");
     CHECK(acc_off < 10);  // a few, late, once the run-away velocity's P has grown
     CHECK(rec_off == 0);
     CHECK(err_off > 40.0);  // 1.5 m/s for 30 s
     CHECK(first_on == 4);   // three gated out, the fourth recovers
     CHECK(rec_on >= 1);
-    CHECK(acc_on >= 290);   // of 300
+    CHECK(acc_on >= 290);  // of 300
     // Position is not observed by a ZUPT: what the wrong velocity covered before the recovery
     // stays (the 3 gated-out calls' 0.3-0.4 s at 1.55 m/s, about 0.5 m), nothing after it.
     CHECK(err_on < 0.8);
@@ -449,7 +473,8 @@ TEST_SUITE("fusion/eskf_zupt") {
     const auto d = make_still(o, 909);
     std::mt19937_64 rng(3);
     std::vector<std::pair<std::size_t, cam_pose>> poses;  // (IMU index at or before it, pose)
-    for (std::size_t k = 10; k + 1 < d.imu.size(); k += 10) poses.push_back({k, pose_of(d, k, 0.0023, rng, 0.005)});
+    for (std::size_t k = 10; k + 1 < d.imu.size(); k += 10)
+      poses.push_back({k, pose_of(d, k, 0.0023, rng, 0.005)});
     auto in_order = start_still<double>(d, o);
     auto late_pose = start_still<double>(d, o);  // poses 80 ms (16 samples) late: after 1-2 ZUPTs
     auto late_zupt = start_still<double>(d, o);  // ZUPTs 45 ms (9 samples) late: after poses
@@ -533,7 +558,8 @@ TEST_SUITE("fusion/eskf_zupt") {
     }
     CHECK((a->state().p - b->state().p).norm() < 1e-9);
     CHECK((a->state().bg - b->state().bg).norm() < 1e-12);
-    CHECK((a->covariance() - b->covariance()).cwiseAbs().maxCoeff() < 1e-9 * a->covariance().cwiseAbs().maxCoeff());
+    CHECK((a->covariance() - b->covariance()).cwiseAbs().maxCoeff() <
+          1e-9 * a->covariance().cwiseAbs().maxCoeff());
     // And the single update against a long-double Kalman reference on a random P.
     auto one = start_still<double>(d, o, false);
     Eigen::Matrix<long double, 15, 15> P = one->covariance().cast<long double>();
@@ -547,17 +573,21 @@ TEST_SUITE("fusion/eskf_zupt") {
     const Eigen::Matrix<long double, 15, 1> dx = K * (-v);
     REQUIRE(one->push_zero_velocity(one->time_ns(), 0.005).ok());
     const double scale = static_cast<double>(P.cwiseAbs().maxCoeff());
-    CHECK(static_cast<double>((one->covariance().cast<long double>() - Pl).cwiseAbs().maxCoeff()) < 1e-12 * scale);
-    CHECK(static_cast<double>((one->state().v.cast<long double>() - (v + dx.segment<3>(3))).norm()) < 1e-12);
+    CHECK(static_cast<double>((one->covariance().cast<long double>() - Pl).cwiseAbs().maxCoeff()) <
+          1e-12 * scale);
+    CHECK(static_cast<double>(
+              (one->state().v.cast<long double>() - (v + dx.segment<3>(3))).norm()) < 1e-12);
   }
 
-  TEST_CASE_TEMPLATE("bad zero-motion input is rejected with a status and the filter stays as it was", S, float,
-                     double) {
+  TEST_CASE_TEMPLATE(
+      "bad zero-motion input is rejected with a status and the filter stays as it was", S, float,
+      double) {
     still_options o;
     o.duration = 2;
     const auto d = make_still(o, 8);
     auto f = start_still<S>(d, o);
-    for (std::size_t k = 1; k < 200; ++k) REQUIRE(f->push_imu(qn_synth::cast_sample<S>(d.imu[k])).ok());
+    for (std::size_t k = 1; k < 200; ++k)
+      REQUIRE(f->push_imu(qn_synth::cast_sample<S>(d.imu[k])).ok());
     auto ref = std::make_unique<filter_t<S>>(*f);
     const std::int64_t t = d.imu[199].t_ns;
     const S nan = std::numeric_limits<S>::quiet_NaN(), inf = std::numeric_limits<S>::infinity();
@@ -589,7 +619,8 @@ TEST_SUITE("fusion/eskf_zupt") {
     const auto d = make_still(o, 21);
     std::mt19937_64 rng(2);
     std::vector<cam_pose> poses;
-    for (std::size_t k = 10; k + 1 < d.imu.size(); k += 10) poses.push_back(pose_of(d, k, 0.0, rng, 0.005));
+    for (std::size_t k = 10; k + 1 < d.imu.size(); k += 10)
+      poses.push_back(pose_of(d, k, 0.0, rng, 0.005));
     auto f = start_still<double>(d, o);
     std::size_t next = 0;
     quadnav_test::alloc_counter allocs;
@@ -609,7 +640,8 @@ TEST_SUITE("fusion/eskf_zupt") {
     CHECK(f->stats().poses_accepted > 40);
   }
 
-  TEST_CASE_TEMPLATE("gain_small (hand-written LDLT substitutions) equals Eigen's LDLT solve", S, float, double) {
+  TEST_CASE_TEMPLATE("gain_small (hand-written LDLT substitutions) equals Eigen's LDLT solve", S,
+                     float, double) {
     std::mt19937 rng(17);
     std::normal_distribution<double> n01(0, 1);
     const double eps = static_cast<double>(std::numeric_limits<S>::epsilon());
@@ -618,9 +650,11 @@ TEST_SUITE("fusion/eskf_zupt") {
       for (int i = 0; i < 36; ++i) A(i) = static_cast<S>(n01(rng));
       // Unevenly scaled (pivoting matters): diagonal scales 0.1 .. 10.
       Eigen::Matrix<S, 6, 1> sc;
-      for (int i = 0; i < 6; ++i) sc(i) = static_cast<S>(std::pow(10.0, -1.0 + static_cast<double>((trial + i) % 3)));
-      const Eigen::Matrix<S, 6, 6> Sm =
-          sc.asDiagonal() * (A * A.transpose() + Eigen::Matrix<S, 6, 6>::Identity()) * sc.asDiagonal();
+      for (int i = 0; i < 6; ++i)
+        sc(i) = static_cast<S>(std::pow(10.0, -1.0 + static_cast<double>((trial + i) % 3)));
+      const Eigen::Matrix<S, 6, 6> Sm = sc.asDiagonal() *
+                                        (A * A.transpose() + Eigen::Matrix<S, 6, 6>::Identity()) *
+                                        sc.asDiagonal();
       Eigen::Matrix<S, 15, 6> PHt;
       for (int i = 0; i < 90; ++i) PHt(i) = static_cast<S>(n01(rng));
       const Eigen::LDLT<Eigen::Matrix<S, 6, 6>> ldlt(Sm);
@@ -629,11 +663,14 @@ TEST_SUITE("fusion/eskf_zupt") {
       const Eigen::Matrix<S, 15, 6> K2 = filter::detail::gain_small<S, 15, 6>(PHt, ldlt);
       // Backward error in long double: |K S - PHt| <= c eps |K| |S| for a stable solve.
       const Eigen::Matrix<long double, 15, 6> res =
-          K2.template cast<long double>() * Sm.template cast<long double>() - PHt.template cast<long double>();
-      const double ks = static_cast<double>(K1.cwiseAbs().maxCoeff()) * static_cast<double>(Sm.cwiseAbs().maxCoeff());
+          K2.template cast<long double>() * Sm.template cast<long double>() -
+          PHt.template cast<long double>();
+      const double ks = static_cast<double>(K1.cwiseAbs().maxCoeff()) *
+                        static_cast<double>(Sm.cwiseAbs().maxCoeff());
       CHECK(static_cast<double>(res.cwiseAbs().maxCoeff()) <= 600.0 * eps * ks);
       // And against Eigen's own solve with the same factors (the cond(S) factor allowed).
-      const double cond = static_cast<double>(ldlt.vectorD().maxCoeff() / ldlt.vectorD().minCoeff());
+      const double cond =
+          static_cast<double>(ldlt.vectorD().maxCoeff() / ldlt.vectorD().minCoeff());
       CHECK(static_cast<double>((K1 - K2).cwiseAbs().maxCoeff()) <=
             100.0 * eps * cond * static_cast<double>(K1.cwiseAbs().maxCoeff()));
       const Eigen::Matrix<S, 15, 3> P3 = PHt.template leftCols<3>();
@@ -657,7 +694,8 @@ TEST_SUITE("fusion/eskf_zupt") {
     // 5.0 s), with its rotors' vibration (|a| spread 0.2-0.3 m/s^2, gyro 0.01-0.04 rad/s):
     // static initialisation on [1, 2) s (thresholds for the vibration), then 2.5 s with ZUPT
     // at 10 Hz or without.
-    const auto init = initialize_static<double>(span<const imu::imu_sample<double>>(imu.data() + 200, 200), 0.4, 0.06);
+    const auto init = initialize_static<double>(
+        span<const imu::imu_sample<double>>(imu.data() + 200, 200), 0.4, 0.06);
     REQUIRE(init.has_value());
     eskf_params<double> prm;
     prm.imu = imu::noise_densities<double>{}.scaled(12.0, 4.0);  // docs/fusion.md's EuRoC inflation
@@ -681,10 +719,10 @@ TEST_SUITE("fusion/eskf_zupt") {
       }
     }
     const double d_with = with->state().p.norm(), d_without = without->state().p.norm();
-    MESSAGE("EuRoC V1_01 at rest, 2.5 s: displacement with ZUPT " << d_with << " m, without " << d_without
-                                                                  << " m; ZUPTs accepted "
-                                                                  << with->stats().zero_velocity_accepted << ", rejected "
-                                                                  << with->stats().zero_velocity_rejected);
+    MESSAGE("EuRoC V1_01 at rest, 2.5 s: displacement with ZUPT "
+            << d_with << " m, without " << d_without << " m; ZUPTs accepted "
+            << with->stats().zero_velocity_accepted << ", rejected "
+            << with->stats().zero_velocity_rejected);
     // The platform moved by 3 mm (ground truth); the bound is that plus 4 sigma of the derived
     // growth 0.01 m/s sqrt(0.1 s 2.5 s) = 5 mm per axis, 2 cm (the vibration is not a sway).
     CHECK(d_with < 0.003 + 4.0 * predicted_position_sigma(0.01, 0.1, 2.5, 0.0));

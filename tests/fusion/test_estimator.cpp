@@ -26,7 +26,9 @@ struct cut {
 
 cut load_mh01() {
   cut c;
-  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv").c_str(), c.imu).ok());
+  REQUIRE(imu::read_euroc_imu_csv(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv").c_str(),
+                                  c.imu)
+              .ok());
   auto gt = metrics::read_tum(quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"));
   REQUIRE(gt.has_value());
   c.gt = *gt;
@@ -69,8 +71,8 @@ estimator_params<double> default_params() {
 /// Runs IMU and poses (poses from ground-truth index `first`, arriving `latency` late) through
 /// `e`; `hook(i, pose)` may change each pose. Returns the outcomes by ground-truth index.
 template <class Hook>
-std::vector<pose_outcome> drive(est_t& e, const cut& c, std::size_t first, double latency, std::uint64_t seed,
-                                Hook hook) {
+std::vector<pose_outcome> drive(est_t& e, const cut& c, std::size_t first, double latency,
+                                std::uint64_t seed, Hook hook) {
   pose_source src(c, first, seed);
   std::vector<pose_outcome> out(c.gt.poses.size(), pose_outcome::rejected);
   std::size_t next = first;
@@ -85,7 +87,9 @@ std::vector<pose_outcome> drive(est_t& e, const cut& c, std::size_t first, doubl
       ++next;
     }
     const status ist = e.push_imu(s);
-    INFO("push_imu: " << std::string(ist.message()) << " filter t " << e.filter().time_ns() << " s.t " << s.t_ns << " started " << e.started() << " restarts " << e.stats().reinitialisations);
+    INFO("push_imu: " << std::string(ist.message()) << " filter t " << e.filter().time_ns()
+                      << " s.t " << s.t_ns << " started " << e.started() << " restarts "
+                      << e.stats().reinitialisations);
     REQUIRE(ist.ok());
   }
   return out;
@@ -107,8 +111,9 @@ TEST_SUITE("fusion/estimator") {
         while (c.gt.poses[first].t < c.gt.poses.front().t + start) ++first;
         auto e = std::make_unique<est_t>(default_params());
         const auto oc = drive(*e, c, first, latency, 21, [](std::size_t, rigid<double>&) {});
-        INFO("start " << start << " latency " << latency << ": alignments tried " << e->stats().alignments_tried
-                      << ", failed " << e->stats().alignments_failed);
+        INFO("start " << start << " latency " << latency << ": alignments tried "
+                      << e->stats().alignments_tried << ", failed "
+                      << e->stats().alignments_failed);
         REQUIRE(e->started());
         const double t_first = c.gt.poses[first].t;
         const double t_start = static_cast<double>(e->stats().first_start_ns) * 1e-9;
@@ -118,10 +123,11 @@ TEST_SUITE("fusion/estimator") {
           if (c.gt.poses[i].t + latency <= c.imu.back().t()) ++n;
         const std::size_t ok = e->filter_stats().poses_accepted + e->stats().poses_aligned;
         static_cast<void>(oc);
-        MESSAGE("start " << start << " s, latency " << latency << " s: started " << (t_start - t_first)
-                         << " s after the first pose, " << ok << " of " << n << " poses used, restarts "
-                         << e->stats().reinitialisations << ", noise " << e->pose_position_sigma() << " m / "
-                         << e->pose_rotation_sigma() << " rad");
+        MESSAGE("start " << start << " s, latency " << latency << " s: started "
+                         << (t_start - t_first) << " s after the first pose, " << ok << " of " << n
+                         << " poses used, restarts " << e->stats().reinitialisations << ", noise "
+                         << e->pose_position_sigma() << " m / " << e->pose_rotation_sigma()
+                         << " rad");
         CHECK(t_start - t_first < 1.0);
         CHECK(static_cast<double>(ok) >= 0.95 * static_cast<double>(n));
         CHECK(e->stats().reinitialisations == 0);
@@ -133,7 +139,8 @@ TEST_SUITE("fusion/estimator") {
     }
   }
 
-  TEST_CASE("no lock-out: poses that agree but are refused restart the filter within about a second") {
+  TEST_CASE(
+      "no lock-out: poses that agree but are refused restart the filter within about a second") {
     const cut c = load_mh01();
     // Every rule of the filter that could take the poses back is switched off (re-anchoring,
     // recoveries, the divergence reset); the VO's map moves by 1 m at 12 s without saying so.
@@ -158,7 +165,8 @@ TEST_SUITE("fusion/estimator") {
         if (taken(oc[i])) ++after_ok;
       }
     }
-    MESSAGE("restart " << t_back - t_jump << " s after the jump; " << after_ok << " of " << after << " poses taken after");
+    MESSAGE("restart " << t_back - t_jump << " s after the jump; " << after_ok << " of " << after
+                       << " poses taken after");
     CHECK(t_back - t_jump >= 1.0);
     CHECK(t_back - t_jump < 1.2);
     CHECK(static_cast<double>(after_ok) >= 0.95 * static_cast<double>(after - 10));
@@ -177,7 +185,8 @@ TEST_SUITE("fusion/estimator") {
       if (t >= t_bad && t < t_good) z.p += 0.5 * Eigen::Vector3d(u(rng), u(rng), u(rng));
     });
     CHECK(e->stats().reinitialisations == 0);
-    MESSAGE("alignments tried " << e->stats().alignments_tried << ", failed " << e->stats().alignments_failed);
+    MESSAGE("alignments tried " << e->stats().alignments_tried << ", failed "
+                                << e->stats().alignments_failed);
     std::size_t late = 0, late_ok = 0;
     for (std::size_t i = 0; i < c.gt.poses.size(); ++i)
       if (c.gt.poses[i].t > t_good + 1.0 && c.gt.poses[i].t < c.imu.back().t()) {
@@ -188,7 +197,8 @@ TEST_SUITE("fusion/estimator") {
     CHECK(static_cast<double>(late_ok) >= 0.9 * static_cast<double>(late));
   }
 
-  TEST_CASE("bad input is refused and leaves the estimator as it was; no allocation after construction") {
+  TEST_CASE(
+      "bad input is refused and leaves the estimator as it was; no allocation after construction") {
     const cut c = load_mh01();
     auto e = std::make_unique<est_t>(default_params());
     pose_source src(c, 0, 3);
@@ -197,7 +207,8 @@ TEST_SUITE("fusion/estimator") {
     for (; k < c.imu.size() && c.imu[k].t() < c.imu.front().t() + 6.0; ++k) {
       while (next < c.gt.poses.size() && c.gt.poses[next].t <= c.imu[k].t()) {
         const rigid<double> z = src.at(next);
-        static_cast<void>(e->push_pose(static_cast<std::int64_t>(std::llround(c.gt.poses[next].t * 1e9)), z.q, z.p));
+        static_cast<void>(e->push_pose(
+            static_cast<std::int64_t>(std::llround(c.gt.poses[next].t * 1e9)), z.q, z.p));
         ++next;
       }
       REQUIRE(e->push_imu(c.imu[k]).ok());
@@ -210,8 +221,10 @@ TEST_SUITE("fusion/estimator") {
     CHECK(e->push_imu(s) == errc::not_finite);
     CHECK(e->push_imu(c.imu[k - 1]) == errc::out_of_order);
     const std::int64_t t_last = c.imu[k - 1].t_ns;
-    CHECK(e->push_pose(t_last, Eigen::Quaterniond(2, 0, 0, 0), Eigen::Vector3d::Zero()) == errc::invalid_argument);
-    CHECK(e->push_pose(t_last, Eigen::Quaterniond::Identity(), Eigen::Vector3d(std::nan(""), 0, 0)) == errc::not_finite);
+    CHECK(e->push_pose(t_last, Eigen::Quaterniond(2, 0, 0, 0), Eigen::Vector3d::Zero()) ==
+          errc::invalid_argument);
+    CHECK(e->push_pose(t_last, Eigen::Quaterniond::Identity(),
+                       Eigen::Vector3d(std::nan(""), 0, 0)) == errc::not_finite);
     CHECK(e->filter().current().x.p == before.x.p);
     CHECK(e->filter().current().P == before.P);
     CHECK(e->stats().alignments_tried == stats_before.alignments_tried);
@@ -220,7 +233,8 @@ TEST_SUITE("fusion/estimator") {
     for (; k < c.imu.size() && c.imu[k].t() < c.imu.front().t() + 12.0; ++k) {
       while (next < c.gt.poses.size() && c.gt.poses[next].t <= c.imu[k].t()) {
         const rigid<double> z = src.at(next);
-        static_cast<void>(e->push_pose(static_cast<std::int64_t>(std::llround(c.gt.poses[next].t * 1e9)), z.q, z.p));
+        static_cast<void>(e->push_pose(
+            static_cast<std::int64_t>(std::llround(c.gt.poses[next].t * 1e9)), z.q, z.p));
         ++next;
       }
       REQUIRE(e->push_imu(c.imu[k]).ok());
@@ -240,8 +254,9 @@ TEST_SUITE("fusion/estimator") {
     for (const auto& sd : c.imu) {
       while (next < c.gt.poses.size() && c.gt.poses[next].t <= sd.t()) {
         const rigid<double> z = src.at(next);
-        static_cast<void>(e->push_pose(static_cast<std::int64_t>(std::llround(c.gt.poses[next].t * 1e9)),
-                                       z.q.cast<float>(), z.p.cast<float>()));
+        static_cast<void>(
+            e->push_pose(static_cast<std::int64_t>(std::llround(c.gt.poses[next].t * 1e9)),
+                         z.q.cast<float>(), z.p.cast<float>()));
         ++next;
       }
       imu::imu_sample<float> s;
@@ -255,7 +270,8 @@ TEST_SUITE("fusion/estimator") {
     const rigid<double> last = src.at(next - 1);
     const rigid<float>& a = e->world_T_map();
     const Eigen::Vector3f p_map = a.q.conjugate() * (e->state().p - a.p);
-    MESSAGE("float: last position " << (p_map.cast<double>() - last.p).norm() << " m from the last pose");
+    MESSAGE("float: last position " << (p_map.cast<double>() - last.p).norm()
+                                    << " m from the last pose");
     CHECK((p_map.cast<double>() - last.p).norm() < 0.05);
     CHECK(e->filter_stats().poses_accepted > 500);
   }

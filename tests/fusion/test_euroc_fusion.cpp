@@ -11,7 +11,8 @@
 // the whole sequences from ../shared/data run when present. The seeds here (101-106, 211-216,
 // 301-306, 401-406) are held out from the training seeds 201-203 used to choose the settings.
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <doctest/doctest.h>
 
@@ -70,7 +71,8 @@ mean_ratios check_runs(const sequence& seq, const char* name,
                        std::initializer_list<std::uint64_t> seeds, bool dropouts, bounds b,
                        double drift = 1.0) {
   // The noise inflation of docs/fusion.md: white x12, walks x4 (EuRoC Kalibr densities).
-  const auto params = qn_euroc::filter_params(12.0, 4.0, 0.006, 0.006);  // = euroc_effective_noise()
+  const auto params =
+      qn_euroc::filter_params(12.0, 4.0, 0.006, 0.006);  // = euroc_effective_noise()
   const double t_mid = 0.5 * (seq.imu.front().t() + seq.imu.back().t());
   auto vis = qn_euroc::visual_params(t_mid);
   if (!dropouts) {
@@ -80,29 +82,30 @@ mean_ratios check_runs(const sequence& seq, const char* name,
   vis.scale_drift(drift);
   mean_ratios m;
   int n = 0;
-  const std::string label = std::string(name) + (dropouts ? " (dropouts)" : " (no dropouts)") +
-                            (drift != 1.0 ? " drift x" + std::to_string(drift).substr(0, 4) : std::string());
+  const std::string label =
+      std::string(name) + (dropouts ? " (dropouts)" : " (no dropouts)") +
+      (drift != 1.0 ? " drift x" + std::to_string(drift).substr(0, 4) : std::string());
   for (std::uint64_t seed : seeds) {
     const auto sc = qn_euroc::run(seq.imu, seq.gt, vis, seed, params);
     REQUIRE(sc.frames > 100);
-    MESSAGE(label << " seed " << seed << ": [causal vs exposure] RMSE visual "
-                 << sc.rmse_visual * 1000 << " mm, fused " << sc.rmse_fused * 1000 << " mm (x"
-                 << sc.rmse_ratio() << "); ATE visual " << sc.ate_visual * 1000
-                 << " mm, fused " << sc.ate_fused * 1000 << " mm (x" << sc.ate_ratio()
-                 << "); jitter visual " << sc.jitter_visual * 1000
-                 << " mm, fused " << sc.jitter_fused * 1000 << " mm (x" << sc.jitter_ratio()
-                 << ") | [equal latency vs exposure] RMSE " << sc.fused_equal.rmse * 1000 << " mm (x"
-                 << sc.equal_rmse_ratio() << "), ATE " << sc.fused_equal.ate * 1000 << " mm (x"
-                 << sc.equal_ate_ratio() << "), jitter " << sc.fused_equal.jitter * 1000 << " mm (x"
-                 << sc.equal_jitter_ratio() << ") | [causal vs real-time vision] RMSE "
-                 << sc.fused_realtime.rmse * 1000 << " / " << sc.visual_realtime.rmse * 1000 << " mm (x"
-                 << sc.realtime_rmse_ratio() << "), ATE x" << sc.realtime_ate_ratio() << ", jitter x"
-                 << sc.realtime_jitter_ratio() << " | accepted "
-                 << sc.summary.poses_accepted << ", rejected " << sc.summary.poses_rejected
-                 << ", re-anchors " << sc.summary.reanchors << ", recoveries " << sc.summary.recoveries
-                 << ", dropouts " << sc.summary.dropouts
-                 << ", static init " << sc.summary.static_init << ", start " << sc.summary.start_time
-                 << " s, restarts " << sc.summary.reinitialisations << ", resets " << sc.summary.divergence_resets);
+    MESSAGE(
+        label << " seed " << seed << ": [causal vs exposure] RMSE visual " << sc.rmse_visual * 1000
+              << " mm, fused " << sc.rmse_fused * 1000 << " mm (x" << sc.rmse_ratio()
+              << "); ATE visual " << sc.ate_visual * 1000 << " mm, fused " << sc.ate_fused * 1000
+              << " mm (x" << sc.ate_ratio() << "); jitter visual " << sc.jitter_visual * 1000
+              << " mm, fused " << sc.jitter_fused * 1000 << " mm (x" << sc.jitter_ratio()
+              << ") | [equal latency vs exposure] RMSE " << sc.fused_equal.rmse * 1000 << " mm (x"
+              << sc.equal_rmse_ratio() << "), ATE " << sc.fused_equal.ate * 1000 << " mm (x"
+              << sc.equal_ate_ratio() << "), jitter " << sc.fused_equal.jitter * 1000 << " mm (x"
+              << sc.equal_jitter_ratio() << ") | [causal vs real-time vision] RMSE "
+              << sc.fused_realtime.rmse * 1000 << " / " << sc.visual_realtime.rmse * 1000
+              << " mm (x" << sc.realtime_rmse_ratio() << "), ATE x" << sc.realtime_ate_ratio()
+              << ", jitter x" << sc.realtime_jitter_ratio() << " | accepted "
+              << sc.summary.poses_accepted << ", rejected " << sc.summary.poses_rejected
+              << ", re-anchors " << sc.summary.reanchors << ", recoveries " << sc.summary.recoveries
+              << ", dropouts " << sc.summary.dropouts << ", static init " << sc.summary.static_init
+              << ", start " << sc.summary.start_time << " s, restarts "
+              << sc.summary.reinitialisations << ", resets " << sc.summary.divergence_resets);
     // One fused sample per IMU timestamp from the start on.
     CHECK(sc.fused == sc.imu - sc.summary.imu_before_start);
     CHECK(sc.summary.imu_rejected == 0);
@@ -129,10 +132,10 @@ mean_ratios check_runs(const sequence& seq, const char* name,
                     &m.equal_jitter, &m.rt_rmse, &m.rt_ate, &m.rt_jitter})
     *x /= n;
   MESSAGE(label << ": mean ratios (target RMSE 0.7, jitter 0.2) - causal vs exposure: RMSE "
-               << m.causal_rmse << " raw, " << m.causal_ate << " ATE, jitter " << m.causal_jitter
-               << " | equal latency vs exposure: RMSE " << m.equal_rmse << " raw, " << m.equal_ate
-               << " ATE, jitter " << m.equal_jitter << " | causal vs real-time vision: RMSE "
-               << m.rt_rmse << " raw, " << m.rt_ate << " ATE, jitter " << m.rt_jitter);
+                << m.causal_rmse << " raw, " << m.causal_ate << " ATE, jitter " << m.causal_jitter
+                << " | equal latency vs exposure: RMSE " << m.equal_rmse << " raw, " << m.equal_ate
+                << " ATE, jitter " << m.equal_jitter << " | causal vs real-time vision: RMSE "
+                << m.rt_rmse << " raw, " << m.rt_ate << " ATE, jitter " << m.rt_jitter);
   CHECK(m.equal_rmse <= b.mean_equal_rmse);
   CHECK(m.equal_jitter <= b.mean_equal_jitter);
   return m;
@@ -172,43 +175,54 @@ constexpr double k_issue_drift = 0.1;
 }  // namespace
 
 TEST_SUITE("fusion/euroc") {
-  TEST_CASE("the RMSE and jitter targets on the shipped cuts, visual drift x0.1 (held-out seeds 741-756)") {
+  TEST_CASE(
+      "the RMSE and jitter targets on the shipped cuts, visual drift x0.1 (held-out seeds "
+      "741-756)") {
     const auto mh = load(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv"),
                          quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"), true);
     check_runs(mh, "MH_01 cut", {741, 742, 743}, false, k_issue_no_dropouts, k_issue_drift);
     check_runs(mh, "MH_01 cut", {744, 745, 746}, true, k_issue_dropouts, k_issue_drift);
-    const auto v1 = load(quadnav_test::test_data("fusion/v102_imu0_first30s.csv"),
-                         quadnav_test::test_data("fusion/v102_groundtruth_first30s_20hz.csv"), false);
+    const auto v1 =
+        load(quadnav_test::test_data("fusion/v102_imu0_first30s.csv"),
+             quadnav_test::test_data("fusion/v102_groundtruth_first30s_20hz.csv"), false);
     check_runs(v1, "V1_02 cut", {751, 752, 753}, false, k_issue_no_dropouts, k_issue_drift);
     check_runs(v1, "V1_02 cut", {754, 755, 756}, true, k_issue_dropouts, k_issue_drift);
   }
-  TEST_CASE("the RMSE and jitter targets on the whole sequences from ../shared/data, visual drift x0.1 (seeds 761-776)") {
+  TEST_CASE(
+      "the RMSE and jitter targets on the whole sequences from ../shared/data, visual drift x0.1 "
+      "(seeds 761-776)") {
     const std::string mh_imu = quadnav_test::shared_data("euroc/MH_01_easy/imu0.csv");
     const std::string v1_imu = quadnav_test::shared_data("euroc/V1_02_medium_chunk/imu0.csv");
     QUADNAV_REQUIRE_DATA(mh_imu);
     QUADNAV_REQUIRE_DATA(v1_imu);
-    const auto mh = crop(load(mh_imu, quadnav_test::shared_data("euroc/MH_01_easy/groundtruth_tum.txt"), true), 22.0, 1e9);
+    const auto mh =
+        crop(load(mh_imu, quadnav_test::shared_data("euroc/MH_01_easy/groundtruth_tum.txt"), true),
+             22.0, 1e9);
     check_runs(mh, "MH_01", {761, 762, 763}, false, k_issue_no_dropouts, k_issue_drift);
     check_runs(mh, "MH_01", {764, 765, 766}, true, k_issue_dropouts, k_issue_drift);
-    const auto v1 = load(v1_imu, quadnav_test::shared_data("euroc/V1_02_medium_chunk/groundtruth.csv"), false);
+    const auto v1 =
+        load(v1_imu, quadnav_test::shared_data("euroc/V1_02_medium_chunk/groundtruth.csv"), false);
     check_runs(v1, "V1_02", {771, 772, 773}, false, k_issue_no_dropouts, k_issue_drift);
     check_runs(v1, "V1_02", {774, 775, 776}, true, k_issue_dropouts, k_issue_drift);
   }
-  TEST_CASE("the whole MH_01_easy from t = 0 (hand-held start, seed 618): no run-away, reset or not") {
+  TEST_CASE(
+      "the whole MH_01_easy from t = 0 (hand-held start, seed 618): no run-away, reset or not") {
     // No still interval at the start. A static start ran away here (67000x the visual RMSE, every
     // pose gated out); the divergence reset was its rescue. The visual-inertial alignment starts
     // the filter from the poses themselves: with or without the reset rule, no run-away.
     const std::string imu_path = quadnav_test::shared_data("euroc/MH_01_easy/imu0.csv");
     QUADNAV_REQUIRE_DATA(imu_path);
-    const auto seq = load(imu_path, quadnav_test::shared_data("euroc/MH_01_easy/groundtruth_tum.txt"), true);
+    const auto seq =
+        load(imu_path, quadnav_test::shared_data("euroc/MH_01_easy/groundtruth_tum.txt"), true);
     auto params = qn_euroc::filter_params(12.0, 4.0, 0.006, 0.006);
     const auto vis = qn_euroc::visual_params(0.5 * (seq.imu.front().t() + seq.imu.back().t()));
     const auto on = qn_euroc::run(seq.imu, seq.gt, vis, 618, params);
     params.reset_after = 0.0;
     const auto off = qn_euroc::run(seq.imu, seq.gt, vis, 618, params);
-    MESSAGE("equal-latency RMSE ratio: reset on " << on.equal_rmse_ratio() << " (" << on.summary.divergence_resets
-                                                  << " resets), off " << off.equal_rmse_ratio() << "; started "
-                                                  << on.summary.start_time - seq.imu.front().t() << " s after the IMU");
+    MESSAGE("equal-latency RMSE ratio: reset on "
+            << on.equal_rmse_ratio() << " (" << on.summary.divergence_resets << " resets), off "
+            << off.equal_rmse_ratio() << "; started " << on.summary.start_time - seq.imu.front().t()
+            << " s after the IMU");
     CHECK_FALSE(on.summary.static_init);
     CHECK(on.equal_rmse_ratio() < 1.0);
     CHECK(off.equal_rmse_ratio() < 1.0);
@@ -216,21 +230,24 @@ TEST_SUITE("fusion/euroc") {
     CHECK(on.fused == on.imu - on.summary.imu_before_start);
   }
   TEST_CASE("shipped cut: MH_01_easy 41-71 s") {
-    const auto seq = load(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv"),
-                          quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"), true);
+    const auto seq =
+        load(quadnav_test::test_data("fusion/mh01_imu0_41s_71s.csv"),
+             quadnav_test::test_data("fusion/mh01_groundtruth_41s_71s_20hz.txt"), true);
     check_runs(seq, "MH_01 cut", {101, 102, 103}, false, k_no_dropouts);
     check_runs(seq, "MH_01 cut", {104, 105, 106}, true, k_dropouts);
   }
   TEST_CASE("shipped cut: V1_02_medium first 30 s") {
-    const auto seq = load(quadnav_test::test_data("fusion/v102_imu0_first30s.csv"),
-                          quadnav_test::test_data("fusion/v102_groundtruth_first30s_20hz.csv"), false);
+    const auto seq =
+        load(quadnav_test::test_data("fusion/v102_imu0_first30s.csv"),
+             quadnav_test::test_data("fusion/v102_groundtruth_first30s_20hz.csv"), false);
     check_runs(seq, "V1_02 cut", {211, 212, 213}, false, k_no_dropouts);
     check_runs(seq, "V1_02 cut", {214, 215, 216}, true, k_dropouts);
   }
   TEST_CASE("whole MH_01_easy from ../shared/data (from the still stretch at 22 s)") {
     const std::string imu_path = quadnav_test::shared_data("euroc/MH_01_easy/imu0.csv");
     QUADNAV_REQUIRE_DATA(imu_path);
-    const auto full = load(imu_path, quadnav_test::shared_data("euroc/MH_01_easy/groundtruth_tum.txt"), true);
+    const auto full =
+        load(imu_path, quadnav_test::shared_data("euroc/MH_01_easy/groundtruth_tum.txt"), true);
     const auto seq = crop(full, 22.0, 1e9);
     check_runs(seq, "MH_01", {301, 302, 303}, false, k_no_dropouts);
     check_runs(seq, "MH_01", {304, 305, 306}, true, k_dropouts);
@@ -238,7 +255,8 @@ TEST_SUITE("fusion/euroc") {
   TEST_CASE("whole V1_02_medium chunk from ../shared/data") {
     const std::string imu_path = quadnav_test::shared_data("euroc/V1_02_medium_chunk/imu0.csv");
     QUADNAV_REQUIRE_DATA(imu_path);
-    const auto seq = load(imu_path, quadnav_test::shared_data("euroc/V1_02_medium_chunk/groundtruth.csv"), false);
+    const auto seq = load(
+        imu_path, quadnav_test::shared_data("euroc/V1_02_medium_chunk/groundtruth.csv"), false);
     check_runs(seq, "V1_02", {401, 402, 403}, false, k_no_dropouts);
     check_runs(seq, "V1_02", {404, 405, 406}, true, k_dropouts);
   }

@@ -5,7 +5,8 @@
 // refuses states out of time order, and run_offline's smoothed output has one sample per causal
 // output. Seeds 5101-5108 (not used by other tests).
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <doctest/doctest.h>
 
@@ -39,8 +40,10 @@ recorded_run<S> run(const qn_synth::dataset& d, const qn_synth::options& o, std:
   recorded_run<S> r;
   r.filter = std::make_unique<filter_t<S>>(qn_synth::params_for<S>(o, d.imu_T_cam));
   const nominal_state<S> x0 = qn_synth::perturbed_start<S>(d.truth[0], seed);
-  REQUIRE(r.filter->initialize(qn_synth::cast_sample<S>(d.imu[0]), x0,
-                               qn_synth::initial_cov().cast<S>()).ok());
+  REQUIRE(
+      r.filter
+          ->initialize(qn_synth::cast_sample<S>(d.imu[0]), x0, qn_synth::initial_cov().cast<S>())
+          .ok());
   REQUIRE(r.filter->set_anchor(rigid<S>{}).ok());
   r.states.push_back(r.filter->current());
   std::size_t next = 0;
@@ -85,7 +88,8 @@ errors measure(const qn_synth::dataset& d, const std::vector<eskf_state<S>>& sta
 }  // namespace
 
 TEST_SUITE("fusion::rts_smooth") {
-  TEST_CASE_TEMPLATE("lower error than the filter, a smaller covariance that is consistent", S, float, double) {
+  TEST_CASE_TEMPLATE("lower error than the filter, a smaller covariance that is consistent", S,
+                     float, double) {
     qn_synth::options o;
     o.duration = 20.0;
     double sum_f = 0, sum_s = 0, sum_vf = 0, sum_vs = 0, nees = 0;
@@ -119,8 +123,9 @@ TEST_SUITE("fusion::rts_smooth") {
       nees += es.nees;
     }
     MESSAGE("position RMSE filter " << sum_f / runs * 1e3 << " mm, smoothed " << sum_s / runs * 1e3
-            << " mm; velocity " << sum_vf / runs * 1e3 << " / " << sum_vs / runs * 1e3
-            << " mm/s; smoothed NEES " << nees / runs << " (15 expected)");
+                                    << " mm; velocity " << sum_vf / runs * 1e3 << " / "
+                                    << sum_vs / runs * 1e3 << " mm/s; smoothed NEES " << nees / runs
+                                    << " (15 expected)");
     CHECK(sum_s < 0.8 * sum_f);
     CHECK(sum_vs < 0.8 * sum_vf);
     // The smoothed covariance describes the smoothed error (chi-square(15) mean 15; correlated
@@ -139,7 +144,8 @@ TEST_SUITE("fusion::rts_smooth") {
     double worst_p = 0, worst_q = 0, worst_P = 0;
     for (std::size_t k = 0; k < sm.size(); ++k) {
       worst_p = std::max(worst_p, (sm[k].x.p - rec.states[k].x.p).norm());
-      worst_q = std::max(worst_q, so3_log<double>(rec.states[k].x.q.conjugate() * sm[k].x.q).norm());
+      worst_q =
+          std::max(worst_q, so3_log<double>(rec.states[k].x.q.conjugate() * sm[k].x.q).norm());
       worst_P = std::max(worst_P, (sm[k].P - rec.states[k].P).cwiseAbs().maxCoeff() /
                                       rec.states[k].P.cwiseAbs().maxCoeff());
     }
@@ -157,7 +163,8 @@ TEST_SUITE("fusion::rts_smooth") {
     const std::size_t cut = 600;
     std::vector<eskf_state<double>> all = rec.states;
     for (std::size_t k = cut; k < all.size(); ++k) all[k].world_T_map.p.x() += 0.5;
-    std::vector<eskf_state<double>> first(rec.states.begin(), rec.states.begin() + static_cast<std::ptrdiff_t>(cut));
+    std::vector<eskf_state<double>> first(rec.states.begin(),
+                                          rec.states.begin() + static_cast<std::ptrdiff_t>(cut));
     smoother_stats st;
     REQUIRE(rts_smooth(*rec.filter, all, &st).ok());
     REQUIRE(rts_smooth(*rec.filter, first).ok());
@@ -212,7 +219,8 @@ TEST_SUITE("fusion::rts_smooth") {
     REQUIRE(smoothed.size() == out.size());
     REQUIRE(out.size() > 4000);
     bool same_times = true;
-    for (std::size_t k = 0; k < out.size(); ++k) same_times = same_times && smoothed[k].t_ns == out[k].t_ns;
+    for (std::size_t k = 0; k < out.size(); ++k)
+      same_times = same_times && smoothed[k].t_ns == out[k].t_ns;
     CHECK(same_times);
     CHECK(sum.smoother_restarts <= 1);
     // The output is in the VO map frame, here the world frame: compare with the truth at the
@@ -230,7 +238,8 @@ TEST_SUITE("fusion::rts_smooth") {
     REQUIRE(n > 4000);
     ec = std::sqrt(ec / static_cast<double>(n));
     es = std::sqrt(es / static_cast<double>(n));
-    MESSAGE("run_offline position RMSE: causal " << ec * 1e3 << " mm, smoothed " << es * 1e3 << " mm");
+    MESSAGE("run_offline position RMSE: causal " << ec * 1e3 << " mm, smoothed " << es * 1e3
+                                                 << " mm");
     CHECK(es < 0.8 * ec);
   }
 }

@@ -7,7 +7,8 @@
 // The bounds were measured on seeds 1, 2 and 3 (bench/RESULTS.md, "Soak"); this test uses
 // seeds 11 and 12, which played no part in choosing them.
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #endif
 #include <doctest/doctest.h>
 
@@ -108,8 +109,10 @@ TEST_CASE("soak stream: the schedule of dropouts, night and outliers, one seed o
       if (za.t_arrival < last_arrival || za.t_arrival < za.t_meas) ordered = false;
       last_arrival = za.t_arrival;
       if (c.in_dropout(za.t_meas)) ++in_dropout;
-      if (za.night) ++night;
-      else ++day;
+      if (za.night)
+        ++night;
+      else
+        ++day;
       if (za.outlier) {
         ++outliers;
         // 20-50 cm off, plus the pose's own few millimetres

@@ -10,12 +10,12 @@
 #include <string>
 #include <string_view>
 
-#define QUADNAV_FUZZ_CHECK(cond)                                                             \
-  do {                                                                                       \
-    if (!(cond)) {                                                                           \
+#define QUADNAV_FUZZ_CHECK(cond)                                                              \
+  do {                                                                                        \
+    if (!(cond)) {                                                                            \
       std::fprintf(stderr, "fuzz invariant failed: %s (%s:%d)\n", #cond, __FILE__, __LINE__); \
-      std::abort();                                                                          \
-    }                                                                                        \
+      std::abort();                                                                           \
+    }                                                                                         \
   } while (false)
 
 namespace quadnav_fuzz {

@@ -26,7 +26,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
   } else {
     QUADNAV_FUZZ_CHECK(s.code() == errc::parse_error && s.message()[0] != '\0');
-    QUADNAV_FUZZ_CHECK(quadnav_fuzz::names_line(diag.c_str(), name, quadnav_fuzz::count_lines(text)));
+    QUADNAV_FUZZ_CHECK(
+        quadnav_fuzz::names_line(diag.c_str(), name, quadnav_fuzz::count_lines(text)));
   }
   return 0;
 }

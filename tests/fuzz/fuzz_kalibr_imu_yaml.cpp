@@ -10,8 +10,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   using namespace quadnav;
   const auto d = imu::parse_kalibr_imu_yaml(quadnav_fuzz::as_text(data, size));
   if (d.has_value()) {
-    for (double v : {d->accel_noise_density, d->accel_random_walk, d->gyro_noise_density,
-                     d->gyro_random_walk})
+    for (double v :
+         {d->accel_noise_density, d->accel_random_walk, d->gyro_noise_density, d->gyro_random_walk})
       QUADNAV_FUZZ_CHECK(std::isfinite(v) && v > 0.0);
   } else {
     QUADNAV_FUZZ_CHECK(d.error().code() == errc::parse_error && d.error().message()[0] != '\0');

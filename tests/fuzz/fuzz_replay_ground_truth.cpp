@@ -19,12 +19,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     QUADNAV_FUZZ_CHECK(!poses.empty() && poses.size() <= quadnav_fuzz::count_lines(text));
     for (std::size_t i = 0; i < poses.size(); ++i) {
       QUADNAV_FUZZ_CHECK(std::isfinite(poses[i].t) && poses[i].p.allFinite());
-      QUADNAV_FUZZ_CHECK(poses[i].q.coeffs().allFinite() && std::abs(poses[i].q.norm() - 1.0) < 1e-9);
+      QUADNAV_FUZZ_CHECK(poses[i].q.coeffs().allFinite() &&
+                         std::abs(poses[i].q.norm() - 1.0) < 1e-9);
       if (i > 0) QUADNAV_FUZZ_CHECK(poses[i].t > poses[i - 1].t);
     }
   } else {
-    QUADNAV_FUZZ_CHECK(quadnav_fuzz::names_line(err.c_str(), name, quadnav_fuzz::count_lines(text)) ||
-                       quadnav_fuzz::names_file(err.c_str(), name));
+    QUADNAV_FUZZ_CHECK(
+        quadnav_fuzz::names_line(err.c_str(), name, quadnav_fuzz::count_lines(text)) ||
+        quadnav_fuzz::names_file(err.c_str(), name));
   }
   return 0;
 }

@@ -21,7 +21,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
   } else {
     QUADNAV_FUZZ_CHECK(std::strcmp(r.error().message(), err.c_str()) == 0);
-    QUADNAV_FUZZ_CHECK(quadnav_fuzz::names_line(err.c_str(), name, quadnav_fuzz::count_lines(text)));
+    QUADNAV_FUZZ_CHECK(
+        quadnav_fuzz::names_line(err.c_str(), name, quadnav_fuzz::count_lines(text)));
   }
   return 0;
 }

@@ -83,7 +83,8 @@ inline double share_near(const std::vector<cv::KeyPoint>& kp, const std::vector<
   int near = 0;
   for (const auto& k : kp) {
     for (const auto& q : ref) {
-      const double dx = static_cast<double>(k.pt.x - q.pt.x), dy = static_cast<double>(k.pt.y - q.pt.y);
+      const double dx = static_cast<double>(k.pt.x - q.pt.x),
+                   dy = static_cast<double>(k.pt.y - q.pt.y);
       if (dx * dx + dy * dy <= r2) {
         ++near;
         break;
@@ -136,7 +137,8 @@ inline frame_result evaluate_frame(const std::string& name, const cv::Mat& clean
     const auto k = orb_keypoints(e);
     policy_result r;
     r.keypoints = static_cast<int>(k.size());
-    r.count_ratio = kc.empty() ? 0.0 : static_cast<double>(k.size()) / static_cast<double>(kc.size());
+    r.count_ratio =
+        kc.empty() ? 0.0 : static_cast<double>(k.size()) / static_cast<double>(kc.size());
     r.share_near = share_near(k, kc);
     fr.per_policy.push_back(r);
   }
@@ -182,8 +184,8 @@ struct pair_result {
 };
 
 inline pair_result evaluate_pair(const cv::Mat& g1, const cv::Mat& g3, const cv::Mat& h,
-                                 double exposure, std::vector<policy_spec>& policies,
-                                 int seeds = 3, std::uint32_t seed0 = 1) {
+                                 double exposure, std::vector<policy_spec>& policies, int seeds = 3,
+                                 std::uint32_t seed0 = 1) {
   pair_result pr;
   pr.exposure = exposure;
   pr.clean_share = correct_match_share(g1, g3, h);
@@ -224,7 +226,8 @@ inline real_result evaluate_real(const std::string& name, const cv::Mat& night,
     const auto k = orb_keypoints(p.run(night));
     policy_result r;
     r.keypoints = static_cast<int>(k.size());
-    r.count_ratio = kr.empty() ? 0.0 : static_cast<double>(k.size()) / static_cast<double>(kr.size());
+    r.count_ratio =
+        kr.empty() ? 0.0 : static_cast<double>(k.size()) / static_cast<double>(kr.size());
     r.share_near = share_near(k, kr);
     rr.per_policy.push_back(r);
   }
@@ -272,7 +275,8 @@ inline subsample_error lut_error_of_subsampling(const cv::Mat& night, int row_st
   p.row_step = row_step;
   qi::truncated_agc sub(p);
   subsample_error e;
-  if (!full.apply(quadnav::view_of(night), quadnav::view_of(out)).ok() || !sub.apply(quadnav::view_of(night), quadnav::view_of(out)).ok())
+  if (!full.apply(quadnav::view_of(night), quadnav::view_of(out)).ok() ||
+      !sub.apply(quadnav::view_of(night), quadnav::view_of(out)).ok())
     return e;
   const auto& h = full.histogram();
   double sum = 0.0;

@@ -66,8 +66,8 @@ reference_lut reference(const cv::Mat& g, double alpha, double tau, bool negativ
   int fwd[256];
   for (int a = 0; a < 256; ++a) {
     run += pwd[static_cast<std::size_t>(a)];
-    const double cwd = run / total;                        // eq. 5 as a running sum
-    const double gamma = std::max(tau, 1.0 - cwd);        // eqs. 6 and 8
+    const double cwd = run / total;                                      // eq. 5 as a running sum
+    const double gamma = std::max(tau, 1.0 - cwd);                       // eqs. 6 and 8
     const double y = 255.0 * std::pow(a / 255.0, std::max(gamma, 0.0));  // eq. 9
     fwd[a] = a == 0 ? 0 : static_cast<int>(std::floor(y + 0.5));
   }
@@ -133,7 +133,8 @@ TEST_SUITE("image/agc") {
           const reference_lut ref = reference(g, alpha, tau, false);
           CHECK(agc.report().applied);
           CHECK(agc.report().mean == doctest::Approx(static_cast<double>(ref.mean)).epsilon(1e-12));
-          CHECK(agc.report().stddev == doctest::Approx(static_cast<double>(ref.stddev)).epsilon(1e-9));
+          CHECK(agc.report().stddev ==
+                doctest::Approx(static_cast<double>(ref.stddev)).epsilon(1e-9));
           check_lut(agc.lut(), ref);
           CHECK(agc.lut().is_monotonic());
           CHECK(agc.report().gamma_min >= tau);
@@ -142,7 +143,8 @@ TEST_SUITE("image/agc") {
           bool mapped = true;
           for (int y = 0; y < g.rows; y += 7)
             for (int x = 0; x < g.cols; ++x)
-              mapped = mapped && out.at<std::uint8_t>(y, x) == agc.lut().v[g.at<std::uint8_t>(y, x)];
+              mapped =
+                  mapped && out.at<std::uint8_t>(y, x) == agc.lut().v[g.at<std::uint8_t>(y, x)];
           CHECK(mapped);
         }
       }
@@ -175,7 +177,8 @@ TEST_SUITE("image/agc") {
     // A bright synthetic frame takes the negative branch and is checked against the reference.
     cv::Mat bright(40, 64, CV_8UC1);
     for (int y = 0; y < 40; ++y)
-      for (int x = 0; x < 64; ++x) bright.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(150 + (x * y) % 100);
+      for (int x = 0; x < 64; ++x)
+        bright.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(150 + (x * y) % 100);
     cv::Mat out(bright.size(), CV_8UC1);
     iagcwd q;
     REQUIRE(q.apply(quadnav::view_of(bright), quadnav::view_of(out)).ok());
@@ -222,9 +225,12 @@ TEST_SUITE("image/agc") {
   TEST_CASE("degenerate frames: black stays black, a flat frame stays monotonic") {
     std::vector<std::uint8_t> black(64, 0), out(64, 77);
     for (int pol = 0; pol < 3; ++pol) {
-      status s = pol == 0   ? truncated_agc().apply(const_gray8_view(black.data(), 8, 8), gray8_view(out.data(), 8, 8))
-                 : pol == 1 ? agcwd().apply(const_gray8_view(black.data(), 8, 8), gray8_view(out.data(), 8, 8))
-                            : iagcwd().apply(const_gray8_view(black.data(), 8, 8), gray8_view(out.data(), 8, 8));
+      status s =
+          pol == 0 ? truncated_agc().apply(const_gray8_view(black.data(), 8, 8),
+                                           gray8_view(out.data(), 8, 8))
+          : pol == 1
+              ? agcwd().apply(const_gray8_view(black.data(), 8, 8), gray8_view(out.data(), 8, 8))
+              : iagcwd().apply(const_gray8_view(black.data(), 8, 8), gray8_view(out.data(), 8, 8));
       REQUIRE(s.ok());
       CHECK(out == black);
     }
@@ -236,7 +242,8 @@ TEST_SUITE("image/agc") {
     CHECK(w.report().contrast == contrast_class::low);
   }
 
-  TEST_CASE_TEMPLATE_DEFINE("AGC policies: backends equal scalar, in place, no allocation", B, agc_equiv) {
+  TEST_CASE_TEMPLATE_DEFINE("AGC policies: backends equal scalar, in place, no allocation", B,
+                            agc_equiv) {
     std::uint32_t seed = 3;
     for (const auto& sz : quadnav_test::awkward_sizes()) {
       INFO(sz.w << "x" << sz.h << " backend " << std::string(B::name));
@@ -285,7 +292,8 @@ TEST_SUITE("image/agc") {
       REQUIRE(sub.apply(quadnav::view_of(dark), quadnav::view_of(out)).ok());
       CHECK(sub.report().pixels_counted < full.report().pixels_counted);
       int worst = 0;
-      for (int a = 0; a < 256; ++a) worst = std::max(worst, std::abs(int{sub.lut().v[a]} - int{full.lut().v[a]}));
+      for (int a = 0; a < 256; ++a)
+        worst = std::max(worst, std::abs(int{sub.lut().v[a]} - int{full.lut().v[a]}));
       CHECK(worst <= 3);
     }
   }
@@ -304,8 +312,8 @@ TEST_SUITE("image/agc") {
     CHECK(agc.apply(const_gray8_view(buf, 8, 4, 5), gray8_view(buf, 8, 4, 8)) == errc::bad_stride);
     CHECK(agc.apply(a.cview(), c.view()) == errc::bad_size);
     gray8_view av = a.view();
-    CHECK(agc.apply(const_gray8_view(av.sub(0, 0, 19, 6)), gray8_view(av.data() + 1, 19, 6, av.stride())) ==
-          errc::invalid_argument);
+    CHECK(agc.apply(const_gray8_view(av.sub(0, 0, 19, 6)),
+                    gray8_view(av.data() + 1, 19, 6, av.stride())) == errc::invalid_argument);
     truncated_agc_params p;
     p.tau = std::nan("");
     CHECK(agc.set_params(p) == errc::invalid_argument);

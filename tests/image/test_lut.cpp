@@ -67,9 +67,11 @@ TEST_SUITE("image/lut") {
   TEST_CASE_TEMPLATE_DEFINE("LUT backend covers every byte value and packed images", B, lut_all) {
     // A packed 256 x 3 image holding every value in every lane position.
     std::vector<std::uint8_t> px(256 * 3), out(256 * 3, 0);
-    for (int i = 0; i < 256 * 3; ++i) px[static_cast<std::size_t>(i)] = static_cast<std::uint8_t>((i * 7 + i / 256) & 0xFF);
+    for (int i = 0; i < 256 * 3; ++i)
+      px[static_cast<std::size_t>(i)] = static_cast<std::uint8_t>((i * 7 + i / 256) & 0xFF);
     const lut8 t = random_table(99);
-    REQUIRE(apply_lut<B>(const_gray8_view(px.data(), 256, 3), gray8_view(out.data(), 256, 3), t).ok());
+    REQUIRE(
+        apply_lut<B>(const_gray8_view(px.data(), 256, 3), gray8_view(out.data(), 256, 3), t).ok());
     for (std::size_t i = 0; i < px.size(); ++i) CHECK(out[i] == t.v[px[i]]);
   }
   TEST_CASE_TEMPLATE_APPLY(lut_all, simd::all_backends);
@@ -82,7 +84,8 @@ TEST_SUITE("image/lut") {
     std::uint8_t buf[64] = {};
     CHECK(apply_lut(const_gray8_view(), b.view(), t) == errc::empty_input);
     CHECK(apply_lut(const_gray8_view(nullptr, 4, 4, 4), b.view(), t) == errc::null_pointer);
-    CHECK(apply_lut(const_gray8_view(buf, 8, 4, 7), gray8_view(buf, 8, 4, 8), t) == errc::bad_stride);
+    CHECK(apply_lut(const_gray8_view(buf, 8, 4, 7), gray8_view(buf, 8, 4, 8), t) ==
+          errc::bad_stride);
     CHECK(apply_lut(a.cview(), c.view(), t) == errc::bad_size);
     CHECK(apply_lut(a.cview(), gray8_view(nullptr, 20, 4, 20), t) == errc::null_pointer);
     // Partial overlap: the output starts one byte into the input.

@@ -30,8 +30,8 @@ const double k_exposures[] = {0.03, 0.06, 0.1, 0.15};
 TEST_SUITE("image/night_quality") {
   TEST_CASE("darkened real frames: counts and structure after the default enhancement") {
     auto pol = policies();
-    const auto clean = quadnav_eval::load_clean_frames(
-        quadnav_test::opencv_doc_data(""), std::string(QUADNAV_TEST_DATA_DIR));
+    const auto clean = quadnav_eval::load_clean_frames(quadnav_test::opencv_doc_data(""),
+                                                       std::string(QUADNAV_TEST_DATA_DIR));
     REQUIRE(clean.size() >= 5);  // the shipped EuRoC frames at least
     if (!quadnav_test::file_exists(quadnav_test::opencv_doc_data("graf1.png")))
       MESSAGE("opencv-doc images not found: EuRoC frames only");

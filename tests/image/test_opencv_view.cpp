@@ -15,7 +15,8 @@ TEST_SUITE("image/opencv") {
   TEST_CASE("a gray matrix is seen in place, with its step") {
     cv::Mat m(7, 13, CV_8UC1);
     for (int y = 0; y < m.rows; ++y)
-      for (int x = 0; x < m.cols; ++x) m.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(17 * y + x);
+      for (int x = 0; x < m.cols; ++x)
+        m.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(17 * y + x);
     const cv::Mat& cm = m;
     const const_gray8_view v = view_of(cm);
     REQUIRE(v.validate().ok());

@@ -23,7 +23,8 @@ cv::Mat as_mat(const quadnav_test::guarded_image& g) {
 }  // namespace
 
 TEST_SUITE("image.pyramid") {
-  TEST_CASE_TEMPLATE_DEFINE("bilinear resize: backends equal scalar (awkward sizes, guards)", B, resize_backends) {
+  TEST_CASE_TEMPLATE_DEFINE("bilinear resize: backends equal scalar (awkward sizes, guards)", B,
+                            resize_backends) {
     for (const auto& s : quadnav_test::awkward_sizes()) {
       if (s.w < 3 || s.h < 3) continue;
       for (double f : {1.2, 1.44, 1.7}) {
@@ -42,7 +43,8 @@ TEST_SUITE("image.pyramid") {
   }
   TEST_CASE_TEMPLATE_APPLY(resize_backends, simd::all_backends);
 
-  TEST_CASE_TEMPLATE_DEFINE("7x7 Gaussian: backends equal scalar (awkward sizes, guards)", B, blur_backends) {
+  TEST_CASE_TEMPLATE_DEFINE("7x7 Gaussian: backends equal scalar (awkward sizes, guards)", B,
+                            blur_backends) {
     for (const auto& s : quadnav_test::awkward_sizes()) {
       if (s.w < 4 || s.h < 4) continue;
       quadnav_test::guarded_image src(s.w, s.h), ref(s.w, s.h), got(s.w, s.h);
@@ -57,7 +59,8 @@ TEST_SUITE("image.pyramid") {
   }
   TEST_CASE_TEMPLATE_APPLY(blur_backends, simd::all_backends);
 
-  TEST_CASE_TEMPLATE_DEFINE("7x7 Gaussian: row spans equal the whole-image blur (all backends)", B, span_backends) {
+  TEST_CASE_TEMPLATE_DEFINE("7x7 Gaussian: row spans equal the whole-image blur (all backends)", B,
+                            span_backends) {
     for (const auto& s : quadnav_test::awkward_sizes()) {
       if (s.w < 4 || s.h < 4) continue;
       quadnav_test::guarded_image src(s.w, s.h), ref(s.w, s.h), got(s.w, s.h);
@@ -109,12 +112,14 @@ TEST_SUITE("image.pyramid") {
         double fx = (x + 0.5) * sx - 0.5, fy = (y + 0.5) * sy - 0.5;
         fx = std::min(std::max(fx, 0.0), 330.0);
         fy = std::min(std::max(fy, 0.0), 228.0);
-        const int x0 = std::min(static_cast<int>(fx), 329), y0 = std::min(static_cast<int>(fy), 227);
+        const int x0 = std::min(static_cast<int>(fx), 329),
+                  y0 = std::min(static_cast<int>(fy), 227);
         const double ax = fx - x0, ay = fy - y0;
         auto p = [&](int xx, int yy) { return static_cast<double>(src.cview()(xx, yy)); };
         const double v = (1 - ay) * ((1 - ax) * p(x0, y0) + ax * p(x0 + 1, y0)) +
                          ay * ((1 - ax) * p(x0, y0 + 1) + ax * p(x0 + 1, y0 + 1));
-        worst = std::max(worst, std::abs(static_cast<int>(out.cview()(x, y)) - static_cast<int>(std::lround(v))));
+        worst = std::max(worst, std::abs(static_cast<int>(out.cview()(x, y)) -
+                                         static_cast<int>(std::lround(v))));
       }
     CHECK(worst <= 2);
     cv::Mat cvout;

@@ -52,8 +52,8 @@ double bilinear(const_gray8_view src, double x, double y) {
 TEST_SUITE("image/remap") {
   TEST_CASE_TEMPLATE_DEFINE("remap backend equals scalar exactly", B, remap_equiv) {
     std::uint32_t seed = 7;
-    const std::vector<quadnav_test::size2> src_sizes = {{2, 2}, {3, 5}, {4, 4}, {17, 9},
-                                                        {64, 33}, {329, 231}};
+    const std::vector<quadnav_test::size2> src_sizes = {{2, 2},  {3, 5},   {4, 4},
+                                                        {17, 9}, {64, 33}, {329, 231}};
     for (const auto& ss : src_sizes) {
       for (const auto& ds : quadnav_test::awkward_sizes()) {
         const remap_table t = random_table(ds.w, ds.h, ss.w, ss.h, ++seed);
@@ -166,10 +166,10 @@ TEST_SUITE("image/remap") {
           errc::null_pointer);
     CHECK(image::remap(*t, src, gray8_view(s.data(), 8, 6)) == errc::invalid_argument);
     for (auto b : d) CHECK(b == 42);
-    CHECK(remap_table::build(8, 6, 1, 7, [](int, int, double&, double&) { return true; })
-              .error() == errc::bad_size);
-    CHECK(remap_table::build(0, 6, 4, 7, [](int, int, double&, double&) { return true; })
-              .error() == errc::bad_size);
+    CHECK(remap_table::build(8, 6, 1, 7, [](int, int, double&, double&) { return true; }).error() ==
+          errc::bad_size);
+    CHECK(remap_table::build(0, 6, 4, 7, [](int, int, double&, double&) { return true; }).error() ==
+          errc::bad_size);
     CHECK(remap_table::from_maps(nullptr, nullptr, 4, 4, 4, 4).error() == errc::null_pointer);
     // NaN map entries are holes.
     std::vector<float> mx(16, 1.5f), my(16, std::nanf(""));

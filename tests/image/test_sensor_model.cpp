@@ -124,8 +124,8 @@ TEST_SUITE("image/sensor_model") {
     CHECK(s.render(const_gray8_view(), b.view()) == errc::empty_input);
     CHECK(s.render(a.cview(), c.view()) == errc::bad_size);
     gray8_view av = a.view();
-    CHECK(s.render(const_gray8_view(av.sub(0, 0, 19, 5)), gray8_view(av.data() + 1, 19, 5, av.stride())) ==
-          errc::invalid_argument);
+    CHECK(s.render(const_gray8_view(av.sub(0, 0, 19, 5)),
+                   gray8_view(av.data() + 1, 19, 5, av.stride())) == errc::invalid_argument);
     night_sensor_params p;
     p.exposure = 0.0;
     CHECK(night_sensor(p).render(a.cview(), b.view()) == errc::invalid_argument);

@@ -23,7 +23,6 @@ doctest::Approx rel(double value, double epsilon) {
   return doctest::Approx(value).epsilon(epsilon).scale(0.0);
 }
 
-
 const Eigen::Vector3d k_p0(0.5, -1.0, 2.0);
 const Eigen::Vector3d k_v(0.3, -0.2, 0.1);
 const Eigen::Vector3d k_axis = Eigen::Vector3d(1.0, 2.0, -0.5).normalized();
@@ -88,9 +87,9 @@ TEST_SUITE("metrics/stream_error") {
     // Midway between two samples of a rotation about a fixed axis: half the angle.
     trajectory two;
     two.poses.push_back(stamped_pose{0.0, Eigen::Vector3d::Zero(), Eigen::Quaterniond::Identity()});
-    two.poses.push_back(stamped_pose{
-        0.1, Eigen::Vector3d(1, 2, 3),
-        Eigen::Quaterniond(Eigen::AngleAxisd(0.8, Eigen::Vector3d::UnitZ()))});
+    two.poses.push_back(
+        stamped_pose{0.1, Eigen::Vector3d(1, 2, 3),
+                     Eigen::Quaterniond(Eigen::AngleAxisd(0.8, Eigen::Vector3d::UnitZ()))});
     auto mid = interpolate(two, 0.025);
     REQUIRE(mid.has_value());
     CHECK((mid->p - Eigen::Vector3d(0.25, 0.5, 0.75)).norm() < 1e-15);
@@ -124,9 +123,9 @@ TEST_SUITE("metrics/stream_error") {
     for (const stamped_pose& s : tr.poses)
       if (s.t < 55.0 - 1e-9 || s.t > 55.3 - 1e-9) gap.poses.push_back(s);
     CHECK(interpolate(gap, 55.1).error() == errc::time_gap);
-    CHECK(interpolate(gap, 55.1, 0.5).has_value());  // a larger max_gap bridges it
-    CHECK(interpolate(gap, 54.94).has_value());     // before the gap, still fine
-    CHECK(interpolate(gap, 54.96).error() == errc::time_gap);  // 54.95 .. 55.3 is the gap
+    CHECK(interpolate(gap, 55.1, 0.5).has_value());                // a larger max_gap bridges it
+    CHECK(interpolate(gap, 54.94).has_value());                    // before the gap, still fine
+    CHECK(interpolate(gap, 54.96).error() == errc::time_gap);      // 54.95 .. 55.3 is the gap
     CHECK(interpolate(tr, 55.1, 0.04).error() == errc::time_gap);  // 0.05 s spacing > 0.04
   }
 
@@ -277,9 +276,11 @@ TEST_SUITE("metrics/stream_error") {
     for (std::size_t i = 150; i < gap.size(); ++i) gap[i] += 0.5;
     CHECK(error_jitter(gap, e, 0.075).terms == 296);
     // Lengths that differ give no terms; fewer than 3 samples give none either.
-    CHECK(error_jitter(t, std::vector<Eigen::Vector3d>(3, Eigen::Vector3d::Ones()), 0.075).terms == 0);
+    CHECK(error_jitter(t, std::vector<Eigen::Vector3d>(3, Eigen::Vector3d::Ones()), 0.075).terms ==
+          0);
     CHECK(error_jitter(std::vector<double>(t.begin(), t.begin() + 2),
-                       std::vector<Eigen::Vector3d>(e.begin(), e.begin() + 2), 0.075).terms == 0);
+                       std::vector<Eigen::Vector3d>(e.begin(), e.begin() + 2), 0.075)
+              .terms == 0);
     // aligned_error reports error_jitter of its aligned errors.
     std::vector<Eigen::Vector3d> est = truth;
     for (std::size_t i = 0; i < est.size(); ++i) est[i] += e[i];

@@ -22,7 +22,8 @@ trajectory wiggly(int n, double rate = 20.0, double t0 = 100.0) {
     const double s = static_cast<double>(i) / rate;
     stamped_pose p;
     p.t = t0 + s;
-    p.p = Eigen::Vector3d(2.0 * std::cos(0.2 * s), 1.5 * std::sin(0.3 * s), 0.4 * std::sin(0.7 * s));
+    p.p =
+        Eigen::Vector3d(2.0 * std::cos(0.2 * s), 1.5 * std::sin(0.3 * s), 0.4 * std::sin(0.7 * s));
     p.q = Eigen::Quaterniond(Eigen::AngleAxisd(0.2 * s, Eigen::Vector3d::UnitZ()) *
                              Eigen::AngleAxisd(0.1 * std::sin(s), Eigen::Vector3d::UnitX()));
     t.poses.push_back(p);
@@ -152,7 +153,8 @@ TEST_SUITE("metrics/trajectory_error") {
       CHECK(b->translation.rmse > 0.05);
     }
     SUBCASE("posyaw removes yaw and translation, not roll") {
-      const Eigen::Matrix3d yaw = Eigen::AngleAxisd(-1.1, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+      const Eigen::Matrix3d yaw =
+          Eigen::AngleAxisd(-1.1, Eigen::Vector3d::UnitZ()).toRotationMatrix();
       ate_options o;
       o.alignment = alignment_method::posyaw;
       auto a = compute_ate(transformed(gt, yaw, t), gt, o);
@@ -194,7 +196,8 @@ TEST_SUITE("metrics/trajectory_error") {
     SUBCASE("a known rotation error: every pose turned by 2 degrees about its own x") {
       trajectory est = gt;
       for (auto& p : est.poses)
-        p.q = p.q * Eigen::Quaterniond(Eigen::AngleAxisd(2.0 * k_pi / 180.0, Eigen::Vector3d::UnitX()));
+        p.q = p.q *
+              Eigen::Quaterniond(Eigen::AngleAxisd(2.0 * k_pi / 180.0, Eigen::Vector3d::UnitX()));
       ate_options o;
       o.alignment = alignment_method::none;
       auto a = compute_ate(est, gt, o);
@@ -206,7 +209,8 @@ TEST_SUITE("metrics/trajectory_error") {
 
   TEST_CASE("the Umeyama solution is optimal: perturbing it only raises the squared error") {
     const trajectory gt = wiggly(250);
-    const trajectory est = transformed(noisy(gt, 17, 0.05, 0.0), some_rotation(), Eigen::Vector3d(1, 1, 1), 1.3);
+    const trajectory est =
+        transformed(noisy(gt, 17, 0.05, 0.0), some_rotation(), Eigen::Vector3d(1, 1, 1), 1.3);
     for (auto m : {alignment_method::se3, alignment_method::sim3, alignment_method::posyaw}) {
       ate_options o;
       o.alignment = m;
@@ -341,7 +345,8 @@ TEST_SUITE("metrics/trajectory_error") {
       REQUIRE(r.has_value());
       for (const auto& [i, j] : r->index_pairs) {
         double len = 0.0;
-        for (std::size_t k = i + 1; k <= j; ++k) len += (path.poses[k].p - path.poses[k - 1].p).norm();
+        for (std::size_t k = i + 1; k <= j; ++k)
+          len += (path.poses[k].p - path.poses[k - 1].p).norm();
         const double last = (path.poses[j].p - path.poses[j - 1].p).norm();
         CHECK(len >= 1.0 - 1e-12);
         CHECK(len - last < 1.0);

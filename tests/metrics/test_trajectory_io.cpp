@@ -108,11 +108,12 @@ TEST_SUITE("metrics/trajectory_io") {
   TEST_CASE("EuRoC ground truth with a header, shipped and real") {
     // The EuRoC header has text; scientific-notation ns also parses.
     const std::string path = temp_path("gt.csv");
-    write_text(path,
-               "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "
-               "q_RS_y [], q_RS_z []\n"
-               "1403715524922140000,0.515292,1.996597,0.971028,0.161869,0.790012,-0.205215,0.554587\n"
-               "1.40371552494714E+018,0.51512,1.996234,0.970893,0.162049,0.789908,-0.20555,0.554559\n");
+    write_text(
+        path,
+        "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "
+        "q_RS_y [], q_RS_z []\n"
+        "1403715524922140000,0.515292,1.996597,0.971028,0.161869,0.790012,-0.205215,0.554587\n"
+        "1.40371552494714E+018,0.51512,1.996234,0.970893,0.162049,0.789908,-0.20555,0.554559\n");
     auto t = read_euroc_csv(path);
     REQUIRE(t.has_value());
     REQUIRE(t->size() == 2);
@@ -132,10 +133,12 @@ TEST_SUITE("metrics/trajectory_io") {
   }
 
   TEST_CASE("the shipped rpg trajectories read") {
-    auto gt = read_tum(quadnav_test::test_data("trajectories/rpg_vislam_rp_MH_04/stamped_groundtruth.txt"));
+    auto gt = read_tum(
+        quadnav_test::test_data("trajectories/rpg_vislam_rp_MH_04/stamped_groundtruth.txt"));
     REQUIRE(gt.has_value());
     CHECK(gt->size() == 19753);  // 19754 lines, one comment
-    auto est = read_tum(quadnav_test::test_data("trajectories/rpg_vislam_rp_MH_04/stamped_traj_estimate0.txt"));
+    auto est = read_tum(
+        quadnav_test::test_data("trajectories/rpg_vislam_rp_MH_04/stamped_traj_estimate0.txt"));
     REQUIRE(est.has_value());
     CHECK(est->size() == 1347);
     CHECK(est->poses[0].t == 1403638158.1950969696);
@@ -151,13 +154,13 @@ TEST_SUITE("metrics/trajectory_io") {
       errc code;
     };
     const bad_case cases[] = {
-        {"# c\n1 0 0 0 0 0 0 1\n2 0 0 0 0 0 1\n", 3, errc::parse_error},      // 7 fields
-        {"1 0 0 0 0 0 0 1\n2 0 0 x 0 0 0 1\n", 2, errc::parse_error},         // not a number
-        {"1 0 0 0 0 0 0 1\n2 0 0 0 0 0 0 0\n", 2, errc::invalid_argument},    // zero quaternion
-        {"1 0 0 0 0 0 0 1\n\n0.5 0 0 0 0 0 0 1\n", 3, errc::out_of_order},    // backwards
-        {"1 0 0 nan 0 0 0 1\n", 1, errc::not_finite},                         // NaN
-        {"1 0 0 0 0 0 0 1 9\n", 1, errc::parse_error},                        // 9 fields
-        {"1 0 0 0 0 0 0 1junk\n", 1, errc::parse_error},                      // glued text
+        {"# c\n1 0 0 0 0 0 0 1\n2 0 0 0 0 0 1\n", 3, errc::parse_error},    // 7 fields
+        {"1 0 0 0 0 0 0 1\n2 0 0 x 0 0 0 1\n", 2, errc::parse_error},       // not a number
+        {"1 0 0 0 0 0 0 1\n2 0 0 0 0 0 0 0\n", 2, errc::invalid_argument},  // zero quaternion
+        {"1 0 0 0 0 0 0 1\n\n0.5 0 0 0 0 0 0 1\n", 3, errc::out_of_order},  // backwards
+        {"1 0 0 nan 0 0 0 1\n", 1, errc::not_finite},                       // NaN
+        {"1 0 0 0 0 0 0 1 9\n", 1, errc::parse_error},                      // 9 fields
+        {"1 0 0 0 0 0 0 1junk\n", 1, errc::parse_error},                    // glued text
     };
     for (const auto& c : cases) {
       write_text(path, c.text);

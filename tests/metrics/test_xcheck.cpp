@@ -88,7 +88,8 @@ TEST_SUITE("metrics/xcheck") {
       const std::string tool = str(r, "tool");
       if (tool == "evo") ++evo_cases;
       if (tool == "tum") ++tum_cases;
-      auto est = read_trajectory(quadnav_test::test_data(k_dir + str(r, "est")), trajectory_format::tum);
+      auto est =
+          read_trajectory(quadnav_test::test_data(k_dir + str(r, "est")), trajectory_format::tum);
       const trajectory_format gf =
           str(r, "gtfmt") == "euroc" ? trajectory_format::euroc : trajectory_format::tum;
       auto gt = read_trajectory(quadnav_test::test_data(k_dir + str(r, "gt")), gf);

@@ -20,7 +20,9 @@ namespace ORB_SLAM2 {
 
 int DescriptorDistance(const cv::Mat& a, const cv::Mat& b) {
   int dist = 0;
-  for (int i = 0; i < 32; ++i) dist += __builtin_popcount(static_cast<unsigned>(a.at<std::uint8_t>(0, i) ^ b.at<std::uint8_t>(0, i)));
+  for (int i = 0; i < 32; ++i)
+    dist += __builtin_popcount(
+        static_cast<unsigned>(a.at<std::uint8_t>(0, i) ^ b.at<std::uint8_t>(0, i)));
   return dist;
 }
 
@@ -70,7 +72,8 @@ class Frame {
         if (kpR.octave < levelL - 1 || kpR.octave > levelL + 1) continue;
         if (std::fabs(kpR.pt.y - kpL.pt.y) > band) continue;
         if (kpR.pt.x > kpL.pt.x + 4.0f || kpR.pt.x < kpL.pt.x - 120.0f) continue;
-        const int dist = DescriptorDistance(mDescriptors.row(iL), mDescriptorsRight.row(static_cast<int>(iR)));
+        const int dist =
+            DescriptorDistance(mDescriptors.row(iL), mDescriptorsRight.row(static_cast<int>(iR)));
         if (dist < bestDist) {
           bestDist = dist;
           bestIdxR = iR;
@@ -86,7 +89,8 @@ class Frame {
       const cv::Mat& left = mpORBextractorLeft->mvImagePyramid[static_cast<std::size_t>(levelL)];
       const cv::Mat& right = mpORBextractorRight->mvImagePyramid[static_cast<std::size_t>(levelL)];
       if (vL - w < 0 || vL + w + 1 > left.rows || uL - w < 0 || uL + w + 1 > left.cols) continue;
-      if (vR - w < 0 || vR + w + 1 > right.rows || uR0 - L - w < 0 || uR0 + L + w + 1 > right.cols) continue;
+      if (vR - w < 0 || vR + w + 1 > right.rows || uR0 - L - w < 0 || uR0 + L + w + 1 > right.cols)
+        continue;
       cv::Mat IL = left.rowRange(vL - w, vL + w + 1).colRange(uL - w, uL + w + 1);
       IL.convertTo(IL, CV_32F);
       IL = IL - IL.at<float>(w, w) * cv::Mat::ones(IL.rows, IL.cols, CV_32F);
@@ -103,7 +107,8 @@ class Frame {
         }
       }
       if (bestInc == -L || bestInc == L) continue;  // no minimum inside the search
-      mvuRight[static_cast<std::size_t>(iL)] = static_cast<float>(uR0 + bestInc) * mvScaleFactors[static_cast<std::size_t>(levelL)];
+      mvuRight[static_cast<std::size_t>(iL)] =
+          static_cast<float>(uR0 + bestInc) * mvScaleFactors[static_cast<std::size_t>(levelL)];
       ++mnMatches;
     }
   }
@@ -134,9 +139,9 @@ void check(bool ok, const char* what) {
 }
 
 cv::Mat load(const char* cam, const char* name) {
-  return cv::imread(std::string(QUADNAV_TEST_DATA_DIR) + "/euroc/V1_01_easy_mini/mav0/" + cam +
-                        "/data/" + name,
-                    cv::IMREAD_GRAYSCALE);
+  return cv::imread(
+      std::string(QUADNAV_TEST_DATA_DIR) + "/euroc/V1_01_easy_mini/mav0/" + cam + "/data/" + name,
+      cv::IMREAD_GRAYSCALE);
 }
 
 }  // namespace
@@ -163,7 +168,8 @@ int main() {
     check(frame.mDescriptorsRight.rows == static_cast<int>(frame.mvKeysRight.size()),
           "one descriptor row per right keypoint");
     int whole = 0;
-    for (const cv::KeyPoint& k : frame.mvKeys) whole += k.size == std::floor(k.size) && k.size >= 31.0f;
+    for (const cv::KeyPoint& k : frame.mvKeys)
+      whole += k.size == std::floor(k.size) && k.size >= 31.0f;
     check(whole == frame.N, "keypoint sizes are ORB-SLAM's whole numbers");
     check(left->mvImagePyramid.size() == 8 && left->mvImagePyramid[0].size() == imLeft.size(),
           "the left pyramid starts at the frame's size");

@@ -63,7 +63,7 @@ TEST_SUITE("plot/svg") {
     CHECK(s.find("vision only") != std::string::npos);
     CHECK(s.find("stroke-dasharray") != std::string::npos);
     CHECK(count(s, "<circle") >= 50);
-    CHECK(s.find("nan") == std::string::npos);  // the NaN point is skipped, not printed
+    CHECK(s.find("nan") == std::string::npos);   // the NaN point is skipped, not printed
     CHECK(s.find("cbar") == std::string::npos);  // no colour bar without coloured series
     // the NaN breaks the dashed line into two sub-paths
     const std::size_t p = s.find("stroke-dasharray=\"6 4\" d=\"");

@@ -78,7 +78,8 @@ TEST_CASE("captures are bit-reproducible per seed and independent of frame order
   const walker w;
   gray8_image ia(188, 120), ib(188, 120), ic(188, 120);
   // camera a renders frames 0..4 first; camera b renders frame 5 directly
-  for (std::uint64_t f = 0; f < 5; ++f) REQUIRE(a->capture(w, 0.05 * static_cast<double>(f), 0.1, f, 0, ia.view()).ok());
+  for (std::uint64_t f = 0; f < 5; ++f)
+    REQUIRE(a->capture(w, 0.05 * static_cast<double>(f), 0.1, f, 0, ia.view()).ok());
   REQUIRE(a->capture(w, 0.25, 0.1, 5, 0, ia.view()).ok());
   REQUIRE(b->capture(w, 0.25, 0.1, 5, 0, ib.view()).ok());
   REQUIRE(c->capture(w, 0.25, 0.1, 5, 0, ic.view()).ok());
@@ -147,10 +148,11 @@ TEST_CASE("night frames: darker, with the mean and noise the sensor parameters p
       // prediction from the sensor model's definition (linear output)
       const double mu = std::pow(v / 255.0, 2.2) * e * full_well;  // electrons
       const double mean_dn = mu / full_well * 255.0;
-      const double var_dn = (mu + read * read) * (255.0 / full_well) * (255.0 / full_well) + 1.0 / 12.0;
-      INFO("full well " << full_well << ", read noise " << read << ": mean " << render_test::mean_of(night)
-                        << " (" << mean_dn << "), std " << render_test::std_of(night) << " ("
-                        << std::sqrt(var_dn) << ")");
+      const double var_dn =
+          (mu + read * read) * (255.0 / full_well) * (255.0 / full_well) + 1.0 / 12.0;
+      INFO("full well " << full_well << ", read noise " << read << ": mean "
+                        << render_test::mean_of(night) << " (" << mean_dn << "), std "
+                        << render_test::std_of(night) << " (" << std::sqrt(var_dn) << ")");
       CHECK(render_test::mean_of(night) < 0.5 * render_test::mean_of(day));
       CHECK(std::abs(render_test::mean_of(night) - mean_dn) < 0.02 * mean_dn + 0.05);
       CHECK(std::abs(render_test::std_of(night) - std::sqrt(var_dn)) < 0.06 * std::sqrt(var_dn));
@@ -193,7 +195,8 @@ TEST_CASE("motion blur: a still camera's sub-frames equal one render; motion smo
   for (int y = 0; y < 120; ++y)
     for (int x = 0; x < 188; ++x) {
       const double mean = 0.25 * (subs[0](x, y) + subs[1](x, y) + subs[2](x, y) + subs[3](x, y));
-      if (std::abs(m(x, y) - mean) > 1.0 + 1e-9) ++off;  // 0.5 for the sub-frames' rounding, 0.5 for the frame's
+      if (std::abs(m(x, y) - mean) > 1.0 + 1e-9)
+        ++off;  // 0.5 for the sub-frames' rounding, 0.5 for the frame's
     }
   CHECK(off == 0);
 }
@@ -237,7 +240,9 @@ TEST_CASE("capture allocates nothing per frame and refuses bad arguments") {
   {
     quadnav_test::alloc_counter allocs;
     for (std::uint64_t f = 1; f < 6; ++f) {
-      REQUIRE(cam->capture(w, 0.05 * static_cast<double>(f), f % 2 ? 0.05 : 1.0, f, static_cast<int>(f % 2), img.view()).ok());
+      REQUIRE(cam->capture(w, 0.05 * static_cast<double>(f), f % 2 ? 0.05 : 1.0, f,
+                           static_cast<int>(f % 2), img.view())
+                  .ok());
     }
     CHECK(allocs.count() == 0);
   }

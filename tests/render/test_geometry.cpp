@@ -65,7 +65,8 @@ region dark_region(const gray8_image& img, int threshold) {
 /// Area-weighted centroid and area of the image of a quad, from the FORWARD projection only:
 /// a fine grid of cells on the quad, each projected and weighted by its image area.
 region projected_region(const quadnav::camera::any_camera<double>& cam,
-                        const quadnav::render::textured_quad& q, const Eigen::Isometry3d& cam_T_world) {
+                        const quadnav::render::textured_quad& q,
+                        const Eigen::Isometry3d& cam_T_world) {
   const int n = 200;
   region r;
   double sx = 0.0, sy = 0.0;
@@ -138,7 +139,8 @@ TEST_CASE("a dark marker lands where the distorted EuRoC camera model projects i
     // corner's tip can fall between pixel centres)
     for (int k = 0; k < 4; ++k) {
       Eigen::Vector2d p;
-      REQUIRE(cam.project(m.point(k == 1 || k == 2 ? m.size_u : 0.0, k >= 2 ? m.size_v : 0.0), p).ok());
+      REQUIRE(
+          cam.project(m.point(k == 1 || k == 2 ? m.size_u : 0.0, k >= 2 ? m.size_v : 0.0), p).ok());
       CHECK(p.x() > got.xmin - 2.0);
       CHECK(p.x() < got.xmax + 2.0);
       CHECK(p.y() > got.ymin - 2.0);

@@ -55,7 +55,8 @@ double sad_disparity(const gray8_image& L, const gray8_image& R, int x, int y, i
 
 }  // namespace
 
-TEST_CASE("patrol frames: stereo disparity matches f b / Z of the ground-truth pose, gait included") {
+TEST_CASE(
+    "patrol frames: stereo disparity matches f b / Z of the ground-truth pose, gait included") {
   const quadnav::render::scene s = patrol_hall(2);
   quadnav::sim::patrol_config pc;
   pc.duration = 20.0;
@@ -114,7 +115,8 @@ TEST_CASE("patrol frames: stereo disparity matches f b / Z of the ground-truth p
 TEST_CASE("EuRoC camera and IMU yaml written by the renderer read back through the readers") {
   const auto rig = quadnav::render::go1_stereo_rig(376, 240, 0.11);
   quadnav::camera::camera_calibration distorted = rig.cam1;
-  distorted.model.params << 228.3, 228.6, 183.6, 124.2, -0.28340811, 0.07395907, 0.00019359, 1.76187114e-05;
+  distorted.model.params << 228.3, 228.6, 183.6, 124.2, -0.28340811, 0.07395907, 0.00019359,
+      1.76187114e-05;
   quadnav::camera::camera_calibration fisheye = rig.cam0;
   fisheye.model.kind = quadnav::camera::model_kind::equidistant;
   fisheye.model.params << 190.0, 191.0, 187.0, 119.0, 0.01, -0.002, 0.0003, -0.00004;
@@ -126,12 +128,14 @@ TEST_CASE("EuRoC camera and IMU yaml written by the renderer read back through t
     auto back = quadnav::camera::read_euroc_sensor_yaml(path, &diag);
     REQUIRE_MESSAGE(back.has_value(), diag);
     CHECK(back->model.kind == c.model.kind);
-    for (int i = 0; i < 8; ++i) CHECK(back->model.params[i] == c.model.params[i]);  // %.17g is exact
+    for (int i = 0; i < 8; ++i)
+      CHECK(back->model.params[i] == c.model.params[i]);  // %.17g is exact
     CHECK(back->width == c.width);
     CHECK(back->height == c.height);
     CHECK(back->rate_hz == c.rate_hz);
     for (int i = 0; i < 4; ++i)
-      for (int j = 0; j < 4; ++j) CHECK(back->body_T_cam.matrix()(i, j) == c.body_T_cam.matrix()(i, j));
+      for (int j = 0; j < 4; ++j)
+        CHECK(back->body_T_cam.matrix()(i, j) == c.body_T_cam.matrix()(i, j));
     std::remove(path.c_str());
   }
   quadnav::imu::noise_densities<double> d;
@@ -148,7 +152,8 @@ TEST_CASE("EuRoC camera and IMU yaml written by the renderer read back through t
   CHECK(back->accel_random_walk == d.accel_random_walk);
   std::remove("render_test_imu.yaml");
   // data.csv: header and one line per stamp
-  REQUIRE(quadnav::render::write_euroc_camera_csv("render_test_cam.csv", {50000000, 100000000}).ok());
+  REQUIRE(
+      quadnav::render::write_euroc_camera_csv("render_test_cam.csv", {50000000, 100000000}).ok());
   std::FILE* f = std::fopen("render_test_cam.csv", "rb");
   REQUIRE(f != nullptr);
   char buf[256] = {};

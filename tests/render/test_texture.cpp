@@ -36,8 +36,9 @@ TEST_CASE("mip pyramid levels are rounded 2x2 means of a real photo (double refe
     for (int y = 0; y < w; ++y) {
       for (int x = 0; x < w; ++x) {
         auto at = [&](int xx, int yy) { return prev[static_cast<std::size_t>(yy * pw + xx)]; };
-        const double mean =
-            (at(2 * x, 2 * y) + at(2 * x + 1, 2 * y) + at(2 * x, 2 * y + 1) + at(2 * x + 1, 2 * y + 1)) / 4.0;
+        const double mean = (at(2 * x, 2 * y) + at(2 * x + 1, 2 * y) + at(2 * x, 2 * y + 1) +
+                             at(2 * x + 1, 2 * y + 1)) /
+                            4.0;
         const double expect = std::floor(mean + 0.5);
         CHECK(static_cast<double>(L(x, y)) == expect);
         cur[static_cast<std::size_t>(y * w + x)] = expect;
@@ -82,7 +83,8 @@ TEST_CASE("mip_texture::make refuses bad input") {
   CHECK(mip_texture::make(quadnav::const_gray8_view()).error() == errc::empty_input);
   std::uint8_t px[16] = {};
   CHECK(mip_texture::make(quadnav::const_gray8_view(px, 4, 2, 3)).error() == errc::bad_stride);
-  CHECK(mip_texture::make(quadnav::const_gray8_view(nullptr, 4, 4, 4)).error() == errc::null_pointer);
+  CHECK(mip_texture::make(quadnav::const_gray8_view(nullptr, 4, 4, 4)).error() ==
+        errc::null_pointer);
 }
 
 TEST_CASE("scene validation names the fault") {
@@ -109,7 +111,8 @@ namespace {
 quadnav::render::scene patrol_hall(std::uint64_t seed) {
   quadnav::render::scene s;
   quadnav::render::dressing d;
-  for (int i = 0; i < 7; ++i) d.wall_textures.push_back(s.add_texture(render_test::load_photo(render_test::k_photos[i])));
+  for (int i = 0; i < 7; ++i)
+    d.wall_textures.push_back(s.add_texture(render_test::load_photo(render_test::k_photos[i])));
   d.floor_texture = s.add_texture(render_test::load_photo("board"));
   d.ceiling_texture = s.add_texture(render_test::load_photo("aero1"));
   REQUIRE(quadnav::render::build_patrol_hall(s, d, quadnav::render::hall_params{}, seed).ok());
@@ -118,7 +121,8 @@ quadnav::render::scene patrol_hall(std::uint64_t seed) {
 
 }  // namespace
 
-TEST_CASE("the patrol hall is closed: every ray from the route hits a surface at a plausible depth") {
+TEST_CASE(
+    "the patrol hall is closed: every ray from the route hits a surface at a plausible depth") {
   const quadnav::render::scene s = patrol_hall(7);
   CHECK(s.quads.size() > 30);
   const auto rig = quadnav::render::go1_stereo_rig(94, 60);

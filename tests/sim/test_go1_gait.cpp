@@ -57,8 +57,10 @@ std::pair<std::size_t, std::size_t> walking_segment(const go1_log& log) {
     }
     const double n = static_cast<double>(j - i);
     const double sd = std::sqrt(std::max(0.0, s2 / n - (s / n) * (s / n)));
-    if (sd > 1.0) windows.emplace_back(i, j);
-    else windows.emplace_back(i, i);  // a break
+    if (sd > 1.0)
+      windows.emplace_back(i, j);
+    else
+      windows.emplace_back(i, i);  // a break
     i = j;
   }
   std::pair<std::size_t, std::size_t> best{0, 0}, cur{0, 0};
@@ -78,10 +80,14 @@ std::pair<std::size_t, std::size_t> walking_segment(const go1_log& log) {
 
 const char* channel_name(gait_channel c) {
   switch (c) {
-    case gait_channel::height: return "height [m]";
-    case gait_channel::roll: return "roll [rad]";
-    case gait_channel::pitch: return "pitch [rad]";
-    case gait_channel::lateral: return "lateral [m]";
+    case gait_channel::height:
+      return "height [m]";
+    case gait_channel::roll:
+      return "roll [rad]";
+    case gait_channel::pitch:
+      return "pitch [rad]";
+    case gait_channel::lateral:
+      return "lateral [m]";
   }
   return "?";
 }
@@ -99,8 +105,8 @@ TEST_SUITE("sim/go1_gait") {
     const std::size_t a = seg.first, n = seg.second - seg.first;
     MESSAGE("walking segment " << log.t[a] << " .. " << log.t[seg.second - 1] << " s, " << n
                                << " samples");
-    const gait_params m = measure_gait(&log.t[a], &log.ax[a], &log.ay[a], &log.az[a], &log.wx[a],
-                                       &log.wy[a], n);
+    const gait_params m =
+        measure_gait(&log.t[a], &log.ax[a], &log.ay[a], &log.az[a], &log.wx[a], &log.wy[a], n);
     char buf[160];
     std::snprintf(buf, sizeof buf, "stride frequency %.4f Hz (bob %.4f Hz)", m.stride_frequency,
                   2.0 * m.stride_frequency);

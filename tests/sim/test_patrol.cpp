@@ -82,7 +82,8 @@ TEST_SUITE("sim/patrol") {
       // d position / ds is the unit tangent; d heading / ds the curvature
       const Eigen::Vector2d tan = (p2.p - p0.p) / (2.0 * ds);
       CHECK(tan.x() == doctest::Approx(std::cos(p1.heading)).epsilon(1e-5));
-      CHECK((p2.heading - p0.heading) / (2.0 * ds) == doctest::Approx(p1.curvature).epsilon(1e-4).scale(1.0));
+      CHECK((p2.heading - p0.heading) / (2.0 * ds) ==
+            doctest::Approx(p1.curvature).epsilon(1e-4).scale(1.0));
       // distance to the square's outline
       const double x = p1.p.x(), y = p1.p.y();
       const double d = std::min({std::abs(y), std::abs(x - 3.0), std::abs(y - 3.0), std::abs(x)});
@@ -91,11 +92,15 @@ TEST_SUITE("sim/patrol") {
     CHECK(max_jump < 0.01);  // curvature changes by < 0.01 1/m per mm: no steps
     CHECK(max_dist < 0.2);   // the corner cut of a 0.4 m turn radius
     // bad routes
-    CHECK(smooth_route::make({Eigen::Vector2d(0, 0)}, false, 0.4).error() == errc::invalid_argument);
-    CHECK(smooth_route::make({Eigen::Vector2d(0, 0), Eigen::Vector2d(0.5, 0), Eigen::Vector2d(0.5, 0.5)},
-                             true, 0.4).error() == errc::invalid_argument);  // too short for turns
-    CHECK(smooth_route::make({Eigen::Vector2d(0, 0), Eigen::Vector2d(NAN, 0)}, false, 0.4).error() ==
-          errc::not_finite);
+    CHECK(smooth_route::make({Eigen::Vector2d(0, 0)}, false, 0.4).error() ==
+          errc::invalid_argument);
+    CHECK(
+        smooth_route::make(
+            {Eigen::Vector2d(0, 0), Eigen::Vector2d(0.5, 0), Eigen::Vector2d(0.5, 0.5)}, true, 0.4)
+            .error() == errc::invalid_argument);  // too short for turns
+    CHECK(
+        smooth_route::make({Eigen::Vector2d(0, 0), Eigen::Vector2d(NAN, 0)}, false, 0.4).error() ==
+        errc::not_finite);
   }
 
   TEST_CASE("analytic velocity, acceleration and body rate agree with finite differences") {
@@ -164,8 +169,10 @@ TEST_SUITE("sim/patrol") {
     const double T = t_int, g = 9.81;
     const double var_v = n.accel_noise_density * n.accel_noise_density * T * T * T / 3.0 +
                          n.accel_random_walk * n.accel_random_walk * std::pow(T, 5) / 20.0;
-    const double var_h = var_v + g * g * (n.gyro_noise_density * n.gyro_noise_density * std::pow(T, 5) / 20.0 +
-                                          n.gyro_random_walk * n.gyro_random_walk * std::pow(T, 7) / 252.0);
+    const double var_h =
+        var_v + g * g *
+                    (n.gyro_noise_density * n.gyro_noise_density * std::pow(T, 5) / 20.0 +
+                     n.gyro_random_walk * n.gyro_random_walk * std::pow(T, 7) / 252.0);
     MESSAGE("3 s dead reckoning: horizontal rms " << rms_h << " m (predicted " << std::sqrt(var_h)
                                                   << "), vertical " << rms_v << " m (predicted "
                                                   << std::sqrt(var_v) << ")");
@@ -191,8 +198,8 @@ TEST_SUITE("sim/patrol") {
       wx.push_back(d->imu[k].gyro.x());
       wy.push_back(d->imu[k].gyro.y());
     }
-    const gait_params m = measure_gait(t.data(), ax.data(), ay.data(), az.data(), wx.data(),
-                                       wy.data(), t.size());
+    const gait_params m =
+        measure_gait(t.data(), ax.data(), ay.data(), az.data(), wx.data(), wy.data(), t.size());
     CHECK(m.stride_frequency == doctest::Approx(c.gait.stride_frequency).epsilon(1e-3));
     for (auto ch : {gait_channel::height, gait_channel::roll, gait_channel::pitch}) {
       const gait_component want = find_component(c.gait, ch, 2);
@@ -221,13 +228,15 @@ TEST_SUITE("sim/patrol") {
              std::memcmp(a->imu[k].gyro.data(), b->imu[k].gyro.data(), 24) == 0;
     }
     for (std::size_t k = 0; k < a->visual.size(); ++k)
-      same = same && a->visual[k].p == b->visual[k].p && a->visual[k].t_arrival == b->visual[k].t_arrival;
+      same = same && a->visual[k].p == b->visual[k].p &&
+             a->visual[k].t_arrival == b->visual[k].t_arrival;
     CHECK(same);
     CHECK(a->imu[100].accel != x->imu[100].accel);
     CHECK(a->ground_truth.poses[100].p == x->ground_truth.poses[100].p);  // truth is not random
   }
 
-  TEST_CASE("the patrol walks the square at the configured speed with ~1 cm of height oscillation") {
+  TEST_CASE(
+      "the patrol walks the square at the configured speed with ~1 cm of height oscillation") {
     patrol_config c;
     c.duration = 60.0;
     auto d = simulate_patrol(c, 5);
@@ -255,8 +264,10 @@ TEST_SUITE("sim/patrol") {
     CHECK(simulate_patrol(bad, 1).error() == errc::invalid_argument);
   }
 
-  TEST_CASE("visual_poses.csv reader: a valid row, and rows the fuzzer found that name their line") {
-    const std::string head = "#t_meas [ns],t_arrival [ns],valid,flags,p_x,p_y,p_z,q_w,q_x,q_y,q_z,camera_z\n";
+  TEST_CASE(
+      "visual_poses.csv reader: a valid row, and rows the fuzzer found that name their line") {
+    const std::string head =
+        "#t_meas [ns],t_arrival [ns],valid,flags,p_x,p_y,p_z,q_w,q_x,q_y,q_z,camera_z\n";
     metrics::error_text err;
     auto ok = parse_visual_csv(head + "1000,31000,1,2,0.5,1,0.9,1,0,0,0,nan\n", "v.csv", &err);
     REQUIRE(ok.has_value());
@@ -274,7 +285,8 @@ TEST_SUITE("sim/patrol") {
         {"1000,31000,1,5015,0.5,1,0.9,1,0,0,0,nan", errc::parse_error, "flags"},
         {"1000,31000,1,1.5,0.5,1,0.9,1,0,0,0,nan", errc::parse_error, "flags"},
         // tests/fuzz/regressions/visual_csv/time_not_finite.csv: an infinite time was accepted
-        {"1403715525e+18172140000,31000,1,0,0.5,1,0.9,1,0,0,0,nan", errc::not_finite, "NaN or infinite"},
+        {"1403715525e+18172140000,31000,1,0,0.5,1,0.9,1,0,0,0,nan", errc::not_finite,
+         "NaN or infinite"},
         // a quaternion too long to normalise (its norm overflows) was accepted as a zero one
         {"1000,31000,1,0,0.5,1,0.9,1e200,0,0,0,nan", errc::invalid_argument, "norm"},
     };

@@ -41,7 +41,8 @@ robot_params noise_free() {
 
 Eigen::Quaterniond exp_q(const Eigen::Vector3d& w) {
   const double a = w.norm();
-  return a < 1e-15 ? Eigen::Quaterniond::Identity() : Eigen::Quaterniond(Eigen::AngleAxisd(a, w / a));
+  return a < 1e-15 ? Eigen::Quaterniond::Identity()
+                   : Eigen::Quaterniond(Eigen::AngleAxisd(a, w / a));
 }
 
 }  // namespace
@@ -145,7 +146,8 @@ TEST_SUITE("sim/robot") {
     for (std::size_t k = 0; k + 1 < c.samples.size(); ++k) {
       const double dt = static_cast<double>(c.samples[k + 1].t_ns - c.samples[k].t_ns) * 1e-9;
       const Eigen::Vector3d a0 = q * c.samples[k].accel + g;
-      const Eigen::Quaterniond q1 = (q * exp_q(0.5 * (c.samples[k].gyro + c.samples[k + 1].gyro) * dt)).normalized();
+      const Eigen::Quaterniond q1 =
+          (q * exp_q(0.5 * (c.samples[k].gyro + c.samples[k + 1].gyro) * dt)).normalized();
       const Eigen::Vector3d a1 = q1 * c.samples[k + 1].accel + g;
       p += v * dt + dt * dt / 6.0 * (2.0 * a0 + a1);
       v += 0.5 * dt * (a0 + a1);

@@ -269,6 +269,7 @@ TEST_SUITE("sim/visual_pose_model") {
     for (std::size_t i = 1; i < frames->size(); ++i)
       CHECK((*frames)[i].t_meas - (*frames)[i - 1].t_meas == doctest::Approx(0.05).epsilon(1e-6));
     std::vector<double> wrong(3, 0.0);
-    CHECK(simulate_visual_poses(gt, visual_pose_params{}, 1, 20.0, &wrong).error() == errc::bad_size);
+    CHECK(simulate_visual_poses(gt, visual_pose_params{}, 1, 20.0, &wrong).error() ==
+          errc::bad_size);
   }
 }

@@ -24,7 +24,7 @@ struct sequence_options {
   double light = 1.0;      ///< light level (1 = day, 0.01 = night)
   std::uint64_t seed = 1;  ///< renderer seed
   int width = 376, height = 240;
-  bool distort = false;    ///< the real EuRoC cam0 radial-tangential coefficients on both cameras
+  bool distort = false;  ///< the real EuRoC cam0 radial-tangential coefficients on both cameras
 };
 
 /// A rendered stereo sequence: frame k (1-based) at t = 0.05 k s, index k - 1.
@@ -61,8 +61,10 @@ inline rendered_sequence render_patrol(const sequence_options& o) {
   for (int k = 1; k <= frames; ++k) {
     const double t = 0.05 * k;
     gray8_image l(o.width, o.height), r(o.width, o.height);
-    REQUIRE(cams->capture(world_T_body, t, o.light, static_cast<std::uint64_t>(k), 0, l.view()).ok());
-    REQUIRE(cams->capture(world_T_body, t, o.light, static_cast<std::uint64_t>(k), 1, r.view()).ok());
+    REQUIRE(
+        cams->capture(world_T_body, t, o.light, static_cast<std::uint64_t>(k), 0, l.view()).ok());
+    REQUIRE(
+        cams->capture(world_T_body, t, o.light, static_cast<std::uint64_t>(k), 1, r.view()).ok());
     out.t.push_back(t);
     out.left.push_back(std::move(l));
     out.right.push_back(std::move(r));

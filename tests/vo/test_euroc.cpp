@@ -1,5 +1,6 @@
 // quadnav-test: imgcodecs labels=slow
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 // The whole stereo VO pipeline (ORB on both raw images, keypoint rectification, row matching,
 // tracking) on real EuRoC V1_01_easy frames: the platform is almost static, so the VO motion
 // must follow the Vicon ground truth within 1 cm; a black stretch inserted in the middle must be
@@ -80,7 +81,8 @@ struct run_stats {
 /// Runs the pipeline over `pairs` (with `blank` black frames inserted after frame `blank_at`)
 /// and compares the VO motion with the ground truth's, both in the rectified left camera frame
 /// of the first frame.
-run_stats run(const std::string& dir, const std::vector<pair_frame>& pairs, int blank_at, int blank) {
+run_stats run(const std::string& dir, const std::vector<pair_frame>& pairs, int blank_at,
+              int blank) {
   run_stats st;
   auto calib = camera::read_euroc_stereo(dir + "/mav0");
   REQUIRE(calib.has_value());
@@ -151,7 +153,8 @@ TEST_SUITE("vo/euroc") {
     CHECK(st.allocations == 0);
   }
 
-  TEST_CASE("static V1_01_easy mini with a black stretch: lost, then tracking again, drift < 1 cm") {
+  TEST_CASE(
+      "static V1_01_easy mini with a black stretch: lost, then tracking again, drift < 1 cm") {
     const std::string dir = quadnav_test::test_data("euroc/V1_01_easy_mini");
     QUADNAV_REQUIRE_DATA(dir + "/mav0/cam0/data.csv");
     const auto pairs = load_pairs(dir + "/mav0");

@@ -1,4 +1,5 @@
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 // VO pose solver and refinement: 3-point absolute orientation, RANSAC with outliers, robust
 // Gauss-Newton, covariance consistency (NEES over seeds), bad input, determinism, no heap.
 #include <doctest/doctest.h>
@@ -78,8 +79,9 @@ TEST_SUITE("vo/pose_solver") {
       CHECK(rot < 1.0);
       CHECK(pos < 0.10);
       // Refinement from the RANSAC guess reaches a few cm / tenths of a degree.
-      auto f = refine_pose(cam, r->cam_T_world, span<const correspondence>(corrs.data(), corrs.size()),
-                           span<std::uint8_t>(mask.data(), mask.size()));
+      auto f =
+          refine_pose(cam, r->cam_T_world, span<const correspondence>(corrs.data(), corrs.size()),
+                      span<std::uint8_t>(mask.data(), mask.size()));
       REQUIRE(f.has_value());
       const double rot2 = vo_test::rotation_error_deg(f->cam_T_world, T);
       const double pos2 = vo_test::position_error(f->cam_T_world, T);
@@ -171,8 +173,9 @@ TEST_SUITE("vo/refine") {
       refine_params rp;
       rp.loss = loss;
       rp.outlier_rounds = 1;  // pure Gaussian noise: keep every correspondence
-      auto r = refine_pose(cam, retract(T, d0), span<const correspondence>(corrs.data(), corrs.size()),
-                           span<std::uint8_t>(mask.data(), mask.size()), rp);
+      auto r =
+          refine_pose(cam, retract(T, d0), span<const correspondence>(corrs.data(), corrs.size()),
+                      span<std::uint8_t>(mask.data(), mask.size()), rp);
       if (!r) {
         ++failed;
         continue;
@@ -239,9 +242,11 @@ TEST_SUITE("vo/refine") {
         const Eigen::Matrix<double, 6, 1> e = local_delta(r->cam_T_world, T);
         nees[m] += e.dot(r->covariance.ldlt().solve(e)) / runs;
       }
-      max_pose_diff = std::max(max_pose_diff, (poses[0].matrix() - poses[1].matrix()).cwiseAbs().maxCoeff());
+      max_pose_diff =
+          std::max(max_pose_diff, (poses[0].matrix() - poses[1].matrix()).cwiseAbs().maxCoeff());
     }
-    MESSAGE("mean NEES: pixel-only " << nees[0] << ", sandwich " << nees[1] << ", weighted " << nees[2]);
+    MESSAGE("mean NEES: pixel-only " << nees[0] << ", sandwich " << nees[1] << ", weighted "
+                                     << nees[2]);
     CHECK(max_pose_diff == 0.0);  // the covariance mode leaves the solution bit-identical
     CHECK(nees[0] > 9.0);         // overconfident
     CHECK(nees[1] > 5.2);         // chi^2(6) over 300 runs: [5.4, 6.6] (3 sigma)
@@ -303,7 +308,8 @@ TEST_SUITE("vo/refine") {
         CHECK(flagged == 12);
       }
     }
-    MESSAGE("position error: least squares " << err[0] << ", Huber " << err[1] << ", Cauchy " << err[2]);
+    MESSAGE("position error: least squares " << err[0] << ", Huber " << err[1] << ", Cauchy "
+                                             << err[2]);
     CHECK(err[1] < 0.5 * err[0]);
     CHECK(err[2] < 0.25 * err[0]);
   }

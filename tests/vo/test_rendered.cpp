@@ -9,7 +9,8 @@
 // initialise (measured: 80/80 against 0/80 frames); at every 3rd frame the tracker's re-search
 // (retry_match_ratio) runs and is counted in track_result. No heap allocation per frame after
 // the warm-up. About 17 s of CPU natively (labels=slow: not run under qemu).
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -51,12 +52,14 @@ struct vo_run {
   double nees_mean = 0;       ///< mean NEES of the camera pose against the truth (tracked frames)
   double nees_in_band = 0;    ///< share of frames with NEES under chi^2(6)'s 95 % point 12.59
   std::size_t retries = 0, retries_kept = 0;  ///< track_result::ratio_retry / ratio_retry_kept
-  double tracked_share() const { return frames ? static_cast<double>(tracked) / static_cast<double>(frames) : 0.0; }
+  double tracked_share() const {
+    return frames ? static_cast<double>(tracked) / static_cast<double>(frames) : 0.0;
+  }
 };
 
 template <class Enhancement>
-vo_run run_vo(const rendered_sequence& seq, vo::stereo_method method, const vo::tracker_params& tp = {},
-              std::size_t every = 1) {
+vo_run run_vo(const rendered_sequence& seq, vo::stereo_method method,
+              const vo::tracker_params& tp = {}, std::size_t every = 1) {
   vo_run r;
   auto rect = camera::stereo_rectify(seq.rig);
   REQUIRE(rect.has_value());
@@ -135,13 +138,14 @@ vo_run run_vo(const rendered_sequence& seq, vo::stereo_method method, const vo::
 }  // namespace
 
 TEST_SUITE("vo/rendered") {
-  TEST_CASE("day patrol (4 s, 376 x 240): ATE under 2 % of the path, sub-pixel stereo better than rows") {
+  TEST_CASE(
+      "day patrol (4 s, 376 x 240): ATE under 2 % of the path, sub-pixel stereo better than rows") {
     const rendered_sequence seq = render_patrol(4.0, 1.0, 1);
     const vo_run sub = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel);
     const vo_run rows = run_vo<image::truncated_agc>(seq, vo::stereo_method::rows);
     MESSAGE("day subpixel: " << sub.tracked << "/" << sub.frames << " tracked, ATE rmse "
-                             << sub.ate_rmse << " m, max " << sub.ate_max << " m, path "
-                             << sub.path << " m");
+                             << sub.ate_rmse << " m, max " << sub.ate_max << " m, path " << sub.path
+                             << " m");
     MESSAGE("day rows:     " << rows.tracked << "/" << rows.frames << " tracked, ATE rmse "
                              << rows.ate_rmse << " m, max " << rows.ate_max << " m");
     CHECK(sub.row_aligned);  // the renderer's undistorted parallel pair: raw images, no remap
@@ -167,10 +171,11 @@ TEST_SUITE("vo/rendered") {
     tp.refine.point_noise = vo::map_point_noise::weighted;
     const vo_run wgt = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel, tp);
     for (const auto& [name, v] : {std::pair<const char*, const vo_run*>{"pixel-only", &ign},
-                                  {"sandwich  ", &cov}, {"weighted  ", &wgt}}) {
+                                  {"sandwich  ", &cov},
+                                  {"weighted  ", &wgt}}) {
       MESSAGE(std::string(name) << ": NEES mean " << v->nees_mean << ", under chi2(6) 95 % point "
-                   << 100.0 * v->nees_in_band << " %, ATE rmse " << v->ate_rmse << " m, "
-                   << v->tracked << "/" << v->frames << " tracked");
+                                << 100.0 * v->nees_in_band << " %, ATE rmse " << v->ate_rmse
+                                << " m, " << v->tracked << "/" << v->frames << " tracked");
     }
     CHECK(cov.tracked == ign.tracked);
     CHECK(cov.ate_rmse == ign.ate_rmse);  // the covariance mode leaves every pose unchanged
@@ -189,10 +194,12 @@ TEST_SUITE("vo/rendered") {
     const vo_run on = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel, tp, 3);
     tp.retry_match_ratio = 0.0;
     const vo_run off = run_vo<image::truncated_agc>(seq, vo::stereo_method::subpixel, tp, 3);
-    for (const auto& [name, v] : {std::pair<const char*, const vo_run*>{"retry 0.5", &on}, {"retry 0  ", &off}}) {
-      MESSAGE(std::string(name) << " x3: " << v->tracked << "/" << v->frames << " tracked, re-search on "
-                                << v->retries << " frames (kept " << v->retries_kept << "), ATE rmse "
-                                << v->ate_rmse << " m of " << v->path << " m");
+    for (const auto& [name, v] :
+         {std::pair<const char*, const vo_run*>{"retry 0.5", &on}, {"retry 0  ", &off}}) {
+      MESSAGE(std::string(name) << " x3: " << v->tracked << "/" << v->frames
+                                << " tracked, re-search on " << v->retries << " frames (kept "
+                                << v->retries_kept << "), ATE rmse " << v->ate_rmse << " m of "
+                                << v->path << " m");
     }
     CHECK(on.frames == 27);
     CHECK(on.retries > 0);
@@ -219,7 +226,8 @@ TEST_SUITE("vo/rendered") {
     CHECK(agc.allocations == 0);
   }
 
-  TEST_CASE("other rigs: non-square pixels (320 x 240, fx 195, fy 229) and a distorted pair (remapped)") {
+  TEST_CASE(
+      "other rigs: non-square pixels (320 x 240, fx 195, fy 229) and a distorted pair (remapped)") {
     vo_test::sequence_options square;
     square.width = 320;
     square.height = 240;

@@ -105,7 +105,8 @@ TEST_SUITE("vo/replay_input") {
     CHECK(why.find(pbad) == 0);
   }
 
-  TEST_CASE("ground truth: state estimate first, then mocap0 / vicon0 with T_BS, leica0 position only") {
+  TEST_CASE(
+      "ground truth: state estimate first, then mocap0 / vicon0 with T_BS, leica0 position only") {
     const std::string f = temp_root() + "/gt";
     quadnav_cli::ground_truth gt;
     std::string err;
@@ -132,7 +133,8 @@ TEST_SUITE("vo/replay_input") {
 
     // leica0: position only; a state estimate beside it wins
     mkdirs(f + "/leica/mav0/leica0");
-    write(f + "/leica/mav0/leica0/data.csv", "#timestamp [ns],p_x,p_y,p_z\n100,0.5,0.25,1\n200,0.6,0.25,1\n300,0.7,0.25,1\n");
+    write(f + "/leica/mav0/leica0/data.csv",
+          "#timestamp [ns],p_x,p_y,p_z\n100,0.5,0.25,1\n200,0.6,0.25,1\n300,0.7,0.25,1\n");
     REQUIRE_MESSAGE(quadnav_cli::read_any_ground_truth(f + "/leica", gt, err), err);
     CHECK(gt.position_only);
     CHECK(gt.traj.poses.size() == 3);
@@ -184,7 +186,8 @@ TEST_SUITE("vo/replay_input") {
       std::string err;
       CHECK_FALSE(quadnav_cli::read_any_ground_truth(f + "/" + c.name, gt, err));
       CAPTURE(err);
-      const std::string where = dir + "/data.csv" + (c.line > 0 ? ":" + std::to_string(c.line) + ":" : std::string(":"));
+      const std::string where =
+          dir + "/data.csv" + (c.line > 0 ? ":" + std::to_string(c.line) + ":" : std::string(":"));
       CHECK(err.find(where) == 0);
       CHECK(err.find(c.what) != std::string::npos);
     }

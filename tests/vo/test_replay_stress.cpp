@@ -14,7 +14,8 @@
 //  - a copy whose first 1.5 s are black: the VO initialises late, on the first lit frame.
 // Seeds 37-39 (held out from all tuning: docs/vo.md, "Data it has never seen"). About 20 s of CPU
 // natively (95 s wall on the loaded 2-core machine); labels=slow: not run under qemu.
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 #include <doctest/doctest.h>
 
 #include <opencv2/core.hpp>
@@ -67,7 +68,9 @@ rendered_sequence render_sequence(double seconds, int width, int height, std::ui
 }
 
 /// The EuRoC timestamp of frame index `i` (t = 0.05 (i + 1) s, from 1 s).
-std::int64_t stamp_ns(std::size_t i) { return 1000000000LL + 50000000LL * static_cast<std::int64_t>(i + 1); }
+std::int64_t stamp_ns(std::size_t i) {
+  return 1000000000LL + 50000000LL * static_cast<std::int64_t>(i + 1);
+}
 
 /// An OpenCV header on `img`'s pixels (no copy).
 cv::Mat mat_of(const gray8_image& img) {
@@ -99,21 +102,23 @@ std::string sensor_yaml(const camera::camera_calibration& c, bool converted) {
   s << "%YAML:1.0\nsensor_type: camera\ncomment: rendered by the quadnav test\n"
     << (converted ? tbs_rows(c.body_T_cam) : tbs_flat(c.body_T_cam)) << "rate_hz: 20\n"
     << "resolution: [" << c.width << ", " << c.height << "]\ncamera_model: pinhole\n"
-    << "intrinsics: [" << c.model.params[0] << ", " << c.model.params[1] << ", " << c.model.params[2]
-    << ", " << c.model.params[3] << "]\n";
-  if (!converted) s << "distortion_model: radial-tangential\ndistortion_coefficients: [0, 0, 0, 0]\n";
+    << "intrinsics: [" << c.model.params[0] << ", " << c.model.params[1] << ", "
+    << c.model.params[2] << ", " << c.model.params[3] << "]\n";
+  if (!converted)
+    s << "distortion_model: radial-tangential\ndistortion_coefficients: [0, 0, 0, 0]\n";
   return s.str();
 }
 
 /// How a folder is written.
 struct folder_options {
-  int keep_every = 1;         ///< frame skipping
-  bool converted = false;     ///< the "converted by another tool" variant (file comment)
-  double black_seconds = 0;   ///< black images at the start
+  int keep_every = 1;        ///< frame skipping
+  bool converted = false;    ///< the "converted by another tool" variant (file comment)
+  double black_seconds = 0;  ///< black images at the start
 };
 
 /// Writes `seq` as an EuRoC-format folder; returns the folder.
-std::string write_folder(const rendered_sequence& seq, const std::string& name, const folder_options& fo) {
+std::string write_folder(const rendered_sequence& seq, const std::string& name,
+                         const folder_options& fo) {
   const std::string root = temp_root() + "/" + name, mav0 = root + "/mav0";
   for (const char* c : {"cam0", "cam1"}) mkdirs(mav0 + "/" + c + "/data");
   write(mav0 + "/cam0/sensor.yaml", sensor_yaml(seq.rig.cam0, fo.converted));
@@ -192,7 +197,8 @@ quadnav_cli::replay_result replay(const std::string& folder) {
 }  // namespace
 
 TEST_SUITE("vo/replay_stress") {
-  TEST_CASE("512x512, every 3rd frame (6.7 Hz, 3x the motion per frame): >= 95 % tracked, ATE < 2 %") {
+  TEST_CASE(
+      "512x512, every 3rd frame (6.7 Hz, 3x the motion per frame): >= 95 % tracked, ATE < 2 %") {
     const rendered_sequence seq = render_sequence(6.0, 512, 512, 37);
     folder_options fo;
     fo.keep_every = 3;
@@ -204,7 +210,9 @@ TEST_SUITE("vo/replay_stress") {
     CHECK(r.vo_ate.percent_of_path() < 2.0);
   }
 
-  TEST_CASE("a folder converted by another tool: 16-bit and RGB PNGs, CRLF, absent rows and files, leica0") {
+  TEST_CASE(
+      "a folder converted by another tool: 16-bit and RGB PNGs, CRLF, absent rows and files, "
+      "leica0") {
     const rendered_sequence seq = render_sequence(3.0, 512, 384, 38);
     folder_options fo;
     fo.converted = true;

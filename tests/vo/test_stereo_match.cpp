@@ -76,9 +76,9 @@ TEST_SUITE("vo/stereo_match") {
   TEST_CASE("triangulation and its covariance agree with Monte Carlo") {
     const vo::stereo_rig rig{431.7f, 364.4f, 254.2f, 0.110f};
     std::mt19937 rng(1);
-    for (const auto& c : {std::array<double, 3>{500.0, 100.0, 460.0},
-                          std::array<double, 3>{120.0, 400.0, 111.0},
-                          std::array<double, 3>{364.0, 254.0, 356.5}}) {
+    for (const auto& c :
+         {std::array<double, 3>{500.0, 100.0, 460.0}, std::array<double, 3>{120.0, 400.0, 111.0},
+          std::array<double, 3>{364.0, 254.0, 356.5}}) {
       Eigen::Vector3d p = Eigen::Vector3d::Zero();
       Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
       const double sigma = 0.3;
@@ -105,7 +105,9 @@ TEST_SUITE("vo/stereo_match") {
       for (int i = 0; i < 3; ++i) {
         CHECK(acc(i, i) == doctest::Approx(expect(i, i)).epsilon(0.05));
       }
-      CHECK(acc(0, 2) == doctest::Approx(expect(0, 2)).epsilon(0.1).scale(std::sqrt(expect(0, 0) * expect(2, 2))));
+      CHECK(
+          acc(0, 2) ==
+          doctest::Approx(expect(0, 2)).epsilon(0.1).scale(std::sqrt(expect(0, 0) * expect(2, 2))));
       // sigma_Z ~ sqrt(2) sigma Z^2 / (f b).
       CHECK(std::sqrt(cov(2, 2)) == doctest::Approx(std::sqrt(2.0) * sigma * p.z() * p.z() /
                                                     (double(rig.f) * double(rig.baseline))));
@@ -116,7 +118,8 @@ TEST_SUITE("vo/stereo_match") {
   }
 
   TEST_CASE("a real photo shifted by a known sub-pixel disparity") {
-    const cv::Mat left = cv::imread(euroc_mini() + "/cam0/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
+    const cv::Mat left =
+        cv::imread(euroc_mini() + "/cam0/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
     REQUIRE(!left.empty());
     const vo::stereo_rig rig{430.0f, 376.0f, 240.0f, 0.11f};
     frame_features fl(1000), fr(1000);
@@ -138,11 +141,13 @@ TEST_SUITE("vo/stereo_match") {
         err.push_back(e);
         within += e < 0.5 ? 1 : 0;
         CHECK(out[i].depth == doctest::Approx(double(rig.f) * double(rig.baseline) /
-                                              static_cast<double>(out[i].disparity)).epsilon(1e-4));
+                                              static_cast<double>(out[i].disparity))
+                                  .epsilon(1e-4));
         CHECK(out[i].depth_sigma > 0.0f);
       }
-      MESSAGE("shift " << D << " px: " << *n << " of " << fl.n << " left keypoints matched, median |disparity error| "
-                       << median(err) << " px, " << 100.0 * within / static_cast<double>(err.size())
+      MESSAGE("shift " << D << " px: " << *n << " of " << fl.n
+                       << " left keypoints matched, median |disparity error| " << median(err)
+                       << " px, " << 100.0 * within / static_cast<double>(err.size())
                        << "% within 0.5 px");
       CHECK(*n == err.size());
       CHECK(*n > fl.n / 2);
@@ -152,7 +157,8 @@ TEST_SUITE("vo/stereo_match") {
   }
 
   TEST_CASE("bad input is refused and leaves the output untouched") {
-    const cv::Mat left = cv::imread(euroc_mini() + "/cam0/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
+    const cv::Mat left =
+        cv::imread(euroc_mini() + "/cam0/data/1403715274312143104.png", cv::IMREAD_GRAYSCALE);
     REQUIRE(!left.empty());
     frame_features fl(300);
     fl.extract(left);
@@ -165,22 +171,27 @@ TEST_SUITE("vo/stereo_match") {
           errc::capacity_exceeded);
     vo::stereo_matcher m(fl.kp.size());
     CHECK(m.match(vo::stereo_rig{0.0f, 1.0f, 1.0f, 0.1f}, fl.keys(), fl.descs(), fl.keys(),
-                  fl.descs(), lp, lp, out).error() == errc::invalid_argument);
-    CHECK(m.match(rig, fl.keys(), fl.descs().first(1), fl.keys(), fl.descs(), lp, lp, out)
-              .error() == errc::bad_size);
+                  fl.descs(), lp, lp, out)
+              .error() == errc::invalid_argument);
+    CHECK(
+        m.match(rig, fl.keys(), fl.descs().first(1), fl.keys(), fl.descs(), lp, lp, out).error() ==
+        errc::bad_size);
     CHECK(m.match(rig, fl.keys(), fl.descs(), fl.keys(), fl.descs(), lp, lp,
-                  span<vo::stereo_match>(out.data(), 1)).error() == errc::bad_size);
+                  span<vo::stereo_match>(out.data(), 1))
+              .error() == errc::bad_size);
     vo::pyramid_ref shallow = lp;
     shallow.levels = 1;
     bool has_upper = false;
     for (const auto& k : fl.keys()) has_upper |= k.octave > 0;
     REQUIRE(has_upper);
-    CHECK(m.match(rig, fl.keys(), fl.descs(), fl.keys(), fl.descs(), shallow, shallow, out)
-              .error() == errc::invalid_argument);
+    CHECK(
+        m.match(rig, fl.keys(), fl.descs(), fl.keys(), fl.descs(), shallow, shallow, out).error() ==
+        errc::invalid_argument);
     std::vector<orb_keypoint> bad(fl.kp.begin(), fl.kp.begin() + 3);
     bad[1].x = NAN;
     CHECK(m.match(rig, span<const orb_keypoint>(bad.data(), 3), fl.descs(), fl.keys(), fl.descs(),
-                  lp, lp, out).error() == errc::not_finite);
+                  lp, lp, out)
+              .error() == errc::not_finite);
     CHECK(out[0].right == 1234);
     // Identical images: every match has (near) zero disparity, kept as "far" (0.01 px).
     auto n = m.match(rig, fl.keys(), fl.descs(), fl.keys(), fl.descs(), lp, lp, out);

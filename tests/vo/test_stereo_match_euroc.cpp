@@ -139,9 +139,11 @@ TEST_SUITE("vo/stereo_match_euroc") {
     const double med_diff = median(diff), med_diff0 = median(diff0), med_depth = median(depth);
     std::size_t close = 0;
     for (double x : diff) close += x < 0.5 ? 1 : 0;
-    MESSAGE("EuRoC V1_01 mini, 5 rectified pairs: " << matched << " of " << total
-            << " left keypoints matched; median |disparity - independent SSD disparity| " << med_diff
-            << " px (" << 100.0 * static_cast<double>(close) / static_cast<double>(diff.size())
+    MESSAGE("EuRoC V1_01 mini, 5 rectified pairs: "
+            << matched << " of " << total
+            << " left keypoints matched; median |disparity - independent SSD disparity| "
+            << med_diff << " px ("
+            << 100.0 * static_cast<double>(close) / static_cast<double>(diff.size())
             << "% within 0.5 px), on octave 0 alone " << med_diff0 << " px over " << diff0.size()
             << "; median depth " << med_depth << " m");
     CHECK(allocs_in_match == 0);
@@ -154,5 +156,4 @@ TEST_SUITE("vo/stereo_match_euroc") {
     CHECK(med_depth > 1.0);  // the Vicon room: walls and floor a few metres away
     CHECK(med_depth < 8.0);
   }
-
 }

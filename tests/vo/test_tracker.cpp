@@ -1,4 +1,5 @@
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
+#pragma GCC diagnostic ignored \
+    "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics
 // VO tracker on synthetic stereo sequences: accuracy against known poses, keyframe bounds,
 // external prediction, loss and relocalisation after blank frames, re-initialisation on a new
 // scene, bad input, the local map's culling rule, the row stereo matcher, and no heap per frame.
@@ -291,8 +292,9 @@ TEST_SUITE("vo/local_map") {
     local_map m(3, 100);
     for (int k = 0; k < 3; ++k) {
       auto f = observe(cam, lms, true_world_T_cam(k), rng, 0);
-      auto s = m.insert(cam, true_world_T_cam(k).inverse(), span<const stereo_feature>(f.data(), f.size()),
-                        k, static_cast<std::uint64_t>(k), 10.0);
+      auto s = m.insert(cam, true_world_T_cam(k).inverse(),
+                        span<const stereo_feature>(f.data(), f.size()), k,
+                        static_cast<std::uint64_t>(k), 10.0);
       REQUIRE(s.has_value());
       CHECK(m.points(*s).size() == 100);  // capped per keyframe
     }
@@ -303,8 +305,8 @@ TEST_SUITE("vo/local_map") {
     m.note_match(1, 5, 3);
     m.note_match(2, 60, 3);
     auto f = observe(cam, lms, true_world_T_cam(3), rng, 0);
-    auto s = m.insert(cam, true_world_T_cam(3).inverse(), span<const stereo_feature>(f.data(), f.size()),
-                      3, 3, 10.0);
+    auto s = m.insert(cam, true_world_T_cam(3).inverse(),
+                      span<const stereo_feature>(f.data(), f.size()), 3, 3, 10.0);
     REQUIRE(s.has_value());
     CHECK(*s == 1);
     CHECK(m.keyframe_count() == 3);
@@ -314,7 +316,8 @@ TEST_SUITE("vo/local_map") {
     CHECK(m.keyframe_count() == 1);
     // No stereo feature: nothing changes.
     std::vector<stereo_feature> mono(5);
-    CHECK(m.insert(cam, Eigen::Isometry3d::Identity(), span<const stereo_feature>(mono.data(), 5), 4, 4, 10.0)
+    CHECK(m.insert(cam, Eigen::Isometry3d::Identity(), span<const stereo_feature>(mono.data(), 5),
+                   4, 4, 10.0)
               .error() == quadnav::errc::empty_input);
     CHECK(m.keyframe_count() == 1);
   }
@@ -350,8 +353,10 @@ TEST_SUITE("vo/stereo_rows") {
         CHECK(left[i].ur == -1.0f);
         continue;
       }
-      if (left[i].ur == right[i].u) ++correct;
-      else ++wrong;
+      if (left[i].ur == right[i].u)
+        ++correct;
+      else
+        ++wrong;
     }
     CHECK(*n == correct + wrong);
     CHECK(correct > left.size() * 9 / 10);

@@ -38,8 +38,8 @@ struct reader_ctx {
   std::string* diagnostic;
   status fail(errc code, int line, const std::string& what, const char* message) const {
     if (diagnostic != nullptr) {
-      *diagnostic = file + ":" + (line > 0 ? std::to_string(line) + ":" : std::string()) + " " +
-                    what;
+      *diagnostic =
+          file + ":" + (line > 0 ? std::to_string(line) + ":" : std::string()) + " " + what;
     }
     return status(code, message);
   }
@@ -320,8 +320,8 @@ inline expected<stereo_calibration> parse_kalibr_camchain(std::string_view text,
     }
     camera_calibration& c = i == 0 ? out.cam0 : out.cam1;
     c.name = key;
-    QUADNAV_TRY(detail::get_model(ctx, *cam, "camera_model", "distortion_model",
-                                  "distortion_coeffs", c));
+    QUADNAV_TRY(
+        detail::get_model(ctx, *cam, "camera_model", "distortion_model", "distortion_coeffs", c));
     if (const detail::yaml_node* t = cam->find("T_cam_imu")) {
       Eigen::Isometry3d cam_T_imu;
       QUADNAV_TRY(detail::get_transform_rows(ctx, *t, "T_cam_imu", cam_T_imu));

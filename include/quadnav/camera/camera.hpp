@@ -74,12 +74,12 @@ struct any_camera {
 
 /// One camera as a calibration file describes it.
 struct camera_calibration {
-  std::string name;                       ///< "cam0", "cam1" or the file's comment
-  any_camera<double> model;               ///< projection model and intrinsics
-  int width = 0;                          ///< image size in pixels
+  std::string name;          ///< "cam0", "cam1" or the file's comment
+  any_camera<double> model;  ///< projection model and intrinsics
+  int width = 0;             ///< image size in pixels
   int height = 0;
   Eigen::Isometry3d body_T_cam = Eigen::Isometry3d::Identity();  ///< EuRoC T_BS, Kalibr T_imu_cam
-  double rate_hz = 0.0;                   ///< 0 when the file does not say
+  double rate_hz = 0.0;                                          ///< 0 when the file does not say
 };
 
 /// A stereo pair: both cameras and the pose of camera 0 in camera 1 (x_1 = cam1_T_cam0 x_0).

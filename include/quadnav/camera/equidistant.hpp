@@ -73,9 +73,9 @@ struct equidistant {
     const Scalar t2 = theta * theta;
     const Scalar poly = Scalar(1) + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)));
     if (derivative != nullptr) {
-      *derivative = Scalar(1) +
-                    t2 * (Scalar(3) * k1 + t2 * (Scalar(5) * k2 + t2 * (Scalar(7) * k3 +
-                                                                         t2 * Scalar(9) * k4)));
+      *derivative =
+          Scalar(1) + t2 * (Scalar(3) * k1 +
+                            t2 * (Scalar(5) * k2 + t2 * (Scalar(7) * k3 + t2 * Scalar(9) * k4)));
     }
     return theta * poly;
   }

@@ -46,9 +46,7 @@ struct euroc_pair_report {
   std::size_t pairs = 0;                     ///< pairs returned
   std::string first_missing;                 ///< path of the first absent file ("" if none)
   /// Pairs that could not be used, of any kind (one camera only, absent file).
-  std::size_t left_out() const noexcept {
-    return std::max(only_cam0, only_cam1) + missing_files;
-  }
+  std::size_t left_out() const noexcept { return std::max(only_cam0, only_cam1) + missing_files; }
 };
 
 namespace detail {
@@ -104,7 +102,8 @@ inline status parse_image_list(std::string_view text, const std::string& csv,
     std::string name = sep == std::string::npos ? std::string() : trim(t.substr(sep + 1));
     std::int64_t ns = 0;
     if (!parse_stamp_ns(stamp, ns)) {
-      const bool numeric_start = !stamp.empty() && (std::isdigit(static_cast<unsigned char>(stamp[0])) != 0);
+      const bool numeric_start =
+          !stamp.empty() && (std::isdigit(static_cast<unsigned char>(stamp[0])) != 0);
       if (!seen_data && !numeric_start) {  // a header row without '#'
         seen_data = true;
         continue;
@@ -125,8 +124,7 @@ inline status parse_image_list(std::string_view text, const std::string& csv,
 /// timestamp -> file name of one camera's data.csv (see `parse_image_list`). `io_error` when the
 /// file cannot be read.
 inline status read_image_list(const std::string& csv, std::map<std::int64_t, std::string>& out,
-                              std::size_t& rows, std::size_t& duplicates,
-                              std::string* diagnostic) {
+                              std::size_t& rows, std::size_t& duplicates, std::string* diagnostic) {
   std::ifstream in(csv, std::ios::binary);
   if (!in) {
     if (diagnostic != nullptr) *diagnostic = csv + ": cannot open the file";
@@ -147,10 +145,10 @@ inline expected<std::vector<euroc_stereo_pair>> list_euroc_stereo_pairs(
     std::string* diagnostic = nullptr) {
   std::map<std::int64_t, std::string> l, r;
   euroc_pair_report rep;
-  QUADNAV_TRY(detail::read_image_list(mav0_dir + "/cam0/data.csv", l, rep.cam0_rows,
-                                      rep.duplicates, diagnostic));
-  QUADNAV_TRY(detail::read_image_list(mav0_dir + "/cam1/data.csv", r, rep.cam1_rows,
-                                      rep.duplicates, diagnostic));
+  QUADNAV_TRY(detail::read_image_list(mav0_dir + "/cam0/data.csv", l, rep.cam0_rows, rep.duplicates,
+                                      diagnostic));
+  QUADNAV_TRY(detail::read_image_list(mav0_dir + "/cam1/data.csv", r, rep.cam1_rows, rep.duplicates,
+                                      diagnostic));
   std::vector<euroc_stereo_pair> pairs;
   for (const auto& [t, name] : l) {
     const auto it = r.find(t);
@@ -176,13 +174,12 @@ inline expected<std::vector<euroc_stereo_pair>> list_euroc_stereo_pairs(
   if (report != nullptr) *report = rep;
   if (pairs.empty()) {
     if (diagnostic != nullptr) {
-      *diagnostic = mav0_dir + ": no stereo pair with both images present (cam0/data.csv " +
-                    std::to_string(rep.cam0_rows) + " rows, cam1/data.csv " +
-                    std::to_string(rep.cam1_rows) + " rows, " +
-                    std::to_string(l.size() - rep.only_cam0) + " common timestamps, " +
-                    std::to_string(rep.missing_files) + " with an absent file" +
-                    (rep.first_missing.empty() ? std::string() : ", e.g. " + rep.first_missing) +
-                    ")";
+      *diagnostic =
+          mav0_dir + ": no stereo pair with both images present (cam0/data.csv " +
+          std::to_string(rep.cam0_rows) + " rows, cam1/data.csv " + std::to_string(rep.cam1_rows) +
+          " rows, " + std::to_string(l.size() - rep.only_cam0) + " common timestamps, " +
+          std::to_string(rep.missing_files) + " with an absent file" +
+          (rep.first_missing.empty() ? std::string() : ", e.g. " + rep.first_missing) + ")";
     }
     return status(errc::empty_input, "no stereo pair with both images present");
   }

@@ -144,8 +144,9 @@ inline expected<stereo_calibration> parse_kitti_calib(std::string_view text, int
                        p[10] == 1.0 && p[11] == 0.0;
     if (!shape) {
       return ctx.fail(errc::invalid_argument, line_no,
-                      key + " is not the projection matrix of a rectified camera "
-                            "(expected [fx 0 cx tx; 0 fy cy 0; 0 0 1 0])",
+                      key +
+                          " is not the projection matrix of a rectified camera "
+                          "(expected [fx 0 cx tx; 0 fy cy 0; 0 0 1 0])",
                       "a KITTI projection matrix is not rectified");
     }
     if (!(p[0] > 0.0) || !(p[5] > 0.0)) {
@@ -210,8 +211,9 @@ inline expected<std::vector<double>> parse_kitti_times(std::string_view text,
     const int n = metrics::detail::parse_numbers(t.c_str(), v, 2);
     if (n != 1) {
       return ctx.fail(errc::parse_error, line_no,
-                      n < 0 ? "'" + t + "' is not a time in seconds"
-                            : "expected one time in seconds, found " + std::to_string(n) + " numbers",
+                      n < 0
+                          ? "'" + t + "' is not a time in seconds"
+                          : "expected one time in seconds, found " + std::to_string(n) + " numbers",
                       "malformed KITTI times.txt line");
     }
     if (!std::isfinite(v[0]) || v[0] < 0.0) {
@@ -295,7 +297,8 @@ inline expected<kitti_sequence_paths> find_kitti_sequence(const std::string& fol
     out.sequence_dir = f + "/sequences/" + out.name;
     root = f;
   } else {
-    return fail(errc::io_error, f + ": neither sequences/ nor image_0/ (not a KITTI odometry folder)",
+    return fail(errc::io_error,
+                f + ": neither sequences/ nor image_0/ (not a KITTI odometry folder)",
                 "not a KITTI folder");
   }
   for (const char* file : {"calib.txt", "times.txt"}) {
@@ -358,7 +361,8 @@ inline expected<std::vector<kitti_frame>> list_kitti_frames(const std::string& s
   if (frames.empty()) {
     if (diagnostic != nullptr)
       *diagnostic = dir + ": no frame of times.txt's " + std::to_string(rep.times) +
-                    " has both image_0/ and image_1/ images (first absent: " + rep.first_missing + ")";
+                    " has both image_0/ and image_1/ images (first absent: " + rep.first_missing +
+                    ")";
     return status(errc::empty_input, "no KITTI frame with both images present");
   }
   return frames;
@@ -385,8 +389,9 @@ inline expected<metrics::trajectory> parse_kitti_ground_truth(std::string_view t
   }
   if (traj->poses.size() != times.size()) {
     if (diagnostic != nullptr)
-      *diagnostic = path + ": " + std::to_string(traj->poses.size()) + " poses, but times.txt has " +
-                    std::to_string(times.size()) + " frames (one pose per frame expected)";
+      *diagnostic = path + ": " + std::to_string(traj->poses.size()) +
+                    " poses, but times.txt has " + std::to_string(times.size()) +
+                    " frames (one pose per frame expected)";
     return status(errc::invalid_argument, "KITTI poses and times differ in count");
   }
   for (std::size_t i = 0; i < times.size(); ++i) traj->poses[i].t = times[i];

@@ -32,9 +32,9 @@ namespace quadnav::camera {
 
 /// Options of stereo_rectify.
 struct rectify_options {
-  int width = 0;       ///< rectified image size; 0 = cam0's
+  int width = 0;  ///< rectified image size; 0 = cam0's
   int height = 0;
-  double alpha = 0.0;  ///< 0: valid pixels only, 1: all source pixels (see the file comment)
+  double alpha = 0.0;       ///< 0: valid pixels only, 1: all source pixels (see the file comment)
   int border_samples = 64;  ///< samples per image side used to find the valid rectangles
   /// Largest angle from the rectified axis kept along x and y (radians; 65 degrees by
   /// default): a pinhole image cannot hold a fisheye's whole field.
@@ -81,8 +81,10 @@ inline Eigen::Matrix3d rotation_of(const Eigen::Vector3d& w) {
 }
 
 struct rect_box {
-  double x0 = -std::numeric_limits<double>::infinity(), x1 = std::numeric_limits<double>::infinity();
-  double y0 = -std::numeric_limits<double>::infinity(), y1 = std::numeric_limits<double>::infinity();
+  double x0 = -std::numeric_limits<double>::infinity(),
+         x1 = std::numeric_limits<double>::infinity();
+  double y0 = -std::numeric_limits<double>::infinity(),
+         y1 = std::numeric_limits<double>::infinity();
 };
 
 /// Inner (valid everywhere) and outer (bounding) boxes, in rectified normalized coordinates,
@@ -183,10 +185,10 @@ inline expected<stereo_rectification> stereo_rectify(const stereo_calibration& c
   outer.x0 = outer.y0 = 1e300;
   outer.x1 = outer.y1 = -1e300;
   const double limit = std::tan(opt.max_half_angle);
-  QUADNAV_TRY(detail::warped_boxes(calib.cam0, out.rect0_R_cam0, opt.border_samples, limit,
-                                   inner, outer));
-  QUADNAV_TRY(detail::warped_boxes(calib.cam1, out.rect1_R_cam1, opt.border_samples, limit,
-                                   inner, outer));
+  QUADNAV_TRY(
+      detail::warped_boxes(calib.cam0, out.rect0_R_cam0, opt.border_samples, limit, inner, outer));
+  QUADNAV_TRY(
+      detail::warped_boxes(calib.cam1, out.rect1_R_cam1, opt.border_samples, limit, inner, outer));
   if (!(inner.x0 < inner.x1 && inner.y0 < inner.y1)) {
     return status(errc::invalid_argument, "stereo_rectify: the two views do not overlap");
   }

@@ -126,9 +126,9 @@ struct truth_localiser {
 
 /// Settings of a closed-loop run.
 struct closed_loop_config {
-  double seconds = 60.0;       ///< duration of the walk (s)
-  double rate_hz = 20.0;       ///< camera and control rate
-  double settle_seconds = 0.0; ///< errors before this time are not counted
+  double seconds = 60.0;        ///< duration of the walk (s)
+  double rate_hz = 20.0;        ///< camera and control rate
+  double settle_seconds = 0.0;  ///< errors before this time are not counted
 };
 
 /// Running statistics of one error signal.
@@ -149,14 +149,14 @@ struct error_stats {
 
 /// What a closed-loop run measured.
 struct closed_loop_result {
-  error_stats cross_track;    ///< distance of the TRUE pose to the route (m)
-  error_stats heading;        ///< true yaw minus the route heading at the closest point (rad)
-  error_stats estimate_error; ///< planar position error of the estimate the tracker saw (m)
-  double progress = 0.0;      ///< route progress made by the tracker during the run (m)
+  error_stats cross_track;     ///< distance of the TRUE pose to the route (m)
+  error_stats heading;         ///< true yaw minus the route heading at the closest point (rad)
+  error_stats estimate_error;  ///< planar position error of the estimate the tracker saw (m)
+  double progress = 0.0;       ///< route progress made by the tracker during the run (m)
   std::size_t ticks = 0;
   std::size_t ticks_without_estimate = 0;
-  std::size_t visual_received = 0;  ///< valid visual poses handed to the localiser
-  std::size_t tracker_refusals = 0; ///< steps the tracker refused (bad estimate)
+  std::size_t visual_received = 0;   ///< valid visual poses handed to the localiser
+  std::size_t tracker_refusals = 0;  ///< steps the tracker refused (bad estimate)
 };
 
 /// One tick, for observers (plots, logs).
@@ -247,8 +247,8 @@ status run_closed_loop(Plant& plant, Localiser& localiser, sim::visual_pose_mode
       result.cross_track.add(pr.distance);
       result.heading.add(pr.heading_error);
       if (tick.has_estimate) {
-        result.estimate_error.add(std::hypot(tick.estimate.x - tick.truth.x,
-                                             tick.estimate.y - tick.truth.y));
+        result.estimate_error.add(
+            std::hypot(tick.estimate.x - tick.truth.x, tick.estimate.y - tick.truth.y));
       }
     }
     observer(tick);
@@ -256,8 +256,7 @@ status run_closed_loop(Plant& plant, Localiser& localiser, sim::visual_pose_mode
     // 4. Walk one period.
     QUADNAV_TRY(plant.advance(u, dt, sink));
   }
-  result.progress =
-      std::isnan(first_progress) ? 0.0 : tracker.report().progress - first_progress;
+  result.progress = std::isnan(first_progress) ? 0.0 : tracker.report().progress - first_progress;
   return status::success();
 }
 

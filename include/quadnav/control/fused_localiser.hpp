@@ -60,11 +60,11 @@ struct eskf_localiser_params {
   fusion::eskf_params<double> filter = stand_aware_filter_params();
   /// Prior 1-sigma of the initial state: position, velocity, attitude, accel bias, gyro bias
   /// (the gyro-bias prior is used as is only when the still window fails).
-  double prior_position = 0.01;      ///< m
-  double prior_velocity = 0.02;      ///< m/s (the robot stands still at the start)
-  double prior_attitude = 0.01;      ///< rad
-  double prior_accel_bias = 0.05;    ///< m/s^2
-  double prior_gyro_bias = 0.02;     ///< rad/s, without a still window
+  double prior_position = 0.01;          ///< m
+  double prior_velocity = 0.02;          ///< m/s (the robot stands still at the start)
+  double prior_attitude = 0.01;          ///< rad
+  double prior_accel_bias = 0.05;        ///< m/s^2
+  double prior_gyro_bias = 0.02;         ///< rad/s, without a still window
   double prior_gyro_bias_still = 0.002;  ///< rad/s, after a still window
   /// The filter starts at the first visual pose once the still window spans this long
   /// (poses before are ignored: the robot keeps standing without an estimate).
@@ -79,18 +79,19 @@ struct eskf_localiser_params {
 template <class Filter, class = void>
 struct detail_has_cov_push : std::false_type {};
 template <class Filter>
-struct detail_has_cov_push<
-    Filter, std::void_t<decltype(std::declval<Filter&>().push_pose(
-                std::int64_t{}, std::declval<const Eigen::Quaterniond&>(),
-                std::declval<const Eigen::Vector3d&>(),
-                std::declval<const Eigen::Matrix<double, 6, 6>&>()))>> : std::true_type {};
+struct detail_has_cov_push<Filter, std::void_t<decltype(std::declval<Filter&>().push_pose(
+                                       std::int64_t{}, std::declval<const Eigen::Quaterniond&>(),
+                                       std::declval<const Eigen::Vector3d&>(),
+                                       std::declval<const Eigen::Matrix<double, 6, 6>&>()))>>
+    : std::true_type {};
 
 /// True when Filter has push_zero_velocity(t_ns, sigma) (fusion::eskf's zero-velocity update).
 template <class Filter, class = void>
 struct detail_has_zero_velocity : std::false_type {};
 template <class Filter>
 struct detail_has_zero_velocity<
-    Filter, std::void_t<decltype(std::declval<Filter&>().push_zero_velocity(std::int64_t{}, double{}))>>
+    Filter,
+    std::void_t<decltype(std::declval<Filter&>().push_zero_velocity(std::int64_t{}, double{}))>>
     : std::true_type {};
 
 /// The fused localiser (see the file comment). @tparam History the filter's event history
@@ -108,17 +109,17 @@ class eskf_localiser {
 
   /// Counters of what was refused or bridged.
   struct counters {
-    std::size_t imu_refused = 0;     ///< IMU samples the filter refused
-    std::size_t imu_bridged = 0;     ///< gaps bridged explicitly
-    std::size_t poses_refused = 0;   ///< poses refused with an error (gated-out ones are not)
+    std::size_t imu_refused = 0;         ///< IMU samples the filter refused
+    std::size_t imu_bridged = 0;         ///< gaps bridged explicitly
+    std::size_t poses_refused = 0;       ///< poses refused with an error (gated-out ones are not)
     std::size_t poses_before_start = 0;  ///< poses exposed before the filter started
     std::size_t poses_with_covariance = 0;  ///< poses the filter took with their own R
     std::size_t covariances_refused = 0;    ///< per-pose covariances the filter refused
     std::size_t zero_velocity_updates = 0;  ///< zero-velocity updates the filter applied
     std::size_t zero_velocity_gated = 0;    ///< ... it gated out (it saw the robot moving)
     std::size_t zero_velocity_refused = 0;  ///< ... it refused with an error (last_refusal)
-    bool still_start = false;        ///< the gyro bias came from a still window
-    status last_refusal{};           ///< why the last sample or pose was refused
+    bool still_start = false;               ///< the gyro bias came from a still window
+    status last_refusal{};                  ///< why the last sample or pose was refused
   };
 
   /// Feeds one IMU sample (from the plant).
@@ -212,7 +213,6 @@ class eskf_localiser {
   }
 
  public:
-
   /// The newest estimate as the planar pose of the IMU in the map (route) frame.
   bool estimate(double /*t*/, pose2d& out) const noexcept {
     if (!filter_.initialized()) return false;
@@ -249,7 +249,9 @@ class eskf_localiser {
  private:
   void start(const sim::visual_pose_measurement& m) noexcept {
     const double span_s =
-        window_size_ < 2 ? 0.0 : static_cast<double>(window_[window_size_ - 1].t_ns - window_[0].t_ns) * 1e-9;
+        window_size_ < 2
+            ? 0.0
+            : static_cast<double>(window_[window_size_ - 1].t_ns - window_[0].t_ns) * 1e-9;
     if (window_size_ < k_window && span_s < p_.still_seconds) {
       ++counters_.poses_before_start;
       return;
@@ -264,8 +266,8 @@ class eskf_localiser {
     x0.p = world_T_imu.p;
     x0.q = world_T_imu.q;
     double bg_sigma = p_.prior_gyro_bias;
-    const auto still = fusion::initialize_static<double>(
-        span<const sample_type>(window_, window_size_));
+    const auto still =
+        fusion::initialize_static<double>(span<const sample_type>(window_, window_size_));
     if (still.has_value()) {
       x0.bg = still->gyro_bias;
       bg_sigma = p_.prior_gyro_bias_still;
@@ -294,11 +296,11 @@ class eskf_localiser {
       // configured sigmas instead of losing the pose.
       const Eigen::Matrix<double, 6, 6> C = 0.5 * (cov + cov.transpose());
       const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(C);
-      const bool good = cov.allFinite() &&
-                        (cov - cov.transpose()).cwiseAbs().maxCoeff() <=
-                            1e-7 * cov.cwiseAbs().maxCoeff() &&
-                        ldlt.info() == Eigen::Success && ldlt.isPositive() &&
-                        (ldlt.vectorD().array() > 0.0).all();
+      const bool good =
+          cov.allFinite() &&
+          (cov - cov.transpose()).cwiseAbs().maxCoeff() <= 1e-7 * cov.cwiseAbs().maxCoeff() &&
+          ldlt.info() == Eigen::Success && ldlt.isPositive() &&
+          (ldlt.vectorD().array() > 0.0).all();
       if (!good) {
         ++counters_.covariances_refused;
         return false;

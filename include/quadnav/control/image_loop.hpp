@@ -138,9 +138,9 @@ struct image_measurement {
 /// position, local body rotation). To first order the body errors are
 ///     dp_b = R_wc (-v + [t_cb]x w),   dtheta_b = -R_bc w,
 /// with t_cb the body origin in the camera and R_bc = body_R_cam; returns J C J^T. No allocation.
-inline Eigen::Matrix<double, 6, 6> body_pose_covariance(const Eigen::Isometry3d& world_T_cam,
-                                                        const Eigen::Isometry3d& cam_T_body,
-                                                        const Eigen::Matrix<double, 6, 6>& cam_cov) noexcept {
+inline Eigen::Matrix<double, 6, 6> body_pose_covariance(
+    const Eigen::Isometry3d& world_T_cam, const Eigen::Isometry3d& cam_T_body,
+    const Eigen::Matrix<double, 6, 6>& cam_cov) noexcept {
   const Eigen::Matrix3d R_wc = world_T_cam.linear();
   const Eigen::Vector3d t = cam_T_body.translation();
   Eigen::Matrix3d tx;
@@ -159,7 +159,7 @@ struct image_source_params {
   vo::tracker_params tracker{};
   render::exposure_params exposure{};  ///< auto-exposure, motion blur sub-frames, night sensor
   render::render_options render{};
-  std::uint64_t seed = 1;              ///< the night sensor's noise
+  std::uint64_t seed = 1;  ///< the night sensor's noise
 };
 
 /// The robot's eyes in the image loop: renders the stereo pair from the true body poses and
@@ -171,8 +171,12 @@ class image_pose_source {
  public:
   image_pose_source(const render::scene& sc, const camera::stereo_calibration& rig,
                     const image_source_params& p)
-      : p_(p), rig_(rig), rect_(rectify(rig, init_)), fe_(rig, rect_, p.frontend),
-        tr_(fe_.camera(), p.tracker), left_(rig.cam0.width, rig.cam0.height),
+      : p_(p),
+        rig_(rig),
+        rect_(rectify(rig, init_)),
+        fe_(rig, rect_, p.frontend),
+        tr_(fe_.camera(), p.tracker),
+        left_(rig.cam0.width, rig.cam0.height),
         right_(rig.cam1.width, rig.cam1.height) {
     if (!init_.ok()) return;
     auto cams = render::stereo_camera::make(sc, rig, p.exposure, p.seed, p.render);
@@ -245,8 +249,7 @@ class image_pose_source {
     }
     auto tk = tr_.track(t_mid, *feats, pred);
     if (!tk) return tk.error();
-    const double compute_ms =
-        std::chrono::duration<double, std::milli>(clock::now() - c0).count();
+    const double compute_ms = std::chrono::duration<double, std::milli>(clock::now() - c0).count();
     image_measurement m;
     m.state = tk->state;
     m.event = tk->event;
@@ -269,8 +272,7 @@ class image_pose_source {
   }
 
  private:
-  static camera::stereo_rectification rectify(const camera::stereo_calibration& rig,
-                                              status& st) {
+  static camera::stereo_rectification rectify(const camera::stereo_calibration& rig, status& st) {
     auto r = camera::stereo_rectify(rig);
     if (!r) {
       st = r.error();
@@ -318,9 +320,9 @@ struct image_loop_config {
   /// (4 ms) the Go1's 1.5 rad/s is below it; at light 0.01 (20 ms, f = 229 px at 376 x 240)
   /// it allows 0.44 rad/s. 0: off.
   double max_blur_px = 2.0;
-  bool use_prediction = true;   ///< hand the localiser's predict() to the VO tracker
-  bool use_covariance = true;   ///< hand the VO covariance to localisers that take one
-  bool stop_at_goal = true;     ///< end the run when the tracker reaches its goal
+  bool use_prediction = true;  ///< hand the localiser's predict() to the VO tracker
+  bool use_covariance = true;  ///< hand the VO covariance to localisers that take one
+  bool stop_at_goal = true;    ///< end the run when the tracker reaches its goal
   /// End the run when the localiser has had no estimate at all for this long (s) from the
   /// start (a VO that never initialises: the robot only stands). Infinity: never.
   double give_up_after = std::numeric_limits<double>::infinity();
@@ -370,8 +372,8 @@ struct image_loop_result {
   std::size_t not_started = 0;  ///< frames before the VO's first map
   std::size_t initialized = 0, relocalized = 0, reinitialized = 0;  ///< VO events
   std::size_t night_frames = 0;
-  std::size_t held_ticks = 0;   ///< ticks standing because the pose was older than max_pose_age
-  std::size_t stale_ticks = 0;  ///< ticks with a stale pose (holding, backing or turning)
+  std::size_t held_ticks = 0;     ///< ticks standing because the pose was older than max_pose_age
+  std::size_t stale_ticks = 0;    ///< ticks with a stale pose (holding, backing or turning)
   std::size_t stand_updates = 0;  ///< ticks the localiser was told the robot stands (on_stand)
   std::size_t lost_predictions = 0;  ///< lost frames given the dead-reckoned prediction
   std::size_t corners_rounded = 0;   ///< stop corners rounded after a recovery near them
@@ -379,12 +381,13 @@ struct image_loop_result {
   std::size_t untrusted_ticks = 0;
   /// Largest horizontal 1-sigma the localiser reported (m; NaN: it reports none).
   double guide_sigma_max = std::numeric_limits<double>::quiet_NaN();
-  recovery_stats recovery;      ///< what the recovery behaviour did
-  error_stats vo_error;         ///< 3-D body position error of each tracked VO pose (route frame, m)
+  recovery_stats recovery;  ///< what the recovery behaviour did
+  error_stats vo_error;     ///< 3-D body position error of each tracked VO pose (route frame, m)
   double compute_ms_sum = 0.0, compute_ms_max = 0.0;
-  bool goal_reached = false;    ///< the tracker (on its estimate) reached the goal
+  bool goal_reached = false;  ///< the tracker (on its estimate) reached the goal
   double goal_time = std::numeric_limits<double>::quiet_NaN();  ///< when (s)
-  double true_goal_distance = std::numeric_limits<double>::quiet_NaN();  ///< truth to goal at the end (m)
+  double true_goal_distance =
+      std::numeric_limits<double>::quiet_NaN();  ///< truth to goal at the end (m)
   /// Reached the goal with the TRUE pose within `tolerance` of it.
   bool completed(double tolerance = 0.25) const noexcept {
     return goal_reached && true_goal_distance <= tolerance;
@@ -416,8 +419,9 @@ namespace detail {
 template <class L, class = void>
 struct has_predict : std::false_type {};
 template <class L>
-struct has_predict<L, std::void_t<decltype(std::declval<const L&>().predict(
-                          std::declval<Eigen::Isometry3d&>()))>> : std::true_type {};
+struct has_predict<
+    L, std::void_t<decltype(std::declval<const L&>().predict(std::declval<Eigen::Isometry3d&>()))>>
+    : std::true_type {};
 
 template <class L, class = void>
 struct has_cov_visual : std::false_type {};
@@ -436,8 +440,9 @@ struct has_on_stand<L, std::void_t<decltype(std::declval<L&>().on_stand(double{}
 template <class L, class = void>
 struct has_horizontal_sigma : std::false_type {};
 template <class L>
-struct has_horizontal_sigma<L, std::void_t<decltype(std::declval<const L&>().horizontal_sigma(
-                                   std::declval<double&>()))>> : std::true_type {};
+struct has_horizontal_sigma<
+    L, std::void_t<decltype(std::declval<const L&>().horizontal_sigma(std::declval<double&>()))>>
+    : std::true_type {};
 
 /// The localiser's horizontal 1-sigma (m) when it reports one, else false.
 template <class Localiser>
@@ -503,7 +508,8 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
       !std::isfinite(cfg.latency) || cfg.latency < 0.0 || !(cfg.max_pose_age > 0.0) ||
       !(cfg.max_coast_age > 0.0) || !(cfg.max_blur_px >= 0.0) || !std::isfinite(cfg.max_blur_px) ||
       !(cfg.zero_velocity_after >= 0.0) || !(cfg.max_guide_sigma > 0.0))
-    return status(errc::invalid_argument, "run_image_loop: bad rate, duration, latency or pose age");
+    return status(errc::invalid_argument,
+                  "run_image_loop: bad rate, duration, latency or pose age");
   for (double l : cfg.lights.segment_level)
     if (!(l > 0.0 && l <= 1.0))
       return status(errc::invalid_argument, "run_image_loop: light levels must be in (0, 1]");
@@ -529,7 +535,8 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
   double first_progress = std::numeric_limits<double>::quiet_NaN();
   double last_pose_arrival = -std::numeric_limits<double>::infinity();
   bool vo_started = false;
-  const double max_age = detail::has_predict<Localiser>::value ? cfg.max_coast_age : cfg.max_pose_age;
+  const double max_age =
+      detail::has_predict<Localiser>::value ? cfg.max_coast_age : cfg.max_pose_age;
   recovery_controller recovery;
   QUADNAV_TRY(recovery.set_params(cfg.recovery));
   command_odometry<64> odometry;
@@ -581,9 +588,9 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
         // last_visual moved by the planar motion since: rotate about z by the yaw change and
         // shift by the planar displacement.
         pred = last_visual;
-        pred.linear() = Eigen::AngleAxisd(wrap_angle(dr.yaw - last_visual_2d.yaw),
-                                          Eigen::Vector3d::UnitZ()) *
-                        last_visual.linear();
+        pred.linear() =
+            Eigen::AngleAxisd(wrap_angle(dr.yaw - last_visual_2d.yaw), Eigen::Vector3d::UnitZ()) *
+            last_visual.linear();
         pred.translation().x() = dr.x;
         pred.translation().y() = dr.y;
         have_pred = true;
@@ -644,8 +651,7 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
     }
     const bool trusted = !distrusted;
     if (!trusted) ++result.untrusted_ticks;
-    const bool stale =
-        tick.loop.has_estimate && (t - last_pose_arrival > max_age || !trusted);
+    const bool stale = tick.loop.has_estimate && (t - last_pose_arrival > max_age || !trusted);
     if (tick.loop.has_estimate) {
       body_command next;
       if (tracker.step(tick.loop.estimate, dt, next).ok()) {
@@ -658,7 +664,8 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
       // dead-reckoned pose.
       pose2d guide = tick.loop.estimate;
       bool have_guide = trusted;
-      if (!detail::has_predict<Localiser>::value) have_guide = trusted && odometry.pose_at(t, guide);
+      if (!detail::has_predict<Localiser>::value)
+        have_guide = trusted && odometry.pose_at(t, guide);
       if (!stale) recovery.record_path(tick.loop.estimate);
       const tracking_report& rep = tracker.report();
       u = recovery.step(t, dt, stale, have_guide, guide, rep.carrot_x, rep.carrot_y, u);

@@ -38,7 +38,7 @@ namespace quadnav::control {
 
 /// One odometry sample: body-frame velocity (leg odometry) and yaw rate (gyro).
 struct odometry_sample {
-  double t = 0.0;  ///< s
+  double t = 0.0;             ///< s
   double vx = 0.0, vy = 0.0;  ///< m/s, body frame
   double yaw_rate = 0.0;      ///< rad/s
 };
@@ -81,8 +81,9 @@ class planar_walker {
     const double yaw = base_.yaw + p_.sway_yaw * std::cos(phase_);
     metrics::stamped_pose s;
     s.t = t_;
-    s.p = Eigen::Vector3d(base_.x - std::sin(base_.yaw) * sway, base_.y + std::cos(base_.yaw) * sway,
-                          p_.body_height + p_.bob_height * std::sin(2.0 * phase_));
+    s.p =
+        Eigen::Vector3d(base_.x - std::sin(base_.yaw) * sway, base_.y + std::cos(base_.yaw) * sway,
+                        p_.body_height + p_.bob_height * std::sin(2.0 * phase_));
     s.q = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
     return s;
   }
@@ -140,8 +141,8 @@ class planar_walker {
 
 /// Parameters of `planar_fusion`.
 struct planar_fusion_params {
-  double velocity_noise = 0.06;   ///< m/s, per-sample 1 sigma assumed for the odometry
-  double yaw_rate_noise = 0.03;   ///< rad/s, per-sample 1 sigma assumed for the gyro
+  double velocity_noise = 0.06;          ///< m/s, per-sample 1 sigma assumed for the odometry
+  double yaw_rate_noise = 0.03;          ///< rad/s, per-sample 1 sigma assumed for the gyro
   double visual_position_sigma = 0.012;  ///< m, assumed visual position noise
   double visual_yaw_sigma = 0.012;       ///< rad, assumed visual yaw noise
   double gate_chi2 = 16.27;              ///< 3-DoF chi-square gate (p = 0.999)
@@ -153,8 +154,7 @@ class planar_fusion {
  public:
   static constexpr std::size_t k_history = 128;  ///< 0.64 s at 200 Hz
 
-  explicit planar_fusion(const planar_fusion_params& p = planar_fusion_params{}) noexcept
-      : p_(p) {}
+  explicit planar_fusion(const planar_fusion_params& p = planar_fusion_params{}) noexcept : p_(p) {}
 
   bool initialised() const noexcept { return init_; }
   std::size_t rejected() const noexcept { return rejected_total_; }
@@ -175,7 +175,7 @@ class planar_fusion {
     const double dt = s.t - last_t_;
     if (!(dt > 0.0)) return;
     last_t_ = s.t;
-    entry& e = append();  // written in place (see `entry`)
+    entry& e = append();              // written in place (see `entry`)
     const entry& b = at(count_ - 2);  // the previous newest (count_ >= 2 once initialised)
     e.t = s.t;
     e.u = s;

@@ -87,12 +87,29 @@ struct pure_pursuit_params {
   /// Checks ranges; returns the first problem.
   status validate() const noexcept {
     const motion_limits& l = limits;
-    const double all[] = {l.vx_max, l.vx_min, l.vy_max, l.yaw_rate_max, l.ax_max, l.ay_max,
-                          l.yaw_acc_max, lookahead_time, lookahead_min, lookahead_max,
-                          regulate_min_radius, min_speed, approach_distance, approach_min_speed,
-                          goal_tolerance, rotate_in_place_angle, corner_stop_angle, corner_tolerance,
-                          corner_align_angle, corner_turn_gain, lateral_gain,
-                          search_behind, max_dt};
+    const double all[] = {l.vx_max,
+                          l.vx_min,
+                          l.vy_max,
+                          l.yaw_rate_max,
+                          l.ax_max,
+                          l.ay_max,
+                          l.yaw_acc_max,
+                          lookahead_time,
+                          lookahead_min,
+                          lookahead_max,
+                          regulate_min_radius,
+                          min_speed,
+                          approach_distance,
+                          approach_min_speed,
+                          goal_tolerance,
+                          rotate_in_place_angle,
+                          corner_stop_angle,
+                          corner_tolerance,
+                          corner_align_angle,
+                          corner_turn_gain,
+                          lateral_gain,
+                          search_behind,
+                          max_dt};
     for (double v : all) {
       if (!std::isfinite(v)) return status(errc::not_finite, "a tracker parameter is not finite");
     }
@@ -106,8 +123,7 @@ struct pure_pursuit_params {
     if (regulate_min_radius < 0.0 || min_speed < 0.0 || approach_distance < 0.0 ||
         approach_min_speed < 0.0 || goal_tolerance < 0.0 || lateral_gain < 0.0 ||
         corner_stop_angle < 0.0 || corner_tolerance < 0.0 || corner_align_angle < 0.0 ||
-        !(corner_turn_gain > 0.0) ||
-        search_behind < 0.0 || !(max_dt > 0.0) || laps < 0) {
+        !(corner_turn_gain > 0.0) || search_behind < 0.0 || !(max_dt > 0.0) || laps < 0) {
       return status(errc::invalid_argument, "a tracker parameter is negative");
     }
     return status::success();
@@ -116,13 +132,13 @@ struct pure_pursuit_params {
 
 /// What the tracker saw and decided on its last successful step.
 struct tracking_report {
-  double progress = 0.0;       ///< unwrapped progress (m); grows by length() per lap
-  double cross_track = 0.0;    ///< signed, > 0 left of the route (m)
-  double heading_error = 0.0;  ///< yaw minus route heading (rad)
-  double lookahead = 0.0;      ///< L used (m)
-  double curvature = 0.0;      ///< commanded arc curvature (1/m)
+  double progress = 0.0;                  ///< unwrapped progress (m); grows by length() per lap
+  double cross_track = 0.0;               ///< signed, > 0 left of the route (m)
+  double heading_error = 0.0;             ///< yaw minus route heading (rad)
+  double lookahead = 0.0;                 ///< L used (m)
+  double curvature = 0.0;                 ///< commanded arc curvature (1/m)
   double carrot_x = 0.0, carrot_y = 0.0;  ///< carrot in the world frame
-  double speed_target = 0.0;   ///< regulated speed before the acceleration limits (m/s)
+  double speed_target = 0.0;              ///< regulated speed before the acceleration limits (m/s)
   double remaining = std::numeric_limits<double>::infinity();  ///< progress left to the goal
   /// Progress left to the next corner the robot stops at (infinity: none within reach).
   double to_corner = std::numeric_limits<double>::infinity();
@@ -201,8 +217,8 @@ class pure_pursuit {
         progress -= route_.length();
       }
     } else {
-      proj = route_.project_near(pose, progress_, p.search_behind,
-                                 p.lookahead_max + p.search_behind);
+      proj =
+          route_.project_near(pose, progress_, p.search_behind, p.lookahead_max + p.search_behind);
       if (route_.closed()) {
         const double lap = route_.length();
         double delta = proj.s - route_.wrap_progress(progress_);
@@ -245,7 +261,8 @@ class pure_pursuit {
       const std::size_t n_seg = route_.segment_count();
       if (route_.closed() || proj.segment > 0) {
         const route_segment& cur = route_.segment(proj.segment);
-        const route_segment& before = route_.segment(proj.segment == 0 ? n_seg - 1 : proj.segment - 1);
+        const route_segment& before =
+            route_.segment(proj.segment == 0 ? n_seg - 1 : proj.segment - 1);
         const double since = proj.s - cur.s0;
         if (std::fabs(before.turn_at_end) > p.corner_stop_angle && since < 0.3 &&
             std::fabs(progress - since - released) > 0.1 && progress - since > 0.1) {
@@ -369,9 +386,8 @@ class pure_pursuit {
   /// goal) that is `look` away from the robot. When the robot is `look` or more off the route,
   /// the point `look` ahead of the projection along the route is used instead, so that it
   /// merges onto the route rather than heading straight at it.
-  void find_carrot(const pose2d& pose, const route_projection& proj, double progress,
-                   double goal, double look, double& cx, double& cy,
-                   double& speed) const noexcept {
+  void find_carrot(const pose2d& pose, const route_projection& proj, double progress, double goal,
+                   double look, double& cx, double& cy, double& speed) const noexcept {
     const double to_goal = goal - progress;
     if (to_goal <= look) {  // the goal itself (sample wraps a closed route, clamps an open one)
       const route_sample g = route_.sample(goal);

@@ -157,13 +157,13 @@ constexpr const char* to_string(recovery_state s) noexcept {
 
 /// Settings of `recovery_controller`. Defaults: a Go1 in the patrol hall (corridor 1.2 m).
 struct recovery_params {
-  bool enabled = true;          ///< false: hold only (the behaviour before recovery existed)
-  double hold_seconds = 0.5;    ///< stand this long stale before a recovery (s, >= 0)
-  double back_speed = 0.15;     ///< m/s (> 0): slow, the camera sees the scene move
-  double back_distance = 0.35;  ///< m (> 0) per attempt, along the recorded path
-  double turn_rate = 0.35;      ///< rad/s (> 0): under the night blur limit (0.44 rad/s)
-  double max_turn = 0.8;        ///< rad (>= 0): the most one attempt turns
-  std::size_t max_attempts = 3; ///< recoveries per loss
+  bool enabled = true;           ///< false: hold only (the behaviour before recovery existed)
+  double hold_seconds = 0.5;     ///< stand this long stale before a recovery (s, >= 0)
+  double back_speed = 0.15;      ///< m/s (> 0): slow, the camera sees the scene move
+  double back_distance = 0.35;   ///< m (> 0) per attempt, along the recorded path
+  double turn_rate = 0.35;       ///< rad/s (> 0): under the night blur limit (0.44 rad/s)
+  double max_turn = 0.8;         ///< rad (>= 0): the most one attempt turns
+  std::size_t max_attempts = 3;  ///< recoveries per loss
   /// Spacing of the recorded path points (m, > 0); the path keeps the newest 32 of them.
   double path_spacing = 0.05;
   /// Timeouts of backing and turning: this factor times the nominal duration (>= 1).
@@ -182,12 +182,12 @@ struct recovery_params {
 
 /// What the behaviour did over a run.
 struct recovery_stats {
-  std::size_t losses = 0;       ///< episodes of a stale pose (following -> holding)
-  std::size_t recoveries = 0;   ///< backing + turning attempts started
-  std::size_t recovered = 0;    ///< episodes ended by a fresh pose after at least one attempt
-  double lost_seconds = 0.0;    ///< time outside `following` (s)
-  double backed_distance = 0.0; ///< guide-pose distance walked while backing (m)
-  double turned_angle = 0.0;    ///< guide-pose yaw turned while turning (rad)
+  std::size_t losses = 0;        ///< episodes of a stale pose (following -> holding)
+  std::size_t recoveries = 0;    ///< backing + turning attempts started
+  std::size_t recovered = 0;     ///< episodes ended by a fresh pose after at least one attempt
+  double lost_seconds = 0.0;     ///< time outside `following` (s)
+  double backed_distance = 0.0;  ///< guide-pose distance walked while backing (m)
+  double turned_angle = 0.0;     ///< guide-pose yaw turned while turning (rad)
 };
 
 /// The state machine of the file comment. Call `step` once per control tick.

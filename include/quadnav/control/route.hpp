@@ -65,11 +65,11 @@ struct route_sample {
 
 /// The closest point of a route to a pose.
 struct route_projection {
-  double s = 0.0;            ///< progress of the closest point, in [0, length()]
-  std::size_t segment = 0;   ///< segment holding it
-  double x = 0.0, y = 0.0;   ///< the closest point (m)
-  double distance = 0.0;     ///< Euclidean distance from the pose to it (m, >= 0)
-  double cross_track = 0.0;  ///< signed distance: > 0 when the pose is left of the route (m)
+  double s = 0.0;              ///< progress of the closest point, in [0, length()]
+  std::size_t segment = 0;     ///< segment holding it
+  double x = 0.0, y = 0.0;     ///< the closest point (m)
+  double distance = 0.0;       ///< Euclidean distance from the pose to it (m, >= 0)
+  double cross_track = 0.0;    ///< signed distance: > 0 when the pose is left of the route (m)
   double heading_error = 0.0;  ///< pose yaw minus route heading, wrapped to [-pi, pi] (rad)
 };
 
@@ -96,11 +96,12 @@ class route {
       }
       if (!(p.speed > 0.0)) return status(errc::invalid_argument, "route speeds must be > 0");
     }
-    if (closed && n >= 2 && std::hypot(points[n - 1].x - points[0].x,
-                                       points[n - 1].y - points[0].y) < k_min_segment) {
+    if (closed && n >= 2 &&
+        std::hypot(points[n - 1].x - points[0].x, points[n - 1].y - points[0].y) < k_min_segment) {
       --n;  // the loop closes itself
     }
-    if (n > k_max_points) return status(errc::capacity_exceeded, "a route holds at most 128 points");
+    if (n > k_max_points)
+      return status(errc::capacity_exceeded, "a route holds at most 128 points");
     if (n < (closed ? 3u : 2u)) {
       return status(errc::bad_size, closed ? "a closed route needs 3 or more distinct points"
                                            : "a route needs 2 or more points");
@@ -168,7 +169,10 @@ class route {
     std::size_t hi = segments_.size() - 1;
     while (lo < hi) {  // last segment whose s0 <= w
       const std::size_t mid = (lo + hi + 1) / 2;
-      if (segments_[mid].s0 <= w) lo = mid; else hi = mid - 1;
+      if (segments_[mid].s0 <= w)
+        lo = mid;
+      else
+        hi = mid - 1;
     }
     return lo;
   }

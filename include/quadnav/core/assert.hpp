@@ -50,11 +50,11 @@ inline failure_handler_t set_failure_handler(failure_handler_t handler) noexcept
 }  // namespace quadnav
 
 /// Always-on precondition check: calls the failure handler with `msg` when `cond` is false.
-#define QUADNAV_ENSURE(cond, msg)                                  \
-  do {                                                             \
-    if (QUADNAV_UNLIKELY(!(cond))) {                               \
-      ::quadnav::detail::fail(__FILE__, __LINE__, #cond, (msg));   \
-    }                                                              \
+#define QUADNAV_ENSURE(cond, msg)                                \
+  do {                                                           \
+    if (QUADNAV_UNLIKELY(!(cond))) {                             \
+      ::quadnav::detail::fail(__FILE__, __LINE__, #cond, (msg)); \
+    }                                                            \
   } while (false)
 
 /// Debug-only check (compiled out under NDEBUG unless QUADNAV_ENABLE_ASSERTS is 1).

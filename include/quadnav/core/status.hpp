@@ -41,24 +41,42 @@ enum class errc : std::uint8_t {
 /// The name of an error code, e.g. "bad_stride".
 constexpr const char* to_string(errc code) noexcept {
   switch (code) {
-    case errc::ok: return "ok";
-    case errc::invalid_argument: return "invalid_argument";
-    case errc::empty_input: return "empty_input";
-    case errc::null_pointer: return "null_pointer";
-    case errc::bad_size: return "bad_size";
-    case errc::bad_stride: return "bad_stride";
-    case errc::unsupported_format: return "unsupported_format";
-    case errc::not_finite: return "not_finite";
-    case errc::out_of_order: return "out_of_order";
-    case errc::time_gap: return "time_gap";
-    case errc::too_old: return "too_old";
-    case errc::not_initialized: return "not_initialized";
-    case errc::not_positive_definite: return "not_positive_definite";
-    case errc::rejected_by_gate: return "rejected_by_gate";
-    case errc::capacity_exceeded: return "capacity_exceeded";
-    case errc::parse_error: return "parse_error";
-    case errc::io_error: return "io_error";
-    case errc::not_converged: return "not_converged";
+    case errc::ok:
+      return "ok";
+    case errc::invalid_argument:
+      return "invalid_argument";
+    case errc::empty_input:
+      return "empty_input";
+    case errc::null_pointer:
+      return "null_pointer";
+    case errc::bad_size:
+      return "bad_size";
+    case errc::bad_stride:
+      return "bad_stride";
+    case errc::unsupported_format:
+      return "unsupported_format";
+    case errc::not_finite:
+      return "not_finite";
+    case errc::out_of_order:
+      return "out_of_order";
+    case errc::time_gap:
+      return "time_gap";
+    case errc::too_old:
+      return "too_old";
+    case errc::not_initialized:
+      return "not_initialized";
+    case errc::not_positive_definite:
+      return "not_positive_definite";
+    case errc::rejected_by_gate:
+      return "rejected_by_gate";
+    case errc::capacity_exceeded:
+      return "capacity_exceeded";
+    case errc::parse_error:
+      return "parse_error";
+    case errc::io_error:
+      return "io_error";
+    case errc::not_converged:
+      return "not_converged";
   }
   return "unknown";
 }
@@ -104,7 +122,8 @@ class [[nodiscard]] expected {
     ::new (static_cast<void*>(&storage_.value)) T(std::move(value));
   }
   /// Holds an error; `s` must not be a success.
-  expected(status s) noexcept : has_value_(false), error_(s) {  // NOLINT(google-explicit-constructor)
+  expected(status s) noexcept
+      : has_value_(false), error_(s) {  // NOLINT(google-explicit-constructor)
     QUADNAV_ENSURE(!s.ok(), "expected<T> built from a success status without a value");
   }
   expected(const expected& other) noexcept(std::is_nothrow_copy_constructible_v<T>)
@@ -129,7 +148,8 @@ class [[nodiscard]] expected {
       reset();
       has_value_ = other.has_value_;
       error_ = other.error_;
-      if (has_value_) ::new (static_cast<void*>(&storage_.value)) T(std::move(other.storage_.value));
+      if (has_value_)
+        ::new (static_cast<void*>(&storage_.value)) T(std::move(other.storage_.value));
     }
     return *this;
   }
@@ -185,8 +205,8 @@ class [[nodiscard]] expected {
 }  // namespace quadnav
 
 /// Returns the status of `expr` from the enclosing function when it is not a success.
-#define QUADNAV_TRY(expr)                      \
-  do {                                         \
-    ::quadnav::status quadnav_try_s_ = (expr); \
+#define QUADNAV_TRY(expr)                            \
+  do {                                               \
+    ::quadnav::status quadnav_try_s_ = (expr);       \
     if (!quadnav_try_s_.ok()) return quadnav_try_s_; \
   } while (false)

@@ -32,8 +32,8 @@ namespace quadnav::features {
 /// is >= `threshold` (1..254), else 0. Reads 3 rows above and below and 3 pixels either side of
 /// [center, center + n), nothing else. Never allocates.
 template <class Backend = features::best_backend>
-inline void fast9_score_row(const std::uint8_t* center, std::ptrdiff_t stride, int n,
-                            int threshold, std::uint8_t* out) noexcept {
+inline void fast9_score_row(const std::uint8_t* center, std::ptrdiff_t stride, int n, int threshold,
+                            std::uint8_t* out) noexcept {
   static_assert(simd::is_available_v<Backend>, "backend not compiled in");
 #if QUADNAV_HAS_AVX512 && QUADNAV_HAS_AVX2 && QUADNAV_HAS_SSE
   if constexpr (std::is_same_v<Backend, simd::avx512_t>) {
@@ -113,7 +113,8 @@ struct opencv_fast {
     const cv::Mat roi(y1 - y0 + 6, x1 - x0 + 6, CV_8UC1,
                       const_cast<std::uint8_t*>(level.row(y0 - 3) + x0 - 3),
                       static_cast<std::size_t>(level.stride()));
-    for (int y = y0; y < y1; ++y) std::memset(scores.row(y) + x0, 0, static_cast<std::size_t>(x1 - x0));
+    for (int y = y0; y < y1; ++y)
+      std::memset(scores.row(y) + x0, 0, static_cast<std::size_t>(x1 - x0));
     keypoints_.clear();
     cv::FAST(roi, keypoints_, threshold, true, cv::FastFeatureDetector::TYPE_9_16);
     for (const cv::KeyPoint& k : keypoints_) {

@@ -37,9 +37,10 @@ status extract_cv(Extractor& orb, const cv::Mat& image, const cv::Mat& mask,
   if (desc_buf.size() < cap) desc_buf.resize(cap);
   const const_gray8_view v(image.data, image.cols, image.rows,
                            static_cast<std::ptrdiff_t>(image.step));
-  const const_gray8_view m = mask.empty() ? const_gray8_view()
-                                          : const_gray8_view(mask.data, mask.cols, mask.rows,
-                                                             static_cast<std::ptrdiff_t>(mask.step));
+  const const_gray8_view m = mask.empty()
+                                 ? const_gray8_view()
+                                 : const_gray8_view(mask.data, mask.cols, mask.rows,
+                                                    static_cast<std::ptrdiff_t>(mask.step));
   auto n = orb.extract(v, m, kp_buf, desc_buf);
   if (!n.has_value()) return n.error();
   keypoints.resize(*n);
@@ -128,8 +129,8 @@ class ORBextractor {  // NOLINT(readability-identifier-naming): ORB-SLAM's name
     int mono = 0, stereo = n - 1;
     for (int i = 0; i < n; ++i) {
       const float x = all[static_cast<std::size_t>(i)].pt.x;
-      const bool lapping = x >= static_cast<float>(vLappingArea[0]) &&
-                           x <= static_cast<float>(vLappingArea[1]);
+      const bool lapping =
+          x >= static_cast<float>(vLappingArea[0]) && x <= static_cast<float>(vLappingArea[1]);
       const int j = lapping ? stereo-- : mono++;
       keypoints[static_cast<std::size_t>(j)] = all[static_cast<std::size_t>(i)];
       d.row(i).copyTo(out.row(j));

@@ -109,8 +109,9 @@ struct orb_params {
   /// level (0: all); with `spread = 1` ANMS places the whole budget (`oversample` is not used).
   /// `quadtree`: ORB-SLAM's quadtree.
   spread_rule spread_by = spread_rule::anms;
-  float anms_robust = 1.0f;  ///< Brown et al.'s c_robust, in (0, 1] (1: any stronger corner suppresses)
-  float anms_pool = 2.0f;    ///< 0, or in [1, 64]: ANMS only among this many budgets of the strongest
+  float anms_robust =
+      1.0f;  ///< Brown et al.'s c_robust, in (0, 1] (1: any stronger corner suppresses)
+  float anms_pool = 2.0f;  ///< 0, or in [1, 64]: ANMS only among this many budgets of the strongest
   /// How level positions map to level-0 pixels (docs/features.md measures the rules).
   position_rule position = position_rule::level_corner;
 };
@@ -147,11 +148,11 @@ struct detector_backend<D, Fallback, std::void_t<typename D::backend>> {
 template <class D, class Fallback>
 using detector_backend_t = typename detector_backend<D, Fallback>::type;
 
-inline constexpr int orb_edge = 19;      ///< ORB-SLAM's EDGE_THRESHOLD
-inline constexpr int orb_patch = 31;     ///< PATCH_SIZE
+inline constexpr int orb_edge = 19;   ///< ORB-SLAM's EDGE_THRESHOLD
+inline constexpr int orb_patch = 31;  ///< PATCH_SIZE
 inline constexpr int orb_half_patch = 15;
-inline constexpr int orb_cell = 30;      ///< the FAST cell size
-inline constexpr int rbrief_radius = 18; ///< |rounded rotated pattern coordinate| <= 18
+inline constexpr int orb_cell = 30;       ///< the FAST cell size
+inline constexpr int rbrief_radius = 18;  ///< |rounded rotated pattern coordinate| <= 18
 }  // namespace detail
 
 /// The extractor. `Enhancement`: image/enhance.hpp policy applied to level 0. `PyramidKernel`:
@@ -206,13 +207,15 @@ class orb_extractor {
     }
     const std::size_t area = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
     const int score_stride = ((width + 63) / 64) * 64 + 64;
-    scores_buf_.assign(static_cast<std::size_t>(score_stride) * static_cast<std::size_t>(height), 0);
+    scores_buf_.assign(static_cast<std::size_t>(score_stride) * static_cast<std::size_t>(height),
+                       0);
     scores_ = gray8_view(scores_buf_.data(), width, height, score_stride);
     blur_buf_.assign(static_cast<std::size_t>(score_stride) * static_cast<std::size_t>(height), 0);
     blurred_ = gray8_view(blur_buf_.data(), width, height, score_stride);
     blur_.prepare(width);
-    blur_mask_.assign(static_cast<std::size_t>(height) *
-                          static_cast<std::size_t>(((width + 15) / 16 + 63) / 64), 0);
+    blur_mask_.assign(
+        static_cast<std::size_t>(height) * static_cast<std::size_t>(((width + 15) / 16 + 63) / 64),
+        0);
     candidates_.assign(area / 4 + static_cast<std::size_t>(width) + 16, detail::candidate{});
     taken_.assign(candidates_.size(), 0);
     rest_.assign(candidates_.size(), 0);
@@ -252,9 +255,11 @@ class orb_extractor {
       QUADNAV_TRY(prepare_checked(image.width(), image.height()));
     }
     if (keypoints.size() < max_keypoints_)
-      return status(errc::capacity_exceeded, "the keypoint output holds fewer than max_keypoints()");
+      return status(errc::capacity_exceeded,
+                    "the keypoint output holds fewer than max_keypoints()");
     if (!descriptors.empty() && descriptors.size() < max_keypoints_)
-      return status(errc::capacity_exceeded, "the descriptor output holds fewer than max_keypoints()");
+      return status(errc::capacity_exceeded,
+                    "the descriptor output holds fewer than max_keypoints()");
 
     QUADNAV_TRY(enhance_.apply(image, pyr_.level(0)));
     const auto t1 = clock::now();
@@ -282,7 +287,8 @@ class orb_extractor {
       const float rx = static_cast<float>(width_) / static_cast<float>(lv.width());
       const float ry = static_cast<float>(height_) / static_cast<float>(lv.height());
       for (int k = 0; k < n; ++k) {
-        const detail::candidate& c = candidates_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])];
+        const detail::candidate& c =
+            candidates_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])];
         float x0 = l == 0 ? static_cast<float>(c.x) : static_cast<float>(c.x) * s;
         float y0 = l == 0 ? static_cast<float>(c.y) : static_cast<float>(c.y) * s;
         if (centre) {
@@ -298,7 +304,8 @@ class orb_extractor {
           if (mask(mx, my) == 0) continue;
         }
         int m10 = 0, m01 = 0;
-        detail::patch_moments_simd<backend>(lv.row(c.y) + c.x, lv.stride(), weights_, umax_, m10, m01);
+        detail::patch_moments_simd<backend>(lv.row(c.y) + c.x, lv.stride(), weights_, umax_, m10,
+                                            m01);
         orb_keypoint& kp = keypoints[count++];
         kp.x = x0;
         kp.y = y0;
@@ -321,7 +328,7 @@ class orb_extractor {
       for (std::size_t i = first; i < count; ++i) {
         const auto p = level_xy_[i];
         detail::rbrief_describe<backend>(bl.row(p.y) + p.x, bl.stride(), keypoints[i].angle,
-                                descriptors[i].bytes);
+                                         descriptors[i].bytes);
       }
       times_.describe += ms(td, clock::now());
     }
@@ -374,7 +381,8 @@ class orb_extractor {
     if (p.position != position_rule::level_corner && p.position != position_rule::pixel_centre &&
         p.position != position_rule::pixel_centre_subpixel)
       return status(errc::invalid_argument, "position is not a position_rule");
-    if (p.nlevels < 1 || p.nlevels > 16) return status(errc::invalid_argument, "nlevels must be in [1, 16]");
+    if (p.nlevels < 1 || p.nlevels > 16)
+      return status(errc::invalid_argument, "nlevels must be in [1, 16]");
     if (!(p.scale_factor > 1.0f && p.scale_factor <= 1.75f))
       return status(errc::invalid_argument, "scale_factor must be in (1, 1.75]");
     if (p.ini_threshold < 1 || p.ini_threshold > 254 || p.min_threshold < 1 ||
@@ -393,7 +401,8 @@ class orb_extractor {
     return umax;
   }
 
-  static double ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  static double ms(std::chrono::steady_clock::time_point a,
+                   std::chrono::steady_clock::time_point b) {
     return std::chrono::duration<double, std::milli>(b - a).count();
   }
 
@@ -420,12 +429,14 @@ class orb_extractor {
     if (x1 <= x0 || y1 <= y0) return 0;
     // ORB-SLAM's cell grid over [16, w-16): nCols = width / 30, wCell = ceil(width / nCols).
     const int gw = w - 2 * (detail::orb_edge - 3), gh = h - 2 * (detail::orb_edge - 3);
-    const int ncols = std::max(1, gw / detail::orb_cell), nrows = std::max(1, gh / detail::orb_cell);
+    const int ncols = std::max(1, gw / detail::orb_cell),
+              nrows = std::max(1, gh / detail::orb_cell);
     const int wcell = (gw + ncols - 1) / ncols, hcell = (gh + nrows - 1) / nrows;
     std::fill(cell_strong_.begin(), cell_strong_.begin() + ncols * nrows + ncols + nrows + 1, 0);
     // Column -> cell column, so that no division runs per candidate.
     for (int x = x0; x < x1; ++x)
-      cell_col_[static_cast<std::size_t>(x)] = static_cast<std::uint16_t>(std::min((x - x0) / wcell, ncols - 1));
+      cell_col_[static_cast<std::size_t>(x)] =
+          static_cast<std::uint16_t>(std::min((x - x0) / wcell, ncols - 1));
     const int ini = params_.ini_threshold;
     std::size_t n = 0;
     const std::size_t cap = candidates_.size();
@@ -434,7 +445,8 @@ class orb_extractor {
     detail::candidate* const cand = candidates_.data();
     const std::uint16_t* const cell_col = cell_col_.data();
     const bool plain = params_.retain == retain_rule::orbslam;
-    auto scan = [&](const std::uint8_t* up, const std::uint8_t* row, const std::uint8_t* dn, int y) {
+    auto scan = [&](const std::uint8_t* up, const std::uint8_t* row, const std::uint8_t* dn,
+                    int y) {
       std::uint8_t* const strong_row =
           cell_strong_.data() + std::min((y - y0) / hcell, nrows - 1) * ncols;
       std::size_t k = n;
@@ -488,11 +500,13 @@ class orb_extractor {
       // The quadtree (or ANMS) spreads spread * budget keypoints (one per node); the strongest
       // of the other corners fill the budget.
       const int budget = budget_[l];
-      const int nodes = std::max(1, static_cast<int>(std::lround(static_cast<float>(budget) * params_.spread)));
+      const int nodes =
+          std::max(1, static_cast<int>(std::lround(static_cast<float>(budget) * params_.spread)));
       int kept = 0;
       if (anms) {
         const int pool = params_.anms_pool > 0.0f
-                             ? std::max(nodes, static_cast<int>(std::lround(static_cast<float>(budget) * params_.anms_pool)))
+                             ? std::max(nodes, static_cast<int>(std::lround(
+                                                   static_cast<float>(budget) * params_.anms_pool)))
                              : 0;
         kept = anms_.select(candidates_.data(), all_.data(), static_cast<int>(m), pool,
                             std::min(nodes, budget), w, h, params_.anms_robust, keep_.data());
@@ -504,11 +518,13 @@ class orb_extractor {
         std::nth_element(keep_.begin(), keep_.begin() + budget, keep_.begin() + kept, stronger);
         kept = budget;
       }
-      for (int k = 0; k < kept; ++k) taken_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])] = 1;
+      for (int k = 0; k < kept; ++k)
+        taken_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])] = 1;
       std::size_t nrest = 0;
       for (std::size_t i = 0; i < m; ++i)
         if (taken_[i] == 0) rest_[nrest++] = static_cast<int>(i);
-      for (int k = 0; k < kept; ++k) taken_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])] = 0;
+      for (int k = 0; k < kept; ++k)
+        taken_[static_cast<std::size_t>(keep_[static_cast<std::size_t>(k)])] = 0;
       const int take = static_cast<int>(std::min(static_cast<std::size_t>(budget - kept), nrest));
       if (params_.retain == retain_rule::orbslam) {
         // Ranks are FAST scores (< 256): a histogram gives the cut score; every corner above it
@@ -521,7 +537,8 @@ class orb_extractor {
         int at_cut = take - above, out = kept;
         for (std::size_t i = 0; i < nrest && out < kept + take; ++i) {
           const int r = cs[rest_[i]].rank;
-          if (r > cut || (r == cut && at_cut-- > 0)) keep_[static_cast<std::size_t>(out++)] = rest_[i];
+          if (r > cut || (r == cut && at_cut-- > 0))
+            keep_[static_cast<std::size_t>(out++)] = rest_[i];
         }
       } else {
         std::nth_element(rest_.begin(), rest_.begin() + take,
@@ -532,7 +549,8 @@ class orb_extractor {
       std::sort(keep_.begin(), keep_.begin() + kept);  // scan order
       return kept;
     }
-    const int target = static_cast<int>(std::lround(static_cast<float>(budget_[l]) * params_.oversample));
+    const int target =
+        static_cast<int>(std::lround(static_cast<float>(budget_[l]) * params_.oversample));
     int kept = tree_.distribute(candidates_.data(), static_cast<int>(m), minb, w - minb, minb,
                                 h - minb, std::max(target, budget_[l]), keep_.data());
     if (target > budget_[l] && kept > budget_[l]) {
@@ -546,7 +564,8 @@ class orb_extractor {
 
   // Blurs the union of the descriptor windows of keypoints [first, count) (level positions in
   // level_xy_, any order) from `lv` into `bl`.
-  void blur_windows(const_gray8_view lv, gray8_view bl, std::size_t first, std::size_t count) noexcept {
+  void blur_windows(const_gray8_view lv, gray8_view bl, std::size_t first,
+                    std::size_t count) noexcept {
     constexpr int r = detail::rbrief_radius;
     constexpr int block = 16;
     const int lw = lv.width();
@@ -560,7 +579,8 @@ class orb_extractor {
     const int ya = std::max(0, ymin - r);
     const int yb = std::min(lv.height(), ymax + r + 1);
     std::uint64_t* mask = blur_mask_.data();
-    std::fill(mask + static_cast<std::ptrdiff_t>(ya) * words, mask + static_cast<std::ptrdiff_t>(yb) * words, 0);
+    std::fill(mask + static_cast<std::ptrdiff_t>(ya) * words,
+              mask + static_cast<std::ptrdiff_t>(yb) * words, 0);
     for (std::size_t i = first; i < count; ++i) {
       const int x = level_xy_[i].x, y = level_xy_[i].y;
       const int b0 = std::max(0, x - r) / block, b1 = std::min(lw - 1, x + r) / block;

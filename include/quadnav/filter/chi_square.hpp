@@ -97,7 +97,10 @@ inline double chi_square_quantile(double p, double dof) noexcept {
   const double a = 0.5 * dof;
   for (int it = 0; it < 200; ++it) {
     const double f = chi_square_cdf(x, dof) - p;
-    if (f > 0.0) hi = x; else lo = x;
+    if (f > 0.0)
+      hi = x;
+    else
+      lo = x;
     // Density of chi-square(dof) at x.
     const double log_pdf = (a - 1.0) * std::log(x) - 0.5 * x - a * std::log(2.0) - std::lgamma(a);
     const double pdf = std::exp(log_pdf);

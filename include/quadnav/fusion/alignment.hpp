@@ -51,9 +51,9 @@ namespace quadnav::fusion {
 /// Settings of the alignment. The defaults hold for a stereo VO at 10-30 Hz and a MEMS IMU;
 /// docs/fusion.md gives how they were chosen.
 struct alignment_params {
-  double min_window = 0.9;       ///< s between the first and last pose used, at least
-  int min_poses = 8;             ///< poses in the window, at least (after outliers)
-  double gravity = 9.81;         ///< m/s^2
+  double min_window = 0.9;  ///< s between the first and last pose used, at least
+  int min_poses = 8;        ///< poses in the window, at least (after outliers)
+  double gravity = 9.81;    ///< m/s^2
   /// Largest |fitted |g_m| - g|, in units of the fit's own standard deviation, plus an absolute
   /// allowance for the accelerometer bias and unmodelled motion [m/s^2].
   double gravity_sigmas = 4.0;
@@ -64,37 +64,50 @@ struct alignment_params {
   /// A pose is an outlier when its residual exceeds this many robust sigmas (1.4826 x the
   /// median residual) and `outlier_floor`.
   double outlier_sigmas = 4.0;
-  double outlier_floor = 0.03;     ///< m
+  double outlier_floor = 0.03;           ///< m
   double rotation_outlier_floor = 0.03;  ///< rad: the same for a pose's rotation
-  double max_outlier_share = 0.25;  ///< of the window's poses, at most
-  double gyro_bias_prior = 0.05;   ///< rad/s, 1 sigma of the prior on b_g (about zero)
-  double accel_bias_prior = 0.15;  ///< m/s^2, 1 sigma of the starting b_a (not estimated)
-  double rotation_sigma = 0.005;   ///< rad, the poses' rotation noise (weights, P floor)
-  double position_sigma = 0.005;   ///< m, the poses' position noise (P floor)
-  double max_imu_gap = 0.05;       ///< s, a larger gap between IMU samples fails the window
+  double max_outlier_share = 0.25;       ///< of the window's poses, at most
+  double gyro_bias_prior = 0.05;         ///< rad/s, 1 sigma of the prior on b_g (about zero)
+  double accel_bias_prior = 0.15;        ///< m/s^2, 1 sigma of the starting b_a (not estimated)
+  double rotation_sigma = 0.005;         ///< rad, the poses' rotation noise (weights, P floor)
+  double position_sigma = 0.005;         ///< m, the poses' position noise (P floor)
+  double max_imu_gap = 0.05;             ///< s, a larger gap between IMU samples fails the window
 
   /// Success when every field is finite and in range; otherwise the first bad field's message.
   status validate() const noexcept {
     auto pos = [](double v) { return std::isfinite(v) && v > 0; };
-    if (!pos(min_window)) return status(errc::invalid_argument, "alignment_params::min_window must be > 0 s");
-    if (min_poses < 4) return status(errc::invalid_argument, "alignment_params::min_poses must be >= 4");
-    if (!pos(gravity)) return status(errc::invalid_argument, "alignment_params::gravity must be > 0");
-    if (!pos(gravity_sigmas)) return status(errc::invalid_argument, "alignment_params::gravity_sigmas must be > 0");
+    if (!pos(min_window))
+      return status(errc::invalid_argument, "alignment_params::min_window must be > 0 s");
+    if (min_poses < 4)
+      return status(errc::invalid_argument, "alignment_params::min_poses must be >= 4");
+    if (!pos(gravity))
+      return status(errc::invalid_argument, "alignment_params::gravity must be > 0");
+    if (!pos(gravity_sigmas))
+      return status(errc::invalid_argument, "alignment_params::gravity_sigmas must be > 0");
     if (!(std::isfinite(gravity_allowance) && gravity_allowance >= 0))
       return status(errc::invalid_argument, "alignment_params::gravity_allowance must be >= 0");
-    if (!pos(max_residual)) return status(errc::invalid_argument, "alignment_params::max_residual must be > 0 m");
-    if (!pos(outlier_sigmas)) return status(errc::invalid_argument, "alignment_params::outlier_sigmas must be > 0");
+    if (!pos(max_residual))
+      return status(errc::invalid_argument, "alignment_params::max_residual must be > 0 m");
+    if (!pos(outlier_sigmas))
+      return status(errc::invalid_argument, "alignment_params::outlier_sigmas must be > 0");
     if (!(std::isfinite(outlier_floor) && outlier_floor >= 0))
       return status(errc::invalid_argument, "alignment_params::outlier_floor must be >= 0 m");
     if (!(std::isfinite(rotation_outlier_floor) && rotation_outlier_floor >= 0))
-      return status(errc::invalid_argument, "alignment_params::rotation_outlier_floor must be >= 0 rad");
+      return status(errc::invalid_argument,
+                    "alignment_params::rotation_outlier_floor must be >= 0 rad");
     if (!(max_outlier_share >= 0 && max_outlier_share < 0.5))
-      return status(errc::invalid_argument, "alignment_params::max_outlier_share must be in [0, 0.5)");
-    if (!pos(gyro_bias_prior)) return status(errc::invalid_argument, "alignment_params::gyro_bias_prior must be > 0");
-    if (!pos(accel_bias_prior)) return status(errc::invalid_argument, "alignment_params::accel_bias_prior must be > 0");
-    if (!pos(rotation_sigma)) return status(errc::invalid_argument, "alignment_params::rotation_sigma must be > 0");
-    if (!pos(position_sigma)) return status(errc::invalid_argument, "alignment_params::position_sigma must be > 0");
-    if (!pos(max_imu_gap)) return status(errc::invalid_argument, "alignment_params::max_imu_gap must be > 0 s");
+      return status(errc::invalid_argument,
+                    "alignment_params::max_outlier_share must be in [0, 0.5)");
+    if (!pos(gyro_bias_prior))
+      return status(errc::invalid_argument, "alignment_params::gyro_bias_prior must be > 0");
+    if (!pos(accel_bias_prior))
+      return status(errc::invalid_argument, "alignment_params::accel_bias_prior must be > 0");
+    if (!pos(rotation_sigma))
+      return status(errc::invalid_argument, "alignment_params::rotation_sigma must be > 0");
+    if (!pos(position_sigma))
+      return status(errc::invalid_argument, "alignment_params::position_sigma must be > 0");
+    if (!pos(max_imu_gap))
+      return status(errc::invalid_argument, "alignment_params::max_imu_gap must be > 0 s");
     return status::success();
   }
 };
@@ -108,21 +121,21 @@ struct aligned_pose {
 
 /// What an alignment found.
 struct alignment_result {
-  std::int64_t t_ns = 0;           ///< the state's time: the window's last pose
-  nominal_state<double> x{};       ///< world_T_imu, velocity, biases at t_ns
-  rigid<double> world_T_map{};     ///< the anchor
+  std::int64_t t_ns = 0;        ///< the state's time: the window's last pose
+  nominal_state<double> x{};    ///< world_T_imu, velocity, biases at t_ns
+  rigid<double> world_T_map{};  ///< the anchor
   Eigen::Matrix<double, 15, 15> P = Eigen::Matrix<double, 15, 15>::Identity();
   Eigen::Vector3d gravity_map = Eigen::Vector3d::Zero();  ///< fitted gravity in the map frame
-  double gravity_norm_fit = 0;     ///< |g_m| before the norm was fixed [m/s^2]
-  double gravity_sigma = 0;        ///< its standard deviation from the fit [m/s^2]
-  double rms_residual = 0;         ///< position residual after outliers [m]
-  double rotation_rms = 0;         ///< rotation residual of step 1 [rad]
+  double gravity_norm_fit = 0;  ///< |g_m| before the norm was fixed [m/s^2]
+  double gravity_sigma = 0;     ///< its standard deviation from the fit [m/s^2]
+  double rms_residual = 0;      ///< position residual after outliers [m]
+  double rotation_rms = 0;      ///< rotation residual of step 1 [rad]
   /// The poses' noise as the fits see it (per axis, 1 sigma; degrees of freedom accounted):
   /// what is left of the poses once a motion that agrees with the IMU is taken out.
-  double position_noise = 0;       ///< [m]
-  double rotation_noise = 0;       ///< [rad]
+  double position_noise = 0;  ///< [m]
+  double rotation_noise = 0;  ///< [rad]
   int poses_used = 0;
-  int poses_dropped = 0;           ///< outliers left out
+  int poses_dropped = 0;  ///< outliers left out
 };
 
 namespace detail {
@@ -136,11 +149,13 @@ inline bool preintegrate(span<const imu::imu_sample<double>> imu, std::int64_t t
                          const std::int64_t* t_ns, std::size_t n, const Eigen::Vector3d& bg,
                          std::int64_t max_gap_ns, Eigen::Quaterniond* dR, Eigen::Vector3d* beta,
                          Eigen::Vector3d* alpha) noexcept {
-  if (imu.empty() || n == 0 || imu[0].t_ns > t0_ns || imu[imu.size() - 1].t_ns < t_ns[n - 1]) return false;
+  if (imu.empty() || n == 0 || imu[0].t_ns > t0_ns || imu[imu.size() - 1].t_ns < t_ns[n - 1])
+    return false;
   // The sample held at t0: the last one at or before it.
   std::size_t i = static_cast<std::size_t>(
-      std::upper_bound(imu.begin(), imu.end(), t0_ns,
-                       [](std::int64_t t, const imu::imu_sample<double>& s) { return t < s.t_ns; }) -
+      std::upper_bound(
+          imu.begin(), imu.end(), t0_ns,
+          [](std::int64_t t, const imu::imu_sample<double>& s) { return t < s.t_ns; }) -
       imu.begin());
   i -= 1;
   Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
@@ -190,17 +205,18 @@ inline bool preintegrate(span<const imu::imu_sample<double>> imu, std::int64_t t
 /// `not_converged` (the poses do not agree with the IMU: residual or gravity norm out of
 /// bounds, too many outliers). No allocation. @tparam MaxPoses capacity of the window.
 template <std::size_t MaxPoses = 64>
-inline expected<alignment_result> align_visual_inertial(span<const aligned_pose> poses,
-                                                        span<const imu::imu_sample<double>> imu,
-                                                        const alignment_params& prm,
-                                                        const rigid<double>* yaw_reference = nullptr) noexcept {
+inline expected<alignment_result> align_visual_inertial(
+    span<const aligned_pose> poses, span<const imu::imu_sample<double>> imu,
+    const alignment_params& prm, const rigid<double>* yaw_reference = nullptr) noexcept {
   using vec3 = Eigen::Vector3d;
   using mat3 = Eigen::Matrix3d;
   using quat = Eigen::Quaterniond;
   QUADNAV_TRY(prm.validate());
-  if (poses.size() > MaxPoses) poses = span<const aligned_pose>(poses.data() + (poses.size() - MaxPoses), MaxPoses);
+  if (poses.size() > MaxPoses)
+    poses = span<const aligned_pose>(poses.data() + (poses.size() - MaxPoses), MaxPoses);
   const std::size_t n = poses.size();
-  if (n < static_cast<std::size_t>(prm.min_poses)) return status(errc::empty_input, "align_visual_inertial: too few poses");
+  if (n < static_cast<std::size_t>(prm.min_poses))
+    return status(errc::empty_input, "align_visual_inertial: too few poses");
   const std::int64_t t0 = poses[0].t_ns;
   if (static_cast<double>(poses[n - 1].t_ns - t0) * 1e-9 < prm.min_window)
     return status(errc::empty_input, "align_visual_inertial: the window is too short");
@@ -209,7 +225,8 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
   for (std::size_t k = 0; k < n; ++k) {
     times[k] = poses[k].t_ns;
     dt[k] = static_cast<double>(poses[k].t_ns - t0) * 1e-9;
-    if (k > 0 && times[k] < times[k - 1]) return status(errc::out_of_order, "align_visual_inertial: poses not sorted");
+    if (k > 0 && times[k] < times[k - 1])
+      return status(errc::out_of_order, "align_visual_inertial: poses not sorted");
     if (!poses[k].p.allFinite() || !poses[k].q.coeffs().allFinite())
       return status(errc::not_finite, "align_visual_inertial: a pose is not finite");
   }
@@ -235,7 +252,8 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
     std::size_t i1 = i0;
     while (i1 < imu.size() && imu[i1].t_ns <= times[n - 1]) ++i1;
     if (i1 - i0 >= 20) {
-      const auto still = initialize_static<double>(span<const imu::imu_sample<double>>(imu.data() + i0, i1 - i0));
+      const auto still =
+          initialize_static<double>(span<const imu::imu_sample<double>>(imu.data() + i0, i1 - i0));
       if (still.has_value()) {
         bg_prior = still->gyro_bias;
         const double se = still->gyro_std / std::sqrt(static_cast<double>(i1 - i0)) + 2e-4;
@@ -270,7 +288,8 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
         vec3 tmp_b[MaxPoses], tmp_a[MaxPoses];
         if (!detail::preintegrate(imu, t0, times, n, bgj, max_gap_ns, dRh, tmp_b, tmp_a))
           return status(errc::time_gap, "align_visual_inertial: the IMU does not cover the window");
-        for (std::size_t k = 0; k < n; ++k) Jb[k][j] = (rot_residual(R0c, dRh[k], k) - rot_residual(R0c, dR[k], k)) / h;
+        for (std::size_t k = 0; k < n; ++k)
+          Jb[k][j] = (rot_residual(R0c, dRh[k], k) - rot_residual(R0c, dR[k], k)) / h;
       }
       double sum_r2 = 0;
       std::size_t m = 0;
@@ -288,9 +307,11 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
       }
       rot_rms = std::sqrt(sum_r2 / (3.0 * static_cast<double>(m)));
       Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
-      if (ldlt.info() != Eigen::Success) return status(errc::not_converged, "align_visual_inertial: rotation step singular");
+      if (ldlt.info() != Eigen::Success)
+        return status(errc::not_converged, "align_visual_inertial: rotation step singular");
       const Eigen::Matrix<double, 6, 1> du = ldlt.solve(g);
-      if (!du.allFinite()) return status(errc::not_converged, "align_visual_inertial: rotation step not finite");
+      if (!du.allFinite())
+        return status(errc::not_converged, "align_visual_inertial: rotation step not finite");
       d0 += du.head<3>();
       bg += du.tail<3>();
       Hr = H;
@@ -315,9 +336,12 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
       }
     std::nth_element(sorted, sorted + m / 2, sorted + m);
     const double robust = 1.4826 * sorted[m / 2];
-    if (worst == n || rres[worst] <= std::max(prm.outlier_sigmas * robust, prm.rotation_outlier_floor)) break;
+    if (worst == n ||
+        rres[worst] <= std::max(prm.outlier_sigmas * robust, prm.rotation_outlier_floor))
+      break;
     if (dropped >= max_drop || static_cast<int>(m) - 1 < prm.min_poses)
-      return status(errc::not_converged, "align_visual_inertial: too many pose rotations disagree with the gyro");
+      return status(errc::not_converged,
+                    "align_visual_inertial: too many pose rotations disagree with the gyro");
     used[worst] = false;
     ++dropped;
     // Re-base on the first kept pose, carried back to t0 through the gyro.
@@ -362,7 +386,8 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
     }
     return coef.allFinite();
   };
-  if (!fit(false, vec3::Zero())) return status(errc::not_converged, "align_visual_inertial: translation fit singular");
+  if (!fit(false, vec3::Zero()))
+    return status(errc::not_converged, "align_visual_inertial: translation fit singular");
   for (;;) {
     double sorted[MaxPoses];
     std::size_t m = 0, worst = n;
@@ -375,10 +400,12 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
     const double robust = 1.4826 * sorted[m / 2];
     if (worst == n || res[worst] <= std::max(prm.outlier_sigmas * robust, prm.outlier_floor)) break;
     if (dropped >= max_drop || static_cast<int>(m) - 1 < prm.min_poses)
-      return status(errc::not_converged, "align_visual_inertial: too many poses disagree with the IMU");
+      return status(errc::not_converged,
+                    "align_visual_inertial: too many poses disagree with the IMU");
     used[worst] = false;
     ++dropped;
-    if (!fit(false, vec3::Zero())) return status(errc::not_converged, "align_visual_inertial: translation fit singular");
+    if (!fit(false, vec3::Zero()))
+      return status(errc::not_converged, "align_visual_inertial: translation fit singular");
   }
   std::size_t n_used = 0;
   double ss = 0;
@@ -388,10 +415,12 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
       ss += res[k] * res[k];
     }
   const double rms = std::sqrt(ss / static_cast<double>(n_used));
-  if (!(rms <= prm.max_residual)) return status(errc::not_converged, "align_visual_inertial: poses disagree with the IMU");
+  if (!(rms <= prm.max_residual))
+    return status(errc::not_converged, "align_visual_inertial: poses disagree with the IMU");
   // Per-axis residual variance (3 parameters per axis) and the fitted gravity's spread.
-  const double var_axis = std::max(ss / (3.0 * std::max<double>(1.0, static_cast<double>(n_used) - 3.0)),
-                                   prm.position_sigma * prm.position_sigma);
+  const double var_axis =
+      std::max(ss / (3.0 * std::max<double>(1.0, static_cast<double>(n_used) - 3.0)),
+               prm.position_sigma * prm.position_sigma);
   // g = coefficient of dt^2 / 2 directly (the design column is dt^2 / 2).
   const double g_sigma = std::sqrt(var_axis * AtA_inv(2, 2));
   const vec3 g_fit = coef.col(2);
@@ -400,7 +429,8 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
     return status(errc::not_converged, "align_visual_inertial: the fitted gravity's norm is off");
   // Step 3: fix the norm, refit position and velocity.
   const vec3 g_map = g_fit * (prm.gravity / g_norm);
-  if (!fit(true, g_map)) return status(errc::not_converged, "align_visual_inertial: translation fit singular");
+  if (!fit(true, g_map))
+    return status(errc::not_converged, "align_visual_inertial: translation fit singular");
 
   // The state at the last pose.
   const std::size_t L = n - 1;
@@ -436,17 +466,22 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
   out.gravity_sigma = g_sigma;
   out.rms_residual = rms;
   out.rotation_rms = rot_rms;
-  out.position_noise = std::sqrt(ss / (3.0 * std::max<double>(1.0, static_cast<double>(n_used) - 3.0)));
-  out.rotation_noise = rot_rms * std::sqrt(3.0 * static_cast<double>(n_used) / std::max(1.0, 3.0 * static_cast<double>(n_used) - 6.0));
+  out.position_noise =
+      std::sqrt(ss / (3.0 * std::max<double>(1.0, static_cast<double>(n_used) - 3.0)));
+  out.rotation_noise = rot_rms * std::sqrt(3.0 * static_cast<double>(n_used) /
+                                           std::max(1.0, 3.0 * static_cast<double>(n_used) - 6.0));
   out.poses_used = static_cast<int>(n_used);
   out.poses_dropped = dropped;
 
   // Covariance: the fits' spreads at the last pose, floored by the poses' own noise.
   const Eigen::Vector3d aT(1.0, T, 0.0);  // gravity is fixed in the last fit
-  const double var_p = std::max(var_axis * aT.dot(AtA_inv * aT), prm.position_sigma * prm.position_sigma);
+  const double var_p =
+      std::max(var_axis * aT.dot(AtA_inv * aT), prm.position_sigma * prm.position_sigma);
   const Eigen::Vector3d aV(0.0, 1.0, 0.0);
-  const double var_v = var_axis * aV.dot(AtA_inv * aV) + 0.05 * 0.05;  // plus the bias's velocity error
-  const double tilt_var = (g_sigma * g_sigma + prm.accel_bias_prior * prm.accel_bias_prior) / (prm.gravity * prm.gravity);
+  const double var_v =
+      var_axis * aV.dot(AtA_inv * aV) + 0.05 * 0.05;  // plus the bias's velocity error
+  const double tilt_var = (g_sigma * g_sigma + prm.accel_bias_prior * prm.accel_bias_prior) /
+                          (prm.gravity * prm.gravity);
   Eigen::Matrix<double, 6, 6> Crot = Eigen::Matrix<double, 6, 6>::Identity();
   {
     Eigen::LDLT<Eigen::Matrix<double, 6, 6>> l(Hr);
@@ -454,7 +489,8 @@ inline expected<alignment_result> align_visual_inertial(span<const aligned_pose>
     const double scale = std::max(1.0, rot_rms * rot_rms * wr);  // residuals larger than assumed
     Crot *= scale;
   }
-  const double yaw_var = std::max(Crot.topLeftCorner<3, 3>().trace() / 3.0, prm.rotation_sigma * prm.rotation_sigma);
+  const double yaw_var =
+      std::max(Crot.topLeftCorner<3, 3>().trace() / 3.0, prm.rotation_sigma * prm.rotation_sigma);
   // Attitude error in the body frame: tilt about the world horizontal axes, yaw about world z.
   const mat3 Rw = out.x.q.toRotationMatrix();
   const mat3 Cw = Eigen::Vector3d(tilt_var, tilt_var, yaw_var).asDiagonal();

@@ -55,7 +55,8 @@ expected<rigid<double>> parse_kalibr_T_imu_cam_lines(Lines& lines, const char* c
     }
     ++row;
   }
-  if (row != 4) return status(errc::parse_error, "kalibr imucam yaml: camera or T_imu_cam not found");
+  if (row != 4)
+    return status(errc::parse_error, "kalibr imucam yaml: camera or T_imu_cam not found");
   Eigen::Matrix3d R;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) R(r, c) = m[r][c];
@@ -82,7 +83,8 @@ inline expected<rigid<double>> parse_kalibr_T_imu_cam(std::string_view text,
 /// The `T_imu_cam` matrix of camera `cam` ("cam0", "cam1", ...). Fails with `io_error`,
 /// `parse_error` (camera or key missing, a row without 4 numbers, a rotation that is not
 /// orthonormal within 1e-3, or a last row other than 0 0 0 1).
-inline expected<rigid<double>> read_kalibr_T_imu_cam(const char* path, const char* cam = "cam0") noexcept {
+inline expected<rigid<double>> read_kalibr_T_imu_cam(const char* path,
+                                                     const char* cam = "cam0") noexcept {
   std::FILE* f = std::fopen(path, "r");
   if (f == nullptr) return status(errc::io_error, "kalibr imucam yaml: cannot open the file");
   quadnav::detail::file_lines lines(f);

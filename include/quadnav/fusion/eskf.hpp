@@ -123,12 +123,12 @@ class eskf {
     QUADNAV_TRY(p.validate());
     params_ = p;
     params_.imu_T_cam.q.normalize();
-    gate_ = p.gate_probability >= S(1)
-                ? std::numeric_limits<S>::infinity()
-                : static_cast<S>(filter::chi_square_quantile(static_cast<double>(p.gate_probability), 6.0));
-    gate3_ = p.gate_probability >= S(1)
-                 ? std::numeric_limits<S>::infinity()
-                 : static_cast<S>(filter::chi_square_quantile(static_cast<double>(p.gate_probability), 3.0));
+    gate_ = p.gate_probability >= S(1) ? std::numeric_limits<S>::infinity()
+                                       : static_cast<S>(filter::chi_square_quantile(
+                                             static_cast<double>(p.gate_probability), 6.0));
+    gate3_ = p.gate_probability >= S(1) ? std::numeric_limits<S>::infinity()
+                                        : static_cast<S>(filter::chi_square_quantile(
+                                              static_cast<double>(p.gate_probability), 3.0));
     return status::success();
   }
   const eskf_params<S>& params() const noexcept { return params_; }
@@ -209,7 +209,8 @@ class eskf {
     s.anchored = true;
     s.have_confirmed_anchor = true;  // a known alignment
     s.confirmed_anchor = s.world_T_map;
-    s.accepted_since_anchor = params_.reanchor_after;  // confirmed: a rejection does not re-anchor at once
+    s.accepted_since_anchor =
+        params_.reanchor_after;  // confirmed: a rejection does not re-anchor at once
     s.return_probation = 0;
     history_.keep_newest();
     return status::success();
@@ -248,7 +249,8 @@ class eskf {
     if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
     if (!s.finite()) return status(errc::not_finite, "eskf::bridge_gap: sample not finite");
     const std::int64_t t_last = last().t_ns;
-    if (s.t_ns <= t_last) return status(errc::out_of_order, "eskf::bridge_gap: time not increasing");
+    if (s.t_ns <= t_last)
+      return status(errc::out_of_order, "eskf::bridge_gap: time not increasing");
     if (static_cast<double>(s.t_ns - t_last) * 1e-9 > 10.0)
       return status(errc::time_gap, "eskf::bridge_gap: gap over 10 s; re-initialise");
     return append_imu(s);
@@ -291,7 +293,8 @@ class eskf {
     const mat6 C = S(0.5) * (covariance + covariance.transpose());
     Eigen::LDLT<mat6> ldlt(C);
     if (!(scale > S(0)) || !filter::detail::ldlt_positive_definite<S, 6>(ldlt))
-      return status(errc::not_positive_definite, "eskf::push_pose: covariance not positive definite");
+      return status(errc::not_positive_definite,
+                    "eskf::push_pose: covariance not positive definite");
     return push_pose_impl(t_ns, map_q_cam, map_p_cam, &C, outcome);
   }
 
@@ -302,7 +305,8 @@ class eskf {
   }
 
   /// Convenience: the same with the camera pose as a `rigid`.
-  status push_pose(std::int64_t t_ns, const rigid<S>& map_T_cam, pose_outcome* outcome = nullptr) noexcept {
+  status push_pose(std::int64_t t_ns, const rigid<S>& map_T_cam,
+                   pose_outcome* outcome = nullptr) noexcept {
     return push_pose(t_ns, map_T_cam.q, map_T_cam.p, outcome);
   }
 
@@ -339,7 +343,8 @@ class eskf {
   /// which a zero-velocity update cannot. Semantics, failures and gate as `push_zero_velocity`
   /// (counted in `stats().zero_rate_*`). Note: the held sample also drives the propagation, a
   /// small correlation the filter ignores (one sample against many). No allocation.
-  [[nodiscard]] status push_zero_rate(std::int64_t t_ns, S sigma_rate, pose_outcome* outcome = nullptr) noexcept {
+  [[nodiscard]] status push_zero_rate(std::int64_t t_ns, S sigma_rate,
+                                      pose_outcome* outcome = nullptr) noexcept {
     return push_zero(event_kind::zero_rate, t_ns, sigma_rate, outcome);
   }
 
@@ -353,7 +358,8 @@ class eskf {
   /// `time_gap` (after the newest event: no IMU there yet) or `not_finite`.
   status state_at(std::int64_t t_ns, filter_state& out) const noexcept {
     if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
-    if (t_ns < history_.at(0).t_ns) return status(errc::too_old, "eskf::state_at: older than the history");
+    if (t_ns < history_.at(0).t_ns)
+      return status(errc::too_old, "eskf::state_at: older than the history");
     if (t_ns > last().t_ns) return status(errc::time_gap, "eskf::state_at: after the newest event");
     const filter_state& base = history_.at(history_.last_at_or_before(t_ns)).post;
     if (base.t_ns == t_ns) {
@@ -381,8 +387,10 @@ class eskf {
   /// (F P F^T + Q): the filter's own prediction step, with no event applied (what
   /// `fusion::rts_smooth` compares a smoothed state against). Fails, leaving `out` unchanged,
   /// with `out_of_order` (t_ns before in.t_ns) or `not_finite`. No allocation.
-  status predict_state(const filter_state& in, std::int64_t t_ns, filter_state& out) const noexcept {
-    if (t_ns < in.t_ns) return status(errc::out_of_order, "eskf::predict_state: time before the state's");
+  status predict_state(const filter_state& in, std::int64_t t_ns,
+                       filter_state& out) const noexcept {
+    if (t_ns < in.t_ns)
+      return status(errc::out_of_order, "eskf::predict_state: time before the state's");
     filter_state tmp;
     const status st = predict(in, tmp, t_ns);
     if (!st.ok()) return st;
@@ -453,8 +461,10 @@ class eskf {
 
   status push_zero(event_kind kind, std::int64_t t_ns, S sigma, pose_outcome* outcome) noexcept {
     if (!initialized_) return status(errc::not_initialized, "eskf: not initialised");
-    if (!std::isfinite(sigma)) return status(errc::not_finite, "eskf::push_zero_*: sigma not finite");
-    if (!(sigma > S(0))) return status(errc::invalid_argument, "eskf::push_zero_*: sigma not positive");
+    if (!std::isfinite(sigma))
+      return status(errc::not_finite, "eskf::push_zero_*: sigma not finite");
+    if (!(sigma > S(0)))
+      return status(errc::invalid_argument, "eskf::push_zero_*: sigma not positive");
     const std::int64_t newest = last().t_ns;
     if (t_ns > newest &&
         static_cast<double>(t_ns - newest) * 1e-9 > static_cast<double>(params_.max_imu_gap))
@@ -489,7 +499,8 @@ class eskf {
   /// Inserts the event that `fill(event&)` writes (time `t_ns`, already validated against the
   /// newest event) after every event with time <= t_ns, applies it and replays the newer ones.
   template <class Fill>
-  status insert_event(std::int64_t t_ns, const Fill& fill, pose_outcome* outcome, const char* too_old_msg) noexcept {
+  status insert_event(std::int64_t t_ns, const Fill& fill, pose_outcome* outcome,
+                      const char* too_old_msg) noexcept {
     auto& h = history_;
     const std::size_t pos = h.insertion_point(t_ns);
     if (pos == 0) return status(errc::too_old, too_old_msg);
@@ -534,7 +545,10 @@ class eskf {
     std::size_t i = history_.size() - 1;
     while (i > 0 && history_.at(i).t_ns > t_ns) --i;
     const pose_outcome oc = history_.at(i).outcome;
-    if (veto) st = oc == pose_outcome::rejected ? status(errc::rejected_by_gate, "eskf: pose outside the gate") : status::success();
+    if (veto)
+      st = oc == pose_outcome::rejected
+               ? status(errc::rejected_by_gate, "eskf: pose outside the gate")
+               : status::success();
     if (outcome != nullptr) *outcome = oc;
     return st;
   }
@@ -598,7 +612,8 @@ class eskf {
 #if defined(__GNUC__)
   __attribute__((noinline))
 #endif
-  status advance(const filter_state& in, filter_state& out, event& ev) const noexcept {
+  status
+  advance(const filter_state& in, filter_state& out, event& ev) const noexcept {
     const status sp = predict(in, out, ev.t_ns);
     if (!sp.ok()) return sp;
     if (ev.kind == event_kind::imu) {
@@ -608,9 +623,10 @@ class eskf {
       return status::success();
     }
     if (ev.kind == event_kind::pose)
-      return update_pose(out, ev.pose, ev.has_cov ? &ev.pose_cov : nullptr, ev.vetoed, !ev.no_veto, ev.outcome);
-    return detail::zero_update<S, Policy>(params_, gate3_, out, ev.kind == event_kind::zero_velocity, ev.zero_sigma,
-                                          ev.outcome);
+      return update_pose(out, ev.pose, ev.has_cov ? &ev.pose_cov : nullptr, ev.vetoed, !ev.no_veto,
+                         ev.outcome);
+    return detail::zero_update<S, Policy>(
+        params_, gate3_, out, ev.kind == event_kind::zero_velocity, ev.zero_sigma, ev.outcome);
   }
 
   /// `out` = `in` propagated to `t_ns` (>= in.t_ns) on the held input. Out of line, shared by
@@ -618,7 +634,8 @@ class eskf {
 #if defined(__GNUC__)
   __attribute__((noinline))
 #endif
-  status predict(const filter_state& in, filter_state& out, std::int64_t t_ns) const noexcept {
+  status
+  predict(const filter_state& in, filter_state& out, std::int64_t t_ns) const noexcept {
     const S dt = detail::seconds_between<S>(in.t_ns, t_ns);
     if (dt > S(0)) {
       // The book (everything but P) is copied; P is written once, from in.P (saves a 15x15 copy
@@ -650,8 +667,8 @@ class eskf {
   /// reset, re-anchor or recovery) and the correction. Transactional: nothing in `s` changes
   /// unless the pose is accepted, gated out (only the bookkeeping) or re-anchors; but for a
   /// non-finite P+, which is written in place (the callers discard it).
-  status update_pose(filter_state& s, const rigid<S>& map_T_cam, const mat6* map_cov, bool vetoed, bool may_veto,
-                     pose_outcome& outcome) const noexcept {
+  status update_pose(filter_state& s, const rigid<S>& map_T_cam, const mat6* map_cov, bool vetoed,
+                     bool may_veto, pose_outcome& outcome) const noexcept {
     const rigid<S>& ic = params_.imu_T_cam;
     rigid<S> world_T_imu;
     world_T_imu.q = s.x.q;
@@ -717,10 +734,12 @@ class eskf {
         const mat3 Srr = Sm.template bottomRightCorner<3, 3>();
         const vec3 rr = r.template tail<3>();
         const Eigen::LDLT<mat3> l3(Srr);
-        rotation_agrees = filter::detail::ldlt_positive_definite<S, 3>(l3) && rr.dot(l3.solve(rr)) <= gate3_;
+        rotation_agrees =
+            filter::detail::ldlt_positive_definite<S, 3>(l3) && rr.dot(l3.solve(rr)) <= gate3_;
       }
-      const detail::gate_action act = detail::on_gated_out(params_, s, map_T_cam, world_T_cam_hat, candidate, r,
-                                                          vp, vr, coasted, R, Ric, rotation_agrees, stats, P_wide);
+      const detail::gate_action act =
+          detail::on_gated_out(params_, s, map_T_cam, world_T_cam_hat, candidate, r, vp, vr,
+                               coasted, R, Ric, rotation_agrees, stats, P_wide);
       if (act == detail::gate_action::recover) {
         P = &P_wide;
         continue;
@@ -745,12 +764,14 @@ class eskf {
     if (!detail::correct_pose<S, Policy>(s, *P, PHt, H, Sm, ldlt, r, Rm, dx))
       return status(errc::not_finite, "eskf: correction not finite");
     const bool recovered = P != &s.P;
-    if (detail::adapts_here(params_, s, recovered, coasted)) detail::adapt_noise(params_, s, r, mat6(Sm - Rm));
+    if (detail::adapts_here(params_, s, recovered, coasted))
+      detail::adapt_noise(params_, s, r, mat6(Sm - Rm));
     detail::inject<S>(s.x, dx);
     detail::book_acceptance(params_, s, candidate, recovered);
     // A dropout's return is on probation until the next pose is accepted
     // (eskf_params::return_vetoes).
-    const bool returned = params_.recover_after_coast > S(0) && coasted >= params_.recover_after_coast;
+    const bool returned =
+        params_.recover_after_coast > S(0) && coasted >= params_.recover_after_coast;
     if (returned) {
       s.return_probation = s.return_vetoes < params_.return_vetoes ? 1 : 0;
     } else if (s.return_probation > 0) {
@@ -769,7 +790,8 @@ class eskf {
   S gate3_ = S(0);
   detail::event_history<event, History> history_;
   bool initialized_ = false;
-  Eigen::Matrix<S, 6, 1> bias_var0_ = Eigen::Matrix<S, 6, 1>::Zero();  ///< P0's bias variances (a divergence reset's floor)
+  Eigen::Matrix<S, 6, 1> bias_var0_ =
+      Eigen::Matrix<S, 6, 1>::Zero();  ///< P0's bias variances (a divergence reset's floor)
 };
 
 }  // namespace quadnav::fusion

@@ -29,17 +29,17 @@ struct eskf_params {
   /// IMU continuous-time noise densities of the process noise (Kalibr units), as the platform
   /// sees them (inflated over the datasheet). White densities > 0, random walks >= 0.
   imu::noise_densities<S> imu{};
-  S gravity = S(9.81);                ///< magnitude of gravity [m/s^2], > 0
-  rigid<S> imu_T_cam{};               ///< camera to IMU (Kalibr T_imu_cam); unit quaternion
-  S pose_position_sigma = S(0.005);   ///< visual position noise, 1 sigma per axis [m], > 0
-  S pose_rotation_sigma = S(0.005);   ///< visual rotation noise, 1 sigma per axis [rad], > 0
-  bool adaptive_noise = false;        ///< estimate R from the innovations instead
-  S adaptive_forgetting = S(0.05);    ///< weight of a new innovation in that estimate, (0, 1]
-  S adaptive_min_sigma = S(0.001);    ///< floor of the adaptive sigmas [m or rad], > 0
-  S adaptive_max_sigma = S(0.10);     ///< ceiling [m or rad], >= adaptive_min_sigma
-  S gate_probability = S(0.999);      ///< chi-square gate of every update, (0, 1]; 1 = no gate
-  S vibration_accel_psd = S(0);       ///< extra white acceleration (gait) [m^2/s^3], >= 0
-  S max_imu_gap = S(0.05);            ///< largest IMU period push_imu takes [s], > 0
+  S gravity = S(9.81);               ///< magnitude of gravity [m/s^2], > 0
+  rigid<S> imu_T_cam{};              ///< camera to IMU (Kalibr T_imu_cam); unit quaternion
+  S pose_position_sigma = S(0.005);  ///< visual position noise, 1 sigma per axis [m], > 0
+  S pose_rotation_sigma = S(0.005);  ///< visual rotation noise, 1 sigma per axis [rad], > 0
+  bool adaptive_noise = false;       ///< estimate R from the innovations instead
+  S adaptive_forgetting = S(0.05);   ///< weight of a new innovation in that estimate, (0, 1]
+  S adaptive_min_sigma = S(0.001);   ///< floor of the adaptive sigmas [m or rad], > 0
+  S adaptive_max_sigma = S(0.10);    ///< ceiling [m or rad], >= adaptive_min_sigma
+  S gate_probability = S(0.999);     ///< chi-square gate of every update, (0, 1]; 1 = no gate
+  S vibration_accel_psd = S(0);      ///< extra white acceleration (gait) [m^2/s^3], >= 0
+  S max_imu_gap = S(0.05);           ///< largest IMU period push_imu takes [s], > 0
   /// Consecutive agreeing gated-out poses before the filter recovers or re-anchors, >= 1.
   int reanchor_after = 3;
   /// A gated-out pose after this long without an accepted one (a dropout's return) recovers at
@@ -53,7 +53,7 @@ struct eskf_params {
   S reanchor_rotation_tolerance = S(0.03);  ///< ... [rad], > 0
   /// A consistent disagreement above these re-anchors; below, it recovers [m], > 0.
   S reanchor_min_jump_position = S(0.25);
-  S reanchor_min_jump_rotation = S(0.10);   ///< ... [rad], > 0
+  S reanchor_min_jump_rotation = S(0.10);  ///< ... [rad], > 0
   /// Growth of the position limit after coasting c seconds, a c^2 / 2 [m/s^2], >= 0.
   S reanchor_coast_accel = S(0.25);
   /// Agreeing poses that vote for the first anchor before it is taken, >= 1; 1 = the first
@@ -95,7 +95,8 @@ struct eskf_params {
       return bad("eskf_params::pose_position_sigma must be finite and > 0");
     if (!finite_positive(pose_rotation_sigma))
       return bad("eskf_params::pose_rotation_sigma must be finite and > 0");
-    if (!(std::isfinite(adaptive_forgetting) && adaptive_forgetting > S(0) && adaptive_forgetting <= S(1)))
+    if (!(std::isfinite(adaptive_forgetting) && adaptive_forgetting > S(0) &&
+          adaptive_forgetting <= S(1)))
       return bad("eskf_params::adaptive_forgetting must be in (0, 1]");
     if (!finite_positive(adaptive_min_sigma))
       return bad("eskf_params::adaptive_min_sigma must be finite and > 0");
@@ -105,7 +106,8 @@ struct eskf_params {
       return bad("eskf_params::gate_probability must be in (0, 1]");
     if (!finite_non_negative(vibration_accel_psd))
       return bad("eskf_params::vibration_accel_psd must be finite and >= 0");
-    if (!finite_positive(max_imu_gap)) return bad("eskf_params::max_imu_gap must be finite and > 0");
+    if (!finite_positive(max_imu_gap))
+      return bad("eskf_params::max_imu_gap must be finite and > 0");
     if (reanchor_after < 1) return bad("eskf_params::reanchor_after must be >= 1");
     if (!finite_non_negative(recover_after_coast))
       return bad("eskf_params::recover_after_coast must be finite and >= 0");
@@ -125,7 +127,8 @@ struct eskf_params {
       return bad("eskf_params::anchor_vote_timeout must be finite and >= 0");
     if (!finite_non_negative(reset_min_error))
       return bad("eskf_params::reset_min_error must be finite and >= 0");
-    if (!finite_non_negative(reset_after)) return bad("eskf_params::reset_after must be finite and >= 0");
+    if (!finite_non_negative(reset_after))
+      return bad("eskf_params::reset_after must be finite and >= 0");
     if (reset_min_poses < 3) return bad("eskf_params::reset_min_poses must be >= 3");
     if (!finite_positive(reset_max_accel))
       return bad("eskf_params::reset_max_accel must be finite and > 0");

@@ -16,11 +16,11 @@ namespace quadnav::fusion {
 template <class S>
 struct nominal_state {
   using vec3 = Eigen::Matrix<S, 3, 1>;
-  vec3 p = vec3::Zero();                                    ///< world_p_imu [m]
-  vec3 v = vec3::Zero();                                    ///< world_v_imu [m/s]
+  vec3 p = vec3::Zero();                                      ///< world_p_imu [m]
+  vec3 v = vec3::Zero();                                      ///< world_v_imu [m/s]
   Eigen::Quaternion<S> q = Eigen::Quaternion<S>::Identity();  ///< world_q_imu
-  vec3 ba = vec3::Zero();                                   ///< accelerometer bias [m/s^2]
-  vec3 bg = vec3::Zero();                                   ///< gyro bias [rad/s]
+  vec3 ba = vec3::Zero();                                     ///< accelerometer bias [m/s^2]
+  vec3 bg = vec3::Zero();                                     ///< gyro bias [rad/s]
 };
 
 /// Counters kept by the filter (part of its state, so a replay recounts consistently).
@@ -30,14 +30,17 @@ struct eskf_stats {
   std::uint32_t poses_rejected = 0;  ///< gated out (includes those that triggered a re-anchor)
   std::uint32_t reanchors = 0;       ///< anchor re-set after a jump or a map reset
   std::uint32_t poses_voting = 0;    ///< not applied: spent agreeing on the first anchor
-  std::uint32_t divergence_resets = 0;  ///< re-initialised from the poses (eskf_params::reset_after)
-  std::uint32_t recoveries = 0;      ///< covariance widened after consistent small rejections
+  std::uint32_t divergence_resets =
+      0;                         ///< re-initialised from the poses (eskf_params::reset_after)
+  std::uint32_t recoveries = 0;  ///< covariance widened after consistent small rejections
   std::uint32_t zero_velocity_accepted = 0;  ///< `push_zero_velocity` updates applied
   std::uint32_t zero_velocity_rejected = 0;  ///< ... gated out (the robot was moving)
-  std::uint32_t zero_velocity_recovered = 0;  ///< ... applied after widening P (zero_velocity_recover_after)
-  std::uint32_t zero_rate_accepted = 0;      ///< `push_zero_rate` updates applied
-  std::uint32_t zero_rate_rejected = 0;      ///< ... gated out (the robot was turning)
-  std::uint32_t vote_timeouts = 0;  ///< first anchors taken when the vote ran out of time (anchor_vote_timeout)
+  std::uint32_t zero_velocity_recovered =
+      0;  ///< ... applied after widening P (zero_velocity_recover_after)
+  std::uint32_t zero_rate_accepted = 0;  ///< `push_zero_rate` updates applied
+  std::uint32_t zero_rate_rejected = 0;  ///< ... gated out (the robot was turning)
+  std::uint32_t vote_timeouts =
+      0;  ///< first anchors taken when the vote ran out of time (anchor_vote_timeout)
   std::uint32_t return_vetoes = 0;  ///< dropout returns taken back (eskf_params::return_vetoes)
 };
 
@@ -62,10 +65,10 @@ struct eskf_book {
   std::int64_t last_accepted_ns = 0;  ///< time of the last accepted (or anchoring) pose
   S adaptive_var_p = S(0), adaptive_var_r = S(0);
   int rejections_in_row = 0;
-  int accepted_since_anchor = 0;  ///< poses accepted under the current anchor (capped)
-  rigid<S> last_candidate{};  ///< the anchor the last rejected pose implied
-  rigid<S> vote_candidate{};  ///< the anchor the last voting pose implied
-  int votes = 0;              ///< agreeing poses so far in the vote for the first anchor
+  int accepted_since_anchor = 0;     ///< poses accepted under the current anchor (capped)
+  rigid<S> last_candidate{};         ///< the anchor the last rejected pose implied
+  rigid<S> vote_candidate{};         ///< the anchor the last voting pose implied
+  int votes = 0;                     ///< agreeing poses so far in the vote for the first anchor
   std::int64_t vote_started_ns = 0;  ///< time of the vote's first pose (when votes > 0)
   // The divergence watch (eskf_params::reset_after): poses since the last GOOD one (accepted
   // without a recovery under a confirmed anchor) and its time, the map positions and times of

@@ -66,11 +66,13 @@ struct estimator_params {
   status validate() const noexcept {
     QUADNAV_TRY(alignment.validate());
     if (!(std::isfinite(window) && window >= alignment.min_window))
-      return status(errc::invalid_argument, "estimator_params::window must be >= alignment.min_window");
+      return status(errc::invalid_argument,
+                    "estimator_params::window must be >= alignment.min_window");
     if (!(std::isfinite(reinit_after) && reinit_after > 0))
       return status(errc::invalid_argument, "estimator_params::reinit_after must be > 0 s");
     if (!(std::isfinite(refine_window) && (refine_window == 0 || refine_window >= window)))
-      return status(errc::invalid_argument, "estimator_params::refine_window must be 0 or >= window");
+      return status(errc::invalid_argument,
+                    "estimator_params::refine_window must be 0 or >= window");
     if (!(std::isfinite(noise_inflation) && noise_inflation > 0))
       return status(errc::invalid_argument, "estimator_params::noise_inflation must be > 0");
     if (!(noise_smoothing > 0 && noise_smoothing <= 1))
@@ -85,24 +87,25 @@ struct estimator_params {
 
 /// Counters of the start and restart policy (the filter's own are in `eskf_stats`).
 struct estimator_stats {
-  std::uint32_t starts = 0;              ///< the first start and every restart
-  std::uint32_t reinitialisations = 0;   ///< restarts after a refused stretch (not the first start)
+  std::uint32_t starts = 0;             ///< the first start and every restart
+  std::uint32_t reinitialisations = 0;  ///< restarts after a refused stretch (not the first start)
   std::uint32_t alignments_tried = 0;
-  std::uint32_t alignments_failed = 0;   ///< the window did not agree with the IMU (yet)
-  std::uint32_t poses_waiting = 0;       ///< poses that arrived before the first start
-  std::uint32_t poses_aligned = 0;       ///< poses used by a start or a restart
-  std::uint32_t noise_updates = 0;       ///< windows that updated the visual noise estimate
-  std::uint32_t poses_deferred = 0;      ///< poses ahead of the newest IMU sample, held until it passes
-  std::uint32_t refinements = 0;         ///< world frames tilted onto a longer window's gravity
-  double last_refinement_rad = 0;        ///< the tilt the last refinement applied
-  std::int64_t first_start_ns = -1;      ///< time of the first start's state
-  std::uint32_t first_start_dropped = 0; ///< poses the first start's alignment left out
+  std::uint32_t alignments_failed = 0;  ///< the window did not agree with the IMU (yet)
+  std::uint32_t poses_waiting = 0;      ///< poses that arrived before the first start
+  std::uint32_t poses_aligned = 0;      ///< poses used by a start or a restart
+  std::uint32_t noise_updates = 0;      ///< windows that updated the visual noise estimate
+  std::uint32_t poses_deferred = 0;  ///< poses ahead of the newest IMU sample, held until it passes
+  std::uint32_t refinements = 0;     ///< world frames tilted onto a longer window's gravity
+  double last_refinement_rad = 0;    ///< the tilt the last refinement applied
+  std::int64_t first_start_ns = -1;  ///< time of the first start's state
+  std::uint32_t first_start_dropped = 0;  ///< poses the first start's alignment left out
 };
 
 /// @tparam S float or double (the filter's scalar). @tparam History the filter's event history.
 /// @tparam ImuCapacity IMU samples kept for a (re)start: the window plus the poses' latency.
 /// @tparam PoseCapacity poses kept (the window's at the pose rate).
-template <class S, std::size_t History = 512, std::size_t ImuCapacity = 2048, std::size_t PoseCapacity = 128>
+template <class S, std::size_t History = 512, std::size_t ImuCapacity = 2048,
+          std::size_t PoseCapacity = 128>
 class estimator {
   static_assert(ImuCapacity >= 64 && PoseCapacity >= 8, "estimator: buffers too small");
 
@@ -172,8 +175,8 @@ class estimator {
     return push_pose_impl(t_ns, map_q_cam, map_p_cam, nullptr, outcome);
   }
   /// The same with the pose's own 6x6 covariance (see `eskf::push_pose`).
-  status push_pose(std::int64_t t_ns, const quat& map_q_cam, const vec3& map_p_cam, const mat6& covariance,
-                   pose_outcome* outcome = nullptr) noexcept {
+  status push_pose(std::int64_t t_ns, const quat& map_q_cam, const vec3& map_p_cam,
+                   const mat6& covariance, pose_outcome* outcome = nullptr) noexcept {
     return push_pose_impl(t_ns, map_q_cam, map_p_cam, &covariance, outcome);
   }
 
@@ -208,8 +211,12 @@ class estimator {
   /// The last alignment that started the filter.
   const alignment_result& last_alignment() const noexcept { return alignment_; }
   /// The visual noise in use (estimated or fixed): position [m], rotation [rad], 1 sigma per axis.
-  double pose_position_sigma() const noexcept { return static_cast<double>(filter_.params().pose_position_sigma); }
-  double pose_rotation_sigma() const noexcept { return static_cast<double>(filter_.params().pose_rotation_sigma); }
+  double pose_position_sigma() const noexcept {
+    return static_cast<double>(filter_.params().pose_position_sigma);
+  }
+  double pose_rotation_sigma() const noexcept {
+    return static_cast<double>(filter_.params().pose_rotation_sigma);
+  }
 
  private:
   struct held_pose {
@@ -245,7 +252,8 @@ class estimator {
     a.p = p.template cast<double>() + qc * cam_T_imu_.p;
     std::size_t pos = pose_n_;
     while (pos > 0 && poses_[pos - 1].t_ns > t_ns) --pos;
-    if (pos > 0 && poses_[pos - 1].t_ns == t_ns) return status(errc::out_of_order, "estimator::push_pose: a pose at this time exists");
+    if (pos > 0 && poses_[pos - 1].t_ns == t_ns)
+      return status(errc::out_of_order, "estimator::push_pose: a pose at this time exists");
     if (pose_n_ == PoseCapacity) {
       if (pos == 0) return status::success();  // older than everything kept: not needed
       for (std::size_t i = 1; i < pose_n_; ++i) poses_[i - 1] = poses_[i];
@@ -280,8 +288,10 @@ class estimator {
     have_noise_ = true;
     eskf_params<S> fp = filter_.params();
     const double k = params_.noise_inflation;
-    fp.pose_position_sigma = static_cast<S>(std::min(params_.noise_max, std::max(params_.noise_min, k * noise_p_)));
-    fp.pose_rotation_sigma = static_cast<S>(std::min(params_.noise_max, std::max(params_.noise_min, k * noise_r_)));
+    fp.pose_position_sigma =
+        static_cast<S>(std::min(params_.noise_max, std::max(params_.noise_min, k * noise_p_)));
+    fp.pose_rotation_sigma =
+        static_cast<S>(std::min(params_.noise_max, std::max(params_.noise_min, k * noise_r_)));
     if (filter_.set_params(fp).ok()) ++stats_.noise_updates;
   }
 
@@ -297,9 +307,9 @@ class estimator {
     while (first > 0 && poses_[first - 1].t_ns >= newest - w_ns) --first;
     if (imu_[0].t_ns > poses_[first].t_ns) return;
     last_noise_ns_ = newest;
-    auto res = align_visual_inertial<PoseCapacity>(span<const aligned_pose>(poses_ + first, end - first),
-                                                   span<const imu::imu_sample<double>>(imu_, imu_n_),
-                                                   params_.alignment);
+    auto res = align_visual_inertial<PoseCapacity>(
+        span<const aligned_pose>(poses_ + first, end - first),
+        span<const imu::imu_sample<double>>(imu_, imu_n_), params_.alignment);
     if (res.has_value()) update_noise(*res);
   }
 
@@ -314,10 +324,12 @@ class estimator {
     refined_ = true;  // one try: a window that does not agree keeps the start's frame
     std::size_t first = end - 1;
     while (first > 0 && poses_[first - 1].t_ns >= newest - w_ns) --first;
-    if (imu_[0].t_ns > poses_[first].t_ns || end - first < 2 * static_cast<std::size_t>(params_.alignment.min_poses)) return;
-    auto res = align_visual_inertial<PoseCapacity>(span<const aligned_pose>(poses_ + first, end - first),
-                                                   span<const imu::imu_sample<double>>(imu_, imu_n_),
-                                                   params_.alignment);
+    if (imu_[0].t_ns > poses_[first].t_ns ||
+        end - first < 2 * static_cast<std::size_t>(params_.alignment.min_poses))
+      return;
+    auto res = align_visual_inertial<PoseCapacity>(
+        span<const aligned_pose>(poses_ + first, end - first),
+        span<const imu::imu_sample<double>>(imu_, imu_n_), params_.alignment);
     if (!res.has_value()) return;
     typename filter_type::filter_state now;
     if (!filter_.state_at(res->t_ns, now).ok()) return;
@@ -387,10 +399,13 @@ class estimator {
     const std::int64_t newest = poses_[end - 1].t_ns;
     const auto w_ns = static_cast<std::int64_t>(params_.window * 1e9);
     std::size_t first = end - 1;
-    while (first > 0 && poses_[first - 1].t_ns >= newest - w_ns && poses_[first - 1].t_ns >= from_ns) --first;
+    while (first > 0 && poses_[first - 1].t_ns >= newest - w_ns &&
+           poses_[first - 1].t_ns >= from_ns)
+      --first;
     const std::size_t count = end - first;
     if (count < static_cast<std::size_t>(params_.alignment.min_poses)) return false;
-    if (static_cast<double>(newest - poses_[first].t_ns) * 1e-9 < params_.alignment.min_window) return false;
+    if (static_cast<double>(newest - poses_[first].t_ns) * 1e-9 < params_.alignment.min_window)
+      return false;
     if (imu_[0].t_ns > poses_[first].t_ns) return false;
     ++stats_.alignments_tried;
     rigid<double> ref;
@@ -400,9 +415,9 @@ class estimator {
       ref.p = filter_.world_T_map().p.template cast<double>();
       yaw_ref = &ref;
     }
-    auto res = align_visual_inertial<PoseCapacity>(span<const aligned_pose>(poses_ + first, count),
-                                                   span<const imu::imu_sample<double>>(imu_, imu_n_),
-                                                   params_.alignment, yaw_ref);
+    auto res = align_visual_inertial<PoseCapacity>(
+        span<const aligned_pose>(poses_ + first, count),
+        span<const imu::imu_sample<double>>(imu_, imu_n_), params_.alignment, yaw_ref);
     if (!res.has_value()) {
       ++stats_.alignments_failed;
       return false;
@@ -458,15 +473,20 @@ class estimator {
 
   status push_pose_impl(std::int64_t t_ns, const quat& q, const vec3& p, const mat6* cov,
                         pose_outcome* outcome) noexcept {
-    if (!q.coeffs().allFinite() || !p.allFinite()) return status(errc::not_finite, "estimator::push_pose: pose not finite");
-    if (std::abs(q.norm() - S(1)) > S(1e-3)) return status(errc::invalid_argument, "estimator::push_pose: quaternion not unit");
+    if (!q.coeffs().allFinite() || !p.allFinite())
+      return status(errc::not_finite, "estimator::push_pose: pose not finite");
+    if (std::abs(q.norm() - S(1)) > S(1e-3))
+      return status(errc::invalid_argument, "estimator::push_pose: quaternion not unit");
     if (imu_n_ > 0 && t_ns > imu_[imu_n_ - 1].t_ns) {
       // Ahead of the IMU (a camera clock a little ahead, or no latency): held until the IMU
       // passes it, so that the filter never predicts past its newest sample.
-      if (held_n_ == HeldCapacity) return status(errc::capacity_exceeded, "estimator::push_pose: too many poses ahead of the IMU");
+      if (held_n_ == HeldCapacity)
+        return status(errc::capacity_exceeded,
+                      "estimator::push_pose: too many poses ahead of the IMU");
       if (held_n_ > 0 && t_ns <= held_[held_n_ - 1].t_ns)
         return status(errc::out_of_order, "estimator::push_pose: not after the held pose");
-      if (static_cast<double>(t_ns - imu_[imu_n_ - 1].t_ns) * 1e-9 > static_cast<double>(params_.filter.max_imu_gap) + params_.window)
+      if (static_cast<double>(t_ns - imu_[imu_n_ - 1].t_ns) * 1e-9 >
+          static_cast<double>(params_.filter.max_imu_gap) + params_.window)
         return status(errc::time_gap, "estimator::push_pose: too far ahead of the IMU");
       held_pose& h = held_[held_n_++];
       h.t_ns = t_ns;
@@ -486,7 +506,8 @@ class estimator {
       return status::success();
     }
     pose_outcome oc = pose_outcome::rejected;
-    const status st = cov != nullptr ? filter_.push_pose(t_ns, q, p, *cov, &oc) : filter_.push_pose(t_ns, q, p, &oc);
+    const status st = cov != nullptr ? filter_.push_pose(t_ns, q, p, *cov, &oc)
+                                     : filter_.push_pose(t_ns, q, p, &oc);
     if (!st.ok() && st != errc::rejected_by_gate) return st;  // bad input: nothing kept
     static_cast<void>(keep_pose(t_ns, q, p));
     monitor_noise();
@@ -500,7 +521,8 @@ class estimator {
       return st;
     }
     if (first_refused_ns_ < 0 || t_ns < first_refused_ns_) first_refused_ns_ = t_ns;
-    if (static_cast<double>(t_ns - first_refused_ns_) * 1e-9 >= params_.reinit_after && try_start(first_refused_ns_)) {
+    if (static_cast<double>(t_ns - first_refused_ns_) * 1e-9 >= params_.reinit_after &&
+        try_start(first_refused_ns_)) {
       if (outcome != nullptr) *outcome = pose_outcome::reset;
       return status::success();
     }

@@ -45,41 +45,44 @@ struct fused_sample {
 };
 
 struct offline_options {
-  double init_window = 1.0;          ///< s of IMU at the start used to measure the noise (when still)
-  bool measure_noise = true;         ///< raise the white-noise densities to that window's spread
-  double dropout_threshold = 0.5;    ///< s between poses counted as a dropout
-  alignment_params alignment{};      ///< the start's visual-inertial alignment
-  double window = 1.0;               ///< s of poses a (re)start aligns (estimator_params::window)
-  double reinit_after = 1.0;         ///< s of refused poses before a restart (estimator_params)
-  bool estimate_pose_noise = true;   ///< the visual noise from the poses (estimator_params)
-  double noise_inflation = 1.5;      ///< estimator_params::noise_inflation
+  double init_window = 1.0;        ///< s of IMU at the start used to measure the noise (when still)
+  bool measure_noise = true;       ///< raise the white-noise densities to that window's spread
+  double dropout_threshold = 0.5;  ///< s between poses counted as a dropout
+  alignment_params alignment{};    ///< the start's visual-inertial alignment
+  double window = 1.0;             ///< s of poses a (re)start aligns (estimator_params::window)
+  double reinit_after = 1.0;       ///< s of refused poses before a restart (estimator_params)
+  bool estimate_pose_noise = true;  ///< the visual noise from the poses (estimator_params)
+  double noise_inflation = 1.5;     ///< estimator_params::noise_inflation
 };
 
 struct offline_summary {
-  std::size_t imu_samples = 0;      ///< fused outputs (one per IMU sample from the start on)
-  std::size_t imu_rejected = 0;     ///< IMU samples refused by the filter
+  std::size_t imu_samples = 0;   ///< fused outputs (one per IMU sample from the start on)
+  std::size_t imu_rejected = 0;  ///< IMU samples refused by the filter
   std::size_t imu_gaps_bridged = 0;
   std::size_t imu_before_start = 0;  ///< IMU samples before the filter started (no output)
   std::size_t poses = 0;
   std::size_t poses_accepted = 0;
-  std::size_t poses_rejected = 0;   ///< gated out
-  std::size_t poses_voting = 0;     ///< held by the filter's first-anchor vote
-  std::size_t poses_waiting = 0;    ///< arrived before the first start (kept for the alignment)
-  std::size_t poses_aligned = 0;    ///< used by a start or a restart
+  std::size_t poses_rejected = 0;       ///< gated out
+  std::size_t poses_voting = 0;         ///< held by the filter's first-anchor vote
+  std::size_t poses_waiting = 0;        ///< arrived before the first start (kept for the alignment)
+  std::size_t poses_aligned = 0;        ///< used by a start or a restart
   std::size_t start_poses_dropped = 0;  ///< outliers the first start's alignment left out
-  std::size_t divergence_resets = 0;  ///< run-away estimates re-initialised (eskf_params::reset_after)
+  std::size_t divergence_resets =
+      0;  ///< run-away estimates re-initialised (eskf_params::reset_after)
   std::size_t reinitialisations = 0;  ///< restarts from poses refused for reinit_after seconds
-  std::size_t poses_refused = 0;    ///< bad input or too old
+  std::size_t poses_refused = 0;      ///< bad input or too old
   std::size_t reanchors = 0;
-  std::size_t recoveries = 0;       ///< consistent disagreements taken after widening P
-  std::size_t return_vetoes = 0;    ///< dropout returns taken back by the next pose (eskf_params::return_vetoes)
+  std::size_t recoveries = 0;  ///< consistent disagreements taken after widening P
+  std::size_t return_vetoes =
+      0;  ///< dropout returns taken back by the next pose (eskf_params::return_vetoes)
   std::size_t dropouts = 0;
-  std::size_t smoother_restarts = 0;  ///< with a smoothed output: where its pass restarted (rts_smooth)
-  bool static_init = false;         ///< the first window was still (its spread measured the noise)
-  double start_time = -1.0;         ///< s: time of the first start's state (-1: never started)
+  std::size_t smoother_restarts =
+      0;                     ///< with a smoothed output: where its pass restarted (rts_smooth)
+  bool static_init = false;  ///< the first window was still (its spread measured the noise)
+  double start_time = -1.0;  ///< s: time of the first start's state (-1: never started)
   double pose_sigma_position = 0.0;  ///< visual noise in use at the end [m] (estimated or fixed)
   double pose_sigma_rotation = 0.0;  ///< [rad]
-  double accel_density = 0.0;       ///< white densities used [m/s^2/sqrt(Hz)], [rad/s/sqrt(Hz)]
+  double accel_density = 0.0;        ///< white densities used [m/s^2/sqrt(Hz)], [rad/s/sqrt(Hz)]
   double gyro_density = 0.0;
 };
 
@@ -113,7 +116,8 @@ inline imu::noise_densities<double> euroc_effective_noise() noexcept {
 inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
                           const std::vector<timed_pose>& poses, eskf_params<double> params,
                           const offline_options& opt, std::vector<fused_sample>& out,
-                          offline_summary& summary, std::vector<fused_sample>* at_exposure = nullptr,
+                          offline_summary& summary,
+                          std::vector<fused_sample>* at_exposure = nullptr,
                           std::vector<pose_outcome>* outcomes = nullptr,
                           std::vector<fused_sample>* smoothed = nullptr) {
   summary = offline_summary{};
@@ -128,8 +132,7 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   // 1. The noise, measured on the first window when it is still.
   std::size_t n_init = 0;
   const std::int64_t t0 = imu.front().t_ns;
-  while (n_init < imu.size() &&
-         static_cast<double>(imu[n_init].t_ns - t0) * 1e-9 < opt.init_window)
+  while (n_init < imu.size() && static_cast<double>(imu[n_init].t_ns - t0) * 1e-9 < opt.init_window)
     ++n_init;
   n_init = std::max<std::size_t>(n_init, 20);
   const span<const imu::imu_sample<double>> window(imu.data(), n_init);
@@ -164,7 +167,8 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   ep.alignment.gravity = params.gravity;
   ep.window = opt.window;
   ep.reinit_after = opt.reinit_after;
-  ep.estimate_pose_noise = opt.estimate_pose_noise && !params.adaptive_noise;  // one estimate of R at a time
+  ep.estimate_pose_noise =
+      opt.estimate_pose_noise && !params.adaptive_noise;  // one estimate of R at a time
   ep.noise_inflation = opt.noise_inflation;
   QUADNAV_TRY(ep.validate());
   auto f = std::make_unique<estimator<double, 512>>();
@@ -212,7 +216,8 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   auto ns_of = [](double t) { return static_cast<std::int64_t>(std::llround(t * 1e9)); };
   auto deliver_until = [&](std::int64_t t_now_ns) {
     std::int64_t oldest_delivered = t_now_ns + 1;
-    while (next < order.size() && std::max(ns_of(poses[order[next]].t_arrival), ns_of(poses[order[next]].t_meas)) <= t_now_ns) {
+    while (next < order.size() && std::max(ns_of(poses[order[next]].t_arrival),
+                                           ns_of(poses[order[next]].t_meas)) <= t_now_ns) {
       const std::size_t index = order[next++];
       const timed_pose& z = poses[index];
       ++summary.poses;
@@ -276,7 +281,8 @@ inline status run_offline(const std::vector<imu::imu_sample<double>>& imu,
   summary.recoveries = st_final.recoveries;
   summary.return_vetoes = st_final.return_vetoes;
   summary.imu_gaps_bridged = f->gaps_bridged();
-  summary.start_time = es.first_start_ns >= 0 ? static_cast<double>(es.first_start_ns) * 1e-9 : -1.0;
+  summary.start_time =
+      es.first_start_ns >= 0 ? static_cast<double>(es.first_start_ns) * 1e-9 : -1.0;
   summary.pose_sigma_position = f->pose_position_sigma();
   summary.pose_sigma_rotation = f->pose_rotation_sigma();
   summary.imu_samples = out.size();

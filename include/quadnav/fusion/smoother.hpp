@@ -64,8 +64,8 @@ inline Eigen::Matrix<S, 15, 1> nominal_difference(const nominal_state<S>& b,
 /// restart between them).
 template <class S>
 inline bool same_run(const eskf_state<S>& a, const eskf_state<S>& b) noexcept {
-  return b.t_ns > a.t_ns && a.anchored && b.anchored &&
-         a.world_T_map.p == b.world_T_map.p && a.world_T_map.q.coeffs() == b.world_T_map.q.coeffs() &&
+  return b.t_ns > a.t_ns && a.anchored && b.anchored && a.world_T_map.p == b.world_T_map.p &&
+         a.world_T_map.q.coeffs() == b.world_T_map.q.coeffs() &&
          a.stats.reanchors == b.stats.reanchors &&
          a.stats.divergence_resets == b.stats.divergence_resets &&
          b.stats.imu_samples >= a.stats.imu_samples;

@@ -33,8 +33,10 @@ inline Eigen::Quaternion<S> so3_exp(const Eigen::Matrix<S, 3, 1>& w) noexcept {
   S real, k;
   if (x < so3_exp_series_max<S> * so3_exp_series_max<S>) {
     // cos(t/2) = sum (-1)^n t^2n / (4^n (2n)!), sin(t/2)/t = sum (-1)^n t^2n / (2 4^n (2n+1)!).
-    real = S(1) + x * (S(-1.0 / 8) + x * (S(1.0 / 384) + x * (S(-1.0 / 46080) + x * S(1.0 / 10321920))));
-    k = S(0.5) + x * (S(-1.0 / 48) + x * (S(1.0 / 3840) + x * (S(-1.0 / 645120) + x * S(1.0 / 185794560))));
+    real = S(1) +
+           x * (S(-1.0 / 8) + x * (S(1.0 / 384) + x * (S(-1.0 / 46080) + x * S(1.0 / 10321920))));
+    k = S(0.5) +
+        x * (S(-1.0 / 48) + x * (S(1.0 / 3840) + x * (S(-1.0 / 645120) + x * S(1.0 / 185794560))));
   } else {
     const S theta = std::sqrt(x);
     real = std::cos(S(0.5) * theta);

@@ -51,11 +51,11 @@ struct agc_report {
   double lambda = 0.0;  ///< stddev / 255, eq. 1's lambda on [0, 1]
   contrast_class contrast = contrast_class::high;
   brightness_class brightness = brightness_class::normal;
-  bool applied = false;      ///< false: the frame was passed through unchanged (gate closed)
-  bool negative = false;     ///< IAGCWD's bright branch (AGCWD of the negative image)
-  double alpha = 0.0;        ///< weighting exponent used (eq. 3), 0 when not applied
-  double gamma_min = 1.0;    ///< smallest gamma' over the gray levels present in the frame
-  double gamma_max = 1.0;    ///< largest gamma' over the gray levels present in the frame
+  bool applied = false;    ///< false: the frame was passed through unchanged (gate closed)
+  bool negative = false;   ///< IAGCWD's bright branch (AGCWD of the negative image)
+  double alpha = 0.0;      ///< weighting exponent used (eq. 3), 0 when not applied
+  double gamma_min = 1.0;  ///< smallest gamma' over the gray levels present in the frame
+  double gamma_max = 1.0;  ///< largest gamma' over the gray levels present in the frame
   std::uint32_t pixels_counted = 0;  ///< pixels in the histogram (fewer with row_step > 1)
 };
 
@@ -352,13 +352,13 @@ class basic_agcwd : public detail::agc_policy<agcwd_params, Backend> {
 /// (mean - mean_ref) / mean_ref < -dim_threshold and bright when it is > bright_threshold;
 /// other images pass unchanged.
 struct iagcwd_params {
-  double mean_ref = 112.0;          ///< Cao et al.'s expected global mean
-  double dim_threshold = 0.3;       ///< dimmed below mean_ref (1 - 0.3) = 78.4
-  double bright_threshold = 0.3;    ///< bright above mean_ref (1 + 0.3) = 145.6
-  double alpha_dimmed = 0.75;       ///< eq. 3 exponent for dimmed images
-  double tau_dimmed = 0.5;          ///< truncation of gamma for dimmed images
-  double alpha_bright = 0.25;       ///< eq. 3 exponent for the negative of bright images
-  double contrast_threshold = 0.25; ///< reported only
+  double mean_ref = 112.0;           ///< Cao et al.'s expected global mean
+  double dim_threshold = 0.3;        ///< dimmed below mean_ref (1 - 0.3) = 78.4
+  double bright_threshold = 0.3;     ///< bright above mean_ref (1 + 0.3) = 145.6
+  double alpha_dimmed = 0.75;        ///< eq. 3 exponent for dimmed images
+  double tau_dimmed = 0.5;           ///< truncation of gamma for dimmed images
+  double alpha_bright = 0.25;        ///< eq. 3 exponent for the negative of bright images
+  double contrast_threshold = 0.25;  ///< reported only
   int row_step = 1;
 
   status validate() const noexcept {

@@ -84,7 +84,8 @@ class pyramid {
   /// Builds levels 1.. from level 0 (which the caller has written). Never allocates.
   status build() noexcept {
     if (levels_ == 0) return status(errc::not_initialized, "pyramid::prepare was not called");
-    for (int l = 1; l < levels_; ++l) QUADNAV_TRY(kernel_.run(resizers_[l], views_[l - 1], views_[l]));
+    for (int l = 1; l < levels_; ++l)
+      QUADNAV_TRY(kernel_.run(resizers_[l], views_[l - 1], views_[l]));
     return status::success();
   }
 

@@ -80,15 +80,14 @@ class remap_table {
     if (map_x == nullptr || map_y == nullptr) {
       return status(errc::null_pointer, "remap_table: null map");
     }
-    return build(dst_width, dst_height, src_width, src_height,
-                 [&](int u, int v, double& x, double& y) {
-                   const std::size_t k = static_cast<std::size_t>(v) *
-                                             static_cast<std::size_t>(dst_width) +
-                                         static_cast<std::size_t>(u);
-                   x = static_cast<double>(map_x[k]);
-                   y = static_cast<double>(map_y[k]);
-                   return true;
-                 });
+    return build(
+        dst_width, dst_height, src_width, src_height, [&](int u, int v, double& x, double& y) {
+          const std::size_t k = static_cast<std::size_t>(v) * static_cast<std::size_t>(dst_width) +
+                                static_cast<std::size_t>(u);
+          x = static_cast<double>(map_x[k]);
+          y = static_cast<double>(map_y[k]);
+          return true;
+        });
   }
 
   int dst_width() const noexcept { return dst_w_; }

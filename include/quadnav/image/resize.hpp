@@ -102,11 +102,13 @@ class bilinear_resizer {
     static_assert(simd::is_available_v<Backend>, "backend not compiled in");
     QUADNAV_TRY(src.validate());
     QUADNAV_TRY(const_gray8_view(dst).validate());
-    if (src_w_ == 0) return status(errc::not_initialized, "bilinear_resizer::prepare was not called");
+    if (src_w_ == 0)
+      return status(errc::not_initialized, "bilinear_resizer::prepare was not called");
     if (src.width() != src_w_ || src.height() != src_h_ || dst.width() != dst_w_ ||
         dst.height() != dst_h_)
       return status(errc::bad_size, "image sizes differ from the prepared resize");
-    if (overlaps(src, dst)) return status(errc::invalid_argument, "resize input and output overlap");
+    if (overlaps(src, dst))
+      return status(errc::invalid_argument, "resize input and output overlap");
     int cached[2] = {-1, -1};  // source row held by each buffer; row r lives in buffer r % 2
     for (int y = 0; y < dst_h_; ++y) {
       const int r0 = y0_[static_cast<std::size_t>(y)];

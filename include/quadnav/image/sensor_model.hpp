@@ -25,19 +25,21 @@ namespace quadnav::image {
 
 /// Parameters of the night sensor model.
 struct night_sensor_params {
-  double exposure = 0.15;       ///< irradiance scale (1 = the source exposure), in (0, 1]
-  double display_gamma = 2.2;   ///< gamma that encoded the source image (sRGB-like: 2.2)
-  double full_well = 1000.0;    ///< electrons at 255 DN (sets the shot noise), > 0
-  double read_noise = 3.0;      ///< read noise in electrons (standard deviation), >= 0
-  double output_gamma = 1.0;    ///< 1 = linear output; 2.2 re-encodes for display
-  std::uint32_t seed = 1;       ///< random seed
+  double exposure = 0.15;      ///< irradiance scale (1 = the source exposure), in (0, 1]
+  double display_gamma = 2.2;  ///< gamma that encoded the source image (sRGB-like: 2.2)
+  double full_well = 1000.0;   ///< electrons at 255 DN (sets the shot noise), > 0
+  double read_noise = 3.0;     ///< read noise in electrons (standard deviation), >= 0
+  double output_gamma = 1.0;   ///< 1 = linear output; 2.2 re-encodes for display
+  std::uint32_t seed = 1;      ///< random seed
 
   status validate() const noexcept {
     auto in = [](double v, double lo, double hi) { return std::isfinite(v) && v >= lo && v <= hi; };
-    if (!in(exposure, 1e-6, 1.0)) return status(errc::invalid_argument, "exposure must be in (0, 1]");
+    if (!in(exposure, 1e-6, 1.0))
+      return status(errc::invalid_argument, "exposure must be in (0, 1]");
     if (!in(display_gamma, 0.1, 10.0) || !in(output_gamma, 0.1, 10.0))
       return status(errc::invalid_argument, "gammas must be in [0.1, 10]");
-    if (!in(full_well, 1.0, 1e7)) return status(errc::invalid_argument, "full_well must be in [1, 1e7]");
+    if (!in(full_well, 1.0, 1e7))
+      return status(errc::invalid_argument, "full_well must be in [1, 1e7]");
     if (!in(read_noise, 0.0, 1e5)) return status(errc::invalid_argument, "read_noise must be >= 0");
     return status::success();
   }

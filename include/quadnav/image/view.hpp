@@ -36,7 +36,9 @@ class image_view {
   /// A const view of a mutable one.
   template <class U, class = std::enable_if_t<std::is_same_v<const U, T> && !std::is_const_v<U>>>
   constexpr image_view(const image_view<U>& other) noexcept  // NOLINT(google-explicit-constructor)
-      : data_(other.data()), width_(other.width()), height_(other.height()),
+      : data_(other.data()),
+        width_(other.width()),
+        height_(other.height()),
         stride_(other.stride()) {}
 
   constexpr T* data() const noexcept { return data_; }
@@ -122,7 +124,9 @@ class image_buffer {
   image_buffer() = default;
   /// `stride_pixels` >= width lets tests build padded rows; 0 means packed.
   image_buffer(int width, int height, int stride_pixels = 0)
-      : width_(width), height_(height), stride_px_(stride_pixels > 0 ? stride_pixels : width),
+      : width_(width),
+        height_(height),
+        stride_px_(stride_pixels > 0 ? stride_pixels : width),
         pixels_(static_cast<std::size_t>(stride_px_) * static_cast<std::size_t>(height)) {
     QUADNAV_ENSURE(width >= 0 && height >= 0 && stride_px_ >= width, "bad image dimensions");
   }

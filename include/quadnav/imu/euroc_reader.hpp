@@ -42,7 +42,8 @@ namespace detail {
 /// simulated sequences start there).
 inline bool parse_exact_ns(const char* s, const char* end, std::int64_t& out) noexcept {
   while (s < end && (*s == ' ' || *s == '\t')) ++s;
-  while (end > s && (end[-1] == ' ' || end[-1] == '\t' || end[-1] == '\r' || end[-1] == '\n')) --end;
+  while (end > s && (end[-1] == ' ' || end[-1] == '\t' || end[-1] == '\r' || end[-1] == '\n'))
+    --end;
   if (s == end) return false;
   if (*s == '+') ++s;
   std::uint64_t mant = 0;
@@ -103,7 +104,8 @@ inline bool parse_exact_ns(const char* s, const char* end, std::int64_t& out) no
 
 inline bool parse_double_field(const char* s, const char* end, double& out) noexcept {
   while (s < end && (*s == ' ' || *s == '\t')) ++s;
-  while (end > s && (end[-1] == ' ' || end[-1] == '\t' || end[-1] == '\r' || end[-1] == '\n')) --end;
+  while (end > s && (end[-1] == ' ' || end[-1] == '\t' || end[-1] == '\r' || end[-1] == '\n'))
+    --end;
   if (s == end) return false;
   char buf[64];
   const std::size_t n = static_cast<std::size_t>(end - s);
@@ -134,7 +136,8 @@ inline const char* parse_euroc_imu_line(const char* line, imu_sample<double>& sa
   }
   if (nf != 7) return "fewer than 7 fields";
   std::int64_t t = 0;
-  if (!detail::parse_exact_ns(fields[0], ends[0], t)) return "timestamp is not a non-negative number of ns";
+  if (!detail::parse_exact_ns(fields[0], ends[0], t))
+    return "timestamp is not a non-negative number of ns";
   double v[6];
   for (int i = 0; i < 6; ++i)
     if (!detail::parse_double_field(fields[i + 1], ends[i + 1], v[i]))
@@ -183,7 +186,8 @@ inline status parse_euroc_imu_csv(std::string_view text, std::vector<imu_sample<
     }
     imu_sample<double> s;
     const char* why = parse_euroc_imu_line(line, s);
-    if (why == nullptr && !got.empty() && s.t_ns <= last_t) why = "timestamp not after the previous sample";
+    if (why == nullptr && !got.empty() && s.t_ns <= last_t)
+      why = "timestamp not after the previous sample";
     if (why != nullptr) {
       if (issues != nullptr) issues->push_back({lineno, why});
       continue;

@@ -59,8 +59,8 @@ struct discrete_noise {
 /// Continuous-time IMU noise densities (Kalibr `imu.yaml` keys in comments).
 template <class Scalar>
 struct noise_densities {
-  Scalar accel_noise_density = Scalar(2.0e-3);  ///< accelerometer_noise_density [m/s^2/sqrt(Hz)]
-  Scalar accel_random_walk = Scalar(3.0e-3);    ///< accelerometer_random_walk [m/s^3/sqrt(Hz)]
+  Scalar accel_noise_density = Scalar(2.0e-3);    ///< accelerometer_noise_density [m/s^2/sqrt(Hz)]
+  Scalar accel_random_walk = Scalar(3.0e-3);      ///< accelerometer_random_walk [m/s^3/sqrt(Hz)]
   Scalar gyro_noise_density = Scalar(1.6968e-4);  ///< gyroscope_noise_density [rad/s/sqrt(Hz)]
   Scalar gyro_random_walk = Scalar(1.9393e-5);    ///< gyroscope_random_walk [rad/s^2/sqrt(Hz)]
 
@@ -72,10 +72,18 @@ struct noise_densities {
   }
   /// Variance added over `dt` by the white noise to velocity (accel) and angle (gyro), and by the
   /// bias walks to the biases: sigma^2 * dt each.
-  Scalar velocity_variance(Scalar dt) const noexcept { return accel_noise_density * accel_noise_density * dt; }
-  Scalar angle_variance(Scalar dt) const noexcept { return gyro_noise_density * gyro_noise_density * dt; }
-  Scalar accel_bias_variance(Scalar dt) const noexcept { return accel_random_walk * accel_random_walk * dt; }
-  Scalar gyro_bias_variance(Scalar dt) const noexcept { return gyro_random_walk * gyro_random_walk * dt; }
+  Scalar velocity_variance(Scalar dt) const noexcept {
+    return accel_noise_density * accel_noise_density * dt;
+  }
+  Scalar angle_variance(Scalar dt) const noexcept {
+    return gyro_noise_density * gyro_noise_density * dt;
+  }
+  Scalar accel_bias_variance(Scalar dt) const noexcept {
+    return accel_random_walk * accel_random_walk * dt;
+  }
+  Scalar gyro_bias_variance(Scalar dt) const noexcept {
+    return gyro_random_walk * gyro_random_walk * dt;
+  }
 
   /// The white-noise densities times `white` and the random walks times `walk` (inflation).
   noise_densities scaled(Scalar white, Scalar walk) const noexcept {
@@ -104,14 +112,11 @@ inline Eigen::Matrix<Scalar, 3, 1> gravity_world(Scalar g = Scalar(9.81)) noexce
 /// Eq. 13 without noise: the ideal accelerometer and gyro readings of a body with orientation
 /// `world_R_imu`, world acceleration `world_a`, body rate `imu_omega` and biases.
 template <class Scalar>
-inline void eq13_ideal(const Eigen::Matrix<Scalar, 3, 3>& world_R_imu,
-                       const Eigen::Matrix<Scalar, 3, 1>& world_a,
-                       const Eigen::Matrix<Scalar, 3, 1>& imu_omega,
-                       const Eigen::Matrix<Scalar, 3, 1>& g_world,
-                       const Eigen::Matrix<Scalar, 3, 1>& accel_bias,
-                       const Eigen::Matrix<Scalar, 3, 1>& gyro_bias,
-                       Eigen::Matrix<Scalar, 3, 1>& accel_out,
-                       Eigen::Matrix<Scalar, 3, 1>& gyro_out) noexcept {
+inline void eq13_ideal(
+    const Eigen::Matrix<Scalar, 3, 3>& world_R_imu, const Eigen::Matrix<Scalar, 3, 1>& world_a,
+    const Eigen::Matrix<Scalar, 3, 1>& imu_omega, const Eigen::Matrix<Scalar, 3, 1>& g_world,
+    const Eigen::Matrix<Scalar, 3, 1>& accel_bias, const Eigen::Matrix<Scalar, 3, 1>& gyro_bias,
+    Eigen::Matrix<Scalar, 3, 1>& accel_out, Eigen::Matrix<Scalar, 3, 1>& gyro_out) noexcept {
   accel_out = world_R_imu.transpose() * (world_a - g_world) + accel_bias;
   gyro_out = imu_omega + gyro_bias;
 }
@@ -162,8 +167,9 @@ namespace detail {
 /// The reader of `read_kalibr_imu_yaml` over any fgets-style line source.
 template <class Lines>
 expected<noise_densities<double>> parse_kalibr_imu_yaml_lines(Lines& lines) noexcept {
-  static constexpr const char* keys[4] = {"accelerometer_noise_density", "accelerometer_random_walk",
-                                          "gyroscope_noise_density", "gyroscope_random_walk"};
+  static constexpr const char* keys[4] = {"accelerometer_noise_density",
+                                          "accelerometer_random_walk", "gyroscope_noise_density",
+                                          "gyroscope_random_walk"};
   double values[4] = {0, 0, 0, 0};
   bool found[4] = {false, false, false, false};
   char line[1024];
@@ -176,7 +182,8 @@ expected<noise_densities<double>> parse_kalibr_imu_yaml_lines(Lines& lines) noex
         char* end = nullptr;
         const double v = std::strtod(p + n + 1, &end);
         if (end == p + n + 1 || !(v > 0.0) || !std::isfinite(v)) {
-          return status(errc::parse_error, "kalibr imu yaml: a noise value is not a positive number");
+          return status(errc::parse_error,
+                        "kalibr imu yaml: a noise value is not a positive number");
         }
         values[k] = v;
         found[k] = true;

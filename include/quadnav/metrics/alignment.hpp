@@ -34,11 +34,16 @@ enum class alignment_method : std::uint8_t { se3, sim3, posyaw, origin, none };
 /// Name as the CLI spells it ("se3", "sim3", "posyaw", "origin", "none").
 constexpr const char* to_string(alignment_method m) noexcept {
   switch (m) {
-    case alignment_method::se3: return "se3";
-    case alignment_method::sim3: return "sim3";
-    case alignment_method::posyaw: return "posyaw";
-    case alignment_method::origin: return "origin";
-    case alignment_method::none: return "none";
+    case alignment_method::se3:
+      return "se3";
+    case alignment_method::sim3:
+      return "sim3";
+    case alignment_method::posyaw:
+      return "posyaw";
+    case alignment_method::origin:
+      return "origin";
+    case alignment_method::none:
+      return "none";
   }
   return "unknown";
 }
@@ -86,7 +91,8 @@ inline expected<similarity> align(const std::vector<Eigen::Vector3d>& est_p,
     return out;
   }
   std::size_t n = est_p.size();
-  if (n_frames > 0 && static_cast<std::size_t>(n_frames) < n) n = static_cast<std::size_t>(n_frames);
+  if (n_frames > 0 && static_cast<std::size_t>(n_frames) < n)
+    n = static_cast<std::size_t>(n_frames);
   const std::size_t need = method == alignment_method::posyaw ? 2 : 3;
   if (n < need) return status(errc::bad_size, "align: too few pairs for this alignment");
 

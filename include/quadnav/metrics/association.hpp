@@ -30,8 +30,8 @@ enum class association_method : std::uint8_t { greedy_unique, nearest, by_index 
 
 struct association_options {
   association_method method = association_method::greedy_unique;
-  double max_dt = 0.02;       ///< s (rpg's default; evo's is 0.01)
-  double time_offset = 0.0;   ///< s, added to the estimate's times
+  double max_dt = 0.02;      ///< s (rpg's default; evo's is 0.01)
+  double time_offset = 0.0;  ///< s, added to the estimate's times
 };
 
 /// Index pairs into the estimate and the ground truth; `est[k]` matches `gt[k]`.
@@ -43,7 +43,8 @@ struct matches {
 
 /// Pairs pose i with pose i for i < min(sizes).
 inline expected<matches> associate_by_index(const trajectory& est, const trajectory& gt) {
-  if (est.empty() || gt.empty()) return status(errc::empty_input, "associate: a trajectory is empty");
+  if (est.empty() || gt.empty())
+    return status(errc::empty_input, "associate: a trajectory is empty");
   matches m;
   const std::size_t n = std::min(est.size(), gt.size());
   m.est.resize(n);
@@ -58,7 +59,8 @@ inline expected<matches> associate_by_index(const trajectory& est, const traject
 inline expected<matches> associate(const trajectory& est, const trajectory& gt,
                                    const association_options& options = {}) {
   if (options.method == association_method::by_index) return associate_by_index(est, gt);
-  if (est.empty() || gt.empty()) return status(errc::empty_input, "associate: a trajectory is empty");
+  if (est.empty() || gt.empty())
+    return status(errc::empty_input, "associate: a trajectory is empty");
   if (!(options.max_dt > 0.0) || !std::isfinite(options.max_dt) ||
       !std::isfinite(options.time_offset)) {
     return status(errc::invalid_argument, "associate: max_dt must be positive and finite");

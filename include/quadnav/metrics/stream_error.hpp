@@ -83,14 +83,15 @@ inline expected<stamped_pose> interpolate(const trajectory& traj, double t, doub
 /// The jitter of an error series (see the file comment): the RMS norm of e_i - 2 e_{i-1} + e_{i-2}
 /// over the triples whose two spacings are each at most `max_step` [s].
 struct jitter_figures {
-  double jitter = 0;        ///< m (0 when no triple qualifies)
-  std::size_t terms = 0;    ///< triples that met the spacing rule
+  double jitter = 0;      ///< m (0 when no triple qualifies)
+  std::size_t terms = 0;  ///< triples that met the spacing rule
 };
 
 /// The jitter of the errors `error_at(i)` (an Eigen 3-vector for i in [0, t.size())) at the
 /// sorted times `t`. The one definition every quadnav figure of jitter uses. No allocation.
 template <class ErrorAt>
-jitter_figures error_jitter(const std::vector<double>& t, const ErrorAt& error_at, double max_step) {
+jitter_figures error_jitter(const std::vector<double>& t, const ErrorAt& error_at,
+                            double max_step) {
   jitter_figures out;
   double jsse = 0.0;
   Eigen::Vector3d e1 = Eigen::Vector3d::Zero(), e2 = Eigen::Vector3d::Zero();  // e[i-1], e[i-2]
@@ -108,10 +109,11 @@ jitter_figures error_jitter(const std::vector<double>& t, const ErrorAt& error_a
 }
 
 /// The same over a stored error series `errors`; lengths that differ give no terms.
-inline jitter_figures error_jitter(const std::vector<double>& t, const std::vector<Eigen::Vector3d>& errors,
-                                   double max_step) {
+inline jitter_figures error_jitter(const std::vector<double>& t,
+                                   const std::vector<Eigen::Vector3d>& errors, double max_step) {
   if (errors.size() != t.size()) return jitter_figures{};
-  return error_jitter(t, [&](std::size_t i) -> Eigen::Vector3d { return errors[i]; }, max_step);
+  return error_jitter(
+      t, [&](std::size_t i) -> Eigen::Vector3d { return errors[i]; }, max_step);
 }
 
 /// The figures of one scored stream (`aligned_error`).
@@ -158,7 +160,9 @@ inline expected<stream_figures> aligned_error(const std::vector<double>& t,
   out.samples = t.size();
   out.alignment = *fit;
   const similarity& a = out.alignment;
-  const auto error_at = [&](std::size_t i) -> Eigen::Vector3d { return a.apply(est[i]) - truth[i]; };
+  const auto error_at = [&](std::size_t i) -> Eigen::Vector3d {
+    return a.apply(est[i]) - truth[i];
+  };
   double sse = 0.0;
   for (std::size_t i = 0; i < t.size(); ++i) {
     const double n2 = error_at(i).squaredNorm();

@@ -85,8 +85,8 @@ inline double path_length(const trajectory& traj) noexcept {
 /// Matched, aligned data of an evaluation (for plots and further analysis).
 struct matched_trajectories {
   matches pairs;
-  std::vector<double> t;                 ///< ground-truth time of each pair
-  std::vector<Eigen::Vector3d> est_p;    ///< estimate after alignment
+  std::vector<double> t;               ///< ground-truth time of each pair
+  std::vector<Eigen::Vector3d> est_p;  ///< estimate after alignment
   std::vector<Eigen::Quaterniond> est_q;
   std::vector<Eigen::Vector3d> gt_p;
   std::vector<Eigen::Quaterniond> gt_q;
@@ -99,12 +99,12 @@ struct ate_options {
 };
 
 struct ate_result {
-  similarity transform;               ///< est -> gt alignment applied
-  error_statistics translation;       ///< m
-  error_statistics rotation_deg;      ///< deg
+  similarity transform;           ///< est -> gt alignment applied
+  error_statistics translation;   ///< m
+  error_statistics rotation_deg;  ///< deg
   std::vector<double> translation_errors;
   std::vector<double> rotation_errors_deg;
-  double gt_path_length = 0.0;        ///< m, along the matched ground-truth positions
+  double gt_path_length = 0.0;  ///< m, along the matched ground-truth positions
   matched_trajectories data;
 };
 
@@ -163,7 +163,7 @@ struct rpe_options {
   alignment_method alignment = alignment_method::none;  ///< applied before (matters for sim3)
   double delta = 1.0;
   delta_unit unit = delta_unit::frames;
-  bool all_pairs = false;   ///< every start index (overlapping) instead of consecutive segments
+  bool all_pairs = false;  ///< every start index (overlapping) instead of consecutive segments
   /// metres mode with all_pairs: a pair is kept when |path - delta| <= rel_delta_tol * delta
   /// (evo's `rel_delta_tol`, default 0.1)
   double rel_delta_tol = 0.1;
@@ -171,8 +171,8 @@ struct rpe_options {
 };
 
 struct rpe_result {
-  error_statistics translation;   ///< m
-  error_statistics rotation_deg;  ///< deg
+  error_statistics translation;                                  ///< m
+  error_statistics rotation_deg;                                 ///< deg
   std::vector<std::pair<std::size_t, std::size_t>> index_pairs;  ///< into the matched lists
   std::vector<double> translation_errors;
   std::vector<double> rotation_errors_deg;

@@ -99,7 +99,9 @@ inline error_text& thread_error_text() noexcept {
   static thread_local error_text text;
   return text;
 }
-inline error_text& pick(error_text* err) noexcept { return err != nullptr ? *err : thread_error_text(); }
+inline error_text& pick(error_text* err) noexcept {
+  return err != nullptr ? *err : thread_error_text();
+}
 
 /// The file name without its folders (messages stay short and readable).
 inline const char* base_name(const std::string& path) noexcept {
@@ -258,7 +260,8 @@ inline expected<trajectory> read_tum(const std::string& path, error_text* err = 
 /// Parses an EuRoC/ASL ground-truth csv (`t_ns, p, q(w x y z)[, v, bw, ba]`) held in memory; 8
 /// or 17 columns, the same count on every line. Time is converted as evo does,
 /// t = double(t_ns) / 1e9. `path` as `parse_tum`'s. Allocates.
-inline expected<trajectory> parse_euroc_csv(std::string_view text, const std::string& path = "<text>",
+inline expected<trajectory> parse_euroc_csv(std::string_view text,
+                                            const std::string& path = "<text>",
                                             error_text* err = nullptr) {
   error_text& e = detail::pick(err);
   trajectory traj;
@@ -278,9 +281,8 @@ inline expected<trajectory> parse_euroc_csv(std::string_view text, const std::st
                              detail::base_name(path), line_no, n));
     }
     if (columns != 0 && n != columns) {
-      return status(errc::parse_error,
-                    e.format("%s:%d: %d columns where the lines before have %d",
-                             detail::base_name(path), line_no, n, columns));
+      return status(errc::parse_error, e.format("%s:%d: %d columns where the lines before have %d",
+                                                detail::base_name(path), line_no, n, columns));
     }
     columns = n;
     if (!detail::all_finite(v, n)) return detail::not_finite_error(path, line_no, e);
@@ -367,9 +369,12 @@ inline expected<trajectory> parse_trajectory(std::string_view text, trajectory_f
                                              const std::string& path = "<text>",
                                              error_text* err = nullptr) {
   switch (format) {
-    case trajectory_format::tum: return parse_tum(text, path, err);
-    case trajectory_format::euroc: return parse_euroc_csv(text, path, err);
-    case trajectory_format::kitti: return parse_kitti(text, path, err);
+    case trajectory_format::tum:
+      return parse_tum(text, path, err);
+    case trajectory_format::euroc:
+      return parse_euroc_csv(text, path, err);
+    case trajectory_format::kitti:
+      return parse_kitti(text, path, err);
   }
   return parse_tum(text, path, err);
 }
@@ -378,9 +383,12 @@ inline expected<trajectory> parse_trajectory(std::string_view text, trajectory_f
 inline expected<trajectory> read_trajectory(const std::string& path, trajectory_format format,
                                             error_text* err = nullptr) {
   switch (format) {
-    case trajectory_format::tum: return read_tum(path, err);
-    case trajectory_format::euroc: return read_euroc_csv(path, err);
-    case trajectory_format::kitti: return read_kitti(path, err);
+    case trajectory_format::tum:
+      return read_tum(path, err);
+    case trajectory_format::euroc:
+      return read_euroc_csv(path, err);
+    case trajectory_format::kitti:
+      return read_kitti(path, err);
   }
   return read_tum(path, err);
 }
@@ -390,8 +398,8 @@ namespace detail {
 inline status open_for_writing(const std::string& path, std::FILE*& f, error_text& err) {
   f = std::fopen(path.c_str(), "wb");
   if (f == nullptr) {
-    return status(errc::io_error, err.format("%s: cannot create the file: %s", path.c_str(),
-                                             std::strerror(errno)));
+    return status(errc::io_error,
+                  err.format("%s: cannot create the file: %s", path.c_str(), std::strerror(errno)));
   }
   return status::success();
 }
@@ -440,8 +448,8 @@ inline status write_euroc_csv(const std::string& path, const trajectory& traj,
   for (std::size_t i = 0; i < traj.poses.size(); ++i) {
     const auto& s = traj.poses[i];
     const long long ns = std::llround(s.t * 1e9);
-    std::fprintf(f, "%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g", ns, s.p.x(), s.p.y(),
-                 s.p.z(), s.q.w(), s.q.x(), s.q.y(), s.q.z());
+    std::fprintf(f, "%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g", ns, s.p.x(), s.p.y(), s.p.z(),
+                 s.q.w(), s.q.x(), s.q.y(), s.q.z());
     if (full) {
       const auto& x = traj.extras[i];
       std::fprintf(f, ",%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g", x.v.x(), x.v.y(),
@@ -471,9 +479,12 @@ inline status write_kitti(const std::string& path, const trajectory& traj,
 inline status write_trajectory(const std::string& path, const trajectory& traj,
                                trajectory_format format, error_text* err = nullptr) {
   switch (format) {
-    case trajectory_format::tum: return write_tum(path, traj, "t tx ty tz qx qy qz qw", err);
-    case trajectory_format::euroc: return write_euroc_csv(path, traj, err);
-    case trajectory_format::kitti: return write_kitti(path, traj, err);
+    case trajectory_format::tum:
+      return write_tum(path, traj, "t tx ty tz qx qy qz qw", err);
+    case trajectory_format::euroc:
+      return write_euroc_csv(path, traj, err);
+    case trajectory_format::kitti:
+      return write_kitti(path, traj, err);
   }
   return write_tum(path, traj, "t tx ty tz qx qy qz qw", err);
 }

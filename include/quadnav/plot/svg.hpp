@@ -32,9 +32,7 @@ namespace quadnav::plot {
 
 /// An RGB colour as "#rrggbb".
 inline std::string rgb_hex(double r, double g, double b) {
-  auto c = [](double v) {
-    return static_cast<int>(std::lround(std::clamp(v, 0.0, 1.0) * 255.0));
-  };
+  auto c = [](double v) { return static_cast<int>(std::lround(std::clamp(v, 0.0, 1.0) * 255.0)); };
   char buf[8];
   std::snprintf(buf, sizeof buf, "#%02x%02x%02x", c(r), c(g), c(b));
   return buf;
@@ -42,11 +40,10 @@ inline std::string rgb_hex(double r, double g, double b) {
 
 /// Viridis at u in [0, 1].
 inline std::string viridis(double u) {
-  static constexpr double k[9][3] = {{0.267, 0.005, 0.329}, {0.283, 0.141, 0.458},
-                                     {0.254, 0.265, 0.530}, {0.207, 0.372, 0.553},
-                                     {0.164, 0.471, 0.558}, {0.128, 0.567, 0.551},
-                                     {0.135, 0.659, 0.518}, {0.478, 0.821, 0.318},
-                                     {0.993, 0.906, 0.144}};
+  static constexpr double k[9][3] = {
+      {0.267, 0.005, 0.329}, {0.283, 0.141, 0.458}, {0.254, 0.265, 0.530},
+      {0.207, 0.372, 0.553}, {0.164, 0.471, 0.558}, {0.128, 0.567, 0.551},
+      {0.135, 0.659, 0.518}, {0.478, 0.821, 0.318}, {0.993, 0.906, 0.144}};
   if (!std::isfinite(u)) u = 0.0;
   u = std::clamp(u, 0.0, 1.0) * 8.0;
   const int i = std::min(7, static_cast<int>(u));
@@ -87,11 +84,20 @@ inline std::string xml_escape(const std::string& s) {
   std::string out;
   for (char c : s) {
     switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += c;
     }
   }
   return out;
@@ -102,8 +108,11 @@ class figure {
  public:
   explicit figure(std::string title = "", std::string xlabel = "", std::string ylabel = "",
                   int width = 860, int height = 560)
-      : title_(std::move(title)), xlabel_(std::move(xlabel)), ylabel_(std::move(ylabel)),
-        width_(width), height_(height) {}
+      : title_(std::move(title)),
+        xlabel_(std::move(xlabel)),
+        ylabel_(std::move(ylabel)),
+        width_(width),
+        height_(height) {}
 
   /// Same scale on both axes (trajectories).
   figure& equal_aspect(bool on) {
@@ -252,13 +261,13 @@ class figure {
     }
     o += "</g>\n<g font-size=\"12\" fill=\"#333\">\n";
     for (double t : xt) {
-      std::snprintf(buf, sizeof buf, "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"middle\">",
-                    px(t), top + ph + 18);
+      std::snprintf(buf, sizeof buf, "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"middle\">", px(t),
+                    top + ph + 18);
       o += buf + tick_label(t) + "</text>\n";
     }
     for (double t : yt) {
-      std::snprintf(buf, sizeof buf, "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"end\">",
-                    left - 8, py(t) + 4);
+      std::snprintf(buf, sizeof buf, "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"end\">", left - 8,
+                    py(t) + 4);
       o += buf + tick_label(t) + "</text>\n";
     }
     o += "</g>\n";
@@ -337,7 +346,8 @@ class figure {
     for (const auto& s : series_)
       if (!s.label.empty()) ++labelled, longest = std::max(longest, s.label.size());
     if (labelled > 0) {
-      const double lw = 40.0 + 7.0 * static_cast<double>(longest), lh = 8.0 + 18.0 * static_cast<double>(labelled);
+      const double lw = 40.0 + 7.0 * static_cast<double>(longest),
+                   lh = 8.0 + 18.0 * static_cast<double>(labelled);
       const double lx = left + pw - lw - 8, ly = top + 8;
       std::snprintf(buf, sizeof buf,
                     "<rect x=\"%.1f\" y=\"%.1f\" width=\"%.1f\" height=\"%.1f\" fill=\"white\" "
@@ -349,8 +359,9 @@ class figure {
         if (s.label.empty()) continue;
         const std::string col = s.kind == series::colored_kind ? viridis(0.6) : s.color;
         if (s.kind == series::scatter_kind) {
-          std::snprintf(buf, sizeof buf, "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"3.5\" fill=\"%s\"/>\n",
-                        lx + 18, yy - 4, col.c_str());
+          std::snprintf(buf, sizeof buf,
+                        "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"3.5\" fill=\"%s\"/>\n", lx + 18,
+                        yy - 4, col.c_str());
         } else {
           std::snprintf(buf, sizeof buf,
                         "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"%s\" "
@@ -359,7 +370,8 @@ class figure {
                         s.dashed ? " stroke-dasharray=\"6 4\"" : "");
         }
         o += buf;
-        std::snprintf(buf, sizeof buf, "<text x=\"%.1f\" y=\"%.1f\" font-size=\"12\">", lx + 36, yy);
+        std::snprintf(buf, sizeof buf, "<text x=\"%.1f\" y=\"%.1f\" font-size=\"12\">", lx + 36,
+                      yy);
         o += buf + xml_escape(s.label) + "</text>\n";
         yy += 18;
       }

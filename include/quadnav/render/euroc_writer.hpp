@@ -45,7 +45,8 @@ inline status close_file(std::FILE* f, const char* what) {
 inline status write_euroc_camera_yaml(const std::string& path, const camera::camera_calibration& c,
                                       const char* comment = "quadnav rendered camera") {
   std::FILE* f = std::fopen(path.c_str(), "wb");
-  if (f == nullptr) return status(errc::io_error, "write_euroc_camera_yaml: cannot create the file");
+  if (f == nullptr)
+    return status(errc::io_error, "write_euroc_camera_yaml: cannot create the file");
   std::fprintf(f, "%%YAML:1.0\n# General sensor definitions.\nsensor_type: camera\ncomment: %s\n\n",
                comment);
   std::fprintf(f, "# Sensor extrinsics wrt. the body-frame.\n");
@@ -53,12 +54,13 @@ inline status write_euroc_camera_yaml(const std::string& path, const camera::cam
   const auto& p = c.model.params;
   std::fprintf(f, "\n# Camera specific definitions.\nrate_hz: %.17g\nresolution: [%d, %d]\n",
                c.rate_hz, c.width, c.height);
-  std::fprintf(f, "camera_model: pinhole\nintrinsics: [%.17g, %.17g, %.17g, %.17g] #fu, fv, cu, cv\n",
+  std::fprintf(f,
+               "camera_model: pinhole\nintrinsics: [%.17g, %.17g, %.17g, %.17g] #fu, fv, cu, cv\n",
                p[0], p[1], p[2], p[3]);
-  std::fprintf(f, "distortion_model: %s\ndistortion_coefficients: [%.17g, %.17g, %.17g, %.17g]\n",
-               c.model.kind == camera::model_kind::pinhole_radtan ? "radial-tangential"
-                                                                  : "equidistant",
-               p[4], p[5], p[6], p[7]);
+  std::fprintf(
+      f, "distortion_model: %s\ndistortion_coefficients: [%.17g, %.17g, %.17g, %.17g]\n",
+      c.model.kind == camera::model_kind::pinhole_radtan ? "radial-tangential" : "equidistant",
+      p[4], p[5], p[6], p[7]);
   return detail::close_file(f, "write_euroc_camera_yaml: write failed");
 }
 
@@ -71,10 +73,14 @@ inline status write_euroc_imu_yaml(const std::string& path, double rate_hz,
   std::fprintf(f, "%%YAML:1.0\nsensor_type: imu\ncomment: quadnav simulated Go1 IMU (eq. 13)\n\n");
   detail::write_matrix_rows(f, Eigen::Matrix4d::Identity());
   std::fprintf(f, "rate_hz: %.17g\n\n", rate_hz);
-  std::fprintf(f, "gyroscope_noise_density: %.17g     # [ rad / s / sqrt(Hz) ]\n", d.gyro_noise_density);
-  std::fprintf(f, "gyroscope_random_walk: %.17g       # [ rad / s^2 / sqrt(Hz) ]\n", d.gyro_random_walk);
-  std::fprintf(f, "accelerometer_noise_density: %.17g  # [ m / s^2 / sqrt(Hz) ]\n", d.accel_noise_density);
-  std::fprintf(f, "accelerometer_random_walk: %.17g    # [ m / s^3 / sqrt(Hz) ]\n", d.accel_random_walk);
+  std::fprintf(f, "gyroscope_noise_density: %.17g     # [ rad / s / sqrt(Hz) ]\n",
+               d.gyro_noise_density);
+  std::fprintf(f, "gyroscope_random_walk: %.17g       # [ rad / s^2 / sqrt(Hz) ]\n",
+               d.gyro_random_walk);
+  std::fprintf(f, "accelerometer_noise_density: %.17g  # [ m / s^2 / sqrt(Hz) ]\n",
+               d.accel_noise_density);
+  std::fprintf(f, "accelerometer_random_walk: %.17g    # [ m / s^3 / sqrt(Hz) ]\n",
+               d.accel_random_walk);
   return detail::close_file(f, "write_euroc_imu_yaml: write failed");
 }
 
@@ -87,7 +93,8 @@ inline status write_euroc_body_yaml(const std::string& path) {
 }
 
 /// Writes a camera's `data.csv`: one `<t_ns>,<t_ns>.png` line per frame time.
-inline status write_euroc_camera_csv(const std::string& path, const std::vector<std::int64_t>& t_ns) {
+inline status write_euroc_camera_csv(const std::string& path,
+                                     const std::vector<std::int64_t>& t_ns) {
   std::FILE* f = std::fopen(path.c_str(), "wb");
   if (f == nullptr) return status(errc::io_error, "write_euroc_camera_csv: cannot create the file");
   std::fprintf(f, "#timestamp [ns],filename\n");

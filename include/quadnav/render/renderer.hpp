@@ -41,11 +41,11 @@ namespace quadnav::render {
 
 /// Renderer options.
 struct render_options {
-  bool mip_mapping = true;     ///< false samples level 0 only (aliases; for tests and benches)
-  double near_clip = 0.02;     ///< rays hit nothing closer than this depth [m]
-  float background = 0.0f;     ///< value of pixels whose ray hits no quad
-  double pixel_step_x = 0.0;   ///< dr/dx for the footprint; 0 = 1 / fx of the model
-  double pixel_step_y = 0.0;   ///< dr/dy; 0 = 1 / fy
+  bool mip_mapping = true;    ///< false samples level 0 only (aliases; for tests and benches)
+  double near_clip = 0.02;    ///< rays hit nothing closer than this depth [m]
+  float background = 0.0f;    ///< value of pixels whose ray hits no quad
+  double pixel_step_x = 0.0;  ///< dr/dx for the footprint; 0 = 1 / fx of the model
+  double pixel_step_y = 0.0;  ///< dr/dy; 0 = 1 / fy
 };
 
 /// Renders one camera's view of a scene. The scene must outlive the renderer and not change.
@@ -58,16 +58,16 @@ class renderer {
 
   /// Prepares rendering `sc` through `cam` at `width` x `height`. Errors: an invalid scene or
   /// camera, sizes outside [2, 8192], bad options. Allocates the ray table and buffers.
-  static expected<renderer> make(const scene& sc, const camera::any_camera<double>& cam,
-                                 int width, int height, const render_options& opt = {}) {
+  static expected<renderer> make(const scene& sc, const camera::any_camera<double>& cam, int width,
+                                 int height, const render_options& opt = {}) {
     QUADNAV_TRY(sc.validate());
     QUADNAV_TRY(cam.validate());
     if (width < 2 || height < 2 || width > 8192 || height > 8192) {
       return status(errc::bad_size, "render size must be in [2, 8192]");
     }
     if (!(opt.near_clip > 0.0) || !std::isfinite(opt.near_clip) ||
-        !(opt.background >= 0.0f && opt.background <= 255.0f) ||
-        !(opt.pixel_step_x >= 0.0) || !(opt.pixel_step_y >= 0.0)) {
+        !(opt.background >= 0.0f && opt.background <= 255.0f) || !(opt.pixel_step_x >= 0.0) ||
+        !(opt.pixel_step_y >= 0.0)) {
       return status(errc::invalid_argument, "bad render options");
     }
     renderer r;
@@ -122,7 +122,8 @@ class renderer {
     const float inv = 1.0f / static_cast<float>(world_T_cam.size());
     for (int y = 0; y < height_; ++y) {
       std::uint8_t* row = out.row(y);
-      const float* a = accum_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(width_);
+      const float* a =
+          accum_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(width_);
       for (int x = 0; x < width_; ++x) {
         float v = a[x] * inv;
         v = v < 0.0f ? 0.0f : (v > 255.0f ? 255.0f : v);
@@ -150,9 +151,9 @@ class renderer {
 
  private:
   struct cam_quad {
-    double nx, ny, nz, d;      // plane n.X = d in the camera frame
-    double ux, uy, uz, ou;     // a = Z (u.r) - ou
-    double vx, vy, vz, ov;     // b = Z (v.r) - ov
+    double nx, ny, nz, d;   // plane n.X = d in the camera frame
+    double ux, uy, uz, ou;  // a = Z (u.r) - ou
+    double vx, vy, vz, ov;  // b = Z (v.r) - ov
     double size_u, size_v;
     double xmin, xmax, ymin, ymax;  // bounding box in normalised coordinates
     bool visible;
@@ -169,9 +170,18 @@ class renderer {
       const Eigen::Vector3d u = Rt * q.axis_u;
       const Eigen::Vector3d v = Rt * q.axis_v;
       const Eigen::Vector3d n = u.cross(v);
-      cq.nx = n.x(); cq.ny = n.y(); cq.nz = n.z(); cq.d = n.dot(o);
-      cq.ux = u.x(); cq.uy = u.y(); cq.uz = u.z(); cq.ou = u.dot(o);
-      cq.vx = v.x(); cq.vy = v.y(); cq.vz = v.z(); cq.ov = v.dot(o);
+      cq.nx = n.x();
+      cq.ny = n.y();
+      cq.nz = n.z();
+      cq.d = n.dot(o);
+      cq.ux = u.x();
+      cq.uy = u.y();
+      cq.uz = u.z();
+      cq.ou = u.dot(o);
+      cq.vx = v.x();
+      cq.vy = v.y();
+      cq.vz = v.z();
+      cq.ov = v.dot(o);
       cq.size_u = q.size_u;
       cq.size_v = q.size_v;
       // clip the rectangle to z >= near and bound its projection
@@ -183,8 +193,10 @@ class renderer {
       int kept = 0;
       auto add = [&](const Eigen::Vector3d& p) {
         const double px = p.x() / p.z(), py = p.y() / p.z();
-        xmin = std::min(xmin, px); xmax = std::max(xmax, px);
-        ymin = std::min(ymin, py); ymax = std::max(ymax, py);
+        xmin = std::min(xmin, px);
+        xmax = std::max(xmax, px);
+        ymin = std::min(ymin, py);
+        ymax = std::max(ymax, py);
         ++kept;
       };
       for (int e = 0; e < 4; ++e) {
@@ -202,7 +214,10 @@ class renderer {
       cq.visible = kept > 0 && std::abs(cq.d) > 1e-12;
       // a small margin keeps pixels on the projected edge inside the box
       const double m = 1e-9 + 1e-9 * std::max(std::abs(xmax), std::abs(ymax));
-      cq.xmin = xmin - m; cq.xmax = xmax + m; cq.ymin = ymin - m; cq.ymax = ymax + m;
+      cq.xmin = xmin - m;
+      cq.xmax = xmax + m;
+      cq.ymin = ymin - m;
+      cq.ymax = ymax + m;
       if (cq.visible) visible_[num_visible_++] = k;
     }
   }
@@ -270,8 +285,8 @@ class renderer {
         }
         const mip_texture& t = scene_->textures[static_cast<std::size_t>(q.texture)];
         const double inv_texel = 1.0 / q.texel_size;
-        const float s = t.sample((a + q.offset_u) * inv_texel, (b + q.offset_v) * inv_texel,
-                                 footprint);
+        const float s =
+            t.sample((a + q.offset_u) * inv_texel, (b + q.offset_v) * inv_texel, footprint);
         acc[x] += q.albedo * s;
       }
     }

@@ -28,7 +28,7 @@ namespace quadnav::render {
 
 /// One textured rectangle.
 struct textured_quad {
-  Eigen::Vector3d origin = Eigen::Vector3d::Zero();  ///< corner at (a, b) = (0, 0), world [m]
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();   ///< corner at (a, b) = (0, 0), world [m]
   Eigen::Vector3d axis_u = Eigen::Vector3d::UnitX();  ///< unit edge direction of a
   Eigen::Vector3d axis_v = Eigen::Vector3d::UnitY();  ///< unit edge direction of b, orthogonal to u
   double size_u = 1.0;                                ///< edge lengths [m], > 0
@@ -37,7 +37,7 @@ struct textured_quad {
   double texel_size = 0.004;  ///< metres per level-0 texel, > 0
   double offset_u = 0.0;      ///< texture offset [m]
   double offset_v = 0.0;
-  float albedo = 1.0f;        ///< multiplies the texture value, in [0, 4]
+  float albedo = 1.0f;  ///< multiplies the texture value, in [0, 4]
 
   /// The world point at (a, b).
   Eigen::Vector3d point(double a, double b) const { return origin + a * axis_u + b * axis_v; }
@@ -90,8 +90,8 @@ struct dressing {
   std::vector<int> wall_textures;  ///< at least one
   int floor_texture = 0;
   int ceiling_texture = 0;
-  double texel_size = 0.004;   ///< m per texel (256 texels = 1.02 m)
-  double panel_width = 1.0;    ///< walls are split into panels about this wide [m]
+  double texel_size = 0.004;  ///< m per texel (256 texels = 1.02 m)
+  double panel_width = 1.0;   ///< walls are split into panels about this wide [m]
   float albedo_min = 0.7f, albedo_max = 1.1f;
 };
 
@@ -196,8 +196,8 @@ inline void add_steps(scene& s, const dressing& d, sim::rng& r, double x, double
 }
 
 /// Adds a closed box room [x0, x1] x [y0, y1] x [0, height] seen from inside. Allocates.
-inline void add_box_room(scene& s, const dressing& d, sim::rng& r, double x0, double y0,
-                         double x1, double y1, double height) {
+inline void add_box_room(scene& s, const dressing& d, sim::rng& r, double x0, double y0, double x1,
+                         double y1, double height) {
   add_wall(s, d, r, x0, y0, x1, y0, 0.0, height);
   add_wall(s, d, r, x1, y0, x1, y1, 0.0, height);
   add_wall(s, d, r, x1, y1, x0, y1, 0.0, height);
@@ -208,11 +208,11 @@ inline void add_box_room(scene& s, const dressing& d, sim::rng& r, double x0, do
 
 /// Geometry of the patrol hall around the square route [0, side]^2 (walked along its edges).
 struct hall_params {
-  double side = 3.0;         ///< the route's square [m]
-  double half_width = 0.6;   ///< corridor half width around the route [m]
-  double room_depth = 2.0;   ///< extra depth of the room beyond the far side (y = side) [m]
-  double height = 2.4;       ///< ceiling height [m]
-  int steps = 3;             ///< steps against the room's far wall (0: none)
+  double side = 3.0;        ///< the route's square [m]
+  double half_width = 0.6;  ///< corridor half width around the route [m]
+  double room_depth = 2.0;  ///< extra depth of the room beyond the far side (y = side) [m]
+  double height = 2.4;      ///< ceiling height [m]
+  int steps = 3;            ///< steps against the room's far wall (0: none)
   double step_rise = 0.15, step_run = 0.3, step_width = 1.6;
 };
 

@@ -62,7 +62,8 @@ inline camera::stereo_calibration go1_stereo_rig(int width = 752, int height = 4
     c.rate_hz = 20.0;
     c.body_T_cam = Eigen::Isometry3d::Identity();
     c.body_T_cam.linear() = body_R_forward_camera();
-    c.body_T_cam.translation() = mount + Eigen::Vector3d(0.0, i == 0 ? 0.5 * baseline : -0.5 * baseline, 0.0);
+    c.body_T_cam.translation() =
+        mount + Eigen::Vector3d(0.0, i == 0 ? 0.5 * baseline : -0.5 * baseline, 0.0);
   }
   rig.cam1_T_cam0 = rig.cam1.body_T_cam.inverse() * rig.cam0.body_T_cam;
   return rig;
@@ -70,10 +71,11 @@ inline camera::stereo_calibration go1_stereo_rig(int width = 752, int height = 4
 
 /// Exposure and sensor settings.
 struct exposure_params {
-  double day_exposure = 0.004;   ///< exposure time at light level 1 [s], > 0
-  double max_exposure = 0.020;   ///< longest auto-exposure [s], >= day_exposure
-  int subframes = 4;             ///< renders averaged per frame (1 = no motion blur), 1..32
-  image::night_sensor_params sensor;  ///< shot/read noise and gammas (exposure and seed are set per frame)
+  double day_exposure = 0.004;  ///< exposure time at light level 1 [s], > 0
+  double max_exposure = 0.020;  ///< longest auto-exposure [s], >= day_exposure
+  int subframes = 4;            ///< renders averaged per frame (1 = no motion blur), 1..32
+  image::night_sensor_params
+      sensor;  ///< shot/read noise and gammas (exposure and seed are set per frame)
 
   status validate() const noexcept {
     if (!(day_exposure > 0.0 && max_exposure >= day_exposure && max_exposure < 1.0))
@@ -137,7 +139,8 @@ class stereo_camera {
   template <class PoseFn>
   status capture(const PoseFn& world_T_body, double t_mid, double light, std::uint64_t frame,
                  int cam, gray8_view out, capture_info* info = nullptr) noexcept {
-    if (!(light > 0.0 && light <= 1.0)) return status(errc::invalid_argument, "light must be in (0, 1]");
+    if (!(light > 0.0 && light <= 1.0))
+      return status(errc::invalid_argument, "light must be in (0, 1]");
     if (!std::isfinite(t_mid)) return status(errc::not_finite, "the frame time is not finite");
     if (cam != 0 && cam != 1) return status(errc::invalid_argument, "camera index must be 0 or 1");
     const camera::camera_calibration& c = cam == 0 ? rig_.cam0 : rig_.cam1;
@@ -165,7 +168,8 @@ class stereo_camera {
 
   /// The sensor-noise seed of a frame and camera (a hash of the object's seed).
   std::uint32_t frame_seed(std::uint64_t frame, int cam) const noexcept {
-    std::uint64_t st = seed_ ^ (0x9E3779B97F4A7C15ULL * (2 * frame + static_cast<std::uint64_t>(cam) + 1));
+    std::uint64_t st =
+        seed_ ^ (0x9E3779B97F4A7C15ULL * (2 * frame + static_cast<std::uint64_t>(cam) + 1));
     return static_cast<std::uint32_t>(sim::splitmix64(st) >> 32);
   }
 

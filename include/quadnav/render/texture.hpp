@@ -57,8 +57,8 @@ class mip_texture {
     t.texels_.resize(total);
     for (int y = 0; y < src.height(); ++y) {
       const std::uint8_t* s = src.row(y);
-      std::uint8_t* d = t.texels_.data() + static_cast<std::size_t>(y) *
-                                               static_cast<std::size_t>(src.width());
+      std::uint8_t* d =
+          t.texels_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(src.width());
       for (int x = 0; x < src.width(); ++x) d[x] = s[x];
     }
     for (int k = 1; k < t.num_levels_; ++k) {
@@ -73,9 +73,9 @@ class mip_texture {
           const int x0 = x * sx, y0 = y * sy;
           const int x1 = x0 + sx - 1, y1 = y0 + sy - 1;
           auto at = [&](int xx, int yy) {
-            return static_cast<unsigned>(p[static_cast<std::size_t>(yy) *
-                                               static_cast<std::size_t>(P.width) +
-                                           static_cast<std::size_t>(xx)]);
+            return static_cast<unsigned>(
+                p[static_cast<std::size_t>(yy) * static_cast<std::size_t>(P.width) +
+                  static_cast<std::size_t>(xx)]);
           };
           const unsigned sum = at(x0, y0) + at(x1, y0) + at(x0, y1) + at(x1, y1);
           d[static_cast<std::size_t>(y) * static_cast<std::size_t>(L.width) +

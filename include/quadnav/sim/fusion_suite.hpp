@@ -45,12 +45,12 @@ namespace quadnav::sim {
 /// The scores of one run of the suite.
 struct suite_result {
   pose_error_model model{};
-  std::size_t poses = 0;            ///< poses in the stream
-  std::size_t eligible = 0;         ///< non-outlier poses
-  std::size_t taken = 0;            ///< eligible poses the filter accepted or aligned on
-  double start_delay = -1;          ///< s from the first pose to the start's state (-1: never)
-  std::size_t non_finite = 0;       ///< non-finite fused outputs
-  bool one_per_imu = false;         ///< one causal output per IMU timestamp from the start on
+  std::size_t poses = 0;       ///< poses in the stream
+  std::size_t eligible = 0;    ///< non-outlier poses
+  std::size_t taken = 0;       ///< eligible poses the filter accepted or aligned on
+  double start_delay = -1;     ///< s from the first pose to the start's state (-1: never)
+  std::size_t non_finite = 0;  ///< non-finite fused outputs
+  bool one_per_imu = false;    ///< one causal output per IMU timestamp from the start on
   metrics::stream_figures vision{}, fused{};  ///< equal latency, at the same poses
   metrics::stream_figures causal{};           ///< IMU-rate, between poses
   metrics::stream_figures smoothed{};         ///< with `smooth`: at the vision's scored times
@@ -66,7 +66,9 @@ struct suite_result {
   std::vector<bool> outlier;
   std::vector<double> pose_t;
 
-  double taken_share() const noexcept { return eligible > 0 ? static_cast<double>(taken) / static_cast<double>(eligible) : 0.0; }
+  double taken_share() const noexcept {
+    return eligible > 0 ? static_cast<double>(taken) / static_cast<double>(eligible) : 0.0;
+  }
   double rmse_ratio() const noexcept { return fused.rmse / vision.rmse; }
   double jitter_ratio() const noexcept { return fused.jitter / vision.jitter; }
   double causal_ratio() const noexcept { return causal.rmse / vision.rmse; }
@@ -78,17 +80,17 @@ struct suite_result {
 /// are of cam0), the stream's `seed`, and the fusion settings. Fails when the stream cannot be
 /// made or the fusion refuses its settings. With `smooth`, the smoothed trajectory is scored too
 /// (it keeps one filter state per IMU sample while it runs).
-inline expected<suite_result> run_fusion_suite(const std::vector<imu::imu_sample<double>>& imu,
-                                               const metrics::trajectory& truth, const pose_error_model& m,
-                                               const Eigen::Isometry3d& imu_T_cam, std::uint64_t seed,
-                                               fusion::eskf_params<double> params,
-                                               const fusion::offline_options& opt = {},
-                                               bool smooth = false) {
+inline expected<suite_result> run_fusion_suite(
+    const std::vector<imu::imu_sample<double>>& imu, const metrics::trajectory& truth,
+    const pose_error_model& m, const Eigen::Isometry3d& imu_T_cam, std::uint64_t seed,
+    fusion::eskf_params<double> params, const fusion::offline_options& opt = {},
+    bool smooth = false) {
   auto stream = make_pose_stream(truth, m, imu_T_cam, seed);
   if (!stream.has_value()) return stream.error();
   suite_result r;
   r.model = m;
-  const Eigen::Isometry3d cam_T_imu = m.camera_frame ? imu_T_cam.inverse() : Eigen::Isometry3d::Identity();
+  const Eigen::Isometry3d cam_T_imu =
+      m.camera_frame ? imu_T_cam.inverse() : Eigen::Isometry3d::Identity();
   if (m.camera_frame) {
     params.imu_T_cam.q = Eigen::Quaterniond(imu_T_cam.rotation()).normalized();
     params.imu_T_cam.p = imu_T_cam.translation();
@@ -115,7 +117,9 @@ inline expected<suite_result> run_fusion_suite(const std::vector<imu::imu_sample
     r.outlier.push_back(sp.outlier);
     r.pose_t.push_back(sp.t_meas);
   }
-  r.start_delay = r.summary.start_time >= 0 && !poses.empty() ? r.summary.start_time - poses.front().t_meas : -1.0;
+  r.start_delay = r.summary.start_time >= 0 && !poses.empty()
+                      ? r.summary.start_time - poses.front().t_meas
+                      : -1.0;
 
   // The ground truth in the VO's map frame (the stream's map_T_world).
   const Eigen::Isometry3d& mTw = stream->map_T_world;
@@ -132,7 +136,8 @@ inline expected<suite_result> run_fusion_suite(const std::vector<imu::imu_sample
     if (stream->poses[i].outlier) continue;
     ++r.eligible;
     const fusion::pose_outcome o = outcomes[i];
-    const bool aligned = r.summary.start_time >= 0 && poses[i].t_meas <= r.summary.start_time + 1e-9 &&
+    const bool aligned = r.summary.start_time >= 0 &&
+                         poses[i].t_meas <= r.summary.start_time + 1e-9 &&
                          poses[i].t_meas >= r.summary.start_time - opt.window - 1e-9;
     if (o == fusion::pose_outcome::accepted || o == fusion::pose_outcome::anchored ||
         o == fusion::pose_outcome::reset || o == fusion::pose_outcome::reanchored || aligned)
@@ -189,7 +194,8 @@ inline expected<suite_result> run_fusion_suite(const std::vector<imu::imu_sample
 
   // Causal output: one per IMU timestamp from the start on, finite, scored between poses.
   r.one_per_imu = out.size() == imu.size() - r.summary.imu_before_start - r.summary.imu_rejected;
-  for (std::size_t i = 1; i < out.size() && r.one_per_imu; ++i) r.one_per_imu = out[i].t_ns > out[i - 1].t_ns;
+  for (std::size_t i = 1; i < out.size() && r.one_per_imu; ++i)
+    r.one_per_imu = out[i].t_ns > out[i - 1].t_ns;
   // A sample at t counts when no dropout lies between the newest pose that has arrived by t
   // and t itself: the filter then has the information a running VO gives it.
   const double max_pose_gap = 1.5 / m.rate;
@@ -204,7 +210,8 @@ inline expected<suite_result> run_fusion_suite(const std::vector<imu::imu_sample
     const double t = static_cast<double>(o.t_ns) * 1e-9;
     while (a < poses.size() && poses[a].t_arrival <= t) ++a;
     if (a == 0 || a >= poses.size()) continue;
-    if (poses[a].t_meas - poses[a - 1].t_meas > max_pose_gap) continue;  // coasting through a dropout
+    if (poses[a].t_meas - poses[a - 1].t_meas > max_pose_gap)
+      continue;  // coasting through a dropout
     Eigen::Vector3d pt;
     if (!truth_at(t, pt)) continue;
     t_c.push_back(t);
@@ -232,8 +239,8 @@ struct suite_sequence {
 /// The error model of run `seed` on `seq`: a draw of `family`, started at a uniformly drawn
 /// time that leaves at least `min_length` seconds of poses (or half the sequence, if shorter),
 /// with as many of the drawn dropouts as fit in the stream's middle.
-inline pose_error_model suite_model(const suite_sequence& seq, const pose_error_family& family, std::uint64_t seed,
-                                    double min_length = 20.0) {
+inline pose_error_model suite_model(const suite_sequence& seq, const pose_error_family& family,
+                                    std::uint64_t seed, double min_length = 20.0) {
   std::uint64_t h = seed;
   for (const char* c = seq.name; *c != 0; ++c) h = h * 131u + static_cast<unsigned char>(*c);
   pose_error_model m = family.draw(h);
@@ -244,14 +251,15 @@ inline pose_error_model suite_model(const suite_sequence& seq, const pose_error_
   rng r(h, 0x5eedu);
   m.start = (t0 - seq.truth.poses.front().t) + r.uniform() * std::max(0.0, len - keep - 0.5);
   m.duration = t1 - (seq.truth.poses.front().t + m.start) - 0.2;  // poses only where the IMU is
-  const double usable = m.duration - 3.5;  // the generator keeps 2 s at the start and 1 s at the end
+  const double usable =
+      m.duration - 3.5;  // the generator keeps 2 s at the start and 1 s at the end
   while (m.dropouts > 0 && m.dropouts * m.dropout_max > usable) --m.dropouts;
   return m;
 }
 
 /// Figures over many runs: means and worst values of the ratios (fused / vision).
 struct suite_summary {
-  std::size_t runs = 0, failed = 0;      ///< runs scored, runs the harness could not score
+  std::size_t runs = 0, failed = 0;  ///< runs scored, runs the harness could not score
   double mean_rmse = 0, mean_jitter = 0, mean_causal = 0;
   double worst_rmse = 0, worst_jitter = 0, worst_causal = 0;
   double worst_taken = 1, worst_start_delay = 0;
@@ -296,7 +304,8 @@ struct suite_summary {
 /// the name ends in .csv) and a Kalibr camchain-imucam yaml (empty: identity extrinsic). The
 /// error names the file and line (the readers' messages).
 inline expected<suite_sequence> load_suite_sequence(const char* name, const std::string& imu_csv,
-                                                    const std::string& truth_path, const std::string& calib_yaml,
+                                                    const std::string& truth_path,
+                                                    const std::string& calib_yaml,
                                                     std::string* error = nullptr) {
   suite_sequence s;
   s.name = name;
@@ -305,9 +314,11 @@ inline expected<suite_sequence> load_suite_sequence(const char* name, const std:
     if (error != nullptr) *error = imu_csv + ": " + si.message();
     return si;
   }
-  const bool csv = truth_path.size() > 4 && truth_path.compare(truth_path.size() - 4, 4, ".csv") == 0;
+  const bool csv =
+      truth_path.size() > 4 && truth_path.compare(truth_path.size() - 4, 4, ".csv") == 0;
   metrics::error_text err;
-  auto g = metrics::read_trajectory(truth_path, csv ? metrics::trajectory_format::euroc : metrics::trajectory_format::tum, &err);
+  auto g = metrics::read_trajectory(
+      truth_path, csv ? metrics::trajectory_format::euroc : metrics::trajectory_format::tum, &err);
   if (!g.has_value()) {
     if (error != nullptr) *error = err.c_str();
     return g.error();

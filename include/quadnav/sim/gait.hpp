@@ -45,14 +45,14 @@ struct gait_params {
     g.stride_frequency = 2.0075;
     using ch = gait_channel;
     const gait_component c[] = {
-        {ch::height, 1, 0.00312, -0.68},  {ch::roll, 1, 0.00622, -2.57},
-        {ch::pitch, 1, 0.00793, -1.21},   {ch::lateral, 1, 0.00053, 0.74},
-        {ch::height, 2, 0.00360, 0.00},   {ch::roll, 2, 0.00731, 2.93},
-        {ch::pitch, 2, 0.01785, 2.01},    {ch::lateral, 2, 0.00057, -2.44},
-        {ch::height, 3, 0.00038, -0.04},  {ch::roll, 3, 0.00222, 1.77},
-        {ch::pitch, 3, 0.00288, 0.06},    {ch::lateral, 3, 0.00016, -2.38},
-        {ch::height, 4, 0.00033, 2.21},   {ch::roll, 4, 0.00309, -1.82},
-        {ch::pitch, 4, 0.00614, -2.25},   {ch::lateral, 4, 0.00012, -0.74},
+        {ch::height, 1, 0.00312, -0.68}, {ch::roll, 1, 0.00622, -2.57},
+        {ch::pitch, 1, 0.00793, -1.21},  {ch::lateral, 1, 0.00053, 0.74},
+        {ch::height, 2, 0.00360, 0.00},  {ch::roll, 2, 0.00731, 2.93},
+        {ch::pitch, 2, 0.01785, 2.01},   {ch::lateral, 2, 0.00057, -2.44},
+        {ch::height, 3, 0.00038, -0.04}, {ch::roll, 3, 0.00222, 1.77},
+        {ch::pitch, 3, 0.00288, 0.06},   {ch::lateral, 3, 0.00016, -2.38},
+        {ch::height, 4, 0.00033, 2.21},  {ch::roll, 4, 0.00309, -1.82},
+        {ch::pitch, 4, 0.00614, -2.25},  {ch::lateral, 4, 0.00012, -0.74},
     };
     for (const auto& x : c) static_cast<void>(g.components.push_back(x));
     return g;
@@ -82,10 +82,18 @@ inline gait_offsets evaluate_gait(const gait_params& g, double phase, double pha
     const double dds = -c.amplitude * k * k * phase_rate * phase_rate * std::sin(arg);
     gait_value* v = &out.height;
     switch (c.channel) {
-      case gait_channel::height: v = &out.height; break;
-      case gait_channel::roll: v = &out.roll; break;
-      case gait_channel::pitch: v = &out.pitch; break;
-      case gait_channel::lateral: v = &out.lateral; break;
+      case gait_channel::height:
+        v = &out.height;
+        break;
+      case gait_channel::roll:
+        v = &out.roll;
+        break;
+      case gait_channel::pitch:
+        v = &out.pitch;
+        break;
+      case gait_channel::lateral:
+        v = &out.lateral;
+        break;
     }
     v->q += e * s;
     v->dq += de * s + e * ds;
@@ -104,8 +112,8 @@ inline gait_offsets evaluate_gait(const gait_params& g, double phase, double pha
 /// 3. phases are referred to the height's k = 2 term (set to 0 by a time shift).
 /// Returns every channel and harmonic (16 components). No allocation.
 inline gait_params measure_gait(const double* t, const double* ax_unused, const double* ay,
-                                const double* az, const double* wx, const double* wy,
-                                std::size_t n, double gravity = 9.81) noexcept {
+                                const double* az, const double* wx, const double* wy, std::size_t n,
+                                double gravity = 9.81) noexcept {
   static_cast<void>(ax_unused);
   constexpr double k_two_pi = 6.283185307179586476925;
   gait_params g;

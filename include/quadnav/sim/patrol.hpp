@@ -45,12 +45,12 @@ namespace quadnav::sim {
 /// The full kinematic state of the body at one instant.
 struct body_state {
   double t = 0.0;
-  Eigen::Vector3d p = Eigen::Vector3d::Zero();  ///< world position [m]
-  Eigen::Vector3d v = Eigen::Vector3d::Zero();  ///< world velocity [m/s]
-  Eigen::Vector3d a = Eigen::Vector3d::Zero();  ///< world acceleration [m/s^2]
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();            ///< world position [m]
+  Eigen::Vector3d v = Eigen::Vector3d::Zero();            ///< world velocity [m/s]
+  Eigen::Vector3d a = Eigen::Vector3d::Zero();            ///< world acceleration [m/s^2]
   Eigen::Quaterniond q = Eigen::Quaterniond::Identity();  ///< world_R_body
   Eigen::Vector3d omega = Eigen::Vector3d::Zero();        ///< body angular rate [rad/s]
-  double gait_phase = 0.0;  ///< stride phase [rad]
+  double gait_phase = 0.0;                                ///< stride phase [rad]
 
   /// world_T_body as a rigid transform (what the renderer's cameras take).
   Eigen::Isometry3d world_T_body() const noexcept {
@@ -65,10 +65,10 @@ struct body_state {
 /// sigma_c = sqrt(cov / 500 Hz). See docs/simulator.md.
 inline imu::noise_densities<double> go1_imu_noise() noexcept {
   imu::noise_densities<double> d;
-  d.gyro_noise_density = std::sqrt(1e-3 / 500.0);    // 1.41e-3 rad/s/sqrt(Hz)
-  d.accel_noise_density = std::sqrt(1e-2 / 500.0);   // 4.47e-3 m/s^2/sqrt(Hz)
-  d.gyro_random_walk = std::sqrt(1e-5 / 500.0);      // 1.41e-4 rad/s^2/sqrt(Hz)
-  d.accel_random_walk = std::sqrt(1e-4 / 500.0);     // 4.47e-4 m/s^3/sqrt(Hz)
+  d.gyro_noise_density = std::sqrt(1e-3 / 500.0);   // 1.41e-3 rad/s/sqrt(Hz)
+  d.accel_noise_density = std::sqrt(1e-2 / 500.0);  // 4.47e-3 m/s^2/sqrt(Hz)
+  d.gyro_random_walk = std::sqrt(1e-5 / 500.0);     // 1.41e-4 rad/s^2/sqrt(Hz)
+  d.accel_random_walk = std::sqrt(1e-4 / 500.0);    // 4.47e-4 m/s^3/sqrt(Hz)
   return d;
 }
 
@@ -76,20 +76,20 @@ struct patrol_config {
   // route and motion
   std::vector<Eigen::Vector2d> route = square_route(3.0);
   bool closed = true;
-  double speed = 0.4;          ///< m/s, walking speed on the route
-  double turn_radius = 0.4;    ///< m, smallest radius of the corner turns
-  double ramp_time = 2.0;      ///< s, from standing to walking speed
-  double body_height = 0.30;   ///< m, nominal height of the body (IMU) frame above the floor
-  double duration = 120.0;     ///< s
+  double speed = 0.4;         ///< m/s, walking speed on the route
+  double turn_radius = 0.4;   ///< m, smallest radius of the corner turns
+  double ramp_time = 2.0;     ///< s, from standing to walking speed
+  double body_height = 0.30;  ///< m, nominal height of the body (IMU) frame above the floor
+  double duration = 120.0;    ///< s
   gait_params gait = gait_params::go1();
   // IMU
-  double imu_rate = 400.0;     ///< Hz (the real Go1 log is at 400 Hz; 200-500 Hz are sensible)
+  double imu_rate = 400.0;  ///< Hz (the real Go1 log is at 400 Hz; 200-500 Hz are sensible)
   imu::noise_densities<double> imu_noise = go1_imu_noise();
   double gyro_bias_initial = 0.01;   ///< rad/s, 1 sigma per axis (SEROW's initial bias cov 1e-4)
   double accel_bias_initial = 0.01;  ///< m/s^2, 1 sigma per axis (idem)
   double gravity = 9.81;
   // camera
-  double camera_rate = 20.0;   ///< Hz
+  double camera_rate = 20.0;  ///< Hz
   visual_pose_params visual{};
   Eigen::Vector3d body_p_camera = Eigen::Vector3d(0.25, 0.0, 0.08);  ///< camera in the body frame
 };
@@ -129,7 +129,8 @@ class patrol_motion {
   static expected<patrol_motion> make(const patrol_config& c) {
     if (!(c.speed > 0.0) || !(c.ramp_time > 0.0) || !(c.duration > 0.0) ||
         !std::isfinite(c.speed) || !std::isfinite(c.duration)) {
-      return status(errc::invalid_argument, "patrol: speed, ramp time and duration must be positive");
+      return status(errc::invalid_argument,
+                    "patrol: speed, ramp time and duration must be positive");
     }
     auto r = smooth_route::make(c.route, c.closed, c.turn_radius);
     if (!r) return r.error();
@@ -266,11 +267,11 @@ class imu_simulator {
 
 /// Everything a patrol simulation produces.
 struct patrol_data {
-  metrics::trajectory ground_truth;          ///< at the IMU rate, with extras (v, true biases)
-  std::vector<double> gait_phase;            ///< one per ground-truth pose
-  std::vector<imu::imu_sample<double>> imu;  ///< at the IMU rate, same times as ground_truth
+  metrics::trajectory ground_truth;             ///< at the IMU rate, with extras (v, true biases)
+  std::vector<double> gait_phase;               ///< one per ground-truth pose
+  std::vector<imu::imu_sample<double>> imu;     ///< at the IMU rate, same times as ground_truth
   std::vector<visual_pose_measurement> visual;  ///< at the camera rate (dark frames: valid false)
-  std::vector<double> camera_height;         ///< camera z at each visual frame [m] (fig. 3)
+  std::vector<double> camera_height;            ///< camera z at each visual frame [m] (fig. 3)
 };
 
 /// Runs the patrol: samples the motion at the IMU rate from t = 0 to `duration`, corrupts the
@@ -281,7 +282,8 @@ inline expected<patrol_data> simulate_patrol(const patrol_config& c, std::uint64
     return status(errc::invalid_argument, "patrol: imu_rate must be in [50, 2000] Hz");
   if (!(c.camera_rate > 0.0 && c.camera_rate <= c.imu_rate))
     return status(errc::invalid_argument, "patrol: camera_rate must be in (0, imu_rate]");
-  if (!c.imu_noise.valid()) return status(errc::invalid_argument, "patrol: invalid IMU noise densities");
+  if (!c.imu_noise.valid())
+    return status(errc::invalid_argument, "patrol: invalid IMU noise densities");
   auto motion = patrol_motion::make(c);
   if (!motion) return motion.error();
   patrol_data out;

@@ -36,7 +36,8 @@ inline status write_euroc_imu_csv(const std::string& path,
                  s.gyro.y(), s.gyro.z(), s.accel.x(), s.accel.y(), s.accel.z());
   }
   const bool bad = std::ferror(f) != 0;
-  if (std::fclose(f) != 0 || bad) return status(errc::io_error, "write_euroc_imu_csv: write failed");
+  if (std::fclose(f) != 0 || bad)
+    return status(errc::io_error, "write_euroc_imu_csv: write failed");
   return status::success();
 }
 
@@ -61,8 +62,9 @@ inline status write_visual_csv(const std::string& path,
                                const std::vector<double>& camera_height = {}) {
   std::FILE* f = std::fopen(path.c_str(), "wb");
   if (f == nullptr) return status(errc::io_error, "write_visual_csv: cannot create the file");
-  std::fprintf(f, "#t_meas [ns],t_arrival [ns],valid,flags,p_x [m],p_y [m],p_z [m],q_w,q_x,q_y,"
-                  "q_z,camera_z [m]\n");
+  std::fprintf(f,
+               "#t_meas [ns],t_arrival [ns],valid,flags,p_x [m],p_y [m],p_z [m],q_w,q_x,q_y,"
+               "q_z,camera_z [m]\n");
   for (std::size_t i = 0; i < v.size(); ++i) {
     const auto& m = v[i];
     const double cz = i < camera_height.size() ? camera_height[i] : std::nan("");
@@ -84,38 +86,41 @@ inline expected<std::vector<visual_pose_measurement>> parse_visual_csv(
     std::string_view text, const std::string& path = "<text>", metrics::error_text* err = nullptr) {
   metrics::error_text& e = metrics::detail::pick(err);
   std::vector<visual_pose_measurement> out;
-  const status s = metrics::detail::for_each_line_in(text, path, e, [&](int line_no, const char* line) -> status {
-    if (metrics::detail::is_blank_or_comment(line)) return status::success();
-    double v[12];
-    const int n = metrics::detail::parse_numbers(line, v, 12);
-    if (n != 12 && n != 11) {
-      return status(errc::parse_error, e.format("%s:%d: expected 12 fields", metrics::detail::base_name(path), line_no));
-    }
-    if (!metrics::detail::all_finite(v, 11)) {
-      return status(errc::not_finite, e.format("%s:%d: a value is NaN or infinite",
-                                               metrics::detail::base_name(path), line_no));
-    }
-    if (!(v[3] >= 0.0 && v[3] <= 255.0) || v[3] != std::floor(v[3])) {
-      return status(errc::parse_error, e.format("%s:%d: flags (field 4) must be an integer in [0, 255]",
-                                                metrics::detail::base_name(path), line_no));
-    }
-    visual_pose_measurement m;
-    m.t_meas = v[0] * 1e-9;
-    m.t_arrival = v[1] * 1e-9;
-    m.valid = v[2] != 0.0;
-    m.flags = static_cast<std::uint8_t>(v[3]);
-    m.p = Eigen::Vector3d(v[4], v[5], v[6]);
-    m.q = Eigen::Quaterniond(v[7], v[8], v[9], v[10]);
-    const double qn = m.q.norm();
-    if (!(qn > 0.5 && qn < 2.0)) {
-      return status(errc::invalid_argument,
-                    e.format("%s:%d: the quaternion's norm %g is not a rotation's (1)",
-                             metrics::detail::base_name(path), line_no, qn));
-    }
-    m.q.normalize();
-    out.push_back(m);
-    return status::success();
-  });
+  const status s = metrics::detail::for_each_line_in(
+      text, path, e, [&](int line_no, const char* line) -> status {
+        if (metrics::detail::is_blank_or_comment(line)) return status::success();
+        double v[12];
+        const int n = metrics::detail::parse_numbers(line, v, 12);
+        if (n != 12 && n != 11) {
+          return status(errc::parse_error, e.format("%s:%d: expected 12 fields",
+                                                    metrics::detail::base_name(path), line_no));
+        }
+        if (!metrics::detail::all_finite(v, 11)) {
+          return status(errc::not_finite, e.format("%s:%d: a value is NaN or infinite",
+                                                   metrics::detail::base_name(path), line_no));
+        }
+        if (!(v[3] >= 0.0 && v[3] <= 255.0) || v[3] != std::floor(v[3])) {
+          return status(errc::parse_error,
+                        e.format("%s:%d: flags (field 4) must be an integer in [0, 255]",
+                                 metrics::detail::base_name(path), line_no));
+        }
+        visual_pose_measurement m;
+        m.t_meas = v[0] * 1e-9;
+        m.t_arrival = v[1] * 1e-9;
+        m.valid = v[2] != 0.0;
+        m.flags = static_cast<std::uint8_t>(v[3]);
+        m.p = Eigen::Vector3d(v[4], v[5], v[6]);
+        m.q = Eigen::Quaterniond(v[7], v[8], v[9], v[10]);
+        const double qn = m.q.norm();
+        if (!(qn > 0.5 && qn < 2.0)) {
+          return status(errc::invalid_argument,
+                        e.format("%s:%d: the quaternion's norm %g is not a rotation's (1)",
+                                 metrics::detail::base_name(path), line_no, qn));
+        }
+        m.q.normalize();
+        out.push_back(m);
+        return status::success();
+      });
   if (!s.ok()) return s;
   return out;
 }

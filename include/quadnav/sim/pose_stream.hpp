@@ -172,18 +172,18 @@ struct range {
 /// `dropout_length` are copied into the model's [outlier_min, outlier_max] and
 /// [dropout_min, dropout_max] (each outlier and each dark stretch then samples them).
 struct pose_error_family {
-  range white_position{0.002, 0.010};  ///< m
+  range white_position{0.002, 0.010};                                                      ///< m
   range white_rotation{0.1 * detail::k_stream_pi / 180, 0.5 * detail::k_stream_pi / 180};  ///< rad
-  range vibration_hz{1, 8};                ///< Hz
-  range vibration_position{0.001, 0.008};  ///< m
+  range vibration_hz{1, 8};                                                                ///< Hz
+  range vibration_position{0.001, 0.008};                                                  ///< m
   range vibration_rotation{0.1 * detail::k_stream_pi / 180,
                            0.6 * detail::k_stream_pi / 180};  ///< rad
-  range drift_density{0, 0.001};   ///< m/sqrt(s)
-  range outlier_share{0, 0.03};    ///< per pose
-  range outlier_size{0.05, 0.5};   ///< m, copied to [outlier_min, outlier_max]
-  int max_dropouts = 3;            ///< the count is a uniform integer in [0, max_dropouts]
-  range dropout_length{0.5, 3.0};  ///< s, copied to [dropout_min, dropout_max]
-  range latency{0, 0.1};           ///< s
+  range drift_density{0, 0.001};                              ///< m/sqrt(s)
+  range outlier_share{0, 0.03};                               ///< per pose
+  range outlier_size{0.05, 0.5};    ///< m, copied to [outlier_min, outlier_max]
+  int max_dropouts = 3;             ///< the count is a uniform integer in [0, max_dropouts]
+  range dropout_length{0.5, 3.0};   ///< s, copied to [dropout_min, dropout_max]
+  range latency{0, 0.1};            ///< s
   double camera_frame_share = 0.5;  ///< probability of camera_frame
 
   /// Success when every range is finite with 0 <= lo <= hi and the draws can only give valid
@@ -269,8 +269,8 @@ struct pose_stream {
   /// is about identity: a tilted, arbitrary-yaw map). map_T_frame_true = map_T_world *
   /// world_T_frame_true.
   Eigen::Isometry3d map_T_world = Eigen::Isometry3d::Identity();
-  double t_begin = 0;  ///< s, time of the first pose of the grid (t0 + start)
-  double t_end = 0;    ///< s, time of the last pose of the grid
+  double t_begin = 0;               ///< s, time of the first pose of the grid (t0 + start)
+  double t_end = 0;                 ///< s, time of the last pose of the grid
   std::size_t grid_poses = 0;       ///< poses of the time grid, published or not
   std::size_t truth_gap_poses = 0;  ///< grid poses omitted because the truth has a gap there
 };
@@ -360,8 +360,8 @@ inline expected<pose_stream> make_pose_stream(const metrics::trajectory& world_T
 
   // The frame's true pose in the world at a time.
   const auto world_T_frame = [&](double t, Eigen::Isometry3d& T) -> status {
-    expected<metrics::stamped_pose> s = metrics::interpolate(world_T_imu_truth, t,
-                                                             detail::k_truth_max_gap);
+    expected<metrics::stamped_pose> s =
+        metrics::interpolate(world_T_imu_truth, t, detail::k_truth_max_gap);
     if (!s) return s.error();
     T = Eigen::Isometry3d::Identity();
     T.linear() = s->q.toRotationMatrix();

@@ -54,8 +54,8 @@ struct robot_params {
 class robot {
  public:
   robot(const robot_params& p, std::uint64_t seed) noexcept
-      : p_(p), imu_(p.imu_noise, p.imu_rate, p.gyro_bias_initial, p.accel_bias_initial, p.gravity,
-                    seed) {
+      : p_(p),
+        imu_(p.imu_noise, p.imu_rate, p.gyro_bias_initial, p.accel_bias_initial, p.gravity, seed) {
     pos_ = Eigen::Vector2d(p.x0, p.y0);
     yaw_ = p.yaw0;
     state_ = compose(0.0);
@@ -86,9 +86,11 @@ class robot {
                            static_cast<double>(u.yaw_rate)};
     for (double c : cmd)
       if (!std::isfinite(c)) return status(errc::not_finite, "robot: the command is not finite");
-    if (!(dt > 0.0) || !(dt <= 10.0)) return status(errc::invalid_argument, "robot: dt must be in (0, 10] s");
+    if (!(dt > 0.0) || !(dt <= 10.0))
+      return status(errc::invalid_argument, "robot: dt must be in (0, 10] s");
     for (int i = 0; i < 3; ++i) cmd_[i] = cmd[i];
-    const bool walking = std::abs(cmd[0]) > p_.walking_threshold || std::abs(cmd[1]) > p_.walking_threshold ||
+    const bool walking = std::abs(cmd[0]) > p_.walking_threshold ||
+                         std::abs(cmd[1]) > p_.walking_threshold ||
                          std::abs(cmd[2]) > p_.walking_threshold;
     cmd_[3] = walking ? 1.0 : 0.0;
     const double t_end = t_ + dt;

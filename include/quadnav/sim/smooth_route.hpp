@@ -54,7 +54,8 @@ class smooth_route {
     for (std::size_t i = 0; i < nseg; ++i) {
       const Eigen::Vector2d d = points[(i + 1) % n] - points[i];
       seg_len[i] = d.norm();
-      if (!(seg_len[i] > 1e-9)) return status(errc::invalid_argument, "route: a segment has zero length");
+      if (!(seg_len[i] > 1e-9))
+        return status(errc::invalid_argument, "route: a segment has zero length");
       seg_dir[i] = std::atan2(d.y(), d.x());
     }
     // turn at the start of segment i (between segment i-1 and i): angle, length, cut distance
@@ -74,7 +75,8 @@ class smooth_route {
     r.closed_ = closed;
     // pieces: straight(i) shortened by the cuts at both ends, then the turn at its end
     double heading = seg_dir[0];
-    Eigen::Vector2d pos = points[0] + cut[0] * Eigen::Vector2d(std::cos(seg_dir[0]), std::sin(seg_dir[0]));
+    Eigen::Vector2d pos =
+        points[0] + cut[0] * Eigen::Vector2d(std::cos(seg_dir[0]), std::sin(seg_dir[0]));
     double s = 0.0;
     for (std::size_t i = 0; i < nseg; ++i) {
       const std::size_t next = (i + 1) % nseg;
@@ -82,8 +84,9 @@ class smooth_route {
       const double end_cut = has_next_turn ? cut[next] : 0.0;
       const double straight = seg_len[i] - cut[i] - end_cut;
       if (straight < -1e-9)
-        return status(errc::invalid_argument,
-                      "route: a segment is too short for the turns at its ends (lower the turn radius)");
+        return status(
+            errc::invalid_argument,
+            "route: a segment is too short for the turns at its ends (lower the turn radius)");
       piece st;
       st.s0 = s;
       st.length = std::max(0.0, straight);
@@ -131,8 +134,10 @@ class smooth_route {
     std::size_t lo = 0, hi = pieces_.size();
     while (hi - lo > 1) {
       const std::size_t mid = (lo + hi) / 2;
-      if (pieces_[mid].s0 <= s) lo = mid;
-      else hi = mid;
+      if (pieces_[mid].s0 <= s)
+        lo = mid;
+      else
+        hi = mid;
     }
     const piece& pc = pieces_[lo];
     double u = s - pc.s0;

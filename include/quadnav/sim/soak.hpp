@@ -61,17 +61,17 @@ namespace quadnav::sim {
 /// 10-minute night in the middle (3x white noise, 10 % of the poses missing).
 struct soak_config {
   patrol_config patrol = default_patrol();
-  double seconds = 7200.0;        ///< simulated length [s]
-  double outlier_share = 0.005;   ///< per published pose, in [0, 1]
-  double outlier_min = 0.20;      ///< m
-  double outlier_max = 0.50;      ///< m, >= outlier_min
-  double dropout_first = 150.0;   ///< s, start of the first dropout
-  double dropout_every = 300.0;   ///< s, > dropout_length
-  double dropout_length = 2.0;    ///< s, >= 0 (0: none)
-  double night_begin = 3300.0;    ///< s
-  double night_length = 600.0;    ///< s, >= 0 (0: none)
-  double night_noise = 3.0;       ///< white noise at night over the day's, >= 1
-  double night_missing = 0.10;    ///< probability that a night pose is missing, in [0, 1]
+  double seconds = 7200.0;       ///< simulated length [s]
+  double outlier_share = 0.005;  ///< per published pose, in [0, 1]
+  double outlier_min = 0.20;     ///< m
+  double outlier_max = 0.50;     ///< m, >= outlier_min
+  double dropout_first = 150.0;  ///< s, start of the first dropout
+  double dropout_every = 300.0;  ///< s, > dropout_length
+  double dropout_length = 2.0;   ///< s, >= 0 (0: none)
+  double night_begin = 3300.0;   ///< s
+  double night_length = 600.0;   ///< s, >= 0 (0: none)
+  double night_noise = 3.0;      ///< white noise at night over the day's, >= 1
+  double night_missing = 0.10;   ///< probability that a night pose is missing, in [0, 1]
 
   /// The patrol part: 200 Hz IMU, 20 Hz camera, the model's own outliers and random dropouts
   /// off (the soak's are scheduled above).
@@ -97,14 +97,18 @@ struct soak_config {
   status validate() const noexcept {
     const auto bad = [](const char* m) { return status(errc::invalid_argument, m); };
     if (!(seconds > 0.0 && std::isfinite(seconds))) return bad("soak_config: seconds must be > 0");
-    if (!(outlier_share >= 0.0 && outlier_share <= 1.0)) return bad("soak_config: outlier_share must be in [0, 1]");
+    if (!(outlier_share >= 0.0 && outlier_share <= 1.0))
+      return bad("soak_config: outlier_share must be in [0, 1]");
     if (!(outlier_min >= 0.0 && outlier_max >= outlier_min && std::isfinite(outlier_max)))
       return bad("soak_config: need 0 <= outlier_min <= outlier_max");
     if (!(dropout_length >= 0.0 && dropout_every > dropout_length && std::isfinite(dropout_first)))
       return bad("soak_config: need 0 <= dropout_length < dropout_every");
-    if (!(night_length >= 0.0 && std::isfinite(night_begin))) return bad("soak_config: night_length must be >= 0");
-    if (!(night_noise >= 1.0 && std::isfinite(night_noise))) return bad("soak_config: night_noise must be >= 1");
-    if (!(night_missing >= 0.0 && night_missing <= 1.0)) return bad("soak_config: night_missing must be in [0, 1]");
+    if (!(night_length >= 0.0 && std::isfinite(night_begin)))
+      return bad("soak_config: night_length must be >= 0");
+    if (!(night_noise >= 1.0 && std::isfinite(night_noise)))
+      return bad("soak_config: night_noise must be >= 1");
+    if (!(night_missing >= 0.0 && night_missing <= 1.0))
+      return bad("soak_config: night_missing must be in [0, 1]");
     const double r = patrol.imu_rate / patrol.camera_rate;
     if (!(r >= 1.0 && std::abs(r - std::round(r)) < 1e-9))
       return bad("soak_config: imu_rate / camera_rate must be a whole number");
@@ -116,12 +120,14 @@ struct soak_config {
     const double u = std::fmod(t - dropout_first, dropout_every);
     return u < dropout_length;
   }
-  bool at_night(double t) const noexcept { return night_length > 0.0 && t >= night_begin && t < night_begin + night_length; }
+  bool at_night(double t) const noexcept {
+    return night_length > 0.0 && t >= night_begin && t < night_begin + night_length;
+  }
 };
 
 /// A pose of the stream as the filter receives it, with what the scoring needs.
 struct soak_pose {
-  double t_meas = 0, t_arrival = 0;  ///< s
+  double t_meas = 0, t_arrival = 0;                       ///< s
   Eigen::Vector3d p = Eigen::Vector3d::Zero();            ///< map_p_imu [m] (map = the sim's world)
   Eigen::Quaterniond q = Eigen::Quaterniond::Identity();  ///< map_q_imu
   Eigen::Vector3d p_true = Eigen::Vector3d::Zero();       ///< the true position at t_meas
@@ -179,13 +185,14 @@ class soak_stream {
   soak_stream(const soak_config& c, patrol_motion&& m, std::uint64_t seed)
       : cfg_(c),
         motion_(std::move(m)),
-        imu_(c.patrol.imu_noise, c.patrol.imu_rate, c.patrol.gyro_bias_initial, c.patrol.accel_bias_initial,
-             c.patrol.gravity, seed),
+        imu_(c.patrol.imu_noise, c.patrol.imu_rate, c.patrol.gyro_bias_initial,
+             c.patrol.accel_bias_initial, c.patrol.gravity, seed),
         camera_(c.patrol.visual, seed),
         outlier_rng_(seed, 0x50a1),
         night_rng_(seed, 0x50a2) {
     n_ = static_cast<std::int64_t>(std::floor(c.seconds * c.patrol.imu_rate)) + 1;
-    frame_every_ = static_cast<std::int64_t>(std::llround(c.patrol.imu_rate / c.patrol.camera_rate));
+    frame_every_ =
+        static_cast<std::int64_t>(std::llround(c.patrol.imu_rate / c.patrol.camera_rate));
   }
 
   void frame(const body_state& s) noexcept {
@@ -286,21 +293,31 @@ struct soak_block {
   double fused_sq = 0, vision_sq = 0, causal_sq = 0;  ///< sums of squared position errors [m^2]
   /// The same poses' squared errors against the true position in the drifting map [m^2].
   double fused_map_sq = 0, vision_map_sq = 0;
-  std::uint64_t scored = 0, causal_n = 0;             ///< poses scored, causal samples
+  std::uint64_t scored = 0, causal_n = 0;                ///< poses scored, causal samples
   double fused_max = 0, vision_max = 0, causal_max = 0;  ///< m
-  std::uint64_t non_finite = 0;      ///< IMU samples after which the state or P was not finite
+  std::uint64_t non_finite = 0;           ///< IMU samples after which the state or P was not finite
   std::uint64_t p_checks = 0, p_bad = 0;  ///< covariance checks, those not symmetric PD
-  long long allocations = 0;         ///< heap allocations during the block (caller's counter)
+  long long allocations = 0;              ///< heap allocations during the block (caller's counter)
   std::uint64_t poses = 0, accepted = 0, rejected = 0, outliers = 0, outliers_accepted = 0;
-  std::uint64_t call_errors = 0;     ///< push calls refused with an error other than the gate
-  long long rss_bytes = -1;          ///< resident set at the block's end (-1: unknown)
+  std::uint64_t call_errors = 0;  ///< push calls refused with an error other than the gate
+  long long rss_bytes = -1;       ///< resident set at the block's end (-1: unknown)
 
-  double fused_rmse() const noexcept { return scored ? std::sqrt(fused_sq / static_cast<double>(scored)) : 0.0; }
-  double vision_rmse() const noexcept { return scored ? std::sqrt(vision_sq / static_cast<double>(scored)) : 0.0; }
-  double causal_rmse() const noexcept { return causal_n ? std::sqrt(causal_sq / static_cast<double>(causal_n)) : 0.0; }
+  double fused_rmse() const noexcept {
+    return scored ? std::sqrt(fused_sq / static_cast<double>(scored)) : 0.0;
+  }
+  double vision_rmse() const noexcept {
+    return scored ? std::sqrt(vision_sq / static_cast<double>(scored)) : 0.0;
+  }
+  double causal_rmse() const noexcept {
+    return causal_n ? std::sqrt(causal_sq / static_cast<double>(causal_n)) : 0.0;
+  }
   double ratio() const noexcept { return scored ? fused_rmse() / vision_rmse() : 0.0; }
-  double fused_map_rmse() const noexcept { return scored ? std::sqrt(fused_map_sq / static_cast<double>(scored)) : 0.0; }
-  double vision_map_rmse() const noexcept { return scored ? std::sqrt(vision_map_sq / static_cast<double>(scored)) : 0.0; }
+  double fused_map_rmse() const noexcept {
+    return scored ? std::sqrt(fused_map_sq / static_cast<double>(scored)) : 0.0;
+  }
+  double vision_map_rmse() const noexcept {
+    return scored ? std::sqrt(vision_map_sq / static_cast<double>(scored)) : 0.0;
+  }
   /// Fused over vision against the drifting map's truth: the share of the poses' own noise
   /// left in the estimate (the drift is common to both and cancels).
   double map_ratio() const noexcept { return scored ? fused_map_rmse() / vision_map_rmse() : 0.0; }
@@ -308,8 +325,8 @@ struct soak_block {
 
 /// A stretch without poses (a dropout or the night's end) and how the filter came back.
 struct soak_return {
-  double t = 0;              ///< s, the first exposure time after the stretch
-  double first_taken = -1;   ///< s, exposure time of the first pose taken after it (-1: none)
+  double t = 0;             ///< s, the first exposure time after the stretch
+  double first_taken = -1;  ///< s, exposure time of the first pose taken after it (-1: none)
   double delay() const noexcept { return first_taken >= 0 ? first_taken - t : -1.0; }
 };
 
@@ -317,7 +334,8 @@ struct soak_return {
 struct soak_report {
   std::vector<soak_block> blocks;
   std::vector<soak_return> returns;  ///< every dropout, then the night's end
-  long long rss_start = -1, rss_warm = -1, rss_end = -1;  ///< bytes: before the loop, after warm-up, at the end
+  long long rss_start = -1, rss_warm = -1,
+            rss_end = -1;            ///< bytes: before the loop, after warm-up, at the end
   long long allocations_warmup = 0;  ///< during the warm-up (the first `warmup_seconds`)
   long long allocations_after = 0;   ///< after it
   double wall_seconds = 0;
@@ -347,7 +365,8 @@ struct soak_report {
   }
   double worst_return_delay() const noexcept {
     double w = 0;
-    for (const auto& r : returns) w = r.first_taken < 0 ? std::numeric_limits<double>::infinity() : std::max(w, r.delay());
+    for (const auto& r : returns)
+      w = r.first_taken < 0 ? std::numeric_limits<double>::infinity() : std::max(w, r.delay());
     return w;
   }
 };
@@ -400,14 +419,16 @@ Eigen::Vector3d map_position(const fusion::eskf_state<S>& s) noexcept {
 /// caller's densities; the poses are of the IMU frame, so imu_T_cam should be the identity).
 /// The estimator is created before the loop; the loop itself does not allocate.
 template <class S>
-expected<soak_report> run_soak(const soak_config& c, std::uint64_t seed, const fusion::estimator_params<S>& params,
+expected<soak_report> run_soak(const soak_config& c, std::uint64_t seed,
+                               const fusion::estimator_params<S>& params,
                                const soak_options& opt = {}) {
   using clock = std::chrono::steady_clock;
   auto stream = soak_stream::make(c, seed);
   if (!stream) return stream.error();
   QUADNAV_TRY(params.validate());
   if (!(opt.block_seconds > 0.0) || opt.check_every < 1)
-    return status(errc::invalid_argument, "run_soak: block_seconds must be > 0 and check_every >= 1");
+    return status(errc::invalid_argument,
+                  "run_soak: block_seconds must be > 0 and check_every >= 1");
   using est_t = fusion::estimator<S>;
   auto est = std::make_unique<est_t>(params);
   soak_report rep;
@@ -430,8 +451,11 @@ expected<soak_report> run_soak(const soak_config& c, std::uint64_t seed, const f
     r.t = c.night_begin + c.night_length;
     rep.returns.push_back(r);
   }
-  std::sort(rep.returns.begin(), rep.returns.end(), [](const soak_return& a, const soak_return& b) { return a.t < b.t; });
-  auto count_alloc = [&]() -> long long { return opt.allocations != nullptr ? opt.allocations() : 0; };
+  std::sort(rep.returns.begin(), rep.returns.end(),
+            [](const soak_return& a, const soak_return& b) { return a.t < b.t; });
+  auto count_alloc = [&]() -> long long {
+    return opt.allocations != nullptr ? opt.allocations() : 0;
+  };
 
   rep.rss_start = resident_bytes();
   const auto wall0 = clock::now();
@@ -471,14 +495,19 @@ expected<soak_report> run_soak(const soak_config& c, std::uint64_t seed, const f
       const auto c0 = clock::now();
       const status st = est->push_pose(t_ns, q, p, &oc);
       const auto c1 = clock::now();
-      B.pose_latency.add(static_cast<double>(std::chrono::duration_cast<std::chrono::nanoseconds>(c1 - c0).count()));
+      B.pose_latency.add(static_cast<double>(
+          std::chrono::duration_cast<std::chrono::nanoseconds>(c1 - c0).count()));
       ++B.poses;
       ++rep.poses;
       if (!st.ok() && st != errc::rejected_by_gate) ++B.call_errors;
-      const bool taken = st.ok() && (oc == fusion::pose_outcome::accepted || oc == fusion::pose_outcome::anchored ||
-                                     oc == fusion::pose_outcome::reset || oc == fusion::pose_outcome::reanchored);
-      if (taken) ++B.accepted;
-      else ++B.rejected;
+      const bool taken =
+          st.ok() &&
+          (oc == fusion::pose_outcome::accepted || oc == fusion::pose_outcome::anchored ||
+           oc == fusion::pose_outcome::reset || oc == fusion::pose_outcome::reanchored);
+      if (taken)
+        ++B.accepted;
+      else
+        ++B.rejected;
       if (z.outlier) {
         ++B.outliers;
         if (taken) ++B.outliers_accepted;
@@ -510,13 +539,15 @@ expected<soak_report> run_soak(const soak_config& c, std::uint64_t seed, const f
     const auto c0 = clock::now();
     const status st = est->push_imu(s);
     const auto c1 = clock::now();
-    B.imu_latency.add(static_cast<double>(std::chrono::duration_cast<std::chrono::nanoseconds>(c1 - c0).count()));
+    B.imu_latency.add(
+        static_cast<double>(std::chrono::duration_cast<std::chrono::nanoseconds>(c1 - c0).count()));
     ++rep.imu_samples;
     if (!st.ok()) ++B.call_errors;
     if (est->started()) {
       const auto& cur = est->filter().current();
-      const bool finite = cur.x.p.allFinite() && cur.x.v.allFinite() && cur.x.q.coeffs().allFinite() &&
-                          cur.x.ba.allFinite() && cur.x.bg.allFinite() && cur.P.allFinite();
+      const bool finite = cur.x.p.allFinite() && cur.x.v.allFinite() &&
+                          cur.x.q.coeffs().allFinite() && cur.x.ba.allFinite() &&
+                          cur.x.bg.allFinite() && cur.P.allFinite();
       if (!finite) {
         ++B.non_finite;
       } else {
@@ -545,7 +576,9 @@ expected<soak_report> run_soak(const soak_config& c, std::uint64_t seed, const f
   const fusion::eskf_stats fst = est->filter_stats();
   rep.reanchors = fst.reanchors;
   rep.resets = fst.divergence_resets;
-  rep.started_at = est->stats().first_start_ns >= 0 ? static_cast<double>(est->stats().first_start_ns) * 1e-9 : -1.0;
+  rep.started_at = est->stats().first_start_ns >= 0
+                       ? static_cast<double>(est->stats().first_start_ns) * 1e-9
+                       : -1.0;
   return rep;
 }
 

@@ -49,7 +49,7 @@ struct time_interval {
 /// room at 20 Hz (docs/simulator.md gives the reasons for each number).
 struct visual_pose_params {
   // 1. white noise (per axis, 1 sigma)
-  double position_noise = 0.003;  ///< m
+  double position_noise = 0.003;   ///< m
   double rotation_noise = 0.0025;  ///< rad (0.14 deg)
   // 2. drift (Ornstein-Uhlenbeck; density in unit/sqrt(s), time constant in s, 0 = random walk)
   double drift_position_density = 0.003;  ///< m/sqrt(s), per axis
@@ -64,12 +64,12 @@ struct visual_pose_params {
   double vibration_position = 0.002;  ///< m, body-frame amplitude
   double vibration_rotation = 0.002;  ///< rad, amplitude
   // 5. gross outliers
-  double outlier_probability = 0.002;   ///< per frame
-  double outlier_position = 0.15;       ///< m, 1 sigma per axis
-  double outlier_rotation = 0.09;       ///< rad (5 deg), 1 sigma per axis
+  double outlier_probability = 0.002;  ///< per frame
+  double outlier_position = 0.15;      ///< m, 1 sigma per axis
+  double outlier_rotation = 0.09;      ///< rad (5 deg), 1 sigma per axis
   // 6. dropouts
-  double dropout_rate = 1.0 / 60.0;  ///< random dark stretches started per second
-  double dropout_duration = 2.0;     ///< s
+  double dropout_rate = 1.0 / 60.0;                 ///< random dark stretches started per second
+  double dropout_duration = 2.0;                    ///< s
   static_vector<time_interval, 16> dark_intervals;  ///< explicit dark stretches (absolute time)
   // 7. relocalisation jumps
   double relocalisation_rate = 1.0 / 120.0;  ///< spontaneous jumps per second
@@ -112,9 +112,9 @@ enum visual_flags : std::uint8_t {
 struct visual_pose_measurement {
   double t_meas = 0.0;     ///< exposure time of the frame [s]
   double t_arrival = 0.0;  ///< when the pose reaches the consumer [s] (>= t_meas, non-decreasing)
-  Eigen::Vector3d p = Eigen::Vector3d::Zero();                 ///< world position [m]
-  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();       ///< world_R_body
-  bool valid = false;      ///< false in a dark stretch (no pose is published)
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();            ///< world position [m]
+  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();  ///< world_R_body
+  bool valid = false;  ///< false in a dark stretch (no pose is published)
   std::uint8_t flags = visual_flag_none;
 };
 
@@ -265,11 +265,21 @@ class visual_pose_model {
 
  private:
   static constexpr double k_pi = 3.14159265358979323846;
-  enum stream : int { k_white, k_drift, k_latency, k_vibration, k_outlier, k_dropout, k_reloc, k_streams };
+  enum stream : int {
+    k_white,
+    k_drift,
+    k_latency,
+    k_vibration,
+    k_outlier,
+    k_dropout,
+    k_reloc,
+    k_streams
+  };
 
   static Eigen::Quaterniond exp_so3(const Eigen::Vector3d& w) noexcept {
     const double angle = w.norm();
-    if (angle < 1e-12) return Eigen::Quaterniond(1.0, 0.5 * w.x(), 0.5 * w.y(), 0.5 * w.z()).normalized();
+    if (angle < 1e-12)
+      return Eigen::Quaterniond(1.0, 0.5 * w.x(), 0.5 * w.y(), 0.5 * w.z()).normalized();
     return Eigen::Quaterniond(Eigen::AngleAxisd(angle, w / angle));
   }
 

@@ -69,8 +69,8 @@ constexpr const char* to_string(stereo_method m) noexcept {
 struct frontend_params {
   features::orb_params orb{};
   stereo_method method = stereo_method::subpixel;
-  stereo_match_params subpixel{};      ///< the sub-pixel matcher's settings
-  detail::stereo_row_params rows{};    ///< the row matcher's settings
+  stereo_match_params subpixel{};    ///< the sub-pixel matcher's settings
+  detail::stereo_row_params rows{};  ///< the row matcher's settings
 };
 
 /// @tparam Enhancement image/enhance.hpp policy applied to both images before extraction.
@@ -83,7 +83,12 @@ class stereo_frontend {
   /// Decides whether the rig is row-aligned (no allocation beyond the copies of the inputs).
   stereo_frontend(const camera::stereo_calibration& calib, const camera::stereo_rectification& rect,
                   const frontend_params& p)
-      : calib_(calib), rect_(rect), p_(p), left_(p.orb), right_(p.orb), rows_(p.rows),
+      : calib_(calib),
+        rect_(rect),
+        p_(p),
+        left_(p.orb),
+        right_(p.orb),
+        rows_(p.rows),
         matcher_(0, p.subpixel) {
     cam_.f = rect.f;
     cam_.cx = rect.cx;
@@ -92,8 +97,8 @@ class stereo_frontend {
     cam_.width = rect.width;
     cam_.height = rect.height;
     cam_.scale_factor = static_cast<double>(p.orb.scale_factor);
-    aligned_ = affine_map(calib_.cam0, 0, map_[0]) && affine_map(calib_.cam1, 1, map_[1]) &&
-               rows_agree();
+    aligned_ =
+        affine_map(calib_.cam0, 0, map_[0]) && affine_map(calib_.cam1, 1, map_[1]) && rows_agree();
   }
 
   /// The earlier signature: ORB settings and the sub-pixel method.
@@ -117,8 +122,8 @@ class stereo_frontend {
   status prepare(int width, int height) {
     QUADNAV_TRY(cam_.validate());
     if (remaps_images()) {
-      if (width != calib_.cam0.width || height != calib_.cam0.height || width != calib_.cam1.width ||
-          height != calib_.cam1.height)
+      if (width != calib_.cam0.width || height != calib_.cam0.height ||
+          width != calib_.cam1.width || height != calib_.cam1.height)
         return status(errc::bad_size, "stereo_frontend: frame size differs from the calibration");
       auto t0 = camera::make_rectify_table(rect_, calib_.cam0, 0);
       if (!t0) return t0.error();
@@ -153,7 +158,8 @@ class stereo_frontend {
   /// in rectified coordinates (a view into the front end's buffer, valid until the next call).
   /// Errors from the images (bad views, a size change without prepare) leave the previous
   /// output intact. No allocation after prepare() for this size.
-  expected<span<const stereo_feature>> process(const_gray8_view left, const_gray8_view right) noexcept {
+  expected<span<const stereo_feature>> process(const_gray8_view left,
+                                               const_gray8_view right) noexcept {
     using clock = std::chrono::steady_clock;
     const auto t0 = clock::now();
     QUADNAV_TRY(left.validate());

@@ -57,7 +57,8 @@ class local_map {
   local_map(std::size_t max_keyframes = 6, std::size_t max_points_per_keyframe = 600)
       : max_kf_(max_keyframes < 2 ? 2 : max_keyframes),
         per_kf_(max_points_per_keyframe < 8 ? 8 : max_points_per_keyframe),
-        kfs_(max_kf_), points_(max_kf_ * per_kf_) {}
+        kfs_(max_kf_),
+        points_(max_kf_ * per_kf_) {}
 
   std::size_t max_keyframes() const noexcept { return max_kf_; }
   std::size_t max_points_per_keyframe() const noexcept { return per_kf_; }
@@ -149,7 +150,8 @@ class local_map {
       p.world = world_T_cam * x;
       p.distance = static_cast<float>(x.norm());
       const Eigen::Matrix3d& R = world_T_cam.linear();
-      p.cov = R * triangulation_covariance(cam, f.u, f.v, f.ur, cam.sigma(f.octave)) * R.transpose();
+      p.cov =
+          R * triangulation_covariance(cam, f.u, f.v, f.ur, cam.sigma(f.octave)) * R.transpose();
       for (int b = 0; b < 32; ++b) p.desc[b] = f.desc[b];
       p.octave = f.octave;
     }

@@ -60,8 +60,8 @@ class splitmix64 {
 }  // namespace detail
 
 /// Projects a camera-frame point into the rectified pair; false when it is behind the camera.
-inline bool project_stereo(const stereo_camera& cam, const Eigen::Vector3d& x, double& u,
-                           double& v, double& ur) noexcept {
+inline bool project_stereo(const stereo_camera& cam, const Eigen::Vector3d& x, double& u, double& v,
+                           double& ur) noexcept {
   if (!(x.z() > 1e-6)) return false;
   const double iz = 1.0 / x.z();
   u = cam.f * x.x() * iz + cam.cx;
@@ -89,8 +89,8 @@ inline double chi2_threshold(const correspondence& c) noexcept {
 namespace detail {
 
 /// Accumulates H and b for one correspondence; false when the point is behind the camera.
-inline bool accumulate(const stereo_camera& cam, const Eigen::Isometry3d& T, const correspondence& c,
-                       double weight, Eigen::Matrix<double, 6, 6>& H,
+inline bool accumulate(const stereo_camera& cam, const Eigen::Isometry3d& T,
+                       const correspondence& c, double weight, Eigen::Matrix<double, 6, 6>& H,
                        Eigen::Matrix<double, 6, 1>& b, double& chi2) noexcept {
   const Eigen::Vector3d x = T * c.world;
   double u, v, ur;
@@ -183,8 +183,9 @@ inline status absolute_orientation(const Eigen::Vector3d* world, const Eigen::Ve
 
 /// RANSAC settings.
 struct ransac_params {
-  int max_iterations = 200;    ///< the fixed sample budget
-  double confidence = 0.999;   ///< early stop once this probability of an all-inlier sample is reached
+  int max_iterations = 200;  ///< the fixed sample budget
+  double confidence =
+      0.999;  ///< early stop once this probability of an all-inlier sample is reached
   std::size_t min_inliers = 10;  ///< fewer inliers than this for the best hypothesis is a failure
   std::uint64_t seed = 0x5eedu;  ///< RNG seed: same seed, same input -> same result
 };
@@ -212,7 +213,8 @@ inline expected<ransac_result> ransac_pose(const stereo_camera& cam,
   if (p.max_iterations <= 0 || !(p.confidence > 0 && p.confidence < 1))
     return status(errc::invalid_argument, "ransac_pose: bad iteration budget or confidence");
   if (inlier_mask.size() < corrs.size())
-    return status(errc::capacity_exceeded, "ransac_pose: the inlier mask is shorter than the input");
+    return status(errc::capacity_exceeded,
+                  "ransac_pose: the inlier mask is shorter than the input");
   const std::size_t n = corrs.size();
   auto usable = [](const correspondence& c) {
     return c.ur >= 0 && c.cam.allFinite() && c.world.allFinite() && c.cam.z() > 0;

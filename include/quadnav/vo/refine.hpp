@@ -55,22 +55,24 @@ enum class robust_loss : std::uint8_t { none, huber, cauchy };
 
 /// How the map points' own triangulation error (`correspondence::world_cov`) enters.
 enum class map_point_noise : std::uint8_t {
-  ignore,      ///< pixel noise only: the solution and H^-1 of ORB-SLAM's pose optimisation
+  ignore,  ///< pixel noise only: the solution and H^-1 of ORB-SLAM's pose optimisation
   covariance,  ///< the same solution; the reported covariance is the sandwich of the full residual covariance
-  weighted,    ///< each residual weighted by the inverse of its full covariance (changes the solution)
+  weighted,  ///< each residual weighted by the inverse of its full covariance (changes the solution)
 };
 
 constexpr const char* to_string(map_point_noise m) noexcept {
-  return m == map_point_noise::ignore ? "ignore" : m == map_point_noise::covariance ? "covariance" : "weighted";
+  return m == map_point_noise::ignore       ? "ignore"
+         : m == map_point_noise::covariance ? "covariance"
+                                            : "weighted";
 }
 
 /// Refinement settings.
 struct refine_params {
   robust_loss loss = robust_loss::huber;
-  int max_iterations = 10;     ///< Gauss-Newton iterations
-  int outlier_rounds = 4;      ///< re-classification rounds (ORB-SLAM runs 4)
-  double min_step = 1e-9;      ///< stop when |delta| falls below this
-  std::size_t min_inliers = 6; ///< fewer inliers at the end is a failure
+  int max_iterations = 10;      ///< Gauss-Newton iterations
+  int outlier_rounds = 4;       ///< re-classification rounds (ORB-SLAM runs 4)
+  double min_step = 1e-9;       ///< stop when |delta| falls below this
+  std::size_t min_inliers = 6;  ///< fewer inliers at the end is a failure
   map_point_noise point_noise = map_point_noise::covariance;  ///< see map_point_noise
 };
 
@@ -79,7 +81,7 @@ struct refine_result {
   Eigen::Isometry3d cam_T_world = Eigen::Isometry3d::Identity();
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();  ///< of (v, w)
   std::size_t inliers = 0;
-  double chi2 = 0;   ///< sum of inlier chi^2 at the solution
+  double chi2 = 0;  ///< sum of inlier chi^2 at the solution
   int iterations = 0;
 };
 
@@ -150,9 +152,12 @@ inline bool accumulate_full(const stereo_camera& cam, const Eigen::Isometry3d& T
 
 inline double robust_weight(robust_loss loss, double chi2, double k2) noexcept {
   switch (loss) {
-    case robust_loss::none: return 1.0;
-    case robust_loss::huber: return chi2 <= k2 ? 1.0 : std::sqrt(k2 / chi2);
-    case robust_loss::cauchy: return 1.0 / (1.0 + chi2 / k2);
+    case robust_loss::none:
+      return 1.0;
+    case robust_loss::huber:
+      return chi2 <= k2 ? 1.0 : std::sqrt(k2 / chi2);
+    case robust_loss::cauchy:
+      return 1.0 / (1.0 + chi2 / k2);
   }
   return 1.0;
 }
@@ -189,13 +194,15 @@ inline expected<refine_result> refine_pose(const stereo_camera& cam, const Eigen
   if (!init.matrix().allFinite())
     return status(errc::invalid_argument, "refine_pose: the initial pose is not finite");
   if (inlier_mask.size() < corrs.size())
-    return status(errc::capacity_exceeded, "refine_pose: the inlier mask is shorter than the input");
+    return status(errc::capacity_exceeded,
+                  "refine_pose: the inlier mask is shorter than the input");
   if (p.max_iterations <= 0 || p.outlier_rounds <= 0)
     return status(errc::invalid_argument, "refine_pose: bad iteration counts");
   const std::size_t n = corrs.size();
   // Work on the caller's mask only at the end: keep a running "active" bit in bit 1.
   for (std::size_t i = 0; i < n; ++i)
-    inlier_mask[i] = static_cast<std::uint8_t>((inlier_mask[i] & 1u) | ((inlier_mask[i] & 1u) << 1));
+    inlier_mask[i] =
+        static_cast<std::uint8_t>((inlier_mask[i] & 1u) | ((inlier_mask[i] & 1u) << 1));
 
   Eigen::Isometry3d T = init;
   int total_it = 0;
@@ -212,8 +219,9 @@ inline expected<refine_result> refine_pose(const stereo_camera& cam, const Eigen
         if (!std::isfinite(chi2_now)) continue;
         const double w = detail::robust_weight(p.loss, chi2_now, k2);
         double chi2 = 0;
-        if (p.point_noise == map_point_noise::weighted ? detail::accumulate_full(cam, T, c, w, H, b)
-                                                       : detail::accumulate(cam, T, c, w, H, b, chi2))
+        if (p.point_noise == map_point_noise::weighted
+                ? detail::accumulate_full(cam, T, c, w, H, b)
+                : detail::accumulate(cam, T, c, w, H, b, chi2))
           ++used;
       }
       ++total_it;
@@ -231,7 +239,8 @@ inline expected<refine_result> refine_pose(const stereo_camera& cam, const Eigen
       if (round == 0 && (inlier_mask[i] & 1u) == 0) continue;  // never tried: leave it out
       const bool in = chi2_of(cam, T, corrs[i], p.point_noise) < chi2_threshold(corrs[i]);
       const bool used = (inlier_mask[i] & 2u) != 0;
-      inlier_mask[i] = static_cast<std::uint8_t>((inlier_mask[i] & 1u) | (in ? 2u : 0u) | (used ? 4u : 0u));
+      inlier_mask[i] =
+          static_cast<std::uint8_t>((inlier_mask[i] & 1u) | (in ? 2u : 0u) | (used ? 4u : 0u));
     }
   }
   orthonormalize(T);
@@ -306,7 +315,8 @@ inline expected<refine_result> refine_pose(const stereo_camera& cam, const Eigen
   out.inliers = inliers;
   out.chi2 = chi2_sum;
   out.iterations = total_it;
-  for (std::size_t i = 0; i < n; ++i) inlier_mask[i] = static_cast<std::uint8_t>((inlier_mask[i] >> 1) & 1u);
+  for (std::size_t i = 0; i < n; ++i)
+    inlier_mask[i] = static_cast<std::uint8_t>((inlier_mask[i] >> 1) & 1u);
   return out;
 }
 

@@ -53,14 +53,14 @@ struct stereo_rig {
 
 /// Tuning of stereo_matcher (defaults are ORB-SLAM2's).
 struct stereo_match_params {
-  float band = 2.0f;               ///< row band half-width, in pixels of the right octave
-  float min_disparity = 0.0f;      ///< pixels
-  float max_disparity = -1.0f;     ///< pixels; < 0: f (depths down to one baseline, ORB-SLAM)
+  float band = 2.0f;                 ///< row band half-width, in pixels of the right octave
+  float min_disparity = 0.0f;        ///< pixels
+  float max_disparity = -1.0f;       ///< pixels; < 0: f (depths down to one baseline, ORB-SLAM)
   int max_descriptor_distance = 75;  ///< Hamming, (TH_HIGH + TH_LOW) / 2 of ORB-SLAM
-  int patch_half = 5;              ///< 11x11 patch (1..15)
-  int search_radius = 5;           ///< +-5 pixel search on the level (1..32)
+  int patch_half = 5;                ///< 11x11 patch (1..15)
+  int search_radius = 5;             ///< +-5 pixel search on the level (1..32)
   float sad_outlier_factor = 2.1f;   ///< 1.5 * 1.4 in ORB-SLAM
-  float pixel_sigma = 1.0f;        ///< keypoint position sigma on level 0, pixels
+  float pixel_sigma = 1.0f;          ///< keypoint position sigma on level 0, pixels
 };
 
 /// Pyramid levels of one image, as the ORB extractor built them (views stay owned by it).
@@ -113,8 +113,8 @@ inline int hamming(const features::orb_descriptor& a, const features::orb_descri
 /// Triangulates a rectified match and propagates pixel noise (see the file comment).
 /// `sigma`: standard deviation of each of u_L, v_L, u_R in pixels. Returns false for d <= 0.
 template <class Scalar>
-bool triangulate(const stereo_rig& rig, Scalar u_left, Scalar v_left, Scalar u_right,
-                 Scalar sigma, Eigen::Matrix<Scalar, 3, 1>& point,
+bool triangulate(const stereo_rig& rig, Scalar u_left, Scalar v_left, Scalar u_right, Scalar sigma,
+                 Eigen::Matrix<Scalar, 3, 1>& point,
                  Eigen::Matrix<Scalar, 3, 3>* covariance = nullptr) noexcept {
   const Scalar d = u_left - u_right;
   if (!(d > Scalar(0))) return false;
@@ -124,7 +124,7 @@ bool triangulate(const stereo_rig& rig, Scalar u_left, Scalar v_left, Scalar u_r
   point = Eigen::Matrix<Scalar, 3, 1>(xl * b / d, yl * b / d, Z);
   if (covariance != nullptr) {
     const Scalar bd = b / d, bdd = b / (d * d);
-    Eigen::Matrix<Scalar, 3, 3> J;  // columns: u_L, v_L, u_R
+    Eigen::Matrix<Scalar, 3, 3> J;            // columns: u_L, v_L, u_R
     J << bd - xl * bdd, Scalar(0), xl * bdd,  //
         -yl * bdd, bd, yl * bdd,              //
         -f * bdd, Scalar(0), f * bdd;
@@ -248,8 +248,8 @@ class stereo_matcher {
       return status(errc::bad_size, "stereo_matcher: descriptor or output spans too short");
     }
     if (params_.patch_half < 1 || params_.patch_half > 15 || params_.search_radius < 1 ||
-        params_.search_radius > 32 || !(params_.band >= 0.0f) ||
-        !(params_.pixel_sigma > 0.0f) || !(params_.sad_outlier_factor > 0.0f)) {
+        params_.search_radius > 32 || !(params_.band >= 0.0f) || !(params_.pixel_sigma > 0.0f) ||
+        !(params_.sad_outlier_factor > 0.0f)) {
       return status(errc::invalid_argument, "stereo_matcher: bad parameters");
     }
     if (lp.levels < 1 || rp.levels < 1 || lp.levels > pyramid_ref::max_levels ||
@@ -260,7 +260,8 @@ class stereo_matcher {
     for (int l = 0; l < rp.levels; ++l) QUADNAV_TRY(rp.level[l].validate());
     for (const auto& k : left) {
       if (k.octave < 0 || k.octave >= lp.levels || k.octave >= rp.levels) {
-        return status(errc::invalid_argument, "stereo_matcher: keypoint octave outside the pyramid");
+        return status(errc::invalid_argument,
+                      "stereo_matcher: keypoint octave outside the pyramid");
       }
       if (!std::isfinite(k.x) || !std::isfinite(k.y)) {
         return status(errc::not_finite, "stereo_matcher: keypoint position not finite");
@@ -268,7 +269,8 @@ class stereo_matcher {
     }
     for (const auto& k : right) {
       if (k.octave < 0 || k.octave >= rp.levels) {
-        return status(errc::invalid_argument, "stereo_matcher: keypoint octave outside the pyramid");
+        return status(errc::invalid_argument,
+                      "stereo_matcher: keypoint octave outside the pyramid");
       }
       if (!std::isfinite(k.x) || !std::isfinite(k.y)) {
         return status(errc::not_finite, "stereo_matcher: keypoint position not finite");
@@ -300,7 +302,8 @@ class stereo_matcher {
         }
       }
       sad[s + r] = acc;
-      zssd[s + r] = static_cast<double>(se2) - static_cast<double>(se) * static_cast<double>(se) / n;
+      zssd[s + r] =
+          static_cast<double>(se2) - static_cast<double>(se) * static_cast<double>(se) / n;
     }
   }
 

@@ -56,14 +56,15 @@ namespace quadnav::vo {
 
 /// Tracker settings.
 struct tracker_params {
-  std::size_t max_features = 2000;    ///< frame features accepted per call
+  std::size_t max_features = 2000;  ///< frame features accepted per call
   std::size_t max_keyframes = 6;
   std::size_t max_points_per_keyframe = 800;
-  double max_depth_baselines = 40.0;  ///< map points up to this many baselines deep (ORB-SLAM's "close")
-  std::size_t min_init_features = 40; ///< stereo features needed to (re)initialise
-  std::size_t min_inliers = 20;       ///< fewer after refinement: tracking is lost
-  std::size_t min_matches = 30;       ///< fewer guided matches: retry with the wide radius
-  double search_radius = 12.0;        ///< guided-matching radius at octave 0 (pixels), see search_focal
+  double max_depth_baselines =
+      40.0;  ///< map points up to this many baselines deep (ORB-SLAM's "close")
+  std::size_t min_init_features = 40;  ///< stereo features needed to (re)initialise
+  std::size_t min_inliers = 20;        ///< fewer after refinement: tracking is lost
+  std::size_t min_matches = 30;        ///< fewer guided matches: retry with the wide radius
+  double search_radius = 12.0;  ///< guided-matching radius at octave 0 (pixels), see search_focal
   /// With a value > 0 the radius grows with the focal length above this one (pixels):
   /// search_radius * max(1, f / search_focal) (a prediction error is an angle; its image is f
   /// times it). 0 (default): pixels as given. Measured (docs/vo.md, 2026-12-14): on a
@@ -71,13 +72,13 @@ struct tracker_params {
   /// than retry_match_ratio alone (0.73 against 0.54 cm; frame-skipped x2 2.24 against
   /// 0.61 cm), so it is off.
   double search_focal = 0.0;
-  double wide_factor = 4.0;           ///< radius factor of the retry and of relocalisation
+  double wide_factor = 4.0;  ///< radius factor of the retry and of relocalisation
   /// The wide search is also retried (and kept when it gives at least as many inliers) when the
   /// first one matched fewer than this share of the previous frame's inliers: the
   /// constant-velocity model mispredicts the trot's periodic pitch and roll, the more so the
   /// lower the frame rate (docs/vo.md, "Data it has never seen"). 0: only below min_matches.
   double retry_match_ratio = 0.5;
-  int max_hamming = 64;               ///< ORB-SLAM's TH_LOW 50 .. TH_HIGH 100
+  int max_hamming = 64;  ///< ORB-SLAM's TH_LOW 50 .. TH_HIGH 100
   /// Guided matching predicts each map point's pyramid octave from its distance now against
   /// its distance when it was created (ORB-SLAM's MapPoint::PredictScale) and searches the
   /// octaves next to that prediction, with the radius of the predicted octave. Off (default):
@@ -92,10 +93,10 @@ struct tracker_params {
   bool keep_richer_keyframes = false;
   double keyframe_inlier_ratio = 0.5;
   std::size_t keyframe_min_inliers = 80;
-  double keyframe_distance = 0.3;     ///< metres from the reference keyframe
+  double keyframe_distance = 0.3;  ///< metres from the reference keyframe
   double keyframe_angle_deg = 15.0;
-  std::uint64_t stale_frames = 60;    ///< cull keyframes unmatched for this many tracked frames
-  int reinit_after = 5;               ///< failed frames (with features) before re-initialising
+  std::uint64_t stale_frames = 60;  ///< cull keyframes unmatched for this many tracked frames
+  int reinit_after = 5;             ///< failed frames (with features) before re-initialising
   ransac_params ransac{};
   refine_params refine{};
 };
@@ -161,13 +162,21 @@ class stereo_tracker {
 
   /// Allocates every buffer. Check `init_status()` (a bad camera leaves the tracker unusable).
   stereo_tracker(const stereo_camera& cam, const tracker_params& p = {})
-      : cam_(cam), p_(p), map_(p.max_keyframes, p.max_points_per_keyframe),
-        corrs_(map_.max_points()), corr_point_(map_.max_points()), mask_(map_.max_points()),
-        feat_best_(p.max_features), feat_dist_(p.max_features),
-        cell_items_(p.max_features), kf_matches_(p.max_keyframes), pred_err_(map_.max_points()) {
+      : cam_(cam),
+        p_(p),
+        map_(p.max_keyframes, p.max_points_per_keyframe),
+        corrs_(map_.max_points()),
+        corr_point_(map_.max_points()),
+        mask_(map_.max_points()),
+        feat_best_(p.max_features),
+        feat_dist_(p.max_features),
+        cell_items_(p.max_features),
+        kf_matches_(p.max_keyframes),
+        pred_err_(map_.max_points()) {
     init_ = cam_.validate();
     if (init_.ok()) {
-      base_radius_ = p_.search_radius * (p_.search_focal > 0.0 ? std::max(1.0, cam_.f / p_.search_focal) : 1.0);
+      base_radius_ = p_.search_radius *
+                     (p_.search_focal > 0.0 ? std::max(1.0, cam_.f / p_.search_focal) : 1.0);
       gw_ = (cam_.width + cell - 1) / cell;
       gh_ = (cam_.height + cell - 1) / cell;
       cell_start_.assign(static_cast<std::size_t>(gw_ * gh_ + 1), 0u);
@@ -293,7 +302,8 @@ class stereo_tracker {
       std::fill(kf_matches_.begin(), kf_matches_.end(), std::size_t{0});
       for (std::size_t i = 0; i < ncorr_; ++i)
         if (mask_[i]) ++kf_matches_[corr_point_[i] / map_.max_points_per_keyframe()];
-      for (std::size_t s = 0; s < map_.max_keyframes(); ++s) map_.note_match(s, kf_matches_[s], frame_);
+      for (std::size_t s = 0; s < map_.max_keyframes(); ++s)
+        map_.note_match(s, kf_matches_[s], frame_);
       (void)map_.cull_stale(frame_, p_.stale_frames);
       if (need_keyframe(cam_T_world, best.inliers) && !poorer_than_victim(feats)) {
         auto ins = map_.insert(cam_, cam_T_world, feats, timestamp, frame_,
@@ -359,14 +369,16 @@ class stereo_tracker {
     const keyframe& k = map_.slot(ref);
     const Eigen::Isometry3d rel = cam_T_world * k.cam_T_world.inverse();
     const double angle = so3_log(rel.linear()).norm() * 180.0 / 3.14159265358979323846;
-    if (rel.translation().norm() > p_.keyframe_distance || angle > p_.keyframe_angle_deg) return true;
+    if (rel.translation().norm() > p_.keyframe_distance || angle > p_.keyframe_angle_deg)
+      return true;
     if (inliers < p_.keyframe_min_inliers) return true;
     return static_cast<double>(inliers) <
            p_.keyframe_inlier_ratio * static_cast<double>(ref_inliers_);
   }
 
   /// Median over the current inliers of |project(pred x) - project(solved x)| (pixels).
-  double prediction_error_px(const Eigen::Isometry3d& pred, const Eigen::Isometry3d& solved) noexcept {
+  double prediction_error_px(const Eigen::Isometry3d& pred,
+                             const Eigen::Isometry3d& solved) noexcept {
     std::size_t n = 0;
     for (std::size_t i = 0; i < ncorr_; ++i) {
       if (!mask_[i]) continue;
@@ -399,7 +411,8 @@ class stereo_tracker {
   /// Buckets the features into the grid (counting sort; no allocation).
   void build_grid(span<const stereo_feature> feats) noexcept {
     std::fill(cell_start_.begin(), cell_start_.end(), 0u);
-    for (const stereo_feature& f : feats) ++cell_start_[static_cast<std::size_t>(cell_of(f.u, f.v)) + 1];
+    for (const stereo_feature& f : feats)
+      ++cell_start_[static_cast<std::size_t>(cell_of(f.u, f.v)) + 1];
     for (std::size_t c = 1; c < cell_start_.size(); ++c) cell_start_[c] += cell_start_[c - 1];
     std::copy(cell_start_.begin(), cell_start_.end() - 1, cell_fill_.begin());
     for (std::size_t i = 0; i < feats.size(); ++i) {
@@ -418,14 +431,16 @@ class stereo_tracker {
   /// seen twice as close looks twice as large: log(2) / log(1.2) = 3.8 octaves up). Never below 0.
   int predicted_octave(const map_point& mp, double dist) const noexcept {
     if (!(mp.distance > 0.0f) || !(dist > 1e-6) || !(cam_.scale_factor > 1.0)) return mp.octave;
-    const double o = static_cast<double>(mp.octave) +
-                     std::log(static_cast<double>(mp.distance) / dist) / std::log(cam_.scale_factor);
+    const double o =
+        static_cast<double>(mp.octave) +
+        std::log(static_cast<double>(mp.distance) / dist) / std::log(cam_.scale_factor);
     return std::max(0, static_cast<int>(std::lround(std::clamp(o, -64.0, 64.0))));
   }
 
   /// Guided matching with radius factor `wide`, RANSAC and refinement. True on success.
   bool solve(span<const stereo_feature> feats, const Eigen::Isometry3d& pred, double wide,
-             track_result& r, refine_result& out, std::chrono::steady_clock::time_point t_start) noexcept {
+             track_result& r, refine_result& out,
+             std::chrono::steady_clock::time_point t_start) noexcept {
     using clock = std::chrono::steady_clock;
     build_grid(feats);
     const std::size_t nf = feats.size();
@@ -460,7 +475,8 @@ class stereo_tracker {
               if (du * du + dv * dv > radius * radius) continue;
               if (std::abs(f.octave - oct) > 1) continue;
               // A stereo feature must agree on the disparity too (within the radius).
-              if (f.has_depth() && std::abs(static_cast<double>(f.u - f.ur) - (u - ur)) > radius) continue;
+              if (f.has_depth() && std::abs(static_cast<double>(f.u - f.ur) - (u - ur)) > radius)
+                continue;
               const int h = hamming256(mp.desc, f.desc);
               if (h < best) {
                 best = h;
@@ -545,7 +561,7 @@ class stereo_tracker {
   int gw_ = 0, gh_ = 0;
   double base_radius_ = 0;  ///< search_radius scaled by the focal length (search_focal)
   std::size_t ncorr_ = 0;
-  std::size_t ref_inliers_ = 0;  ///< inliers of the frame that made the newest keyframe
+  std::size_t ref_inliers_ = 0;   ///< inliers of the frame that made the newest keyframe
   std::size_t last_inliers_ = 0;  ///< inliers of the last tracked frame
   tracking_state state_ = tracking_state::not_initialized;
   Eigen::Isometry3d last_cam_T_world_ = Eigen::Isometry3d::Identity();

@@ -61,9 +61,10 @@ struct stereo_feature {
 /// observation in the current rectified frame (u, v and, when `ur >= 0`, the right column).
 struct correspondence {
   Eigen::Vector3d world = Eigen::Vector3d::Zero();  ///< point in the world frame
-  Eigen::Vector3d cam = Eigen::Vector3d::Zero();    ///< the frame's own stereo triangulation (when ur >= 0)
-  double u = 0, v = 0, ur = -1;                     ///< observation (pixels)
-  double sigma = 1.0;                               ///< its position noise (pixels)
+  Eigen::Vector3d cam =
+      Eigen::Vector3d::Zero();   ///< the frame's own stereo triangulation (when ur >= 0)
+  double u = 0, v = 0, ur = -1;  ///< observation (pixels)
+  double sigma = 1.0;            ///< its position noise (pixels)
   /// Covariance of `world` (m^2): the map point's own triangulation error (zero: exact point).
   Eigen::Matrix3d world_cov = Eigen::Matrix3d::Zero();
 };
@@ -102,7 +103,7 @@ inline Eigen::Matrix3d triangulation_covariance(const stereo_camera& cam, double
   const double d = u - ur, b = cam.baseline, f = cam.f;
   const double xl = u - cam.cx, yl = v - cam.cy;
   const double bd = b / d, bdd = b / (d * d);
-  Eigen::Matrix3d J;  // columns: u, v, ur
+  Eigen::Matrix3d J;                // columns: u, v, ur
   J << bd - xl * bdd, 0, xl * bdd,  //
       -yl * bdd, bd, yl * bdd,      //
       -f * bdd, 0, f * bdd;

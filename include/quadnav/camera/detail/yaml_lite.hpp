@@ -24,8 +24,8 @@ struct yaml_node {
   enum class kind_t : unsigned char { null, scalar, sequence, map };
   kind_t kind = kind_t::null;
   int line = 0;
-  std::string value;                                     // scalar
-  std::vector<yaml_node> items;                          // sequence
+  std::string value;                                       // scalar
+  std::vector<yaml_node> items;                            // sequence
   std::vector<std::pair<std::string, yaml_node>> members;  // map, in file order
 
   bool is_map() const noexcept { return kind == kind_t::map; }
@@ -134,7 +134,8 @@ class yaml_parser {
       pos = end + 1;
       ++number;
       const std::size_t first = raw.find_first_not_of(' ');
-      if (open_depth == 0 && first != std::string::npos && raw[first] == '\t' && !trim(raw).empty()) {
+      if (open_depth == 0 && first != std::string::npos && raw[first] == '\t' &&
+          !trim(raw).empty()) {
         return fail(err, number, "tab used for indentation");
       }
       std::string body = strip_comment(raw);
@@ -228,8 +229,8 @@ class yaml_parser {
                            yaml_error& err, int depth = 1) {
     // t[pos] == '['
     if (depth > k_max_depth) {
-      return fail(err, line, "flow sequences nested deeper than " + std::to_string(k_max_depth) +
-                                 " levels");
+      return fail(err, line,
+                  "flow sequences nested deeper than " + std::to_string(k_max_depth) + " levels");
     }
     out.kind = yaml_node::kind_t::sequence;
     out.line = line;
@@ -325,9 +326,8 @@ class yaml_parser {
       yaml_node value;
       ++i;
       if (strip_tag(rest).empty()) {
-        if (i < lines_.size() &&
-            (lines_[i].indent > indent ||
-             (lines_[i].indent == indent && is_seq_item(lines_[i].text)))) {
+        if (i < lines_.size() && (lines_[i].indent > indent ||
+                                  (lines_[i].indent == indent && is_seq_item(lines_[i].text)))) {
           QUADNAV_TRY(parse_block(i, lines_[i].indent, value, err, depth + 1));
         } else {
           value.kind = yaml_node::kind_t::null;

@@ -40,8 +40,8 @@ class anms {
       pick_.assign(max_candidates, 0);
       xy_.assign(max_candidates, point{0, 0});
     }
-    const std::size_t g = static_cast<std::size_t>(width / cell + 2) *
-                          static_cast<std::size_t>(height / cell + 2);
+    const std::size_t g =
+        static_cast<std::size_t>(width / cell + 2) * static_cast<std::size_t>(height / cell + 2);
     if (head_.size() < g) head_.assign(g, -1);
     max_w_ = std::max(max_w_, width);
     max_h_ = std::max(max_h_, height);
@@ -54,15 +54,16 @@ class anms {
   /// (radius ties to the stronger, then the earlier in idx). `robust` is c_robust in (0, 1]:
   /// corner j suppresses corner i when score_i < robust * score_j. Returns the count, min(k,
   /// pool). No allocation; deterministic.
-  int select(const candidate* c, const int* idx, int n, int pool, int k, int w, int h,
-             float robust, int* out) noexcept {
+  int select(const candidate* c, const int* idx, int n, int pool, int k, int w, int h, float robust,
+             int* out) noexcept {
     if (n <= 0 || k <= 0) return 0;
     if (w > max_w_ || h > max_h_ || static_cast<std::size_t>(n) > order_.size()) return 0;
     // Counting sort by score, descending, stable.
     int count[257] = {};
     for (int i = 0; i < n; ++i) ++count[255 - (c[idx[i]].score & 255) + 1];
     for (int s = 1; s <= 256; ++s) count[s] += count[s - 1];
-    for (int i = 0; i < n; ++i) order_[static_cast<std::size_t>(count[255 - (c[idx[i]].score & 255)]++)] = idx[i];
+    for (int i = 0; i < n; ++i)
+      order_[static_cast<std::size_t>(count[255 - (c[idx[i]].score & 255)]++)] = idx[i];
     const int m = pool > 0 ? std::min(pool, n) : n;
     if (k >= m) {
       std::copy(order_.begin(), order_.begin() + m, out);
@@ -85,7 +86,8 @@ class anms {
     // position) enters only with a larger radius than the root's: its search stops at the first
     // stronger corner within the root's radius.
     auto worse = [this](int a, int b) {  // heap order: a before b when a is better
-      const std::int64_t ra = r2_[static_cast<std::size_t>(a)], rb = r2_[static_cast<std::size_t>(b)];
+      const std::int64_t ra = r2_[static_cast<std::size_t>(a)],
+                         rb = r2_[static_cast<std::size_t>(b)];
       return ra != rb ? ra > rb : a < b;
     };
     constexpr std::int64_t inf = std::numeric_limits<std::int64_t>::max();
@@ -101,7 +103,8 @@ class anms {
         ++inserted;
       }
       const std::int64_t bound = size < k ? -1 : r2_[static_cast<std::size_t>(heap[0])];
-      const std::int64_t r2 = inserted == 0 ? inf : nearest(xy_[static_cast<std::size_t>(i)], gw, gh, bound);
+      const std::int64_t r2 =
+          inserted == 0 ? inf : nearest(xy_[static_cast<std::size_t>(i)], gw, gh, bound);
       r2_[static_cast<std::size_t>(i)] = r2;
       if (size < k) {
         heap[size++] = i;
@@ -163,12 +166,12 @@ class anms {
     return best;
   }
 
-  std::vector<int> order_;         ///< candidate indices by score, descending
-  std::vector<std::int64_t> r2_;   ///< squared suppression radius per sorted position
-  std::vector<int> next_;          ///< grid chains over sorted positions
-  std::vector<int> pick_;          ///< the heap of the k best sorted positions
-  std::vector<point> xy_;          ///< positions per sorted position
-  std::vector<int> head_;          ///< first sorted position per grid cell
+  std::vector<int> order_;        ///< candidate indices by score, descending
+  std::vector<std::int64_t> r2_;  ///< squared suppression radius per sorted position
+  std::vector<int> next_;         ///< grid chains over sorted positions
+  std::vector<int> pick_;         ///< the heap of the k best sorted positions
+  std::vector<point> xy_;         ///< positions per sorted position
+  std::vector<int> head_;         ///< first sorted position per grid cell
   int max_w_ = 0, max_h_ = 0;
 };
 

@@ -72,8 +72,7 @@ inline void fast9_row_avx2(const std::uint8_t* c, std::ptrdiff_t stride, int n, 
     for (int k = 0; k < 16; ++k) e[k] = _mm256_blendv_epi8(d[k], b[k], use_b);
     const __m256i best = fast_best_arc(e, vmin, vmax);
     const __m256i is_corner = _mm256_xor_si256(
-        _mm256_cmpeq_epi8(_mm256_subs_epu8(best, t), _mm256_setzero_si256()),
-        _mm256_set1_epi8(-1));
+        _mm256_cmpeq_epi8(_mm256_subs_epu8(best, t), _mm256_setzero_si256()), _mm256_set1_epi8(-1));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + x),
                         _mm256_and_si256(_mm256_sub_epi8(best, one), is_corner));
   };

@@ -9,8 +9,8 @@
 namespace quadnav::features::detail {
 
 /// The Bresenham circle of radius 3 in contiguous order: (dx, dy) for k = 0..15.
-inline constexpr int fast_circle[16][2] = {{0, -3}, {1, -3}, {2, -2}, {3, -1}, {3, 0},  {3, 1},
-                                           {2, 2},  {1, 3},  {0, 3},  {-1, 3}, {-2, 2}, {-3, 1},
+inline constexpr int fast_circle[16][2] = {{0, -3}, {1, -3},  {2, -2},  {3, -1}, {3, 0},  {3, 1},
+                                           {2, 2},  {1, 3},   {0, 3},   {-1, 3}, {-2, 2}, {-3, 1},
                                            {-3, 0}, {-3, -1}, {-2, -2}, {-1, -3}};
 
 /// Byte offsets of the circle for a row stride.
@@ -95,7 +95,7 @@ inline void fast9_row_scalar(const std::uint8_t* c, std::ptrdiff_t stride, int b
       auto mx = [](std::uint8_t a, std::uint8_t b) { return a > b ? a : b; };
       const auto hi = static_cast<std::uint8_t>(mn(v, t_top) + t);  // min(v + t, 255)
       const auto lo = static_cast<std::uint8_t>(mx(v, t) - t);      // max(v - t, 0)
-      auto bright = [&](std::uint8_t q) {  // 1 when q > v + t
+      auto bright = [&](std::uint8_t q) {                           // 1 when q > v + t
         return mn(static_cast<std::uint8_t>(mx(q, hi) - hi), 1);
       };
       auto dark = [&](std::uint8_t q) {  // 1 when q < v - t

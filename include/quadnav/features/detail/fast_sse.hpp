@@ -23,7 +23,9 @@ inline void fast9_row_sse(const std::uint8_t* c, std::ptrdiff_t stride, int n, i
   const __m128i one = _mm_set1_epi8(1);
   auto vmin = [](__m128i a, __m128i b) { return _mm_min_epu8(a, b); };
   auto vmax = [](__m128i a, __m128i b) { return _mm_max_epu8(a, b); };
-  auto ld = [](const std::uint8_t* p) { return _mm_loadu_si128(reinterpret_cast<const __m128i*>(p)); };
+  auto ld = [](const std::uint8_t* p) {
+    return _mm_loadu_si128(reinterpret_cast<const __m128i*>(p));
+  };
   auto block = [&](int x) {
     const std::uint8_t* p = c + x;
     const __m128i v = ld(p);

@@ -33,14 +33,16 @@ inline bool is_strict_max3x3(const std::uint8_t* up, const std::uint8_t* row,
 /// [x0 - 1, x1 + 1) of the three rows (and, for the SIMD backends, nothing beyond: the last
 /// vector is moved back to end at x1). Never allocates.
 template <class Backend, class Emit>
-inline void scan_maxima_row(const std::uint8_t* up, const std::uint8_t* row,
-                            const std::uint8_t* dn, int x0, int x1, Emit&& emit) noexcept {
+inline void scan_maxima_row(const std::uint8_t* up, const std::uint8_t* row, const std::uint8_t* dn,
+                            int x0, int x1, Emit&& emit) noexcept {
   int x = x0;
 #if QUADNAV_HAS_AVX512 && QUADNAV_HAS_AVX2
   if constexpr (std::is_same_v<Backend, simd::avx512_t>) {
     // 64 pixels per step; the comparison mask is the bit set directly.
     auto bits_at = [&](int b) -> std::uint64_t {
-      auto ld = [b](const std::uint8_t* q) { return _mm512_loadu_si512(static_cast<const void*>(q + b)); };
+      auto ld = [b](const std::uint8_t* q) {
+        return _mm512_loadu_si512(static_cast<const void*>(q + b));
+      };
       const __m512i sv = ld(row);
       __m512i m = _mm512_max_epu8(ld(row - 1), ld(row + 1));
       m = _mm512_max_epu8(m, _mm512_max_epu8(ld(up - 1), ld(up)));

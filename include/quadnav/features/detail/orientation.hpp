@@ -94,8 +94,10 @@ inline void patch_moments_simd(const std::uint8_t* center, std::ptrdiff_t stride
     const std::uint8_t* p = center - 15 * stride - 15;
     for (int r = 0; r < 31; ++r, p += stride) {
       const __m256i px = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p));
-      const __m256i su = _mm256_maddubs_epi16(px, _mm256_load_si256(reinterpret_cast<const __m256i*>(w.wu[r])));
-      const __m256i sv = _mm256_maddubs_epi16(px, _mm256_load_si256(reinterpret_cast<const __m256i*>(w.wv[r])));
+      const __m256i su =
+          _mm256_maddubs_epi16(px, _mm256_load_si256(reinterpret_cast<const __m256i*>(w.wu[r])));
+      const __m256i sv =
+          _mm256_maddubs_epi16(px, _mm256_load_si256(reinterpret_cast<const __m256i*>(w.wv[r])));
       a10 = _mm256_add_epi32(a10, _mm256_madd_epi16(su, ones));
       a01 = _mm256_add_epi32(a01, _mm256_madd_epi16(sv, ones));
     }
@@ -118,8 +120,10 @@ inline void patch_moments_simd(const std::uint8_t* center, std::ptrdiff_t stride
     for (int r = 0; r < 31; ++r, p += stride) {
       for (int h = 0; h < 2; ++h) {
         const __m128i px = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p + 16 * h));
-        const __m128i su = _mm_maddubs_epi16(px, _mm_load_si128(reinterpret_cast<const __m128i*>(w.wu[r] + 16 * h)));
-        const __m128i sv = _mm_maddubs_epi16(px, _mm_load_si128(reinterpret_cast<const __m128i*>(w.wv[r] + 16 * h)));
+        const __m128i su = _mm_maddubs_epi16(
+            px, _mm_load_si128(reinterpret_cast<const __m128i*>(w.wu[r] + 16 * h)));
+        const __m128i sv = _mm_maddubs_epi16(
+            px, _mm_load_si128(reinterpret_cast<const __m128i*>(w.wv[r] + 16 * h)));
         a10 = _mm_add_epi32(a10, _mm_madd_epi16(su, ones));
         a01 = _mm_add_epi32(a01, _mm_madd_epi16(sv, ones));
       }

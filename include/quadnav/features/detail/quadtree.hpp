@@ -77,11 +77,16 @@ class quadtree {
     int fill[64];
     for (int r = 0; r < nini; ++r) fill[r] = starts[r];
     for (int i = 0; i < n; ++i)
-      keys_[static_cast<std::size_t>(fill[root_of(i)]++)] = make_key(c[i].x - minx, c[i].y - miny, i);
+      keys_[static_cast<std::size_t>(fill[root_of(i)]++)] =
+          make_key(c[i].x - minx, c[i].y - miny, i);
     for (int r = 0; r < nini; ++r) {
       if (counts[r] == 0) continue;
-      node nd{static_cast<int>(hx * static_cast<float>(r)), 0,
-              static_cast<int>(hx * static_cast<float>(r + 1)), bh, starts[r], starts[r + 1]};
+      node nd{static_cast<int>(hx * static_cast<float>(r)),
+              0,
+              static_cast<int>(hx * static_cast<float>(r + 1)),
+              bh,
+              starts[r],
+              starts[r + 1]};
       if (nodes_.size() < cap) nodes_.push_back(nd);
     }
     const int guard_max = 64 * target + 1024;
@@ -101,10 +106,11 @@ class quadtree {
             const node& nd = nodes_[i];
             const int size = nd.end - nd.begin;
             if (size > 1)
-              order_.push_back((static_cast<std::uint64_t>(0xFFFFFu - static_cast<unsigned>(size)) << 44) |
-                               (static_cast<std::uint64_t>(static_cast<unsigned>(nd.uy) & 0x3FFFu) << 34) |
-                               (static_cast<std::uint64_t>(static_cast<unsigned>(nd.ux) & 0x3FFFu) << 20) |
-                               static_cast<std::uint64_t>(i));
+              order_.push_back(
+                  (static_cast<std::uint64_t>(0xFFFFFu - static_cast<unsigned>(size)) << 44) |
+                  (static_cast<std::uint64_t>(static_cast<unsigned>(nd.uy) & 0x3FFFu) << 34) |
+                  (static_cast<std::uint64_t>(static_cast<unsigned>(nd.ux) & 0x3FFFu) << 20) |
+                  static_cast<std::uint64_t>(i));
           }
           if (order_.empty()) break;
           std::sort(order_.begin(), order_.end());

@@ -84,7 +84,8 @@ inline void rbrief_offsets(float a, float b, std::ptrdiff_t stride, std::int32_t
       QUADNAV_FP_BARRIER(yb);
       const __m128i ry = _mm_cvtps_epi32(_mm_add_ps(xb, ya));
       const __m128i rx = _mm_cvtps_epi32(_mm_sub_ps(xa, yb));
-      _mm_storeu_si128(reinterpret_cast<__m128i*>(off + i), _mm_add_epi32(_mm_mullo_epi32(ry, vs), rx));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(off + i),
+                       _mm_add_epi32(_mm_mullo_epi32(ry, vs), rx));
     }
     return;
   }

@@ -19,7 +19,8 @@ inline bool all_finite(const Eigen::MatrixBase<Derived>& m) noexcept {
 /// Factorises the innovation covariance `S` (symmetric, NZ x NZ) with LDLT and checks that it is
 /// positive definite: every pivot finite and above `rel_floor` times the largest.
 template <class Scalar, int NZ>
-inline bool ldlt_positive_definite(const Eigen::LDLT<Eigen::Matrix<Scalar, NZ, NZ>>& ldlt) noexcept {
+inline bool ldlt_positive_definite(
+    const Eigen::LDLT<Eigen::Matrix<Scalar, NZ, NZ>>& ldlt) noexcept {
   if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
   const auto d = ldlt.vectorD();
   if (!all_finite(d)) return false;
@@ -31,8 +32,9 @@ inline bool ldlt_positive_definite(const Eigen::LDLT<Eigen::Matrix<Scalar, NZ, N
 /// Computes the gain from `PHt` = P H^T and the factorised `S`: K = PHt S^-1 (via S^-1 PHt^T,
 /// never an explicit inverse).
 template <class Scalar, int NX, int NZ>
-inline Eigen::Matrix<Scalar, NX, NZ> gain(const Eigen::Matrix<Scalar, NX, NZ>& PHt,
-                                          const Eigen::LDLT<Eigen::Matrix<Scalar, NZ, NZ>>& ldlt) noexcept {
+inline Eigen::Matrix<Scalar, NX, NZ> gain(
+    const Eigen::Matrix<Scalar, NX, NZ>& PHt,
+    const Eigen::LDLT<Eigen::Matrix<Scalar, NZ, NZ>>& ldlt) noexcept {
   return ldlt.solve(PHt.transpose()).transpose();
 }
 
@@ -42,8 +44,9 @@ inline Eigen::Matrix<Scalar, NX, NZ> gain(const Eigen::Matrix<Scalar, NX, NZ>& P
 /// dominates (perf, 2026-12-14). Works on X = PHt^T stored row-major, so every row operation is
 /// one contiguous vector of NX. Precondition: `ldlt_positive_definite(ldlt)` (no zero pivot).
 template <class Scalar, int NX, int NZ>
-inline Eigen::Matrix<Scalar, NX, NZ> gain_small(const Eigen::Matrix<Scalar, NX, NZ>& PHt,
-                                                const Eigen::LDLT<Eigen::Matrix<Scalar, NZ, NZ>>& ldlt) noexcept {
+inline Eigen::Matrix<Scalar, NX, NZ> gain_small(
+    const Eigen::Matrix<Scalar, NX, NZ>& PHt,
+    const Eigen::LDLT<Eigen::Matrix<Scalar, NZ, NZ>>& ldlt) noexcept {
   Eigen::Matrix<Scalar, NZ, NX, Eigen::RowMajor> X = PHt.transpose();
   X = ldlt.transpositionsP() * X;
   const auto& A = ldlt.matrixLDLT();  // strictly lower: L (unit diagonal implied); diagonal: D
@@ -124,8 +127,10 @@ EIGEN_ALWAYS_INLINE void joseph_expanded(const Eigen::Matrix<Scalar, NX, NX>& P,
 /// (`r * K` for R = r I: Eigen then folds r into its product kernel). `P_out` must not alias
 /// `P`. No allocation.
 template <class Scalar, int NX, int NZ, class KRDerived>
-inline void joseph_dense(const Eigen::Matrix<Scalar, NX, NX>& P, const Eigen::Matrix<Scalar, NX, NZ>& K,
-                         const Eigen::Matrix<Scalar, NZ, NX>& H, const Eigen::MatrixBase<KRDerived>& KR,
+inline void joseph_dense(const Eigen::Matrix<Scalar, NX, NX>& P,
+                         const Eigen::Matrix<Scalar, NX, NZ>& K,
+                         const Eigen::Matrix<Scalar, NZ, NX>& H,
+                         const Eigen::MatrixBase<KRDerived>& KR,
                          Eigen::Matrix<Scalar, NX, NX>& P_out) noexcept {
   using mat = Eigen::Matrix<Scalar, NX, NX>;
   const mat A = mat::Identity() - K * H;

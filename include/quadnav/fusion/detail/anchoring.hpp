@@ -29,8 +29,8 @@ inline S seconds_between(std::int64_t from_ns, std::int64_t to_ns) noexcept {
 /// tolerances: two poses agree on the anchor, judged at the camera (free of the map origin's
 /// lever arm). Used by the first anchor's vote and by the re-anchor rule.
 template <class S>
-inline bool agrees_at_camera(const eskf_params<S>& p, const rigid<S>& anchor, const rigid<S>& map_T_cam,
-                             const rigid<S>& world_T_cam_hat) noexcept {
+inline bool agrees_at_camera(const eskf_params<S>& p, const rigid<S>& anchor,
+                             const rigid<S>& map_T_cam, const rigid<S>& world_T_cam_hat) noexcept {
   const rigid<S> via = anchor * map_T_cam;
   return (via.p - world_T_cam_hat.p).norm() < p.reanchor_position_tolerance &&
          so3_log<S>(via.q.conjugate() * world_T_cam_hat.q).norm() < p.reanchor_rotation_tolerance;
@@ -41,10 +41,12 @@ inline bool agrees_at_camera(const eskf_params<S>& p, const rigid<S>& anchor, co
 /// `anchor_vote_timeout` since its first pose (counted in `vote_timeouts`), or it is over.
 template <class S>
 EIGEN_ALWAYS_INLINE bool vote_for_first_anchor(const eskf_params<S>& p, eskf_state<S>& s,
-                                               const rigid<S>& map_T_cam, const rigid<S>& world_T_cam_hat,
+                                               const rigid<S>& map_T_cam,
+                                               const rigid<S>& world_T_cam_hat,
                                                const rigid<S>& candidate) noexcept {
   if (s.anchored || p.anchor_votes <= 1) return false;
-  const bool agrees = s.votes > 0 && agrees_at_camera(p, s.vote_candidate, map_T_cam, world_T_cam_hat);
+  const bool agrees =
+      s.votes > 0 && agrees_at_camera(p, s.vote_candidate, map_T_cam, world_T_cam_hat);
   const int votes = agrees ? s.votes + 1 : 1;
   if (votes >= p.anchor_votes) return false;
   if (s.votes > 0 && p.anchor_vote_timeout > S(0) &&
@@ -83,7 +85,8 @@ EIGEN_ALWAYS_INLINE bool take_anchor_if_due(eskf_state<S>& s, const rigid<S>& ca
 
 /// Records a gated-out pose for the divergence watch.
 template <class S>
-EIGEN_ALWAYS_INLINE void watch_rejection(eskf_state<S>& s, const Eigen::Matrix<S, 3, 1>& map_p) noexcept {
+EIGEN_ALWAYS_INLINE void watch_rejection(eskf_state<S>& s,
+                                         const Eigen::Matrix<S, 3, 1>& map_p) noexcept {
   ++s.poses_since_good;
   s.rejected_map_p[0] = s.rejected_map_p[1];
   s.rejected_ns[0] = s.rejected_ns[1];
@@ -98,7 +101,8 @@ EIGEN_ALWAYS_INLINE bool diverged(const eskf_params<S>& p, const eskf_state<S>& 
                                   const Eigen::Matrix<S, 3, 1>& map_p) noexcept {
   using vec3 = Eigen::Matrix<S, 3, 1>;
   if (!(p.reset_after > S(0)) || s.poses_since_good + 1 < p.reset_min_poses) return false;
-  if (static_cast<double>(s.t_ns - s.last_good_ns) * 1e-9 < static_cast<double>(p.reset_after)) return false;
+  if (static_cast<double>(s.t_ns - s.last_good_ns) * 1e-9 < static_cast<double>(p.reset_after))
+    return false;
   const S dt1 = seconds_between<S>(s.rejected_ns[0], s.rejected_ns[1]);
   const S dt2 = seconds_between<S>(s.rejected_ns[1], s.t_ns);
   if (!(dt1 > S(0)) || !(dt2 > S(0)) || dt1 > S(0.5) || dt2 > S(0.5)) return false;
@@ -111,8 +115,8 @@ EIGEN_ALWAYS_INLINE bool diverged(const eskf_params<S>& p, const eskf_state<S>& 
 /// (velocity), under the last confirmed anchor; keeps the biases and their covariance. `vp`,
 /// `vr`: the pose's position and rotation variances.
 template <class S>
-inline void reset_from_pose(const eskf_params<S>& p, eskf_state<S>& s, const rigid<S>& map_T_cam, S vp,
-                            S vr) noexcept {
+inline void reset_from_pose(const eskf_params<S>& p, eskf_state<S>& s, const rigid<S>& map_T_cam,
+                            S vp, S vr) noexcept {
   using vec3 = Eigen::Matrix<S, 3, 1>;
   // Re-anchoring on a run-away estimate moves the anchor with it: back to the last confirmed.
   s.world_T_map = s.confirmed_anchor;
@@ -148,19 +152,22 @@ inline void reset_from_pose(const eskf_params<S>& p, eskf_state<S>& s, const rig
 /// rotation disagreement's vertical part, and in tilt only by `recover_tilt` times its
 /// horizontal part (gravity keeps the IMU's tilt honest). `R` = world_R_imu, `Ric` = imu_R_cam.
 template <class S>
-EIGEN_ALWAYS_INLINE void recovery_widening(const eskf_params<S>& p, const Eigen::Matrix<S, 15, 15>& P,
-                                           const Eigen::Matrix<S, 3, 3>& R, const Eigen::Matrix<S, 3, 3>& Ric,
+EIGEN_ALWAYS_INLINE void recovery_widening(const eskf_params<S>& p,
+                                           const Eigen::Matrix<S, 15, 15>& P,
+                                           const Eigen::Matrix<S, 3, 3>& R,
+                                           const Eigen::Matrix<S, 3, 3>& Ric,
                                            const Eigen::Matrix<S, 6, 1>& r, S jump_p, S vp, S vr,
                                            Eigen::Matrix<S, 15, 15>& P_wide) noexcept {
   using vec3 = Eigen::Matrix<S, 3, 1>;
   using mat3 = Eigen::Matrix<S, 3, 3>;
   const S add_p = jump_p * jump_p / S(3) + vp;
-  const vec3 u = R.transpose() * vec3::UnitZ();  // the world vertical in dtheta's (body) frame
+  const vec3 u = R.transpose() * vec3::UnitZ();    // the world vertical in dtheta's (body) frame
   const vec3 r_body = Ric * r.template tail<3>();  // the rotation disagreement, body frame
   const S r_yaw = u.dot(r_body);
   const S r_tilt2 = (r_body - r_yaw * u).squaredNorm();
   const mat3 Pu = u * u.transpose();
-  const mat3 widen = (r_yaw * r_yaw + vr) * Pu + p.recover_tilt * (r_tilt2 / S(2) + vr) * (mat3::Identity() - Pu);
+  const mat3 widen =
+      (r_yaw * r_yaw + vr) * Pu + p.recover_tilt * (r_tilt2 / S(2) + vr) * (mat3::Identity() - Pu);
   P_wide = P;
   for (int i = 0; i < 3; ++i) {
     P_wide(i, i) += add_p;
@@ -185,12 +192,11 @@ enum class gate_action : std::uint8_t {
 /// for `reset`, the state) and counts into `stats`; a `recover` leaves `s` as it was and writes
 /// the widened covariance into `P_wide`.
 template <class S>
-EIGEN_ALWAYS_INLINE gate_action on_gated_out(const eskf_params<S>& p, eskf_state<S>& s,
-                                             const rigid<S>& map_T_cam, const rigid<S>& world_T_cam_hat,
-                                             const rigid<S>& candidate, const Eigen::Matrix<S, 6, 1>& r,
-                                             S vp, S vr, S coasted, const Eigen::Matrix<S, 3, 3>& R,
-                                             const Eigen::Matrix<S, 3, 3>& Ric, bool rotation_agrees,
-                                             eskf_stats& stats, Eigen::Matrix<S, 15, 15>& P_wide) noexcept {
+EIGEN_ALWAYS_INLINE gate_action on_gated_out(
+    const eskf_params<S>& p, eskf_state<S>& s, const rigid<S>& map_T_cam,
+    const rigid<S>& world_T_cam_hat, const rigid<S>& candidate, const Eigen::Matrix<S, 6, 1>& r,
+    S vp, S vr, S coasted, const Eigen::Matrix<S, 3, 3>& R, const Eigen::Matrix<S, 3, 3>& Ric,
+    bool rotation_agrees, eskf_stats& stats, Eigen::Matrix<S, 15, 15>& P_wide) noexcept {
   // Agreement is judged at the camera: the pose mapped through the previous rejected pose's
   // anchor must land on the current estimate (free of the map origin's lever arm).
   const bool consistent =
@@ -205,7 +211,8 @@ EIGEN_ALWAYS_INLINE gate_action on_gated_out(const eskf_params<S>& p, eskf_state
   // rotation passes its own 3-DoF gate against the gyro-held attitude (`rotation_agrees`) is
   // taken with the widened covariance. A coasted position can be decimetres off, a coasted
   // attitude is not, and an outlier's rotation usually gives it away.
-  const bool returning = rotation_agrees && p.recover_after_coast > S(0) && coasted >= p.recover_after_coast;
+  const bool returning =
+      rotation_agrees && p.recover_after_coast > S(0) && coasted >= p.recover_after_coast;
   ++stats.poses_rejected;
   if (!returning && s.have_confirmed_anchor && r.template head<3>().norm() > p.reset_min_error &&
       diverged(p, s, map_T_cam.p)) {
@@ -221,7 +228,8 @@ EIGEN_ALWAYS_INLINE gate_action on_gated_out(const eskf_params<S>& p, eskf_state
     return gate_action::rejected;
   }
   const S jump_p = r.template head<3>().norm(), jump_r = r.template tail<3>().norm();
-  const S limit_p = p.reanchor_min_jump_position + S(0.5) * p.reanchor_coast_accel * coasted * coasted;
+  const S limit_p =
+      p.reanchor_min_jump_position + S(0.5) * p.reanchor_coast_accel * coasted * coasted;
   if (in_row >= p.reanchor_after &&
       (!confirmed || jump_p > limit_p || jump_r > p.reanchor_min_jump_rotation)) {
     // A large, self-consistent jump: a new map. Keep the state, take the new anchor.
@@ -249,11 +257,14 @@ EIGEN_ALWAYS_INLINE gate_action on_gated_out(const eskf_params<S>& p, eskf_state
 /// from the residual `r` and `HPHt` = H P H^T, on `s`'s adaptive variances. Fed only where P
 /// is the filter's own settled prediction (`adapts_here`).
 template <class S>
-EIGEN_ALWAYS_INLINE void adapt_noise(const eskf_params<S>& p, eskf_state<S>& s, const Eigen::Matrix<S, 6, 1>& r,
+EIGEN_ALWAYS_INLINE void adapt_noise(const eskf_params<S>& p, eskf_state<S>& s,
+                                     const Eigen::Matrix<S, 6, 1>& r,
                                      const Eigen::Matrix<S, 6, 6>& HPHt) noexcept {
   const S a = p.adaptive_forgetting;
-  const S ep = (r.template head<3>().squaredNorm() - HPHt.template topLeftCorner<3, 3>().trace()) / S(3);
-  const S er = (r.template tail<3>().squaredNorm() - HPHt.template bottomRightCorner<3, 3>().trace()) / S(3);
+  const S ep =
+      (r.template head<3>().squaredNorm() - HPHt.template topLeftCorner<3, 3>().trace()) / S(3);
+  const S er =
+      (r.template tail<3>().squaredNorm() - HPHt.template bottomRightCorner<3, 3>().trace()) / S(3);
   const S lo = p.adaptive_min_sigma * p.adaptive_min_sigma;
   const S hi = p.adaptive_max_sigma * p.adaptive_max_sigma;
   s.adaptive_var_p = std::min(hi, std::max(lo, (S(1) - a) * s.adaptive_var_p + a * ep));
@@ -266,8 +277,8 @@ EIGEN_ALWAYS_INLINE void adapt_noise(const eskf_params<S>& p, eskf_state<S>& s, 
 /// `recover_after_coast` (P grown by the dark stretch). There H P H^T dwarfs r r^T and one
 /// update would drive R to its floor.
 template <class S>
-EIGEN_ALWAYS_INLINE bool adapts_here(const eskf_params<S>& p, const eskf_state<S>& s, bool recovered,
-                                     S coasted) noexcept {
+EIGEN_ALWAYS_INLINE bool adapts_here(const eskf_params<S>& p, const eskf_state<S>& s,
+                                     bool recovered, S coasted) noexcept {
   return p.adaptive_noise && !recovered && s.accepted_since_anchor >= p.reanchor_after &&
          !(p.recover_after_coast > S(0) && coasted >= p.recover_after_coast);
 }
@@ -275,8 +286,8 @@ EIGEN_ALWAYS_INLINE bool adapts_here(const eskf_params<S>& p, const eskf_state<S
 /// The bookkeeping of an accepted pose (after its correction): a good pose (confirmed anchor,
 /// no recovery) confirms the anchor and restarts the divergence watch.
 template <class S>
-EIGEN_ALWAYS_INLINE void book_acceptance(const eskf_params<S>& p, eskf_state<S>& s, const rigid<S>& candidate,
-                                         bool recovered) noexcept {
+EIGEN_ALWAYS_INLINE void book_acceptance(const eskf_params<S>& p, eskf_state<S>& s,
+                                         const rigid<S>& candidate, bool recovered) noexcept {
   if (recovered) s.last_candidate = candidate;
   s.rejections_in_row = 0;
   if (s.accepted_since_anchor >= p.reanchor_after && !recovered) {

@@ -42,7 +42,8 @@ inline bool finite(const Eigen::Matrix<S, R, C, O, MR, MC>& m) noexcept {
     for (; i + 8 <= n; i += 8)
       for (int j = 0; j < 8; ++j) acc[j] += d[i + j] * S(0);
     for (; i < n; ++i) acc[0] += d[i] * S(0);
-    return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) == S(0);
+    return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) ==
+           S(0);
   } else {
     return (m.array() * S(0)).sum() == S(0);
   }
@@ -134,7 +135,8 @@ inline void propagate_cov(const eskf_params<S>& prm, const step_terms<S>& t, S d
   Eigen::Matrix<S, 3, N> T;
   T.noalias() = W * P.template middleRows<3>(6);
   T.noalias() += R * P.template middleRows<3>(9);
-  M.template middleRows<3>(0) = P.template middleRows<3>(0) + dt * P.template middleRows<3>(3) - h * T;
+  M.template middleRows<3>(0) =
+      P.template middleRows<3>(0) + dt * P.template middleRows<3>(3) - h * T;
   M.template middleRows<3>(3) = P.template middleRows<3>(3) - dt * T;
   M.template middleRows<3>(6).noalias() = C * P.template middleRows<3>(6);
   M.template middleRows<3>(6) -= dt * P.template middleRows<3>(12);
@@ -188,17 +190,21 @@ void compute_PHt(const Eigen::Matrix<S, 15, 15>& P, const Eigen::Matrix<S, 3, 3>
   PHt.template rightCols<3>().noalias() = P.template middleCols<3>(6).lazyProduct(Htt.transpose());
 }
 template <class S>
-EIGEN_ALWAYS_INLINE void compute_S(const Eigen::Matrix<S, 15, 6>& PHt, const Eigen::Matrix<S, 3, 3>& Hpt,
-                      const Eigen::Matrix<S, 3, 3>& Htt, const Eigen::Matrix<S, 6, 15>&,
-                      Eigen::Matrix<S, 6, 6>& Sm, structured_covariance) noexcept {
+EIGEN_ALWAYS_INLINE void compute_S(const Eigen::Matrix<S, 15, 6>& PHt,
+                                   const Eigen::Matrix<S, 3, 3>& Hpt,
+                                   const Eigen::Matrix<S, 3, 3>& Htt,
+                                   const Eigen::Matrix<S, 6, 15>&, Eigen::Matrix<S, 6, 6>& Sm,
+                                   structured_covariance) noexcept {
   Sm.template topRows<3>() = PHt.template middleRows<3>(0);
   Sm.template topRows<3>().noalias() += Hpt.lazyProduct(PHt.template middleRows<3>(6));
   Sm.template bottomRows<3>().noalias() = Htt.lazyProduct(PHt.template middleRows<3>(6));
 }
 template <class S>
-EIGEN_ALWAYS_INLINE void compute_PHt(const Eigen::Matrix<S, 15, 15>& P, const Eigen::Matrix<S, 3, 3>& Hpt,
-                                     const Eigen::Matrix<S, 3, 3>& Htt, Eigen::Matrix<S, 15, 6>& PHt,
-                                     Eigen::Matrix<S, 6, 15>& H, dense_covariance) noexcept {
+EIGEN_ALWAYS_INLINE void compute_PHt(const Eigen::Matrix<S, 15, 15>& P,
+                                     const Eigen::Matrix<S, 3, 3>& Hpt,
+                                     const Eigen::Matrix<S, 3, 3>& Htt,
+                                     Eigen::Matrix<S, 15, 6>& PHt, Eigen::Matrix<S, 6, 15>& H,
+                                     dense_covariance) noexcept {
   H.setZero();
   H.template block<3, 3>(0, 0).setIdentity();
   H.template block<3, 3>(0, 6) = Hpt;
@@ -206,9 +212,10 @@ EIGEN_ALWAYS_INLINE void compute_PHt(const Eigen::Matrix<S, 15, 15>& P, const Ei
   PHt.noalias() = P * H.transpose();
 }
 template <class S>
-EIGEN_ALWAYS_INLINE void compute_S(const Eigen::Matrix<S, 15, 6>& PHt, const Eigen::Matrix<S, 3, 3>&,
-                      const Eigen::Matrix<S, 3, 3>&, const Eigen::Matrix<S, 6, 15>& H,
-                      Eigen::Matrix<S, 6, 6>& Sm, dense_covariance) noexcept {
+EIGEN_ALWAYS_INLINE void compute_S(const Eigen::Matrix<S, 15, 6>& PHt,
+                                   const Eigen::Matrix<S, 3, 3>&, const Eigen::Matrix<S, 3, 3>&,
+                                   const Eigen::Matrix<S, 6, 15>& H, Eigen::Matrix<S, 6, 6>& Sm,
+                                   dense_covariance) noexcept {
   Sm.noalias() = H * PHt;
 }
 

@@ -27,8 +27,8 @@ namespace quadnav::fusion::detail {
 /// chi-square(3) quantile). On `s` (already at the event's time); transactional like the
 /// pose update.
 template <class S, class Policy>
-inline status zero_update(const eskf_params<S>& p, S gate3, eskf_state<S>& s, bool velocity, S sigma,
-                          pose_outcome& outcome) noexcept {
+inline status zero_update(const eskf_params<S>& p, S gate3, eskf_state<S>& s, bool velocity,
+                          S sigma, pose_outcome& outcome) noexcept {
   constexpr int N = 15;
   using vec3 = Eigen::Matrix<S, 3, 1>;
   using mat3 = Eigen::Matrix<S, 3, 3>;
@@ -119,8 +119,8 @@ EIGEN_ALWAYS_INLINE void pose_residual(const rigid<S>& world_T_cam, const rigid<
 /// rotated into the world by the anchor), or the configured / adaptive sigmas.
 template <class S>
 EIGEN_ALWAYS_INLINE void pose_noise(const eskf_params<S>& p, const eskf_state<S>& s,
-                                    const Eigen::Matrix<S, 6, 6>* map_cov, Eigen::Matrix<S, 6, 6>& Rm, S& vp,
-                                    S& vr) noexcept {
+                                    const Eigen::Matrix<S, 6, 6>* map_cov,
+                                    Eigen::Matrix<S, 6, 6>& Rm, S& vp, S& vr) noexcept {
   using mat6 = Eigen::Matrix<S, 6, 6>;
   if (map_cov != nullptr) {
     // The pose's own covariance: position rows from the map into the world frame.
@@ -141,11 +141,11 @@ EIGEN_ALWAYS_INLINE void pose_noise(const eskf_params<S>& p, const eskf_state<S>
 /// S's factorisation; false when S is not positive definite. H's blocks: `Hpt` = d p_cam /
 /// d dtheta, `Htt` = d theta_cam / d dtheta (`H` itself only for the dense policy).
 template <class S, class Policy>
-EIGEN_ALWAYS_INLINE bool factor_pose_innovation(const Eigen::Matrix<S, 15, 15>& P, const Eigen::Matrix<S, 3, 3>& Hpt,
-                                                const Eigen::Matrix<S, 3, 3>& Htt, const Eigen::Matrix<S, 6, 6>& Rm,
-                                                Eigen::Matrix<S, 15, 6>& PHt, Eigen::Matrix<S, 6, 15>& H,
-                                                Eigen::Matrix<S, 6, 6>& Sm,
-                                                Eigen::LDLT<Eigen::Matrix<S, 6, 6>>& ldlt) noexcept {
+EIGEN_ALWAYS_INLINE bool factor_pose_innovation(
+    const Eigen::Matrix<S, 15, 15>& P, const Eigen::Matrix<S, 3, 3>& Hpt,
+    const Eigen::Matrix<S, 3, 3>& Htt, const Eigen::Matrix<S, 6, 6>& Rm,
+    Eigen::Matrix<S, 15, 6>& PHt, Eigen::Matrix<S, 6, 15>& H, Eigen::Matrix<S, 6, 6>& Sm,
+    Eigen::LDLT<Eigen::Matrix<S, 6, 6>>& ldlt) noexcept {
   compute_PHt<S>(P, Hpt, Htt, PHt, H, Policy{});
   compute_S<S>(PHt, Hpt, Htt, H, Sm, Policy{});
   Sm += Rm;
@@ -158,11 +158,11 @@ EIGEN_ALWAYS_INLINE bool factor_pose_innovation(const Eigen::Matrix<S, 15, 15>& 
 /// error state dx (injected by the caller) and the Joseph form into s.P. False when dx or P+ is
 /// not finite (`s` is then unusable, which the callers discard).
 template <class S, class Policy>
-EIGEN_ALWAYS_INLINE bool correct_pose(eskf_state<S>& s, const Eigen::Matrix<S, 15, 15>& P,
-                                      const Eigen::Matrix<S, 15, 6>& PHt, const Eigen::Matrix<S, 6, 15>& H,
-                                      const Eigen::Matrix<S, 6, 6>& Sm, const Eigen::LDLT<Eigen::Matrix<S, 6, 6>>& ldlt,
-                                      const Eigen::Matrix<S, 6, 1>& r, const Eigen::Matrix<S, 6, 6>& Rm,
-                                      Eigen::Matrix<S, 15, 1>& dx) noexcept {
+EIGEN_ALWAYS_INLINE bool correct_pose(
+    eskf_state<S>& s, const Eigen::Matrix<S, 15, 15>& P, const Eigen::Matrix<S, 15, 6>& PHt,
+    const Eigen::Matrix<S, 6, 15>& H, const Eigen::Matrix<S, 6, 6>& Sm,
+    const Eigen::LDLT<Eigen::Matrix<S, 6, 6>>& ldlt, const Eigen::Matrix<S, 6, 1>& r,
+    const Eigen::Matrix<S, 6, 6>& Rm, Eigen::Matrix<S, 15, 1>& dx) noexcept {
   constexpr int N = 15;
   const Eigen::Matrix<S, N, 6> K = filter::detail::gain_small<S, N, 6>(PHt, ldlt);
   dx = K * r;

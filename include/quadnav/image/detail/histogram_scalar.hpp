@@ -38,8 +38,8 @@ struct histogram_accumulator {
   /// bins[k] = sum of the eight sub-histograms.
   void merge_into(std::uint32_t* bins) const noexcept {
     for (int k = 0; k < 256; ++k)
-      bins[k] = sub[0][k] + sub[1][k] + sub[2][k] + sub[3][k] + sub[4][k] + sub[5][k] +
-                sub[6][k] + sub[7][k];
+      bins[k] = sub[0][k] + sub[1][k] + sub[2][k] + sub[3][k] + sub[4][k] + sub[5][k] + sub[6][k] +
+                sub[7][k];
   }
 };
 

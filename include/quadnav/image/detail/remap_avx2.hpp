@@ -59,10 +59,10 @@ inline void remap_row_avx2(const std::uint8_t* src, std::ptrdiff_t stride, int s
     const __m256i ht = _mm256_maddubs_epi16(top, wxv);
     const __m256i hb = _mm256_maddubs_epi16(bot, wxv);
     // In-lane unpacks: lo holds pixels 0-3 | 8-11, hi 4-7 | 12-15, for h and for wy alike.
-    __m256i v_lo = _mm256_madd_epi16(_mm256_unpacklo_epi16(ht, hb),
-                                     _mm256_unpacklo_epi8(wyv, zero));
-    __m256i v_hi = _mm256_madd_epi16(_mm256_unpackhi_epi16(ht, hb),
-                                     _mm256_unpackhi_epi8(wyv, zero));
+    __m256i v_lo =
+        _mm256_madd_epi16(_mm256_unpacklo_epi16(ht, hb), _mm256_unpacklo_epi8(wyv, zero));
+    __m256i v_hi =
+        _mm256_madd_epi16(_mm256_unpackhi_epi16(ht, hb), _mm256_unpackhi_epi8(wyv, zero));
     v_lo = _mm256_srli_epi32(_mm256_add_epi32(v_lo, round), remap_shift);
     v_hi = _mm256_srli_epi32(_mm256_add_epi32(v_hi, round), remap_shift);
     const __m256i w16 = _mm256_packs_epi32(v_lo, v_hi);          // pixels 0-7 | 8-15

@@ -32,7 +32,8 @@ inline uint8x8_t remap_blend8_neon(uint8x8_t t0, uint8x8_t t1, uint8x8_t b0, uin
       vmlal_u16(vmull_u16(vget_low_u16(ht), vget_low_u16(w0)), vget_low_u16(hb), vget_low_u16(w1));
   const uint32x4_t v_hi = vmlal_u16(vmull_u16(vget_high_u16(ht), vget_high_u16(w0)),
                                     vget_high_u16(hb), vget_high_u16(w1));
-  const uint16x8_t r = vcombine_u16(vrshrn_n_u32(v_lo, remap_shift), vrshrn_n_u32(v_hi, remap_shift));
+  const uint16x8_t r =
+      vcombine_u16(vrshrn_n_u32(v_lo, remap_shift), vrshrn_n_u32(v_hi, remap_shift));
   return vmovn_u16(r);
 }
 
@@ -52,14 +53,13 @@ inline void remap_row_neon(const std::uint8_t* src, std::ptrdiff_t stride, const
     const uint8x16x2_t b = vld2q_u8(bot);
     const uint8x16x2_t a = vld2q_u8(wx + 2 * i);
     const uint8x16x2_t c = vld2q_u8(wy + 2 * i);
-    const uint8x8_t lo = remap_blend8_neon(vget_low_u8(t.val[0]), vget_low_u8(t.val[1]),
-                                           vget_low_u8(b.val[0]), vget_low_u8(b.val[1]),
-                                           vget_low_u8(a.val[0]), vget_low_u8(a.val[1]),
-                                           vget_low_u8(c.val[0]), vget_low_u8(c.val[1]));
-    const uint8x8_t hi = remap_blend8_neon(vget_high_u8(t.val[0]), vget_high_u8(t.val[1]),
-                                           vget_high_u8(b.val[0]), vget_high_u8(b.val[1]),
-                                           vget_high_u8(a.val[0]), vget_high_u8(a.val[1]),
-                                           vget_high_u8(c.val[0]), vget_high_u8(c.val[1]));
+    const uint8x8_t lo = remap_blend8_neon(
+        vget_low_u8(t.val[0]), vget_low_u8(t.val[1]), vget_low_u8(b.val[0]), vget_low_u8(b.val[1]),
+        vget_low_u8(a.val[0]), vget_low_u8(a.val[1]), vget_low_u8(c.val[0]), vget_low_u8(c.val[1]));
+    const uint8x8_t hi =
+        remap_blend8_neon(vget_high_u8(t.val[0]), vget_high_u8(t.val[1]), vget_high_u8(b.val[0]),
+                          vget_high_u8(b.val[1]), vget_high_u8(a.val[0]), vget_high_u8(a.val[1]),
+                          vget_high_u8(c.val[0]), vget_high_u8(c.val[1]));
     vst1q_u8(out + i, vcombine_u8(lo, hi));
   }
   remap_row_scalar(src, stride, x0 + i, y0 + i, wx + 2 * i, wy + 2 * i, out + i, n - i);

@@ -23,10 +23,9 @@ inline constexpr int remap_shift = 2 * remap_frac_bits;
 inline constexpr int remap_round = 1 << (remap_shift - 1);
 
 /// One destination row of `n` pixels starting at table index 0 of the given row arrays.
-inline void remap_row_scalar(const std::uint8_t* src, std::ptrdiff_t stride,
-                             const std::int16_t* x0, const std::int16_t* y0,
-                             const std::uint8_t* wx, const std::uint8_t* wy, std::uint8_t* out,
-                             int n) noexcept {
+inline void remap_row_scalar(const std::uint8_t* src, std::ptrdiff_t stride, const std::int16_t* x0,
+                             const std::int16_t* y0, const std::uint8_t* wx, const std::uint8_t* wy,
+                             std::uint8_t* out, int n) noexcept {
   for (int i = 0; i < n; ++i) {
     const std::uint8_t* p = src + static_cast<std::ptrdiff_t>(y0[i]) * stride + x0[i];
     const int a0 = wx[2 * i], a1 = wx[2 * i + 1];

@@ -22,8 +22,7 @@ inline void resize_h_avx2(const std::uint8_t* src, const std::int32_t* x0, const
   int b = 0;
   for (; b + 2 <= nblocks; b += 2) {
     const __m256i s = _mm256_inserti128_si256(
-        _mm256_castsi128_si256(
-            _mm_loadu_si128(reinterpret_cast<const __m128i*>(src + bases[b]))),
+        _mm256_castsi128_si256(_mm_loadu_si128(reinterpret_cast<const __m128i*>(src + bases[b]))),
         _mm_loadu_si128(reinterpret_cast<const __m128i*>(src + bases[b + 1])), 1);
     // masks of block b: [m0 | m1], of block b+1: [m0' | m1']; gather m0 and m0' in one vector.
     const std::uint8_t* m = masks + 32 * b;
@@ -50,8 +49,8 @@ inline void resize_h_avx2(const std::uint8_t* src, const std::int32_t* x0, const
 
 inline void resize_v_avx2(const std::int16_t* h0, const std::int16_t* h1, int wy0, int wy1,
                           std::uint8_t* dst, int width) noexcept {
-  const __m256i w = _mm256_set1_epi32(static_cast<int>(
-      static_cast<std::uint32_t>(wy0 & 0xFFFF) | (static_cast<std::uint32_t>(wy1) << 16)));
+  const __m256i w = _mm256_set1_epi32(static_cast<int>(static_cast<std::uint32_t>(wy0 & 0xFFFF) |
+                                                       (static_cast<std::uint32_t>(wy1) << 16)));
   const __m256i round = _mm256_set1_epi32(1 << 13);
   int x = 0;
   for (; x + 32 <= width; x += 32) {

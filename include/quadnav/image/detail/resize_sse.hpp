@@ -51,10 +51,10 @@ inline void resize_v_sse(const std::int16_t* h0, const std::int16_t* h1, int wy0
     for (int k = 0; k < 2; ++k) {
       const __m128i a = _mm_loadu_si128(reinterpret_cast<const __m128i*>(h0 + x + 8 * k));
       const __m128i b = _mm_loadu_si128(reinterpret_cast<const __m128i*>(h1 + x + 8 * k));
-      const __m128i lo = _mm_srai_epi32(
-          _mm_add_epi32(_mm_madd_epi16(_mm_unpacklo_epi16(a, b), w), round), 14);
-      const __m128i hi = _mm_srai_epi32(
-          _mm_add_epi32(_mm_madd_epi16(_mm_unpackhi_epi16(a, b), w), round), 14);
+      const __m128i lo =
+          _mm_srai_epi32(_mm_add_epi32(_mm_madd_epi16(_mm_unpacklo_epi16(a, b), w), round), 14);
+      const __m128i hi =
+          _mm_srai_epi32(_mm_add_epi32(_mm_madd_epi16(_mm_unpackhi_epi16(a, b), w), round), 14);
       out[k] = _mm_packs_epi32(lo, hi);
     }
     _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + x), _mm_packus_epi16(out[0], out[1]));

@@ -23,11 +23,11 @@
 namespace quadnav::vo::detail {
 
 struct stereo_row_params {
-  float row_tolerance = 2.0f;     ///< row band at octave 0 (pixels), times scale^octave
-  float min_disparity = 1.0f;     ///< pixels (far limit)
-  float max_disparity = 160.0f;   ///< pixels (near limit)
-  int max_hamming = 75;           ///< ORB-SLAM's (TH_HIGH + TH_LOW) / 2
-  float ratio = 0.9f;             ///< best / second-best distance ratio
+  float row_tolerance = 2.0f;    ///< row band at octave 0 (pixels), times scale^octave
+  float min_disparity = 1.0f;    ///< pixels (far limit)
+  float max_disparity = 160.0f;  ///< pixels (near limit)
+  int max_hamming = 75;          ///< ORB-SLAM's (TH_HIGH + TH_LOW) / 2
+  float ratio = 0.9f;            ///< best / second-best distance ratio
 };
 
 class stereo_row_matcher {
@@ -35,17 +35,17 @@ class stereo_row_matcher {
   explicit stereo_row_matcher(const stereo_row_params& p = {}) : p_(p) {}
 
   /// Allocates for up to `max_right` right features.
-  void prepare(std::size_t max_right) {
-    order_.assign(max_right, 0u);
-  }
+  void prepare(std::size_t max_right) { order_.assign(max_right, 0u); }
 
   /// Sets `ur` of each left feature (or -1 when it has no match); returns the number matched.
   /// `scale_factor`: the pyramid scale per octave. No allocation (after prepare()).
   expected<std::size_t> match(span<stereo_feature> left, span<const stereo_feature> right,
                               double scale_factor) noexcept {
     if (right.size() > order_.size())
-      return status(errc::capacity_exceeded, "stereo_row_matcher: more right features than prepared");
-    if (!(scale_factor >= 1.0)) return status(errc::invalid_argument, "stereo_row_matcher: bad scale");
+      return status(errc::capacity_exceeded,
+                    "stereo_row_matcher: more right features than prepared");
+    if (!(scale_factor >= 1.0))
+      return status(errc::invalid_argument, "stereo_row_matcher: bad scale");
     float scale_pow[32];
     scale_pow[0] = 1.0f;
     for (int i = 1; i < 32; ++i) scale_pow[i] = scale_pow[i - 1] * static_cast<float>(scale_factor);
@@ -66,8 +66,10 @@ class stereo_row_matcher {
       std::size_t a = 0, b = nr;
       while (a < b) {
         const std::size_t mid = (a + b) / 2;
-        if (right[order_[mid]].v < lo) a = mid + 1;
-        else b = mid;
+        if (right[order_[mid]].v < lo)
+          a = mid + 1;
+        else
+          b = mid;
       }
       int best = 256, second = 256;
       float best_u = -1.0f;
@@ -75,7 +77,8 @@ class stereo_row_matcher {
         const stereo_feature& r = right[order_[k]];
         if (r.v > l.v + max_band) break;
         if (std::abs(r.octave - l.octave) > 1) continue;
-        const float band = p_.row_tolerance * scale_pow[std::clamp(std::max(r.octave, l.octave), 0, 31)];
+        const float band =
+            p_.row_tolerance * scale_pow[std::clamp(std::max(r.octave, l.octave), 0, 31)];
         if (std::abs(r.v - l.v) > band) continue;
         const float d = l.u - r.u;
         if (d < p_.min_disparity || d > p_.max_disparity) continue;
