@@ -1,6 +1,6 @@
 // quadnav track: closed-loop path tracking in simulation. The robot walks a route under the
 // regulated pure-pursuit tracker fed by the vision-only pose or by the fused pose, and the
-// command reports the TRUE cross-track and heading errors (control/closed_loop.hpp).
+// command reports the TRUE cross-track and heading errors (sim/loop/closed_loop.hpp).
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -13,9 +13,9 @@
 
 #include "cli.hpp"
 #include "experiment_images.hpp"
-#include "quadnav/control/closed_loop.hpp"
-#include "quadnav/control/fused_localiser.hpp"
-#include "quadnav/control/loop_models.hpp"
+#include "quadnav/sim/loop/closed_loop.hpp"
+#include "quadnav/sim/loop/fused_localiser.hpp"
+#include "quadnav/sim/loop/loop_models.hpp"
 #include "quadnav/sim/patrol.hpp"
 #include "quadnav/sim/robot.hpp"
 
@@ -45,12 +45,12 @@ const char* const k_usage =
     "  --speed V           route speed in m/s (default 0.5)\n"
     "  --plant P           go1: sim::robot, the Go1-like robot with the measured trot and the\n"
     "                      eq. 13 IMU, fused by fusion::eskf (default);\n"
-    "                      planar: control::planar_walker with leg odometry and gyro, fused by\n"
-    "                      the small planar EKF of control/loop_models.hpp (a reference)\n"
+    "                      planar: sim::loop::planar_walker with leg odometry and gyro, fused by\n"
+    "                      the small planar EKF of sim/loop/loop_models.hpp (a reference)\n"
     "  --json              print one JSON object\n"
     "  --plot DIR          write DIR/track_<source>_seed<S>.svg (path over the route, and the\n"
     "                      cross-track error over time)\n\n"
-    "Driven from images (--images; control/image_loop.hpp): the Go1 walks the rendered patrol\n"
+    "Driven from images (--images; sim/loop/image_loop.hpp): the Go1 walks the rendered patrol\n"
     "hall; each 20 Hz tick renders the stereo pair its cameras see from the TRUE pose (gait\n"
     "vibration, motion blur, the night sensor at low light), quadnav's stereo VO (optional AGC\n"
     "-> ORB -> sub-pixel stereo -> tracker) measures the pose, and the tracker steers on it:\n"
@@ -80,12 +80,12 @@ const char* const k_usage =
     "                      --light/--night (default --night) without and with AGC (Markdown)\n";
 
 struct recorder {
-  std::vector<quadnav::control::closed_loop_tick>* ticks;
-  void operator()(const quadnav::control::closed_loop_tick& t) { ticks->push_back(t); }
+  std::vector<quadnav::sim::loop::closed_loop_tick>* ticks;
+  void operator()(const quadnav::sim::loop::closed_loop_tick& t) { ticks->push_back(t); }
 };
 
 bool write_svg(const std::string& path, const quadnav::control::route& r,
-               const std::vector<quadnav::control::closed_loop_tick>& ticks,
+               const std::vector<quadnav::sim::loop::closed_loop_tick>& ticks,
                const std::string& title) {
   std::FILE* f = std::fopen(path.c_str(), "w");
   if (f == nullptr) return false;
@@ -378,6 +378,7 @@ int run_track(int argc, char** argv) {
 
   using namespace quadnav;
   using namespace quadnav::control;
+  using namespace quadnav::sim::loop;
   auto r = named_route(route_name.c_str(), speed);
   if (!r) {
     std::fprintf(stderr, "error: --route %s: %s\n\n%s", route_name.c_str(), r.error().message(),

@@ -6,7 +6,7 @@
 //  - run_image_experiment(): renders (or takes) the night patrol and returns a Markdown section
 //    with Table 1-style rows for VO alone and VO + IMU, with and without AGC, followed by the
 //    path tracker driven by each (image_tracking_table);
-//  - run_image_track() / image_tracking_table(): the closed loop of control/image_loop.hpp
+//  - run_image_track() / image_tracking_table(): the closed loop of sim/loop/image_loop.hpp
 //    (the Go1 rendered in the patrol hall, steered on the VO pose alone or fused with its IMU),
 //    for `quadnav track --images` and part (c) of `quadnav experiment --images`.
 // Tool code: allocates freely (the per-frame library calls inside do not).
@@ -36,8 +36,8 @@
 #include "quadnav/camera/calibration.hpp"
 #include "quadnav/camera/euroc_folder.hpp"
 #include "quadnav/camera/kitti_folder.hpp"
-#include "quadnav/control/fused_localiser.hpp"
-#include "quadnav/control/image_loop.hpp"
+#include "quadnav/sim/loop/fused_localiser.hpp"
+#include "quadnav/sim/loop/image_loop.hpp"
 #include "quadnav/render/scene.hpp"
 #include "quadnav/render/stereo_camera.hpp"
 #include "quadnav/sim/patrol.hpp"
@@ -621,7 +621,7 @@ inline std::string table_row(const std::string& name, const ate_summary& a, doub
 }  // namespace images_detail
 
 // ---------------------------------------------------------------------------------------------
-// The path tracker driven from images (control/image_loop.hpp)
+// The path tracker driven from images (sim/loop/image_loop.hpp)
 
 #ifndef QUADNAV_RENDER_TEXTURE_DIR
 #define QUADNAV_RENDER_TEXTURE_DIR "tests/data/render"
@@ -644,13 +644,13 @@ struct image_track_options {
   bool recovery = true;       ///< back up and turn after a VO loss (control/recovery.hpp)
   bool zero_velocity = true;  ///< fused: zero-velocity updates while standing
   /// fused: stale-guide bound, m (image_loop_config's default 0.1; infinity: off)
-  double max_guide_sigma = quadnav::control::image_loop_config{}.max_guide_sigma;
+  double max_guide_sigma = quadnav::sim::loop::image_loop_config{}.max_guide_sigma;
   std::string textures = QUADNAV_RENDER_TEXTURE_DIR;
 };
 
 /// What one run gave.
 struct image_track_result {
-  quadnav::control::image_loop_result r;
+  quadnav::sim::loop::image_loop_result r;
   double route_length = 0.0;
   std::string localiser;
   std::string covariance;  ///< how the fused filter's R was set
@@ -713,17 +713,17 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
   }
   const camera::stereo_calibration rig =
       render::go1_stereo_rig(o.width, o.height, 0.11, sim::patrol_config{}.body_p_camera);
-  control::image_source_params sp;
+  sim::loop::image_source_params sp;
   sp.exposure.subframes = 2;
   sp.seed = static_cast<std::uint64_t>(o.seed);
-  auto src = std::make_unique<control::image_pose_source<Enhancement>>(sc, rig, sp);
+  auto src = std::make_unique<sim::loop::image_pose_source<Enhancement>>(sc, rig, sp);
   if (!src->init_status().ok()) {
     err = std::string("image source: ") + src->init_status().message();
     return false;
   }
   sim::robot_params rp;
   sim::robot bot(rp, static_cast<std::uint64_t>(o.seed));
-  control::image_loop_config cfg;
+  sim::loop::image_loop_config cfg;
   cfg.seconds = o.seconds;
   cfg.latency = o.latency;
   cfg.latency_from_compute = o.latency_from_compute;
@@ -737,11 +737,11 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
   status st;
   const auto w0 = std::chrono::steady_clock::now();
   if (o.source == "fused") {
-    control::eskf_localiser_params lp;
+    sim::loop::eskf_localiser_params lp;
     lp.filter.imu = rp.imu_noise;
     lp.filter.gravity = rp.gravity;
-    auto loc = std::make_unique<control::eskf_localiser<>>(lp);
-    st = control::run_image_loop(bot, *loc, *src, pp, cfg, out.r);
+    auto loc = std::make_unique<sim::loop::eskf_localiser<>>(lp);
+    st = sim::loop::run_image_loop(bot, *loc, *src, pp, cfg, out.r);
     const auto& fs = loc->filter().stats();
     out.filter_accepted = fs.poses_accepted;
     out.filter_rejected = fs.poses_rejected;
@@ -753,21 +753,21 @@ bool track_with(const image_track_options& o, const quadnav::render::scene& sc,
     out.zero_velocity_recovered = fs.zero_velocity_recovered;
     if (out.zero_velocity_refused > 0)
       out.zero_velocity_refusal = loc->stats().last_refusal.message();
-    out.zero_velocity_available = control::eskf_localiser<>::has_zero_velocity;
+    out.zero_velocity_available = sim::loop::eskf_localiser<>::has_zero_velocity;
     out.localiser = "eskf_localiser (fusion::eskf, IMU + VO poses)";
     const std::size_t with = loc->stats().poses_with_covariance;
     out.covariance = !o.covariance ? "default R (5 mm, 5 mrad; --no-covariance)"
-                     : control::eskf_localiser<>::has_pose_covariance
+                     : sim::loop::eskf_localiser<>::has_pose_covariance
                          ? "VO covariance as R (" + std::to_string(with) + " poses)"
                          : "default R (5 mm, 5 mrad): fusion::eskf has no per-pose covariance";
   } else if (o.source == "vision") {
-    control::vision_localiser loc;
-    st = control::run_image_loop(bot, loc, *src, pp, cfg, out.r);
+    sim::loop::vision_localiser loc;
+    st = sim::loop::run_image_loop(bot, loc, *src, pp, cfg, out.r);
     out.localiser = "vision_localiser (latest VO pose, held)";
     out.covariance = "-";
   } else if (o.source == "truth") {
-    control::truth_localiser<sim::robot> loc{&bot};
-    st = control::run_image_loop(bot, loc, *src, pp, cfg, out.r);
+    sim::loop::truth_localiser<sim::robot> loc{&bot};
+    st = sim::loop::run_image_loop(bot, loc, *src, pp, cfg, out.r);
     out.localiser = "ground truth (VO runs alongside)";
     out.covariance = "-";
   } else {
@@ -795,7 +795,7 @@ inline std::string light_text(const std::vector<double>& l) {
 
 }  // namespace images_detail
 
-/// One image-driven tracking run (control/image_loop.hpp). False with `err` on bad settings.
+/// One image-driven tracking run (sim/loop/image_loop.hpp). False with `err` on bad settings.
 /// Allocates; CPU: about 30 ms per tick at 376x240 on this machine (rendering dominates).
 inline bool run_image_track(const image_track_options& o, image_track_result& out,
                             std::string& err) {
@@ -848,7 +848,7 @@ inline std::string image_tracking_table(const image_track_options& base,
       head, sizeof head,
       "The simulated Go1 (sim::robot) walks route `%s` in the rendered patrol hall "
       "(%dx%d, seed %ld), steered by the regulated pure-pursuit tracker on the pose "
-      "the quadnav VO measures from the frames its cameras see (control/image_loop.hpp): "
+      "the quadnav VO measures from the frames its cameras see (sim/loop/image_loop.hpp): "
       "alone (latest pose, held; the robot stands after 0.25 s without one) or fused with "
       "its IMU by fusion::eskf (coasts up to 1 s). Latency %.0f ms (configured), "
       "yaw rate limited to %.0f px of blur per exposure. Cross-track error of the TRUE "

@@ -26,7 +26,7 @@
 #include <opencv2/features2d.hpp>
 
 #include "latency.hpp"
-#include "quadnav/control/closed_loop.hpp"
+#include "quadnav/sim/loop/closed_loop.hpp"
 #include "quadnav/control/pure_pursuit.hpp"
 #include "quadnav/features/stereo.hpp"
 #include "quadnav/fusion/estimator.hpp"
@@ -131,7 +131,7 @@ class eskf_fuser {
   /// origin and yaw at the start).
   bool pose(quadnav::control::pose2d& out) const noexcept {
     if (!est_->started()) return false;
-    out = quadnav::control::planar_pose(est_->state().p, est_->state().q);
+    out = quadnav::sim::loop::planar_pose(est_->state().p, est_->state().q);
     return true;
   }
   long long imu_samples() const noexcept { return imu_samples_; }

@@ -1,6 +1,6 @@
 // Shared set-up of the image-driven closed-loop tests: the patrol hall dressed with the shipped
 // photographs (tests/data/render), the simulated Go1 (sim::robot) and a short route inside the
-// hall's corridor, run through control::run_image_loop with a chosen localiser.
+// hall's corridor, run through sim::loop::run_image_loop with a chosen localiser.
 #pragma once
 #pragma GCC diagnostic ignored \
     "-Wmaybe-uninitialized"  // GCC 12 false positive in AVX-512 intrinsics (Eigen)
@@ -9,8 +9,8 @@
 #include <memory>
 #include <optional>
 
-#include "quadnav/control/fused_localiser.hpp"
-#include "quadnav/control/image_loop.hpp"
+#include "quadnav/sim/loop/fused_localiser.hpp"
+#include "quadnav/sim/loop/image_loop.hpp"
 #include "quadnav/image/agc.hpp"
 #include "quadnav/render/scene.hpp"
 #include "quadnav/render/stereo_camera.hpp"
@@ -41,14 +41,14 @@ inline control::route short_route() {
 
 /// The fused localiser's settings for sim::robot: the simulated IMU densities; the default
 /// pose sigmas (5 mm, 5 mrad) stand for poses that come without a covariance.
-inline control::eskf_localiser_params fused_params() {
-  control::eskf_localiser_params p;
+inline sim::loop::eskf_localiser_params fused_params() {
+  sim::loop::eskf_localiser_params p;
   p.filter.imu = sim::go1_imu_noise();
   return p;
 }
 
 struct outcome {
-  control::image_loop_result res;
+  sim::loop::image_loop_result res;
   status st;
   long long allocations_after_warmup = -1;
 };
@@ -62,32 +62,32 @@ template <class Enhancement>
 outcome walk(source_kind kind, double light, std::uint64_t seed, double seconds = 25.0,
              features::spread_rule spread_by = features::orb_params{}.spread_by) {
   outcome o;
-  control::image_source_params sp;
+  sim::loop::image_source_params sp;
   sp.frontend.orb.spread_by = spread_by;
   sp.exposure.subframes = 2;
   sp.seed = seed;
-  auto src = std::make_unique<control::image_pose_source<Enhancement>>(render_test::patrol_hall(),
-                                                                       rig(), sp);
+  auto src = std::make_unique<sim::loop::image_pose_source<Enhancement>>(render_test::patrol_hall(),
+                                                                         rig(), sp);
   REQUIRE(src->init_status().ok());
   sim::robot bot(sim::robot_params{}, seed);
   control::pure_pursuit pp;
   REQUIRE(pp.set_route(short_route()).ok());
-  control::image_loop_config cfg;
+  sim::loop::image_loop_config cfg;
   cfg.seconds = seconds;
   if (light < 1.0) cfg.lights.segment_level = {light};
   std::optional<quadnav_test::alloc_counter> counter;  // from 0.5 s on (emplace does not allocate)
-  auto observer = [&counter](const control::image_loop_tick& t) {
+  auto observer = [&counter](const sim::loop::image_loop_tick& t) {
     if (!counter && t.loop.t >= 0.5) counter.emplace();
   };
   if (kind == source_kind::fused) {
-    auto loc = std::make_unique<control::eskf_localiser<>>(fused_params());
-    o.st = control::run_image_loop(bot, *loc, *src, pp, cfg, o.res, observer);
+    auto loc = std::make_unique<sim::loop::eskf_localiser<>>(fused_params());
+    o.st = sim::loop::run_image_loop(bot, *loc, *src, pp, cfg, o.res, observer);
   } else if (kind == source_kind::vision) {
-    control::vision_localiser loc;
-    o.st = control::run_image_loop(bot, loc, *src, pp, cfg, o.res, observer);
+    sim::loop::vision_localiser loc;
+    o.st = sim::loop::run_image_loop(bot, loc, *src, pp, cfg, o.res, observer);
   } else {
-    control::truth_localiser<sim::robot> loc{&bot};
-    o.st = control::run_image_loop(bot, loc, *src, pp, cfg, o.res, observer);
+    sim::loop::truth_localiser<sim::robot> loc{&bot};
+    o.st = sim::loop::run_image_loop(bot, loc, *src, pp, cfg, o.res, observer);
   }
   if (counter) o.allocations_after_warmup = counter->count();
   return o;

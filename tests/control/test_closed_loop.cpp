@@ -4,13 +4,14 @@
 #include <cmath>
 #include <vector>
 
-#include "quadnav/control/closed_loop.hpp"
-#include "quadnav/control/loop_models.hpp"
+#include "quadnav/sim/loop/closed_loop.hpp"
+#include "quadnav/sim/loop/loop_models.hpp"
 #include "quadnav/sim/robot.hpp"
 #include "test_support.hpp"
 
 using namespace quadnav;
 using namespace quadnav::control;
+using namespace quadnav::sim::loop;
 
 namespace {
 

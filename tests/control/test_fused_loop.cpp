@@ -1,5 +1,5 @@
 // The closed loop on the simulator's Go1-like robot (sim::robot: measured trot, eq. 13 IMU) with
-// the tracker fed by quadnav's error-state EKF (control/fused_localiser.hpp) against the
+// the tracker fed by quadnav's error-state EKF (sim/loop/fused_localiser.hpp) against the
 // vision-only pose.
 #include <doctest/doctest.h>
 
@@ -9,14 +9,15 @@
 #include <string>
 #include <vector>
 
-#include "quadnav/control/closed_loop.hpp"
-#include "quadnav/control/fused_localiser.hpp"
+#include "quadnav/sim/loop/closed_loop.hpp"
+#include "quadnav/sim/loop/fused_localiser.hpp"
 #include "quadnav/sim/patrol.hpp"
 #include "quadnav/sim/robot.hpp"
 #include "test_support.hpp"
 
 using namespace quadnav;
 using namespace quadnav::control;
+using namespace quadnav::sim::loop;
 
 namespace {
 

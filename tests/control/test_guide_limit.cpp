@@ -1,4 +1,4 @@
-// control/image_loop.hpp: the staleness limit of the fused guide pose. When vision
+// sim/loop/image_loop.hpp: the staleness limit of the fused guide pose. When vision
 // is gone, eskf_localiser coasts on the IMU and its position covariance grows; beyond
 // image_loop_config::max_guide_sigma the robot must stop walking on that pose (no following,
 // no backing or turning) and hold, and it must walk on once vision returns. The loop runs on
@@ -14,14 +14,15 @@
 #include <memory>
 #include <optional>
 
-#include "quadnav/control/fused_localiser.hpp"
-#include "quadnav/control/image_loop.hpp"
+#include "quadnav/sim/loop/fused_localiser.hpp"
+#include "quadnav/sim/loop/image_loop.hpp"
 #include "quadnav/control/route.hpp"
 #include "quadnav/sim/robot.hpp"
 #include "test_support.hpp"
 
 using namespace quadnav;
 using namespace quadnav::control;
+using namespace quadnav::sim::loop;
 
 namespace {
 

@@ -2,7 +2,7 @@
 // The path tracker driven from images, end to end: the simulated Go1 walks a 4.5 m
 // route with one stop-and-turn corner through the rendered patrol hall (376 x 240), steered on
 // the pose quadnav's own stereo VO measures from the frames its cameras see, alone or fused
-// with the robot's IMU by fusion::eskf (control/image_loop.hpp).
+// with the robot's IMU by fusion::eskf (sim/loop/image_loop.hpp).
 #include <doctest/doctest.h>
 
 #include <cstdio>

@@ -1,4 +1,4 @@
-// The pieces of the image-driven closed loop (control/image_loop.hpp) that need no rendered
+// The pieces of the image-driven closed loop (sim/loop/image_loop.hpp) that need no rendered
 // walk: the true-pose history used for the exposure, the VO covariance carried from the camera
 // to the body frame, the refusal of bad settings, and the fused localiser's handling of a
 // per-pose covariance (taken when fusion::eskf has the overload, a bad one counted and replaced
@@ -12,14 +12,15 @@
 #include <memory>
 #include <random>
 
-#include "quadnav/control/fused_localiser.hpp"
-#include "quadnav/control/image_loop.hpp"
+#include "quadnav/sim/loop/fused_localiser.hpp"
+#include "quadnav/sim/loop/image_loop.hpp"
 #include "quadnav/render/stereo_camera.hpp"
 #include "quadnav/sim/robot.hpp"
 #include "test_support.hpp"
 
 using namespace quadnav;
 using namespace quadnav::control;
+using namespace quadnav::sim::loop;
 
 namespace {
 

@@ -1,4 +1,4 @@
-// control/fused_localiser.hpp: zero-velocity updates while the robot stands blind.
+// sim/loop/fused_localiser.hpp: zero-velocity updates while the robot stands blind.
 // sim::robot walks on perfect visual poses, then stands 30 s with none; the fused estimate
 // coasts on the IMU unless the controller tells the localiser that the robot stands.
 #include <doctest/doctest.h>
@@ -7,13 +7,14 @@
 #include <cstdint>
 #include <memory>
 
-#include "quadnav/control/closed_loop.hpp"
-#include "quadnav/control/fused_localiser.hpp"
+#include "quadnav/sim/loop/closed_loop.hpp"
+#include "quadnav/sim/loop/fused_localiser.hpp"
 #include "quadnav/sim/robot.hpp"
 #include "test_support.hpp"
 
 using namespace quadnav;
 using namespace quadnav::control;
+using namespace quadnav::sim::loop;
 
 namespace {
 

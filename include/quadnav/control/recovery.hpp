@@ -2,7 +2,7 @@
 /// Recovery after a loss of the visual pose: the robot's side of regaining a view
 /// the visual odometry can use.
 ///
-/// The hold rule of control/image_loop.hpp makes the robot stand when its pose is stale (no new
+/// The hold rule of sim/loop/image_loop.hpp makes the robot stand when its pose is stale (no new
 /// visual pose for `max_pose_age` / `max_coast_age`). Standing gives the VO no new view: a robot
 /// lost with its camera close to a wall stays lost. `recovery_controller` is a small state
 /// machine run after the tracker each control tick:

@@ -1,7 +1,7 @@
 /// @file
 /// A closed-loop Go1-like robot: a body kinematic model stepped by (vx, vy, yaw_rate) commands,
 /// with the measured trot oscillation on top and the eq. 13 IMU, for controllers and fusion
-/// filters that close the loop in simulation (control/closed_loop.hpp's Plant concept).
+/// filters that close the loop in simulation (sim/loop/closed_loop.hpp's Plant concept).
 ///
 ///     sim::robot bot(sim::robot_params{}, seed);             // standing at (0, 0), yaw 0
 ///     struct imu_sink { void on_sample(const imu::imu_sample<double>& s) { ... } } sink;

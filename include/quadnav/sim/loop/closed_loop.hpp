@@ -14,7 +14,7 @@
 ///     localiser as they occur.
 /// Cross-track and heading errors are measured on the TRUE pose against the route.
 ///
-/// Plant concept (e.g. the adapters in control/loop_models.hpp):
+/// Plant concept (e.g. the adapters in sim/loop/loop_models.hpp):
 ///
 ///     double time() const noexcept;                          // s
 ///     metrics::stamped_pose truth() const noexcept;          // world_T_body at time()
@@ -39,12 +39,30 @@
 #include <Eigen/Geometry>
 
 #include "quadnav/control/pure_pursuit.hpp"
+#include "quadnav/control/recovery.hpp"
 #include "quadnav/control/route.hpp"
 #include "quadnav/core/status.hpp"
 #include "quadnav/metrics/trajectory_io.hpp"
 #include "quadnav/sim/visual_pose_model.hpp"
 
-namespace quadnav::control {
+namespace quadnav::sim::loop {
+
+// The on-robot controller's types (control/) that the harness drives.
+using control::body_command;
+using control::command_odometry;
+using control::k_pi;
+using control::pose2d;
+using control::pure_pursuit;
+using control::pure_pursuit_params;
+using control::recovery_controller;
+using control::recovery_params;
+using control::recovery_state;
+using control::recovery_stats;
+using control::route;
+using control::route_projection;
+using control::route_sample;
+using control::tracking_report;
+using control::wrap_angle;
 
 /// The planar pose of a 3-D pose: position x, y and the heading of the body's x axis
 /// projected on the ground plane (well defined while the body is not pitched by 90 degrees).
@@ -58,7 +76,7 @@ inline pose2d planar_pose(const Eigen::Vector3d& p, const Eigen::Quaterniond& q)
 }
 
 /// Visual measurements waiting for their arrival time: a fixed ring, in arrival order.
-/// `Item` is the measurement type (sim::visual_pose_measurement, or control/image_loop.hpp's
+/// `Item` is the measurement type (sim::visual_pose_measurement, or sim/loop/image_loop.hpp's
 /// image_measurement, which carries the VO's covariance as well).
 template <std::size_t Capacity = 32, class Item = sim::visual_pose_measurement>
 class arrival_queue {
@@ -260,4 +278,4 @@ status run_closed_loop(Plant& plant, Localiser& localiser, sim::visual_pose_mode
   return status::success();
 }
 
-}  // namespace quadnav::control
+}  // namespace quadnav::sim::loop

@@ -20,13 +20,13 @@
 /// The VO's map is anchored at the robot's start pose (the robot is put down at a surveyed
 /// spot, the route's start): `image_pose_source::set_start` makes the tracker's first keyframe
 /// that camera pose, so VO, fused and route frames coincide and no alignment is needed.
-/// Cross-track and heading errors are measured on the TRUE pose, as in control/closed_loop.hpp.
+/// Cross-track and heading errors are measured on the TRUE pose, as in sim/loop/closed_loop.hpp.
 ///
 /// Localiser concept: that of closed_loop.hpp, plus optionally
 ///     void on_visual(const sim::visual_pose_measurement&, const Eigen::Matrix<double,6,6>& cov);
 ///         // the pose with its covariance (position in the route frame, local body rotation)
 ///     bool predict(Eigen::Isometry3d& world_T_body) const;   // the VO's prediction
-/// (control::eskf_localiser has both; control::vision_localiser neither).
+/// (sim::loop::eskf_localiser has both; sim::loop::vision_localiser neither).
 ///
 /// Memory: `image_pose_source` allocates at construction (renderers, front end, tracker,
 /// images); `run_image_loop` keeps its queue and pose history on the stack and, after the
@@ -45,7 +45,7 @@
 #include <Eigen/Geometry>
 
 #include "quadnav/camera/rectify.hpp"
-#include "quadnav/control/closed_loop.hpp"
+#include "quadnav/sim/loop/closed_loop.hpp"
 #include "quadnav/control/pure_pursuit.hpp"
 #include "quadnav/control/recovery.hpp"
 #include "quadnav/control/route.hpp"
@@ -60,7 +60,7 @@
 #include "quadnav/vo/tracker.hpp"
 #include "quadnav/vo/types.hpp"
 
-namespace quadnav::control {
+namespace quadnav::sim::loop {
 
 /// The most recent true body poses of the plant (one per IMU sample), for the exposure's
 /// motion blur: a fixed ring; `at(t)` interpolates (position linearly, attitude by slerp) and
@@ -730,4 +730,4 @@ status run_image_loop(Plant& plant, Localiser& localiser, Source& source, pure_p
   return status::success();
 }
 
-}  // namespace quadnav::control
+}  // namespace quadnav::sim::loop

@@ -1,6 +1,6 @@
 /// @file
 /// Small self-contained models for closed-loop tracking tests and tools: a planar walking robot
-/// (the plant) and a planar fusion filter (a localiser). They let control/closed_loop.hpp run
+/// (the plant) and a planar fusion filter (a localiser). They let sim/loop/closed_loop.hpp run
 /// without the full simulator and the 15-state visual-inertial filter, and serve as a
 /// reference for them.
 ///
@@ -26,7 +26,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "quadnav/control/closed_loop.hpp"
+#include "quadnav/sim/loop/closed_loop.hpp"
 #include "quadnav/control/pure_pursuit.hpp"
 #include "quadnav/control/route.hpp"
 #include "quadnav/core/status.hpp"
@@ -34,7 +34,7 @@
 #include "quadnav/sim/random.hpp"
 #include "quadnav/sim/visual_pose_model.hpp"
 
-namespace quadnav::control {
+namespace quadnav::sim::loop {
 
 /// One odometry sample: body-frame velocity (leg odometry) and yaw rate (gyro).
 struct odometry_sample {
@@ -60,7 +60,7 @@ struct planar_walker_params {
 };
 
 /// The planar walking robot (see the file comment). Satisfies the plant concept of
-/// control/closed_loop.hpp with `odometry_sample`s.
+/// sim/loop/closed_loop.hpp with `odometry_sample`s.
 class planar_walker {
  public:
   planar_walker(const planar_walker_params& p, const pose2d& start, std::uint64_t seed) noexcept
@@ -319,4 +319,4 @@ class planar_fusion {
   std::size_t rejected_total_ = 0, reanchors_ = 0, too_old_ = 0;
 };
 
-}  // namespace quadnav::control
+}  // namespace quadnav::sim::loop

@@ -1,12 +1,12 @@
 /// @file
 /// The closed loop's fused localiser: quadnav's 15-state error-state EKF (fusion/eskf.hpp) fed
 /// by the robot's IMU samples (sim/robot.hpp, eq. 13) and by the stereo-SLAM-like visual poses
-/// at their exposure time. It satisfies the localiser concept of control/closed_loop.hpp.
+/// at their exposure time. It satisfies the localiser concept of sim/loop/closed_loop.hpp.
 ///
-///     control::eskf_localiser_params p;
+///     sim::loop::eskf_localiser_params p;
 ///     p.filter.imu = sim::go1_imu_noise();                  // the densities the filter assumes
-///     auto loc = std::make_unique<control::eskf_localiser<>>(p);   // ~0.5 MB: keep it off the stack
-///     control::run_closed_loop(go1, *loc, camera, tracker, cfg, result);
+///     auto loc = std::make_unique<sim::loop::eskf_localiser<>>(p);   // ~0.5 MB: keep it off the stack
+///     sim::loop::run_closed_loop(go1, *loc, camera, tracker, cfg, result);
 ///
 /// Start-up: while the robot has no estimate the closed loop keeps it standing, so the IMU
 /// samples form a still window. At the first valid pose after `still_seconds` the filter
@@ -33,14 +33,14 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "quadnav/control/closed_loop.hpp"
+#include "quadnav/sim/loop/closed_loop.hpp"
 #include "quadnav/control/pure_pursuit.hpp"
 #include "quadnav/core/span.hpp"
 #include "quadnav/fusion/eskf.hpp"
 #include "quadnav/imu/imu_model.hpp"
 #include "quadnav/sim/visual_pose_model.hpp"
 
-namespace quadnav::control {
+namespace quadnav::sim::loop {
 
 /// fusion::eskf_params with the zero-velocity recovery on (after 3 gated-out updates).
 inline fusion::eskf_params<double> stand_aware_filter_params() noexcept {
@@ -347,4 +347,4 @@ class eskf_localiser {
   counters counters_{};
 };
 
-}  // namespace quadnav::control
+}  // namespace quadnav::sim::loop
