@@ -124,7 +124,7 @@ inline void fast9_row_scalar(const std::uint8_t* c, std::ptrdiff_t stride, int b
     }
     // Step 3 for the corners only.
     std::uint8_t* const o = out + x0;
-    std::memset(o, 0, static_cast<std::size_t>(n));
+    std::memset(o, 0, static_cast<std::size_t>(n > 0 ? n : 0));  // n in [1, 64]; said for GCC
     for (int i = 0; i < n; ++i) {
       if (i + 4 <= n) {
         std::uint64_t wb, wd;
