@@ -61,6 +61,11 @@
 /// inserted and the newer events are replayed in place once; should the replay fail (a
 /// non-finite state), the pose is taken out again and the old events are recomputed, which
 /// restores them bit for bit (the propagation is deterministic).
+///
+/// Length: about 800 lines, in one file because the insertion, the replay and the veto of a
+/// dropout's return all rewrite the same private history and must run the very same `advance`
+/// (bit-identical replays); the parameters, state, kernels, updates, anchoring rules and the
+/// history ring are in their own headers (eskf_params.hpp, eskf_state.hpp, detail/).
 #pragma once
 
 #include <Eigen/Cholesky>

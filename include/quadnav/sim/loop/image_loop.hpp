@@ -31,6 +31,10 @@
 /// Memory: `image_pose_source` allocates at construction (renderers, front end, tracker,
 /// images); `run_image_loop` keeps its queue and pose history on the stack and, after the
 /// warm-up frames of the front end, does not allocate (tested). Nothing throws.
+///
+/// Length: about 730 lines, in one file because the loop, its pose source and the tick record
+/// share the camera-tick timing above (exposure midpoint, latency queue, pose history); the
+/// controller and the plant it drives live elsewhere (control/, sim/robot.hpp).
 #pragma once
 
 #include <chrono>
