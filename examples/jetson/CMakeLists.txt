@@ -20,6 +20,11 @@ if(QUADNAV_BUILD_TESTS)
   set_tests_properties(jetson_replay_euroc_mini PROPERTIES LABELS "example" TIMEOUT 900
     PASS_REGULAR_EXPRESSION
     "frames 20, .*fusion [(]error-state EKF[)]: starts 1, .*heap allocations in the pipeline after the first frame: 0[\r\n]+  pipeline errors: 0")
+  # A malformed camera index: the error names the file and the line, and the run stops.
+  add_test(NAME jetson_replay_malformed_index
+           COMMAND quadnav_jetson --replay ${PROJECT_SOURCE_DIR}/tests/data/euroc/malformed_index)
+  set_tests_properties(jetson_replay_malformed_index PROPERTIES LABELS "example"
+    PASS_REGULAR_EXPRESSION "error: [^\n]*malformed_index/mav0/cam0/data.csv:3:")
   add_test(NAME jetson_rejects_bad_arguments COMMAND quadnav_jetson --frames)
   set_tests_properties(jetson_rejects_bad_arguments PROPERTIES LABELS "example" WILL_FAIL TRUE)
 endif()

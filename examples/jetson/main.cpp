@@ -185,9 +185,17 @@ int run(const options& opt) {
     auto r = std::make_unique<euroc_replay>();
     const status st = r->open(opt.replay);
     if (!st.ok()) {
-      std::fprintf(stderr, "error: %s: %s\n", opt.replay.c_str(), st.message());
+      if (!r->diagnostic().empty())
+        std::fprintf(stderr, "error: %s\n", r->diagnostic().c_str());
+      else
+        std::fprintf(stderr, "error: %s: %s\n", opt.replay.c_str(), st.message());
       return 1;
     }
+    if (r->pairing().left_out() > 0)
+      std::fprintf(
+          stderr,
+          "note: %zu stereo frames left out (listed by one camera only, or a file absent)\n",
+          r->pairing().left_out());
     replay = r.get();
     imu = r.get();
     camera = std::move(r);

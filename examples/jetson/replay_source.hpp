@@ -1,5 +1,6 @@
 // Replay of a recorded EuRoC/ASL folder (mav0/cam0, mav0/cam1, mav0/imu0): the camera and IMU
-// sources of the Jetson example on recorded data. Opening reads the csv indexes and the IMU
+// sources of the Jetson example on recorded data. Opening reads the csv indexes (with
+// camera::list_euroc_stereo_pairs: the pairs both cameras list, whose files exist) and the IMU
 // (set-up time: this allocates). Each frame is decoded with OpenCV imgcodecs (the only use of
 // imgcodecs in the example; the decoder allocates inside OpenCV, which a camera driver source
 // does not) and copied into the source's pre-allocated buffers.
@@ -13,6 +14,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "quadnav/camera/euroc_folder.hpp"
 #include "quadnav/imu/euroc_reader.hpp"
 #include "sources.hpp"
 
@@ -24,16 +26,11 @@ class euroc_replay final : public camera_source, public imu_source {
   /// timestamp, reads imu0/data.csv, and decodes the first pair to learn the frame size.
   quadnav::status open(const std::string& folder) {
     const std::string mav = folder + "/mav0";
-    QUADNAV_TRY(read_index(mav + "/cam0", left_));
-    QUADNAV_TRY(read_index(mav + "/cam1", right_));
-    // Keep the pairs present in both cameras (EuRoC drops a few frames now and then).
-    std::size_t j = 0;
-    for (const entry& l : left_) {
-      while (j < right_.size() && right_[j].t_ns < l.t_ns) ++j;
-      if (j < right_.size() && right_[j].t_ns == l.t_ns) pairs_.push_back({l, right_[j]});
-    }
-    if (pairs_.empty())
-      return quadnav::status(quadnav::errc::empty_input, "no stereo pair in the folder");
+    // The library's EuRoC index reader: a malformed row names its file and line (diagnostic()).
+    auto pairs = quadnav::camera::list_euroc_stereo_pairs(mav, &report_, &diagnostic_);
+    if (!pairs.has_value()) return pairs.error();
+    for (const auto& p : *pairs)
+      pairs_.push_back({{p.timestamp_ns, p.left}, {p.timestamp_ns, p.right}});
     const std::string imu_path = mav + "/imu0/data.csv";
     QUADNAV_TRY(quadnav::imu::read_euroc_imu_csv(imu_path.c_str(), imu_));
     cv::Mat first = cv::imread(pairs_[0].left.path, cv::IMREAD_GRAYSCALE);
@@ -71,6 +68,10 @@ class euroc_replay final : public camera_source, public imu_source {
     out = imu_[imu_next_++];
     return quadnav::status::success();
   }
+  /// After a failed `open`: which file and line, or why (empty when the status says it all).
+  const std::string& diagnostic() const noexcept { return diagnostic_; }
+  /// What the index reader left out (frames listed by one camera only, absent files).
+  const quadnav::camera::euroc_pair_report& pairing() const noexcept { return report_; }
   int width() const noexcept override { return width_; }
   int height() const noexcept override { return height_; }
   const char* name() const noexcept override { return "EuRoC replay"; }
@@ -83,32 +84,6 @@ class euroc_replay final : public camera_source, public imu_source {
   struct pair {
     entry left, right;
   };
-
-  static quadnav::status read_index(const std::string& cam, std::vector<entry>& out) {
-    const std::string csv = cam + "/data.csv";
-    std::FILE* f = std::fopen(csv.c_str(), "r");
-    if (f == nullptr)
-      return quadnav::status(quadnav::errc::io_error, "cannot open a camera data.csv");
-    char line[512];
-    while (std::fgets(line, sizeof line, f) != nullptr) {
-      if (line[0] == '#' || line[0] == '\n' || line[0] == '\r') continue;
-      long long t = 0;
-      char name[256] = {};
-      if (std::sscanf(line, "%lld,%255s", &t, name) != 2) {
-        std::fclose(f);
-        return quadnav::status(quadnav::errc::parse_error,
-                               "a camera data.csv line is not 'ns,file'");
-      }
-      // Trim a Windows line end left in the name.
-      for (char* c = name; *c != '\0'; ++c)
-        if (*c == '\r') *c = '\0';
-      out.push_back({static_cast<std::int64_t>(t), cam + "/data/" + name});
-    }
-    std::fclose(f);
-    if (out.empty())
-      return quadnav::status(quadnav::errc::empty_input, "a camera data.csv lists no frame");
-    return quadnav::status::success();
-  }
 
   quadnav::status decode(const std::string& path, std::vector<std::uint8_t>& dst) noexcept {
     cv::Mat m = cv::imread(path, cv::IMREAD_GRAYSCALE);
@@ -123,8 +98,9 @@ class euroc_replay final : public camera_source, public imu_source {
     return quadnav::status::success();
   }
 
-  std::vector<entry> left_, right_;
   std::vector<pair> pairs_;
+  quadnav::camera::euroc_pair_report report_{};
+  std::string diagnostic_;
   std::vector<quadnav::imu::imu_sample<double>> imu_;
   std::vector<std::uint8_t> left_buf_, right_buf_;
   int width_ = 0, height_ = 0;
