@@ -96,6 +96,12 @@ if(QUADNAV_BUILD_TESTS)
   quadnav_cli_test(experiment_bad_drift 2 "error: --visual-drift takes on, off or a scale" experiment --visual-drift 11)
   set(_sim ${CMAKE_CURRENT_BINARY_DIR}/cli_sim)
   quadnav_cli_test(simulate_short 0 "" simulate --seconds 8 --seed 2 --out ${_sim})
+  quadnav_cli_test(simulate_route_file 0 "" simulate --seconds 2 --seed 2 --open
+                   --route ${PROJECT_SOURCE_DIR}/tests/data/routes/corridor.txt
+                   --out ${CMAKE_CURRENT_BINARY_DIR}/cli_sim_corridor)
+  quadnav_cli_test(simulate_bad_route 2 "error: malformed.txt:3: expected 'x y'" simulate
+                   --route ${PROJECT_SOURCE_DIR}/tests/data/routes/malformed.txt
+                   --out ${CMAKE_CURRENT_BINARY_DIR}/cli_sim_bad)
   quadnav_cli_test(fuse_simulated 0 "\"fused_samples\": [1-9][0-9]+"
                    fuse --imu ${_sim}/imu0.csv --poses ${_sim}/visual_poses_tum.txt --out ${_sim}/fused.txt
                    --out-smoothed ${_sim}/fused_smoothed.txt --json)

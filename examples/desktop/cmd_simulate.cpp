@@ -4,7 +4,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <fstream>
 #include <sstream>
 #include <string>
 #include <sys/stat.h>
@@ -55,28 +54,6 @@ bool make_dir(const std::string& d) {
   return ::mkdir(d.c_str(), 0755) == 0;
 }
 
-bool read_route_file(const std::string& path, std::vector<Eigen::Vector2d>& pts, std::string& err) {
-  std::ifstream f(path);
-  if (!f) {
-    err = path + ": cannot open the route file";
-    return false;
-  }
-  std::string line;
-  int n = 0;
-  while (std::getline(f, line)) {
-    ++n;
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream ss(line);
-    double x = 0, y = 0;
-    if (!(ss >> x >> y) || !std::isfinite(x) || !std::isfinite(y)) {
-      err = path + ":" + std::to_string(n) + ": expected 'x y'";
-      return false;
-    }
-    pts.emplace_back(x, y);
-  }
-  return true;
-}
-
 /// `simulate --images ...`: hands the remaining options to the registered render command.
 int forward_to_render(int argc, char** argv) {
   auto& reg = quadnav_cli::registry();
@@ -112,9 +89,12 @@ int run_simulate(int argc, char** argv) {
   if (a.flag("perfect-vision")) c.visual = sim::visual_pose_params::perfect();
   const std::string route = a.get("route", "square3m");
   if (route != "square3m") {
-    std::string err;
-    c.route.clear();
-    if (!read_route_file(route, c.route, err)) a.fail(err);
+    metrics::error_text err;
+    auto pts = sim::read_route_points(route, &err);
+    if (pts.has_value())
+      c.route = std::move(*pts);
+    else
+      a.fail(err.c_str());
     c.closed = !a.flag("open");
   }
   if (a.has("dark")) {

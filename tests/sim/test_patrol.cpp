@@ -299,4 +299,35 @@ TEST_SUITE("sim/patrol") {
       CHECK(std::strstr(err.c_str(), c.what) != nullptr);
     }
   }
+
+  TEST_CASE("parse_route_points reads x y waypoints and names the file and line of a bad one") {
+    metrics::error_text err;
+    auto ok = parse_route_points("# square\n0 0\n3,0\n\n% note\n3\t3\n", "r.txt", &err);
+    REQUIRE(ok.has_value());
+    REQUIRE(ok->size() == 3);
+    CHECK((*ok)[1].x() == 3.0);
+    CHECK((*ok)[2].y() == 3.0);
+    struct bad_case {
+      const char* text;
+      errc code;
+      const char* where;
+    };
+    const bad_case cases[] = {
+        {"0 0\n2.5\n1 1\n", errc::parse_error, "r.txt:2: "},
+        {"0 0\n1 2 3\n", errc::parse_error, "r.txt:2: "},
+        {"0 0\n1 x\n", errc::parse_error, "r.txt:2: "},
+        {"0 0\nnan 1\n", errc::not_finite, "r.txt:2: "},
+        {"0 0\n1e999 1\n", errc::not_finite, "r.txt:2: "},
+        {"# only one\n0 0\n", errc::empty_input, "r.txt: "},
+        {"", errc::empty_input, "r.txt: "},
+    };
+    for (const auto& c : cases) {
+      CAPTURE(c.text);
+      auto r = parse_route_points(c.text, "r.txt", &err);
+      REQUIRE_FALSE(r.has_value());
+      CHECK(r.error().code() == c.code);
+      CHECK(std::strstr(err.c_str(), c.where) == err.c_str());
+    }
+    CHECK(read_route_points("/no/such/route.txt", &err).error().code() == errc::io_error);
+  }
 }

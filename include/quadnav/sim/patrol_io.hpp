@@ -6,6 +6,8 @@
 /// - `visual_poses_tum.txt`: the published visual poses at their exposure times (TUM);
 /// - `visual_poses.csv`: every camera frame with its arrival time, validity and flags:
 ///   `t_meas_ns, t_arrival_ns, valid, flags, px, py, pz, qw, qx, qy, qz, camera_z`.
+/// And one that `quadnav simulate --route FILE` reads: a route of `x y` waypoints
+/// (`parse_route_points`).
 /// These allocate and do I/O; they are not per-sample code.
 #pragma once
 
@@ -132,6 +134,49 @@ inline expected<std::vector<visual_pose_measurement>> read_visual_csv(
   std::string text;
   QUADNAV_TRY(metrics::detail::read_text_file(path, e, text));
   return parse_visual_csv(text, path, &e);
+}
+
+/// Parses a route file held in memory (`path` is the name the messages give): one waypoint
+/// `x y` (metres, in the route frame) per line, separated by spaces, tabs or a comma; `#` or `%`
+/// starts a comment line; blank lines are skipped. A line without exactly two numbers
+/// (`parse_error`), a NaN or infinite coordinate (`not_finite`) or fewer than two waypoints in
+/// all (`empty_input`) is an error naming the file and line in `err` (or a thread-local buffer).
+inline expected<std::vector<Eigen::Vector2d>> parse_route_points(
+    std::string_view text, const std::string& path = "<text>", metrics::error_text* err = nullptr) {
+  metrics::error_text& e = metrics::detail::pick(err);
+  std::vector<Eigen::Vector2d> out;
+  const status s = metrics::detail::for_each_line_in(
+      text, path, e, [&](int line_no, const char* line) -> status {
+        if (metrics::detail::is_blank_or_comment(line)) return status::success();
+        double v[3];
+        const int n = metrics::detail::parse_numbers(line, v, 3);
+        if (n != 2) {
+          return status(errc::parse_error, e.format("%s:%d: expected 'x y' (two numbers)",
+                                                    metrics::detail::base_name(path), line_no));
+        }
+        if (!metrics::detail::all_finite(v, 2)) {
+          return status(errc::not_finite, e.format("%s:%d: a coordinate is NaN or infinite",
+                                                   metrics::detail::base_name(path), line_no));
+        }
+        out.emplace_back(v[0], v[1]);
+        return status::success();
+      });
+  if (!s.ok()) return s;
+  if (out.size() < 2) {
+    return status(errc::empty_input,
+                  e.format("%s: a route needs at least two waypoints, found %d",
+                           metrics::detail::base_name(path), static_cast<int>(out.size())));
+  }
+  return out;
+}
+
+/// Reads a route file (see `parse_route_points`).
+inline expected<std::vector<Eigen::Vector2d>> read_route_points(
+    const std::string& path, metrics::error_text* err = nullptr) {
+  metrics::error_text& e = metrics::detail::pick(err);
+  std::string text;
+  QUADNAV_TRY(metrics::detail::read_text_file(path, e, text));
+  return parse_route_points(text, path, &e);
 }
 
 }  // namespace quadnav::sim
