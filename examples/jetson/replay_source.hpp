@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstring>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <opencv2/imgcodecs.hpp>
@@ -29,11 +30,10 @@ class euroc_replay final : public camera_source, public imu_source {
     // The library's EuRoC index reader: a malformed row names its file and line (diagnostic()).
     auto pairs = quadnav::camera::list_euroc_stereo_pairs(mav, &report_, &diagnostic_);
     if (!pairs.has_value()) return pairs.error();
-    for (const auto& p : *pairs)
-      pairs_.push_back({{p.timestamp_ns, p.left}, {p.timestamp_ns, p.right}});
+    pairs_ = std::move(*pairs);
     const std::string imu_path = mav + "/imu0/data.csv";
     QUADNAV_TRY(quadnav::imu::read_euroc_imu_csv(imu_path.c_str(), imu_));
-    cv::Mat first = cv::imread(pairs_[0].left.path, cv::IMREAD_GRAYSCALE);
+    cv::Mat first = cv::imread(pairs_[0].left, cv::IMREAD_GRAYSCALE);
     if (first.empty())
       return quadnav::status(quadnav::errc::io_error, "cannot decode the first frame");
     width_ = first.cols;
@@ -46,16 +46,18 @@ class euroc_replay final : public camera_source, public imu_source {
 
   std::size_t frame_count() const noexcept { return pairs_.size(); }
   std::size_t imu_count() const noexcept { return imu_.size(); }
-  std::int64_t first_frame_ns() const noexcept { return pairs_.empty() ? 0 : pairs_[0].left.t_ns; }
+  std::int64_t first_frame_ns() const noexcept {
+    return pairs_.empty() ? 0 : pairs_[0].timestamp_ns;
+  }
 
   quadnav::status next(stereo_frame& out) noexcept override {
     if (frame_ >= pairs_.size())
       return quadnav::status(quadnav::errc::empty_input, "end of the recording");
-    const pair& p = pairs_[frame_];
-    QUADNAV_TRY(decode(p.left.path, left_buf_));
-    QUADNAV_TRY(decode(p.right.path, right_buf_));
+    const quadnav::camera::euroc_stereo_pair& p = pairs_[frame_];
+    QUADNAV_TRY(decode(p.left, left_buf_));
+    QUADNAV_TRY(decode(p.right, right_buf_));
     ++frame_;
-    out.t_ns = p.left.t_ns;
+    out.t_ns = p.timestamp_ns;
     out.left = quadnav::const_gray8_view(left_buf_.data(), width_, height_);
     out.right = quadnav::const_gray8_view(right_buf_.data(), width_, height_);
     return quadnav::status::success();
@@ -77,14 +79,6 @@ class euroc_replay final : public camera_source, public imu_source {
   const char* name() const noexcept override { return "EuRoC replay"; }
 
  private:
-  struct entry {
-    std::int64_t t_ns;
-    std::string path;
-  };
-  struct pair {
-    entry left, right;
-  };
-
   quadnav::status decode(const std::string& path, std::vector<std::uint8_t>& dst) noexcept {
     cv::Mat m = cv::imread(path, cv::IMREAD_GRAYSCALE);
     if (m.empty()) return quadnav::status(quadnav::errc::io_error, "cannot decode a frame");
@@ -98,7 +92,7 @@ class euroc_replay final : public camera_source, public imu_source {
     return quadnav::status::success();
   }
 
-  std::vector<pair> pairs_;
+  std::vector<quadnav::camera::euroc_stereo_pair> pairs_;
   quadnav::camera::euroc_pair_report report_{};
   std::string diagnostic_;
   std::vector<quadnav::imu::imu_sample<double>> imu_;
